@@ -1,0 +1,24 @@
+"""The one exception type keyposer raises for bad input."""
+
+from __future__ import annotations
+
+
+class MotionFileError(ValueError):
+    """A motion file (or an option about one) is not what keyposer can use.
+
+    The message names the file, where in it (line or frame) and what is wrong,
+    so the CLI prints it as one line and exits with status 2.
+    """
+
+    def __init__(self, path: object, what: str, *, line: int | None = None, frame: int | None = None):
+        self.path = str(path) if path is not None else None
+        self.line = line
+        self.frame = frame
+        self.what = what
+        where = ""
+        if line is not None:
+            where = f", line {line}"
+        elif frame is not None:
+            where = f", frame {frame}"
+        prefix = f"{self.path}{where}: " if self.path else ""
+        super().__init__(f"{prefix}{what}")

@@ -1,0 +1,218 @@
+"""The motion model: a skeleton, per-frame local rotations and root translation.
+
+Every reader produces a :class:`Motion`; every method and metric consumes one.
+Joints are stored in topological order (a parent always comes before its
+children), so forward kinematics is one pass over the joints, vectorised over
+frames.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .rotations import quat_to_matrix, sign_consistent
+
+#: Millimetres per file unit for the unit names keyposer knows.
+MM_PER_UNIT = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "inch": 25.4}
+
+
+@dataclass(eq=False)
+class Motion:
+    """A skeletal motion of ``N`` frames and ``J`` joints.
+
+    Attributes:
+        joint_names: ``J`` names, in topological order.
+        parents: ``(J,)`` parent index of each joint, ``-1`` for the root(s).
+        offsets: ``(J, 3)`` joint origin in its parent's frame (file units).
+        rotations: ``(N, J, 4)`` local rotations, unit quaternions ``x, y, z, w``,
+            sign-consistent over time.
+        root_translation: ``(N, 3)`` position of the root joint (file units).
+        fps: frames per second.
+        end_sites: ``(E,)`` joint index each End Site hangs from.
+        end_offsets: ``(E, 3)`` End Site offsets in that joint's frame.
+        translations: ``(N, J, 3)`` per-frame local joint offsets when the file
+            animates them (BVH position channels on non-root joints), else ``None``.
+        unit: length unit of the file when known (``"cm"``, ``"mm"``, ``"m"``,
+            ``"inch"`` or a description such as ``"inch/0.45"``), else ``None``.
+        mm_per_unit: millimetres per file unit when known.
+        source: the file the motion came from.
+        format: ``"bvh"``, ``"asf/amc"`` or ``"synthetic"``.
+        channels: BVH channel names per joint, kept so a written BVH keeps the
+            original layout.
+        point_joints, point_offsets: the points at which position errors are
+            measured (``p = pos[joint] + R[joint] @ offset``); by default every
+            joint origin. ASF motions use the root and every bone's end point.
+        warnings: what the reader had to forgive (a dropped truncated frame...).
+    """
+
+    joint_names: list[str]
+    parents: np.ndarray
+    offsets: np.ndarray
+    rotations: np.ndarray
+    root_translation: np.ndarray
+    fps: float
+    end_sites: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
+    end_offsets: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    translations: np.ndarray | None = None
+    unit: str | None = None
+    mm_per_unit: float | None = None
+    source: str | None = None
+    format: str = "synthetic"
+    channels: list[tuple[str, ...]] | None = None
+    point_joints: np.ndarray | None = None
+    point_offsets: np.ndarray | None = None
+    warnings: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.parents = np.asarray(self.parents, dtype=np.intp)
+        self.offsets = np.asarray(self.offsets, dtype=np.float64).reshape(-1, 3)
+        self.rotations = np.asarray(self.rotations, dtype=np.float64)
+        self.root_translation = np.asarray(self.root_translation, dtype=np.float64)
+        self.end_sites = np.asarray(self.end_sites, dtype=np.intp).reshape(-1)
+        self.end_offsets = np.asarray(self.end_offsets, dtype=np.float64).reshape(-1, 3)
+        n, j = self.rotations.shape[:2]
+        if len(self.joint_names) != j or self.parents.shape != (j,) or self.offsets.shape != (j, 3):
+            raise ValueError("joint_names, parents, offsets and rotations disagree on J")
+        if np.any(self.parents >= np.arange(j)):
+            raise ValueError("joints must be in topological order (parent before child)")
+        if self.root_translation.shape != (n, 3):
+            raise ValueError("root_translation must be (N, 3)")
+        if self.translations is not None and self.translations.shape != (n, j, 3):
+            raise ValueError("translations must be (N, J, 3)")
+        if self.rotations.shape[-1] != 4:
+            raise ValueError("rotations must be (N, J, 4) quaternions")
+
+    # -- shape -------------------------------------------------------------
+    @property
+    def n_frames(self) -> int:
+        return int(self.rotations.shape[0])
+
+    @property
+    def n_joints(self) -> int:
+        return int(self.rotations.shape[1])
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the first to the last frame."""
+        return (self.n_frames - 1) / self.fps if self.n_frames else 0.0
+
+    # -- kinematics --------------------------------------------------------
+    def local_offsets(self) -> np.ndarray:
+        """``(N, J, 3)`` or ``(1, J, 3)`` local joint offsets used by FK."""
+        if self.translations is not None:
+            return self.translations
+        return self.offsets[None]
+
+    def fk_full(self) -> tuple[np.ndarray, np.ndarray]:
+        """Global rotation matrices ``(J, N, 3, 3)`` and positions ``(J, N, 3)``.
+
+        Joint-major so that each joint's slice is contiguous: the loop runs over
+        joints, every step vectorised over all frames.
+        """
+        n, j = self.n_frames, self.n_joints
+        local_r = quat_to_matrix(np.ascontiguousarray(self.rotations.transpose(1, 0, 2)))
+        offs = np.ascontiguousarray(np.broadcast_to(self.local_offsets(), (n, j, 3)).transpose(1, 0, 2))
+        glob_r = np.empty_like(local_r)
+        glob_p = np.empty((j, n, 3))
+        for k in range(j):
+            p = self.parents[k]
+            if p < 0:
+                glob_r[k] = local_r[k]
+                glob_p[k] = self.root_translation if k == 0 else offs[k]
+            else:
+                np.matmul(glob_r[p], local_r[k], out=glob_r[k])
+                glob_p[k] = glob_p[p] + np.einsum("nij,nj->ni", glob_r[p], offs[k])
+        return glob_r, glob_p
+
+    def fk(self, end_sites: bool = False) -> np.ndarray:
+        """Global joint positions ``(N, J, 3)``; with ``end_sites`` also ``(N, J+E, 3)``.
+
+        End Site positions follow the joints, in the order of ``end_sites``.
+        """
+        glob_r, glob_p = self.fk_full()
+        pos = glob_p.transpose(1, 0, 2)
+        if not end_sites or len(self.end_sites) == 0:
+            return np.ascontiguousarray(pos)
+        ends = glob_p[self.end_sites] + np.einsum("enij,ej->eni", glob_r[self.end_sites], self.end_offsets)
+        return np.ascontiguousarray(np.concatenate([pos, ends.transpose(1, 0, 2)], axis=1))
+
+    def points(self) -> np.ndarray:
+        """``(N, P, 3)`` positions of the points position errors are measured at."""
+        if self.point_joints is None:
+            return self.fk()
+        glob_r, glob_p = self.fk_full()
+        pj = self.point_joints
+        pts = glob_p[pj] + np.einsum("pnij,pj->pni", glob_r[pj], self.point_offsets)
+        return np.ascontiguousarray(pts.transpose(1, 0, 2))
+
+    # -- derived facts -----------------------------------------------------
+    def rest_points(self) -> np.ndarray:
+        """Joint and End Site positions of the rest pose (identity rotations), ``(J+E, 3)``."""
+        rest = replace(
+            self,
+            rotations=np.tile(np.array([0.0, 0.0, 0.0, 1.0]), (1, self.n_joints, 1)),
+            root_translation=np.zeros((1, 3)),
+            translations=None,
+            warnings=[],
+        )
+        return rest.fk(end_sites=True)[0]
+
+    def height(self) -> float:
+        """Skeleton height in file units (vertical = Y axis, as BVH and ASF use).
+
+        The vertical extent of the rest pose including End Sites; when the rest
+        pose is flat (vertical extent under a quarter of its largest extent, e.g.
+        a skeleton lying along Z), the vertical extent of frame 0 instead.
+        """
+        rest = self.rest_points()
+        extent = np.ptp(rest, axis=0)
+        if extent[1] >= 0.25 * extent.max() and extent[1] > 0:
+            return float(extent[1])
+        if self.n_frames == 0:
+            return float(extent.max())
+        first = self[0:1].fk(end_sites=True)[0]
+        h = float(np.ptp(first[:, 1]))
+        return h if h > 0 else float(extent.max())
+
+    def subtree_sizes(self) -> np.ndarray:
+        """Number of joints in each joint's subtree, itself included."""
+        sizes = np.ones(self.n_joints, dtype=np.intp)
+        for k in range(self.n_joints - 1, 0, -1):
+            if self.parents[k] >= 0:
+                sizes[self.parents[k]] += sizes[k]
+        return sizes
+
+    # -- frames ------------------------------------------------------------
+    def __getitem__(self, frames: slice | np.ndarray | list[int]) -> Motion:
+        """A motion made of the chosen frames (a slice or an index array)."""
+        idx = frames if isinstance(frames, slice) else np.asarray(frames, dtype=np.intp)
+        return replace(
+            self,
+            rotations=self.rotations[idx],
+            root_translation=self.root_translation[idx],
+            translations=None if self.translations is None else self.translations[idx],
+            warnings=list(self.warnings),
+        )
+
+    def with_frames(
+        self,
+        rotations: np.ndarray,
+        root_translation: np.ndarray,
+        translations: np.ndarray | None = None,
+    ) -> Motion:
+        """The same skeleton with new per-frame data."""
+        return replace(
+            self,
+            rotations=sign_consistent(rotations),
+            root_translation=root_translation,
+            translations=translations,
+            warnings=list(self.warnings),
+        )
+
+    def __repr__(self) -> str:
+        return (
+            f"Motion({self.format}, {self.n_frames} frames, {self.n_joints} joints, "
+            f"{self.fps:g} fps, source={self.source!r})"
+        )

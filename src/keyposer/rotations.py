@@ -1,0 +1,130 @@
+"""Vectorised unit-quaternion helpers (scalar-last ``x, y, z, w``, as scipy).
+
+Written with numpy rather than scipy's ``Rotation`` where it matters for speed:
+``Rotation.from_euler`` costs about a microsecond per rotation and its ``Slerp``
+is one-dimensional, while these work on arrays of any shape at once (the tests
+check them against scipy).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+AXES = "XYZ"
+
+
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product ``a * b`` (apply ``b`` first, then ``a``), broadcasting."""
+    ax, ay, az, aw = np.moveaxis(a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    return np.stack(
+        (
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ),
+        axis=-1,
+    )
+
+
+def quat_conj(q: np.ndarray) -> np.ndarray:
+    out = q.copy()
+    out[..., :3] *= -1.0
+    return out
+
+
+def elementary_quat(axis: str, angle_rad: np.ndarray) -> np.ndarray:
+    """Rotation about one coordinate axis (``'X'``, ``'Y'`` or ``'Z'``)."""
+    half = 0.5 * np.asarray(angle_rad, dtype=np.float64)
+    q = np.zeros(half.shape + (4,))
+    q[..., AXES.index(axis.upper())] = np.sin(half)
+    q[..., 3] = np.cos(half)
+    return q
+
+
+def euler_to_quat(angles_deg: np.ndarray, order: str) -> np.ndarray:
+    """Euler angles to quaternions; ``angles_deg[..., i]`` turns about ``order[i]``.
+
+    The rotation is ``R = R_order[0] @ R_order[1] @ ...`` (intrinsic axes, the
+    BVH convention: ``Zrotation Yrotation Xrotation`` is ``Rz Ry Rx``). For the
+    fixed-axis (extrinsic) convention of ASF dofs pass the reversed order and
+    reversed angles.
+    """
+    angles = np.deg2rad(np.asarray(angles_deg, dtype=np.float64))
+    q = np.zeros(angles.shape[:-1] + (4,))
+    q[..., 3] = 1.0
+    for i, axis in enumerate(order):
+        q = quat_mul(q, elementary_quat(axis, angles[..., i]))
+    return q
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Unit quaternions (..., 4) to rotation matrices (..., 3, 3)."""
+    x, y, z, w = np.moveaxis(q, -1, 0)
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    m = np.empty(q.shape[:-1] + (3, 3))
+    m[..., 0, 0] = 1 - 2 * (yy + zz)
+    m[..., 0, 1] = 2 * (xy - wz)
+    m[..., 0, 2] = 2 * (xz + wy)
+    m[..., 1, 0] = 2 * (xy + wz)
+    m[..., 1, 1] = 1 - 2 * (xx + zz)
+    m[..., 1, 2] = 2 * (yz - wx)
+    m[..., 2, 0] = 2 * (xz - wy)
+    m[..., 2, 1] = 2 * (yz + wx)
+    m[..., 2, 2] = 1 - 2 * (xx + yy)
+    return m
+
+
+def normalize(q: np.ndarray) -> np.ndarray:
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def sign_consistent(q: np.ndarray) -> np.ndarray:
+    """Flip ``q[t]`` to ``-q[t]`` where that is closer to ``q[t-1]`` (axis 0 is time).
+
+    The flips compose along time, so the sign of each frame is the cumulative
+    product of the signs of the raw adjacent dot products.
+    """
+    if len(q) < 2:
+        return q.copy()
+    dots = np.einsum("t...i,t...i->t...", q[1:], q[:-1])
+    steps = np.where(dots < 0.0, -1.0, 1.0)
+    signs = np.concatenate([np.ones((1,) + steps.shape[1:]), np.cumprod(steps, axis=0)])
+    return q * signs[..., None]
+
+
+def slerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Spherical linear interpolation, broadcasting; ``t`` has ``q``'s shape less the last axis.
+
+    Takes the short way round (flips ``q1`` when ``q0 . q1 < 0``) and falls
+    back to normalised linear interpolation for nearly equal rotations.
+    """
+    t = np.asarray(t, dtype=np.float64)[..., None]
+    dot = np.sum(q0 * q1, axis=-1, keepdims=True)
+    q1 = np.where(dot < 0.0, -q1, q1)
+    dot = np.abs(dot)
+    close = dot > 0.9995
+    theta = np.arccos(np.clip(dot, -1.0, 1.0))
+    sin_theta = np.sin(theta)
+    safe = np.where(close, 1.0, sin_theta)
+    w0 = np.where(close, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
+    w1 = np.where(close, t, np.sin(t * theta) / safe)
+    return normalize(w0 * q0 + w1 * q1)
+
+
+def quat_angle(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+    """Geodesic angle (radians) between rotations, sign-independent."""
+    dot = np.abs(np.sum(q0 * q1, axis=-1))
+    return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+
+
+def matrix_to_quat(m: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) to unit quaternions (scipy does it robustly)."""
+    from scipy.spatial.transform import Rotation
+
+    shape = m.shape[:-2]
+    q = Rotation.from_matrix(m.reshape(-1, 3, 3)).as_quat()
+    return q.reshape(shape + (4,))

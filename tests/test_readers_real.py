@@ -1,0 +1,133 @@
+"""Every real motion file loads, with the frame counts SOURCES.md states."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+import keyposer
+from keyposer.errors import MotionFileError
+from keyposer.io import find_asf
+
+
+def test_every_real_file_with_a_skeleton_loads(real_files):
+    loaded = 0
+    for f in real_files:
+        m = keyposer.load(f.path, asf=f.asf)
+        assert m.n_frames > 0 and np.isfinite(m.fk()).all(), f.relative
+        assert np.allclose(np.linalg.norm(m.rotations, axis=-1), 1.0), f.relative
+        assert np.all(np.sum(m.rotations[1:] * m.rotations[:-1], axis=-1) >= 0), f.relative
+        assert f.frames is not None, f"{f.relative} missing from SOURCES.md"
+        if m.n_frames != f.frames:
+            # Only where SOURCES.md notes a quirk, and always with a warning.
+            assert "QUIRK" in f.notes, (f.relative, m.n_frames, f.frames)
+            assert m.warnings, f.relative
+            assert abs(m.n_frames - f.frames) == 1
+        loaded += 1
+    assert loaded >= 40
+
+
+def test_quirky_files_warn(data):
+    boxing = keyposer.load(data / "other_bvh__assimp_via_keenon_nimblephysics/Boxing_Toes.bvh")
+    assert boxing.n_frames == 3070 and "3069" in boxing.warnings[0]
+    walk = keyposer.load(data / "cmu_asfamc__Visdoom_mocapPlayer/07_12-walk.amc")
+    assert walk.n_frames == 244 and "truncated" in walk.warnings[0]
+
+
+def test_fk_matches_bvh_toolbox_world_positions(data):
+    folder = data / "peer_tests__OlafHaag_bvh-toolbox"
+    m = keyposer.load(folder / "walk01.bvh")
+    with open(folder / "walk01_pos.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    header = [h.strip() for h in rows[0]]
+    expected = np.array([[float(x) for x in r] for r in rows[1:]])
+    pos = m.fk(end_sites=True)
+    names = list(m.joint_names) + [m.joint_names[k] + "_End" for k in m.end_sites]
+    assert len(names) * 3 + 1 == len(header)
+    for i, name in enumerate(names):
+        cols = [header.index(f"{name}.{a}") for a in "xyz"]
+        assert np.abs(pos[:, i] - expected[:, cols]).max() < 1e-4, name
+
+
+def test_cmu_01_01_amc_agrees_with_its_bvh_conversion(data):
+    """The cgspeed BVH of CMU 01_01 against the original ASF/AMC.
+
+    The converter (1) adds a leading rest frame, and (2) drops the bone vectors
+    of thorax (the BVH Neck/LeftShoulder/RightShoulder have OFFSET 0) and of
+    lwrist/rwrist (LeftFingerBase/LThumb/RightFingerBase/RThumb OFFSET 0). With
+    the rest frame skipped and those offsets restored from the ASF, every joint
+    agrees to float precision.
+    """
+    amc = keyposer.load(data / "cmu_asfamc__facebookresearch_fairmotion/01_01.amc")
+    bvh = keyposer.load(data / "cmu_bvh__facebookresearch_fairmotion/01_01.bvh")
+    assert bvh.n_frames == amc.n_frames + 1
+    dropped = (np.abs(bvh.offsets).sum(1) == 0) & (np.abs(amc.offsets).sum(1) > 0)
+    assert [bvh.joint_names[k] for k in np.flatnonzero(dropped)] == [
+        "Neck", "LeftShoulder", "LeftFingerBase", "LThumb", "RightShoulder", "RightFingerBase", "RThumb",
+    ]  # fmt: skip
+    pa, pb = amc.fk(), bvh.fk()[1:]
+    affected = dropped.copy()
+    for k in range(1, amc.n_joints):  # a joint below a dropped vector moves too
+        affected[k] |= affected[amc.parents[k]]
+    untouched = np.flatnonzero(~affected)
+    assert len(untouched) == 14  # legs, hips and spine up to the thorax
+    assert np.abs(pa[:, untouched] - pb[:, untouched]).max() < 1e-4
+    bvh.offsets[dropped] = amc.offsets[dropped]
+    err = np.linalg.norm(amc.fk() - bvh.fk()[1:], axis=-1).max()
+    assert err < 1e-5 * amc.height()
+
+
+def test_cmu_unit_is_known_in_mm(data):
+    m = keyposer.load(data / "cmu_asfamc__facebookresearch_fairmotion/01_01.amc")
+    assert m.mm_per_unit == pytest.approx(25.4 / 0.45)
+    assert 1400 < m.height() * m.mm_per_unit < 1900  # an adult, in millimetres
+    other = keyposer.load(data / "peer_tests__zumpchke_amcparser/walking.amc")
+    assert other.mm_per_unit is None and other.unit is None
+
+
+@pytest.mark.parametrize(
+    ("amc", "asf"),
+    [
+        ("cmu_asfamc__Visdoom_mocapPlayer/07_01-walk.amc", "07-walk.asf"),
+        ("cmu_asfamc__facebookresearch_fairmotion/01_01.amc", "01.asf"),
+        ("cmu_asfamc__gsimchoni_mocap/charleston2.amc", "charleston.asf"),
+        ("other_asfamc__nabirdinani_Motion-Capture/Forrest.Wave.AMC", "Forrest.ASF"),
+        ("peer_tests__zumpchke_amcparser/walking.amc", "skeleton.asf"),
+        ("hdm05__yz-cnsdqz_dynamic_clustering/HDM_dg_06-03_03_120.amc", "HDM_dg.asf"),
+    ],
+)
+def test_skeleton_found_beside_amc(data, amc, asf):
+    assert find_asf(data / amc).name == asf
+
+
+def test_missing_skeleton_names_what_was_tried(data):
+    with pytest.raises(MotionFileError, match="no skeleton found: tried same name") as e:
+        keyposer.load(data / "cmu_asfamc__Visdoom_mocapPlayer/03_01-walk on uneven terrain.amc")
+    assert "--asf" in str(e.value)
+
+
+@pytest.mark.parametrize(
+    "rel",
+    [
+        "peer_tests__OlafHaag_bvh-toolbox/walk01.bvh",
+        "bandai_namco__BandaiNamcoResearchInc_Bandai-Namco-Research-Motiondataset/dataset-1_bow_normal_001.bvh",
+        "peer_tests__20tab_bvh-python/test_freebvh.bvh",
+        "cmu_asfamc__Visdoom_mocapPlayer/09_06-run.amc",
+    ],
+)
+def test_write_read_round_trip(data, tmp_path, rel):
+    m = keyposer.load(data / rel)
+    out = tmp_path / "out.bvh"
+    keyposer.save_bvh(m, out)
+    back = keyposer.load(out)
+    assert back.n_frames == m.n_frames and back.joint_names == m.joint_names
+    tol = 1e-4 * m.height()
+    assert np.abs(back.fk(end_sites=True) - m.fk(end_sites=True)).max() < tol
+    # a chosen subset of frames, in order
+    frames = np.array([0, 3, m.n_frames - 1])
+    keyposer.save_bvh(m, out, frames=frames)
+    sub = keyposer.load(out)
+    assert sub.n_frames == 3
+    assert np.abs(sub.fk() - m.fk()[frames]).max() < tol
