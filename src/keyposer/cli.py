@@ -18,10 +18,14 @@ import click
 import numpy as np
 
 from . import __version__
+from .api import Result, extract
 from .errors import MotionFileError
 from .io import load
 from .io.atomic import atomic_write_text
+from .methods import METHODS
+from .metrics import Evaluator, evaluate
 from .motion import Motion
+from .reconstruct import check_keyframes
 
 
 def _fail_cleanly(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -133,6 +137,253 @@ def export(file: Path, asf: Path | None, fps: float | None, unit: str | None, po
     )
     atomic_write_text(positions_out, buf.getvalue())
     click.echo(f"wrote {positions_out} ({motion.n_frames} frames x {motion.n_joints} joints)")
+
+
+def method_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """How many key-frames: a count, a ratio or an error budget; and method options."""
+    fn = click.option(
+        "--set",
+        "settings",
+        multiple=True,
+        metavar="KEY=VALUE",
+        help="A method option, e.g. --set spread=joint-sum (repeatable; see docs/method.md).",
+    )(fn)
+    fn = click.option(
+        "--max-error",
+        help="Fewest key-frames with mean position error at most this: file units, 'Nmm' or 'N%' of height.",
+    )(fn)
+    fn = click.option("--ratio", type=float, help="Keep this fraction of the frames (e.g. 0.05).")(fn)
+    fn = click.option("--count", type=int, help="Exactly this many key-frames.")(fn)
+    return fn
+
+
+def parse_settings(settings: tuple[str, ...]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in settings:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise click.BadParameter(f"{item!r} is not KEY=VALUE", param_hint="--set")
+        try:
+            out[key.replace("-", "_")] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key.replace("-", "_")] = value
+    return out
+
+
+def _extract(motion: Motion, method: str, count, ratio, max_error, settings) -> Result:
+    try:
+        return extract(
+            motion, method, count=count, ratio=ratio, max_error=max_error, **parse_settings(settings)
+        )
+    except (ValueError, TypeError) as e:
+        if isinstance(e, MotionFileError):
+            raise
+        raise MotionFileError(motion.source, str(e)) from None
+
+
+def keys_document(motion: Motion, result: Result) -> dict[str, Any]:
+    """The key-frame JSON ``extract -o`` writes and ``evaluate`` reads."""
+    return {
+        "file": motion.source,
+        "format": motion.format,
+        "frames": motion.n_frames,
+        "fps": motion.fps,
+        "method": result.method,
+        "keyframes": [int(k) for k in result.keyframes],
+        "times_s": [float(k) / motion.fps for k in result.keyframes],
+        "compression_percent": 100.0 * result.count / motion.n_frames,
+        "params": to_jsonable(result.params),
+        "seconds": result.seconds,
+    }
+
+
+def to_jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [to_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return to_jsonable(value.tolist())
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.floating):
+        return float(value)
+    return value
+
+
+@main.command("extract")
+@motion_options
+@click.option(
+    "--method",
+    default="isodata",
+    show_default=True,
+    type=click.Choice(list(METHODS)),
+    help="Key-frame method.",
+)
+@method_options
+@click.option("--json", "as_json", is_flag=True, help="Print the key-frame JSON.")
+@click.option(
+    "-o", "--output", type=click.Path(dir_okay=False, path_type=Path), help="Write the key-frame JSON here."
+)
+@click.option("--explain", is_flag=True, help="Print how the method arrived at its key-frames.")
+@_fail_cleanly
+def extract_cmd(
+    file, asf, fps, unit, method, count, ratio, max_error, settings, as_json, output, explain
+) -> None:
+    """Choose the key-frames of a motion file."""
+    motion = _load(file, asf, fps, unit)
+    result = _extract(motion, method, count, ratio, max_error, settings)
+    doc = keys_document(motion, result)
+    if output:
+        _refuse_overwriting_input(output, [file, asf])
+        atomic_write_text(output, json.dumps(doc, indent=2) + "\n")
+    if as_json:
+        click.echo(json.dumps(doc, indent=2))
+    else:
+        click.echo(
+            f"{method}: {result.count} key-frames of {motion.n_frames} "
+            f"({doc['compression_percent']:.2f}%) in {result.seconds * 1000:.1f} ms"
+        )
+        click.echo("frames: " + " ".join(str(k) for k in doc["keyframes"]))
+        if output:
+            click.echo(f"wrote {output}")
+    if explain:
+        click.echo(explain_text(result))
+
+
+def explain_text(result: Result) -> str:
+    """A short readable trace of a method's diagnostics."""
+    from .methods import explain
+
+    return explain(result.method, result.params)
+
+
+def read_keys(path: Path, n_frames: int) -> np.ndarray:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as e:
+        raise MotionFileError(path, f"cannot read: {e.strerror or e}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise MotionFileError(path, f"not JSON: {e}") from None
+    keys = doc.get("keyframes") if isinstance(doc, dict) else doc
+    if not isinstance(keys, list) or not all(isinstance(k, int) and not isinstance(k, bool) for k in keys):
+        raise MotionFileError(path, "expected a list of integer frame numbers under 'keyframes'")
+    try:
+        return check_keyframes(keys, n_frames)
+    except ValueError as e:
+        raise MotionFileError(path, f"{e} (the motion has {n_frames} frames)") from None
+
+
+def _error_columns(motion: Motion) -> tuple[str, str]:
+    """Which position-error figures to show: mm when the unit is known."""
+    return ("_mm", "mm") if motion.mm_per_unit else ("_percent_height", "% height")
+
+
+@main.command("evaluate")
+@motion_options
+@click.argument("keys", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print JSON instead of text.")
+@_fail_cleanly
+def evaluate_cmd(file, asf, fps, unit, keys, as_json) -> None:
+    """Measure how well key-frames (a KEYS.json from extract) reconstruct the motion."""
+    motion = _load(file, asf, fps, unit)
+    metrics = evaluate(motion, read_keys(keys, motion.n_frames))
+    if as_json:
+        click.echo(json.dumps(metrics, indent=2))
+        return
+    unit_txt = motion.unit or "file units"
+    click.echo(
+        f"{metrics['key_count']} key-frames of {metrics['frames']} ({metrics['compression_percent']:.2f}%)"
+    )
+    for name in ("mean_position_error", "max_frame_position_error", "rms_position_error"):
+        line = f"  {name:26s} {metrics[name]:.4g} ({unit_txt})"
+        if f"{name}_mm" in metrics:
+            line += f" = {metrics[name + '_mm']:.2f} mm"
+        line += f" = {metrics[name + '_percent_height']:.3f}% of height"
+        click.echo(line)
+    click.echo(f"  {'mean_angle_error_deg':26s} {metrics['mean_angle_error_deg']:.3f} deg")
+
+
+@main.command("compare")
+@motion_options
+@click.option("--count", type=int, help="Key-frames per method.")
+@click.option("--ratio", type=float, help="Fraction of frames per method.")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON instead of a table.")
+@_fail_cleanly
+def compare_cmd(file, asf, fps, unit, count, ratio, as_json) -> None:
+    """Every method at the same key count, side by side."""
+    if (count is None) == (ratio is None):
+        raise MotionFileError(file, "compare needs exactly one of --count or --ratio")
+    motion = _load(file, asf, fps, unit)
+    rows = compare(motion, count=count, ratio=ratio, progress=not as_json)
+    if as_json:
+        click.echo(json.dumps(to_jsonable(rows), indent=2))
+        return
+    suffix, label = _error_columns(motion)
+    click.echo(f"{motion.source}: {motion.n_frames} frames, errors in {label}")
+    click.echo(
+        f"{'method':14s} {'keys':>5s} {'mean':>9s} {'worst frame':>12s} {'angle deg':>10s} {'select s':>9s}"
+    )
+    for r in rows:
+        m = r["metrics"]
+        click.echo(
+            f"{r['method']:14s} {m['key_count']:5d} {m['mean_position_error' + suffix]:9.3f} "
+            f"{m['max_frame_position_error' + suffix]:12.3f} {m['mean_angle_error_deg']:10.3f} {r['seconds']:9.4f}"
+        )
+
+
+def compare(
+    motion: Motion, count=None, ratio=None, methods=None, progress: bool = False
+) -> list[dict[str, Any]]:
+    """Run every method at the same count; one row each."""
+    from tqdm import tqdm
+
+    evaluator = Evaluator(motion)
+    names = list(methods or METHODS)
+    rows = []
+    for name in tqdm(names, desc="methods", disable=not (progress and sys.stderr.isatty()), leave=False):
+        result = _extract(motion, name, count, ratio, None, ())
+        rows.append(
+            {
+                "method": name,
+                "keyframes": result.keyframes,
+                "seconds": result.seconds,
+                "metrics": evaluator.evaluate(result.keyframes),
+            }
+        )
+    return rows
+
+
+@main.command("bench")
+@click.argument(
+    "folders", nargs=-1, required=True, type=click.Path(exists=True, file_okay=False, path_type=Path)
+)
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=Path("benchmarks.md"),
+    show_default=True,
+)
+@click.option(
+    "--csv", "csv_out", type=click.Path(dir_okay=False, path_type=Path), help="Also write every row as CSV."
+)
+@click.option("--ratios", default="0.02,0.05,0.1", show_default=True, help="Key-frame ratios to compare at.")
+@_fail_cleanly
+def bench_cmd(folders, output, csv_out, ratios) -> None:
+    """Every method on every motion in FOLDERS at several key ratios (Markdown + CSV)."""
+    from .benchmark import discover, run_corpus, write_reports
+
+    files, skipped = discover(folders)
+    try:
+        ratio_list = [float(r) for r in ratios.split(",")]
+    except ValueError:
+        raise click.BadParameter(
+            f"{ratios!r} is not a comma-separated list of numbers", param_hint="--ratios"
+        ) from None
+    report = run_corpus(files, ratio_list, progress=True, skipped=skipped)
+    write_reports(report, output, csv_out, command="keyposer bench " + " ".join(str(f) for f in folders))
+    click.echo(f"wrote {output}" + (f" and {csv_out}" if csv_out else ""))
 
 
 def _refuse_overwriting_input(out: Path, inputs: list[Path | None]) -> None:

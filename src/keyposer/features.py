@@ -1,0 +1,52 @@
+"""Per-frame features and joint weights shared by the key-frame methods."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from .motion import Motion
+
+WeightSpec = str | Mapping[str, float]
+
+
+def joint_weights(motion: Motion, weights: WeightSpec = "subtree") -> np.ndarray:
+    """Joint weights summing to 1.
+
+    ``"subtree"`` (default): proportional to the number of joints in the joint's
+    subtree, itself included (a rotation near the root moves more of the body);
+    ``"uniform"``: equal; or a mapping from joint name to weight (joints not named
+    get 0).
+    """
+    if isinstance(weights, str):
+        if weights == "subtree":
+            w = motion.subtree_sizes().astype(np.float64)
+        elif weights == "uniform":
+            w = np.ones(motion.n_joints)
+        else:
+            raise ValueError(f"unknown joint weighting {weights!r} (use 'subtree', 'uniform' or a table)")
+    else:
+        unknown = set(weights) - set(motion.joint_names)
+        if unknown:
+            raise ValueError(f"joint weights name unknown joints: {', '.join(sorted(unknown))}")
+        w = np.array([float(weights.get(n, 0.0)) for n in motion.joint_names])
+        if np.any(w < 0) or w.sum() <= 0:
+            raise ValueError("joint weights must be non-negative and not all zero")
+    return w / w.sum()
+
+
+def rotation_features(motion: Motion, weights: WeightSpec = "subtree") -> np.ndarray:
+    """``(N, 4J)``: sign-consistent local quaternions scaled by sqrt(weight).
+
+    The squared Euclidean distance between two rows is then
+    ``sum_t w_t |q_t - q'_t|^2``, the weighted distance of METHOD.md.
+    """
+    w = joint_weights(motion, weights)
+    return (motion.rotations * np.sqrt(w)[None, :, None]).reshape(motion.n_frames, -1)
+
+
+def position_features(motion: Motion) -> np.ndarray:
+    """``(N, 3P)``: the global positions of the error points, centred over time."""
+    pts = motion.points().reshape(motion.n_frames, -1)
+    return pts - pts.mean(axis=0)

@@ -1,0 +1,50 @@
+"""Curve simplification: greedily add the frame that is worst reconstructed.
+
+Start from the two end frames; repeatedly split the segment holding the frame
+whose interpolation error (squared distance of its global joint positions from
+the linear interpolation between the segment's key-frames) is largest, at that
+frame. Only the two new segments are evaluated after each split (a heap holds
+each segment's worst frame), so the cost is ``O(N D log k)`` for balanced
+splits and ``O(N D k)`` at worst.
+"""
+
+from __future__ import annotations
+
+import heapq
+
+import numpy as np
+
+from ..motion import Motion
+from .base import Selection, need_count
+from .segments import SegmentCosts
+
+
+def insertion_order(costs: SegmentCosts, count: int) -> list[int]:
+    """Frames in the order the greedy adds them (the two ends first)."""
+    n = costs.n
+    order = [0, n - 1] if n > 1 else [0]
+    heap: list[tuple[float, int, int, int]] = []
+
+    def push(a: int, b: int) -> None:
+        if b - a < 2:
+            return
+        err = costs.frame_errors(a, b)
+        i = int(np.argmax(err))
+        # (-error, frame) orders ties by frame index: deterministic
+        heapq.heappush(heap, (-float(err[i]), a + i, a, b))
+
+    push(0, n - 1)
+    while len(order) < count and heap:
+        _, t, a, b = heapq.heappop(heap)
+        order.append(t)
+        push(a, t)
+        push(t, b)
+    return order
+
+
+def select(motion: Motion, count: int | None, **options: object) -> Selection:
+    k = need_count("curve", count)
+    costs = SegmentCosts.of_motion(motion)
+    order = insertion_order(costs, k)
+    keys = np.sort(order[:k])
+    return Selection(keys, {"objective": float(sum(costs.cost(keys[:-1], keys[1:])))})

@@ -1,0 +1,563 @@
+"""The paper's method: adaptive temporal ISODATA key-frame extraction.
+
+Zhang, Yu, Zhou and Wei (2013), "An efficient method of key-frame extraction
+based on a cluster algorithm", J. Human Kinetics 39. ``../shared/docs/METHOD.md``
+is the specification; ``docs/method.md`` explains it to users. Every reading of
+ours where the paper is silent is a named option below, with METHOD.md's
+default.
+
+Segments are contiguous runs of frames, held as the array of their first
+frames; per-segment sums come from ``np.add.reduceat``, so each iteration is
+vectorised over frames and loops only over clusters.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..features import WeightSpec, joint_weights
+from ..motion import Motion
+from .base import Selection, with_ends
+
+LOG_EPS = 1e-12  # added before log(): keeps exact repeats (d = 0) finite
+
+
+@dataclass
+class Options:
+    """The method's options; defaults are METHOD.md's readings."""
+
+    weights: WeightSpec = "subtree"  # joint weights: "subtree", "uniform" or {name: weight}
+    split: str = "log"  # step-1 two-class split on "log" or "raw" distances
+    k_rule: str | int = "frames"  # K = N / ON ("frames"), "runs", or a number
+    on_frames: int | None = None  # ON; default round(25 fps / 120), at least 2
+    max_merges: int = 2  # L
+    max_iterations: int | None = None  # I; default ceil(N / 2K)
+    init: str = (
+        "path"  # initial segments: equal shares of "path" (sum sqrt d), "squared" (sum d) or "uniform"
+    )
+    refine_passes: int = 3  # boundary-refinement passes per iteration
+    spread: str = "axis"  # cluster spread compared with OS: "axis" (max per-axis std) or "joint-sum"
+    reset: str = (
+        "centres"  # OS/OC re-set from adjacent "centres" or from frame pairs inside clusters ("members")
+    )
+    os_scale: float = 1.0
+    oc_scale: float = 1.0
+    ends: bool = True  # add the first and last frame to the key-frames
+    root_velocity: bool = False  # add root velocity (body heights per second) as a feature
+
+    @classmethod
+    def from_kwargs(cls, kwargs: dict[str, Any]) -> Options:
+        known = set(cls.__dataclass_fields__)
+        unknown = set(kwargs) - known
+        if unknown:
+            raise ValueError(
+                f"unknown isodata option(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(known))}"
+            )
+        opts = cls(**kwargs)
+        for name, allowed in (
+            ("split", ("log", "raw")),
+            ("init", ("path", "squared", "uniform")),
+            ("spread", ("axis", "joint-sum")),
+            ("reset", ("centres", "members")),
+        ):
+            if getattr(opts, name) not in allowed:
+                raise ValueError(f"isodata option {name} must be one of {', '.join(allowed)}")
+        if not (isinstance(opts.k_rule, int) or opts.k_rule in ("frames", "runs")):
+            raise ValueError("isodata option k_rule must be 'frames', 'runs' or a number")
+        return opts
+
+
+# -- features and distances ------------------------------------------------
+
+
+@dataclass
+class Features:
+    """Per-frame features ``F_i,t`` and prefix sums over frames, so that any
+    contiguous segment's sums cost ``O(D)`` whatever its length."""
+
+    q: np.ndarray  # (N, J, 4) sign-consistent quaternions (extra 'joints' appended)
+    w: np.ndarray  # (J,) weights, sum 1
+
+    def __post_init__(self) -> None:
+        n = len(self.q)
+        flat = self.q.reshape(n, -1)
+        zero = np.zeros((1, flat.shape[1]))
+        self.p1 = np.concatenate([zero, np.cumsum(flat, axis=0)])
+        self.p2 = np.concatenate([zero, np.cumsum(flat * flat, axis=0)])
+        jsq = (self.q * self.q).sum(-1)
+        self.pj = np.concatenate([np.zeros((1, jsq.shape[1])), np.cumsum(jsq, axis=0)])
+
+    def weighted(self) -> np.ndarray:
+        """Rows whose squared Euclidean distance is the weighted distance."""
+        return (self.q * np.sqrt(self.w)[None, :, None]).reshape(len(self.q), -1)
+
+
+def features(motion: Motion, opts: Options) -> Features:
+    q = motion.rotations
+    w = joint_weights(motion, opts.weights)
+    if opts.root_velocity:
+        vel = np.gradient(motion.root_translation, axis=0) * motion.fps / max(motion.height(), 1e-12)
+        extra = np.concatenate([vel, np.zeros((len(vel), 1))], axis=1)[:, None, :]
+        q = np.concatenate([q, extra], axis=1)
+        w = np.append(w, w[0])
+        w = w / w.sum()
+    return Features(q, w)
+
+
+def weighted_dist(f: Features, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``sum_t w_t |a_t - b_t|^2`` over the last two axes (eq. 5)."""
+    return np.einsum("...jk,j->...", (a - b) ** 2, f.w)
+
+
+def joint_sum_dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``sum_t |a_t - b_t|`` (eq. 4)."""
+    return np.linalg.norm(a - b, axis=-1).sum(axis=-1)
+
+
+# -- step 1 ----------------------------------------------------------------
+
+
+def two_class_split(values: np.ndarray) -> tuple[float, np.ndarray]:
+    """Exact optimal 1-D two-class split (minimum within-class sum of squares).
+
+    Returns the threshold (the smallest value of the upper class) and the mask
+    of the upper class. With fewer than two distinct values everything is in
+    the lower class and the threshold is ``inf``.
+    """
+    v = np.asarray(values, dtype=np.float64)
+    order = np.argsort(v, kind="stable")
+    s = v[order]
+    n = len(s)
+    if n < 2 or s[0] == s[-1]:
+        return math.inf, np.zeros(n, dtype=bool)
+    c1 = np.cumsum(s)
+    c2 = np.cumsum(s * s)
+    k = np.arange(1, n)  # left class = s[:k]
+    left = c2[k - 1] - c1[k - 1] ** 2 / k
+    right = (c2[-1] - c2[k - 1]) - (c1[-1] - c1[k - 1]) ** 2 / (n - k)
+    cost = left + right
+    cost[s[k] == s[k - 1]] = np.inf  # never split between equal values
+    best = int(np.argmin(cost)) + 1
+    upper = np.zeros(n, dtype=bool)
+    upper[order[best:]] = True
+    return float(s[best]), upper
+
+
+def split_distances(d: np.ndarray, how: str) -> np.ndarray:
+    """The upper ('large change') class of distances, split on log or raw values."""
+    vals = np.log(d + LOG_EPS) if how == "log" else d
+    return two_class_split(vals)[1]
+
+
+@dataclass
+class Thresholds:
+    dt: float
+    os: float
+    oc: float
+    pair: tuple[int, int] | None  # the adjacent pair (frames or clusters) that gave DT
+
+
+def thresholds_from(
+    d: np.ndarray, a: np.ndarray, b: np.ndarray, how: str, opts: Options
+) -> Thresholds | None:
+    """Step-1 rule on distances ``d[i]`` between items ``a[i]`` and ``b[i]``.
+
+    DT is the smallest distance of the large-change class, OC = DT and OS is
+    eq. 4 for the pair that gave DT; ``None`` when the distances do not split.
+    """
+    if len(d) < 2:
+        return None
+    upper = split_distances(d, how)
+    if not upper.any():
+        return None
+    idx = np.flatnonzero(upper)
+    i = int(idx[np.argmin(d[idx])])
+    return Thresholds(
+        dt=float(d[i]),
+        os=float(joint_sum_dist(a[i], b[i])) * opts.os_scale,
+        oc=float(d[i]) * opts.oc_scale,
+        pair=(i, i + 1),
+    )
+
+
+def derived_k(n: int, on: int, d: np.ndarray, upper: np.ndarray, rule: str | int) -> int:
+    if isinstance(rule, int):
+        return max(1, rule)
+    if rule == "runs":  # maximal runs of consecutive large-change pairs
+        runs = int(np.count_nonzero(np.diff(np.concatenate([[0], upper.astype(np.int8)])) == 1))
+        return int(min(max(2, runs), max(2, n // on)))
+    return max(2, round(n / on))
+
+
+# -- segments --------------------------------------------------------------
+
+
+@dataclass
+class Stats:
+    lengths: np.ndarray  # (S,)
+    centres: np.ndarray  # (S, J, 4)
+    dispersion: np.ndarray  # (S,) mean weighted distance of members to the centre
+    spread: np.ndarray  # (S,) compared with OS (see Options.spread)
+
+
+def segment_stats(f: Features, starts: np.ndarray, opts: Options) -> Stats:
+    """Centres, dispersions and spreads of the segments, from prefix sums: ``O(S D)``."""
+    n = len(f.q)
+    ends = np.append(starts[1:], n)
+    lengths = ends - starts
+    per = lengths[:, None]
+    sums = f.p1[ends] - f.p1[starts]
+    mean = sums / per
+    var = np.maximum((f.p2[ends] - f.p2[starts]) / per - mean**2, 0.0)
+    m = mean.reshape((len(starts),) + f.q.shape[1:])
+    norms = np.linalg.norm(m, axis=-1, keepdims=True)
+    centres = m / np.where(norms > 0, norms, 1.0)  # per joint, the normalised mean
+    # sum over members of |F_u,t - c_t|^2 = sum |F|^2 - 2 c . sum F + n |c|^2, per joint
+    joint_sq = (
+        (f.pj[ends] - f.pj[starts])
+        - 2 * np.einsum("sjk,sjk->sj", centres, sums.reshape(m.shape))
+        + per * (centres**2).sum(-1)
+    )
+    joint_sq = np.maximum(joint_sq, 0.0)
+    dispersion = joint_sq @ f.w / lengths
+    if opts.spread == "axis":
+        spread = np.sqrt(var).max(axis=1)
+    else:  # sum over joints of each joint's RMS distance to the centre (the form of eq. 4)
+        spread = np.sqrt(joint_sq / per).sum(axis=1)
+    return Stats(lengths, centres, dispersion, spread)
+
+
+def initial_starts(d: np.ndarray, n: int, k: int, how: str) -> np.ndarray:
+    """``k`` contiguous segments with equal shares of the cumulative path."""
+    k = max(1, min(k, n))
+    if how == "uniform":
+        step = np.ones(n - 1)
+    else:
+        step = np.sqrt(d) if how == "path" else d.copy()
+    cum = np.concatenate([[0.0], np.cumsum(step)])
+    if cum[-1] <= 0:
+        cum = np.arange(n, dtype=np.float64)
+    targets = cum[-1] * np.arange(1, k) / k
+    cuts = np.searchsorted(cum, targets, side="left")
+    return np.unique(np.concatenate([[0], np.clip(cuts, 1, n - 1)])).astype(np.intp)
+
+
+def refine_boundaries(f: Features, starts: np.ndarray, opts: Options, passes: int) -> tuple[np.ndarray, int]:
+    """Move frames at segment boundaries to the neighbour whose centre is nearer."""
+    n = len(f.q)
+    moved_total = 0
+    for _ in range(passes):
+        if len(starts) < 2:
+            break
+        st = segment_stats(f, starts, opts)
+        b = starts[1:]  # boundary s sits between segment s (ends at b-1) and s+1 (starts at b)
+        c_left, c_right = st.centres[:-1], st.centres[1:]
+        last = f.q[b - 1]
+        first = f.q[b]
+        left_to_right = weighted_dist(f, last, c_right) < weighted_dist(f, last, c_left)
+        right_to_left = weighted_dist(f, first, c_left) < weighted_dist(f, first, c_right)
+        delta = np.where(left_to_right, -1, np.where(right_to_left, 1, 0))
+        new = b + delta
+        bounds = np.concatenate([[0], new, [n]])
+        empty = np.diff(bounds) <= 0  # segments a move would empty: cancel the moves touching them
+        cancel = empty[:-1] | empty[1:]
+        delta[cancel] = 0
+        moved = int(np.count_nonzero(delta))
+        if moved == 0:
+            break
+        moved_total += moved
+        starts = np.concatenate([[0], b + delta]).astype(np.intp)
+    return starts, moved_total
+
+
+def _centre(total: np.ndarray, length: int, shape: tuple[int, ...]) -> np.ndarray:
+    m = (total / length).reshape(shape)
+    norms = np.linalg.norm(m, axis=-1, keepdims=True)
+    return m / np.where(norms > 0, norms, 1.0)
+
+
+def absorb_small(f: Features, starts: np.ndarray, on: int, opts: Options) -> tuple[np.ndarray, int]:
+    """Merge segments shorter than ON frames into the neighbour with the nearer centre.
+
+    The smallest goes first; merged segments keep running sums, so each merge
+    costs ``O(S + D)``.
+    """
+    n = len(f.q)
+    ends = np.append(starts[1:], n)
+    sums = f.p1[ends] - f.p1[starts]
+    lengths = ends - starts
+    shape = f.q.shape[1:]
+    starts = starts.copy()
+    absorbed = 0
+    while len(starts) > 1:
+        small = np.flatnonzero(lengths < on)
+        if len(small) == 0:
+            break
+        s = int(small[np.argmin(lengths[small])])
+        if s == 0:
+            into = 1
+        elif s == len(starts) - 1:
+            into = s - 1
+        else:
+            c = _centre(sums[s], lengths[s], shape)
+            d_left = weighted_dist(f, c, _centre(sums[s - 1], lengths[s - 1], shape))
+            d_right = weighted_dist(f, c, _centre(sums[s + 1], lengths[s + 1], shape))
+            into = s - 1 if d_left <= d_right else s + 1
+        keep, gone = min(s, into), max(s, into)
+        sums[keep] += sums[gone]
+        lengths[keep] += lengths[gone]
+        sums = np.delete(sums, gone, axis=0)
+        lengths = np.delete(lengths, gone)
+        starts = np.delete(starts, gone)  # the boundary between them
+        absorbed += 1
+    return starts, absorbed
+
+
+def best_cut(f: Features, start: int, end: int, min_len: int) -> int | None:
+    """The cut in ``[start, end)`` minimising the halves' total within-segment SSE."""
+    x = f.weighted()[start:end]
+    n = len(x)
+    if n < 2 * min_len:
+        return None
+    c1 = np.cumsum(x, axis=0)
+    c2 = np.cumsum((x * x).sum(1))
+    k = np.arange(min_len, n - min_len + 1)  # left half = x[:k]
+    left = c2[k - 1] - (c1[k - 1] ** 2).sum(1) / k
+    tot1 = c1[-1]
+    right = (c2[-1] - c2[k - 1]) - ((tot1 - c1[k - 1]) ** 2).sum(1) / (n - k)
+    return start + int(k[np.argmin(left + right)])
+
+
+def split_step(f: Features, starts: np.ndarray, st: Stats, th: Thresholds, on: int) -> tuple[np.ndarray, int]:
+    """Split every cluster whose dispersion is above the mean and whose spread is above OS."""
+    n = len(f.q)
+    ends = np.append(starts[1:], n)
+    candidates = np.flatnonzero((st.dispersion > st.dispersion.mean()) & (st.spread > th.os))
+    cuts = []
+    for s in candidates:
+        cut = best_cut(f, int(starts[s]), int(ends[s]), max(on, 1))
+        if cut is not None:
+            cuts.append(cut)
+    if not cuts:
+        return starts, 0
+    return np.unique(np.concatenate([starts, cuts])).astype(np.intp), len(cuts)
+
+
+def merge_step(
+    f: Features, starts: np.ndarray, st: Stats, th: Thresholds, max_merges: int
+) -> tuple[np.ndarray, int]:
+    """Merge up to L adjacent pairs with centre distance below OC, closest first."""
+    if len(starts) < 2:
+        return starts, 0
+    d = weighted_dist(f, st.centres[:-1], st.centres[1:])
+    used = np.zeros(len(starts), dtype=bool)
+    drop = []
+    for p in np.argsort(d, kind="stable"):
+        if d[p] >= th.oc or len(drop) >= max_merges:
+            break
+        if used[p] or used[p + 1]:
+            continue
+        used[p] = used[p + 1] = True
+        drop.append(p + 1)  # the boundary between p and p+1
+    return (np.delete(starts, drop) if drop else starts), len(drop)
+
+
+def reset_thresholds(
+    f: Features, starts: np.ndarray, st: Stats, d: np.ndarray, opts: Options
+) -> Thresholds | None:
+    if opts.reset == "centres":
+        if len(starts) < 3:
+            return None
+        dist = weighted_dist(f, st.centres[:-1], st.centres[1:])
+        return thresholds_from(dist, st.centres[:-1], st.centres[1:], opts.split, opts)
+    inside = np.ones(len(d), dtype=bool)
+    inside[starts[1:] - 1] = False  # pair (i, i+1) straddles a boundary when i+1 starts a segment
+    idx = np.flatnonzero(inside)
+    th = thresholds_from(d[idx], f.q[idx], f.q[idx + 1], opts.split, opts)
+    if th is not None and th.pair is not None:
+        i = int(idx[th.pair[0]])
+        th.pair = (i, i + 1)
+    return th
+
+
+# -- the method ------------------------------------------------------------
+
+
+@dataclass
+class Trace:
+    clusters: list[int] = field(default_factory=list)
+    splits: int = 0
+    merges: int = 0
+    absorptions: int = 0
+    boundary_moves: int = 0
+    resets: int = 0
+    split_tried: int = 0
+    merge_tried: int = 0
+    iterations: int = 0
+    thresholds: list[dict[str, float]] = field(default_factory=list)
+
+
+def cluster(
+    f: Features, d: np.ndarray, k: int, on: int, th: Thresholds, opts: Options, iterations: int, trace: Trace
+):
+    """Step 2: temporally ordered ISODATA. Returns the final segment starts."""
+    n = len(f.q)
+    starts = initial_starts(d, n, k, opts.init)
+    trace.clusters.append(len(starts))
+    for it in range(1, iterations + 1):
+        trace.iterations = it
+        starts, moved = refine_boundaries(f, starts, opts, opts.refine_passes)
+        starts, absorbed = absorb_small(f, starts, on, opts)
+        st = segment_stats(f, starts, opts)
+        c = len(starts)
+        changed = bool(moved or absorbed)
+        trace.boundary_moves += moved
+        trace.absorptions += absorbed
+        in_band = k / 2 <= c <= 2 * k
+        try_split = c < k / 2 or (it % 2 == 1 and in_band)
+        try_merge = c > 2 * k or (it % 2 == 0 and in_band)
+        done = 0
+        if try_split:
+            trace.split_tried += 1
+            starts, done = split_step(f, starts, st, th, on)
+            trace.splits += done
+        elif try_merge:
+            trace.merge_tried += 1
+            starts, done = merge_step(f, starts, st, th, opts.max_merges)
+            trace.merges += done
+        if done:
+            changed = True
+            new = reset_thresholds(f, starts, segment_stats(f, starts, opts), d, opts)
+            if new is not None:
+                th = new
+                trace.resets += 1
+            trace.thresholds.append({"iteration": it, "OS": th.os, "OC": th.oc})
+        trace.clusters.append(len(starts))
+        if not changed and k / 2 <= len(starts) <= 2 * k:
+            break
+    return starts, th
+
+
+def adjust_count(f: Features, starts: np.ndarray, target: int, opts: Options) -> np.ndarray:
+    """Split (largest within-segment SSE first) or merge (closest centres first) to ``target`` segments."""
+    n = len(f.q)
+    target = max(1, min(target, n))
+    while len(starts) > target:
+        st = segment_stats(f, starts, opts)
+        d = weighted_dist(f, st.centres[:-1], st.centres[1:])
+        starts = np.delete(starts, int(np.argmin(d)) + 1)
+    while len(starts) < target:
+        st = segment_stats(f, starts, opts)
+        sse = st.dispersion * st.lengths
+        sse[st.lengths < 2] = -1
+        s = int(np.argmax(sse))
+        end = int(starts[s + 1]) if s + 1 < len(starts) else n
+        cut = best_cut(f, int(starts[s]), end, 1)
+        if cut is None:
+            break
+        starts = np.sort(np.append(starts, cut)).astype(np.intp)
+    return starts
+
+
+def nearest_frames(f: Features, starts: np.ndarray, opts: Options) -> np.ndarray:
+    """Step 3: in each segment, the frame nearest its centre."""
+    st = segment_stats(f, starts, opts)
+    dist = weighted_dist(f, f.q, np.repeat(st.centres, st.lengths, axis=0))
+    seg = np.repeat(np.arange(len(starts)), st.lengths)
+    order = np.lexsort((dist, seg))  # by segment, then distance: first of each segment wins
+    first = np.concatenate([[0], np.cumsum(st.lengths)[:-1]])
+    return np.sort(order[first])
+
+
+def select(motion: Motion, count: int | None = None, **options: Any) -> Selection:
+    opts = Options.from_kwargs(options)
+    n = motion.n_frames
+    on = int(opts.on_frames) if opts.on_frames else max(2, round(25 * motion.fps / 120))
+    diag: dict[str, Any] = {"ON": on, "L": opts.max_merges, "options": _options_dict(opts)}
+    if n <= 2:
+        diag.update(reason="two frames or fewer: the end frames are the key-frames")
+        return Selection(np.arange(n), diag)
+    f = features(motion, opts)
+    d = weighted_dist(f, f.q[:-1], f.q[1:])  # adjacent-frame distances, eq. 5
+    th = thresholds_from(d, f.q[:-1], f.q[1:], opts.split, opts)
+    if th is None or float(d.max()) <= 0:
+        diag.update(reason="no change between frames splits into two classes: only the end frames")
+        return Selection(np.array([0, n - 1]), diag)
+    upper = split_distances(d, opts.split)
+    k = derived_k(n, on, d, upper, opts.k_rule)
+    target = None
+    if count is not None:  # a target count drives the schedule
+        target = max(1, count - 2) if opts.ends else count
+        k = target
+    iterations = int(opts.max_iterations) if opts.max_iterations else math.ceil(n / (2 * k))
+    diag.update(
+        K=k, I=iterations, DT=th.dt, DT_pair=list(th.pair), OS=th.os, OC=th.oc,
+        large_change_pairs=int(upper.sum()), adjacent_distances=d,
+    )  # fmt: skip
+    trace = Trace()
+    starts, final_th = cluster(f, d, k, on, th, opts, iterations, trace)
+    if count is not None:
+        starts = adjust_count(f, starts, target, opts)
+    keys = nearest_frames(f, starts, opts)
+    if opts.ends:
+        keys = with_ends(keys, n)
+    if count is not None:
+        extra = 0
+        while len(keys) < count and len(starts) < n:  # a nearest frame coincided with an end
+            extra += 1
+            starts = adjust_count(f, starts, target + extra, opts)
+            keys = (
+                with_ends(nearest_frames(f, starts, opts), n)
+                if opts.ends
+                else nearest_frames(f, starts, opts)
+            )
+        keys = keys[:count] if len(keys) > count else keys
+    diag.update(
+        iterations=trace.iterations,
+        clusters_per_iteration=trace.clusters,
+        splits=trace.splits,
+        merges=trace.merges,
+        absorptions=trace.absorptions,
+        boundary_moves=trace.boundary_moves,
+        resets=trace.resets,
+        split_rounds=trace.split_tried,
+        merge_rounds=trace.merge_tried,
+        threshold_history=trace.thresholds,
+        final_OS=final_th.os,
+        final_OC=final_th.oc,
+        segments=[[int(s), int(e) - 1] for s, e in zip(starts, np.append(starts[1:], n), strict=True)],
+    )
+    return Selection(keys, diag)
+
+
+def _options_dict(opts: Options) -> dict[str, Any]:
+    return {k: getattr(opts, k) for k in opts.__dataclass_fields__}
+
+
+def explain(params: dict[str, Any]) -> str:
+    """``keyposer extract --explain``: the method's derived values and what each rule did."""
+    p = params
+    if "K" not in p:
+        return "isodata: " + p.get("reason", "no clustering was needed")
+    lines = [
+        "isodata (Zhang et al. 2013), step by step:",
+        f"  step 1  {p['large_change_pairs']} of {len(p['adjacent_distances'])} adjacent pairs are 'large change';",
+        f"          DT = {p['DT']:.4g} (frames {p['DT_pair'][0]}-{p['DT_pair'][1]}), OS = {p['OS']:.4g}, OC = {p['OC']:.4g}",
+        f"          K = {p['K']}, ON = {p['ON']} frames, L = {p['L']}, I = {p['I']} iterations",
+        f"  step 2  {p['iterations']} iterations; clusters per iteration: {p['clusters_per_iteration']}",
+        f"          splits {p['splits']} (in {p['split_rounds']} split rounds), merges {p['merges']} "
+        f"(in {p['merge_rounds']} merge rounds),",
+        f"          small-cluster absorptions {p['absorptions']}, boundary moves {p['boundary_moves']}, "
+        f"threshold re-sets {p['resets']}",
+        f"          final OS = {p['final_OS']:.4g}, OC = {p['final_OC']:.4g}",
+        f"  step 3  {len(p['segments'])} segments -> the frame nearest each centre"
+        + (" + the end frames" if p["options"]["ends"] else ""),
+    ]
+    if "budget_search" in p:
+        tried = ", ".join(f"{s['count']}: {s['mean_position_error']:.3g}" for s in p["budget_search"])
+        lines.append(f"  budget  counts tried (mean error): {tried}")
+    return "\n".join(lines)

@@ -1,0 +1,71 @@
+"""The optimal key-frames for the interpolation proxy, by dynamic programming.
+
+Picks the ``k`` key-frames (first and last frame included) that minimise the
+total squared position error of linear interpolation of global joint
+positions between consecutive key-frames (``segments.py``)::
+
+    E_m[b] = min_{b-G <= a < b} E_{m-1}[a] + cost(a, b),   E_1[0] = 0,  answer E_k[N-1]
+
+in ``O(N G k)`` time. The segment length is bounded by ``G``, which is
+``max(4 (N-1)/(k-1), the longest gap of the `uniform` and `curve` selections
+at the same k)`` (or ``max_gap`` when given): so both baselines lie inside the
+search space and `optimal` is never worse than either on its own objective,
+while a segment four times the average length is still allowed anywhere.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..motion import Motion
+from .base import Selection, need_count
+from .curve import insertion_order
+from .segments import SegmentCosts
+
+
+def gap_bound(costs: SegmentCosts, k: int) -> int:
+    n = costs.n
+    uniform = np.round(np.linspace(0, n - 1, k)).astype(np.intp)
+    greedy = np.sort(insertion_order(costs, k))
+    longest = max(int(np.diff(uniform).max()), int(np.diff(greedy).max()))
+    return int(min(n - 1, max(int(np.ceil(4 * (n - 1) / (k - 1))), longest)))
+
+
+def solve(costs: SegmentCosts, k: int, max_gap: int) -> tuple[np.ndarray, float]:
+    """The optimal ``k`` key-frames with segments of at most ``max_gap`` frames."""
+    n, G = costs.n, int(max_gap)
+    table = costs.table(G)  # table[a, L-1] = cost(a, a+L)
+    # shifted[b, L-1] = cost(b-L, b): the segments that end at b
+    b = np.arange(n)[:, None]
+    L = np.arange(1, G + 1)[None, :]
+    a = b - L
+    shifted = np.where(a >= 0, table[np.clip(a, 0, None), L - 1], np.inf)
+    a_idx = np.clip(a, 0, None)
+    layers = np.empty((k, n))
+    layers[0] = np.inf
+    layers[0, 0] = 0.0
+    buf = np.empty((n, G))
+    for m in range(1, k):
+        np.add(layers[m - 1][a_idx], shifted, out=buf)
+        layers[m] = buf.min(axis=1)
+    total = float(layers[k - 1, n - 1])
+    if not np.isfinite(total):
+        raise ValueError(f"no selection of {k} key-frames with gaps of at most {G} frames")
+    # backtrack, recomputing each step's argmin only along the path
+    keys = [n - 1]
+    for m in range(k - 1, 0, -1):
+        end = keys[-1]
+        cand = layers[m - 1][a_idx[end]] + shifted[end]
+        keys.append(int(a_idx[end, int(np.argmin(cand))]))
+    return np.array(keys[::-1], dtype=np.intp), total
+
+
+def select(motion: Motion, count: int | None, max_gap: int | None = None, **options: object) -> Selection:
+    k = need_count("optimal", count)
+    n = motion.n_frames
+    if k >= n or n <= 2:
+        return Selection(np.arange(n)[:k] if k < n else np.arange(n), {"objective": 0.0})
+    costs = SegmentCosts.of_motion(motion)
+    G = int(max_gap) if max_gap else gap_bound(costs, k)
+    keys, total = solve(costs, k, G)
+    return Selection(keys, {"objective": total, "max_gap": G})

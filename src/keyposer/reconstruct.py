@@ -1,0 +1,54 @@
+"""Rebuild the full motion from its key-frames.
+
+Each joint's rotation is slerped between the enclosing key-frames and the root
+translation (and any animated joint offsets) is interpolated linearly; frames
+before the first or after the last key-frame hold that key-frame. One
+vectorised pass over all frames and joints.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .motion import Motion
+from .rotations import slerp
+
+
+def check_keyframes(keyframes: np.ndarray | list[int], n_frames: int) -> np.ndarray:
+    """Sorted, unique, in-range key-frame indices (raises ValueError otherwise)."""
+    keys = np.asarray(keyframes, dtype=np.intp).reshape(-1)
+    if keys.size == 0:
+        raise ValueError("no key-frames given")
+    if keys.min() < 0 or keys.max() >= n_frames:
+        raise ValueError(f"key-frames must lie in 0..{n_frames - 1}")
+    if np.any(np.diff(keys) <= 0):
+        raise ValueError("key-frames must be sorted and unique")
+    return keys
+
+
+def interpolation_weights(keys: np.ndarray, n_frames: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For every frame: the key before, the key after, and the fraction between them."""
+    t = np.arange(n_frames)
+    seg = np.clip(np.searchsorted(keys, t, side="right") - 1, 0, max(len(keys) - 2, 0))
+    a = keys[seg]
+    b = keys[np.minimum(seg + 1, len(keys) - 1)]
+    span = np.where(b > a, b - a, 1)
+    frac = np.clip((t - a) / span, 0.0, 1.0)  # holds outside the first/last key
+    before_first = t < keys[0]
+    b = np.where(before_first, a, b)
+    return a, b, frac
+
+
+def reconstruct(motion: Motion, keyframes: np.ndarray | list[int]) -> Motion:
+    """The full-length motion rebuilt from ``keyframes`` alone."""
+    keys = check_keyframes(keyframes, motion.n_frames)
+    a, b, frac = interpolation_weights(keys, motion.n_frames)
+    rot = slerp(
+        motion.rotations[a], motion.rotations[b], np.broadcast_to(frac[:, None], a.shape + (motion.n_joints,))
+    )
+    w = frac[:, None]
+    root = (1 - w) * motion.root_translation[a] + w * motion.root_translation[b]
+    trans = None
+    if motion.translations is not None:
+        trans = (1 - w[..., None]) * motion.translations[a] + w[..., None] * motion.translations[b]
+    return motion.with_frames(rot, root, trans)
