@@ -74,3 +74,96 @@ def test_missing_file_and_unknown_format(tmp_path):
 def test_version():
     r = run("--version")
     assert r.exit_code == 0 and keyposer.__version__ in r.output
+
+
+RUN = "cmu_asfamc__Visdoom_mocapPlayer/09_06-run.amc"
+
+
+def test_extract_json_and_evaluate_round_trip(data, tmp_path):
+    keys = tmp_path / "keys.json"
+    r = run("extract", data / RUN, "--method", "curve", "--count", "9", "--json", "-o", keys)
+    assert r.exit_code == 0, r.output
+    doc = json.loads(keys.read_text())
+    for key in (
+        "file",
+        "format",
+        "frames",
+        "fps",
+        "method",
+        "keyframes",
+        "compression_percent",
+        "params",
+        "seconds",
+    ):
+        assert key in doc
+    assert len(doc["keyframes"]) == 9 and doc["method"] == "curve" and doc["frames"] == 141
+    r = run("evaluate", data / RUN, keys, "--json")
+    assert r.exit_code == 0, r.output
+    ev = json.loads(r.output)
+    m = keyposer.load(data / RUN)
+    assert ev == keyposer.evaluate(m, doc["keyframes"])
+    for key in (
+        "mean_position_error", "max_frame_position_error", "rms_position_error",
+        "mean_position_error_mm", "mean_position_error_percent_height",
+        "mean_angle_error_deg", "key_count", "compression_percent",
+    ):  # fmt: skip
+        assert key in ev
+
+
+def test_extract_defaults_to_isodata_and_explains(data):
+    r = run("extract", data / RUN, "--explain")
+    assert r.exit_code == 0, r.output
+    assert r.output.startswith("isodata:") and "step 1" in r.output and "DT =" in r.output
+
+
+def test_extract_budget_and_method_settings(data):
+    r = run("extract", data / RUN, "--method", "optimal", "--max-error", "2%", "--json")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.output)
+    assert doc["params"]["budget_search"]
+    r = run("extract", data / RUN, "--set", "spread=joint-sum", "--set", "reset=members", "--json")
+    assert r.exit_code == 0 and json.loads(r.output)["params"]["options"]["spread"] == "joint-sum"
+    bad = run("extract", data / RUN, "--set", "spread=sideways")
+    assert bad.exit_code == 2 and "spread must be one of" in bad.output
+
+
+def test_compare_runs_every_method(data):
+    r = run("compare", data / RUN, "--ratio", "0.05", "--json")
+    assert r.exit_code == 0, r.output
+    rows = json.loads(r.output)
+    assert [row["method"] for row in rows] == list(keyposer.METHODS)
+    assert all(row["metrics"]["key_count"] == 7 for row in rows)
+    text = run("compare", data / RUN, "--count", "7")
+    assert text.exit_code == 0 and "optimal" in text.output and "mm" in text.output
+
+
+def test_evaluate_rejects_bad_key_files(data, tmp_path):
+    bad = tmp_path / "bad.json"
+    for content in ("{not json", '{"keyframes": [0, 500]}', '{"keyframes": [5, 2]}', '{"keyframes": "x"}'):
+        bad.write_text(content)
+        r = run("evaluate", data / RUN, bad)
+        assert r.exit_code == 2, content
+        assert str(bad) in r.output
+
+
+def test_demo_writes_its_outputs(tmp_path):
+    r = run("demo", "-o", tmp_path)
+    assert r.exit_code == 0, r.output
+    assert "isodata chose" in r.output
+    m = keyposer.load(tmp_path / "example.bvh")
+    keys = json.loads((tmp_path / "keys.json").read_text())["keyframes"]
+    reduced = keyposer.load(tmp_path / "keys.bvh")
+    assert reduced.n_frames == len(keys) and reduced.joint_names == m.joint_names
+    assert np.allclose(reduced.fk(), m.fk()[keys], atol=1e-4 * m.height())
+
+
+def test_bench_command_writes_markdown(data, tmp_path):
+    folder = tmp_path / "corpus"
+    folder.mkdir()
+    (folder / "walk01.bvh").write_bytes((data / WALK).read_bytes())
+    out = tmp_path / "b.md"
+    r = run("bench", folder, "-o", out, "--csv", tmp_path / "b.csv", "--ratios", "0.05,0.1")
+    assert r.exit_code == 0, r.output
+    text = out.read_text()
+    assert "| 5% | optimal |" in text and "walk01.bvh" in text
+    assert len((tmp_path / "b.csv").read_text().splitlines()) == 1 + 2 * len(keyposer.METHODS)

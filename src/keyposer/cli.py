@@ -386,6 +386,49 @@ def bench_cmd(folders, output, csv_out, ratios) -> None:
     click.echo(f"wrote {output}" + (f" and {csv_out}" if csv_out else ""))
 
 
+@main.command("demo")
+@click.option(
+    "-o",
+    "--output",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("demo-output"),
+    show_default=True,
+)
+@_fail_cleanly
+def demo_cmd(out_dir: Path) -> None:
+    """Run keyposer on its built-in example motion (a walk that stops, turns and waves)."""
+    from .io import save_bvh
+    from .synthetic import example_motion
+
+    motion = example_motion()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    example = out_dir / "example.bvh"
+    save_bvh(motion, example)
+    motion = load(example, unit="cm")  # from here on, exactly what a user's file goes through
+    result = extract(motion, "isodata")
+    doc = keys_document(motion, result)
+    atomic_write_text(out_dir / "keys.json", json.dumps(doc, indent=2) + "\n")
+    save_bvh(motion, out_dir / "keys.bvh", frames=result.keyframes)
+    rows = compare(motion, count=result.count)
+    click.echo(
+        f"example motion: {motion.n_frames} frames at {motion.fps:g} fps ({motion.duration:.1f} s), {motion.n_joints} joints"
+    )
+    click.echo(
+        f"isodata chose {result.count} key-frames ({doc['compression_percent']:.1f}%): {' '.join(map(str, doc['keyframes']))}"
+    )
+    click.echo(f"\nevery method at {result.count} key-frames (position error in mm):")
+    click.echo(f"  {'method':10s} {'mean':>8s} {'worst frame':>12s} {'select ms':>10s}")
+    for r in rows:
+        m = r["metrics"]
+        click.echo(
+            f"  {r['method']:10s} {m['mean_position_error_mm']:8.2f} {m['max_frame_position_error_mm']:12.2f} {r['seconds'] * 1000:10.1f}"
+        )
+    click.echo(
+        f"\nwrote {example} (the motion), {out_dir / 'keys.json'} (key-frames), {out_dir / 'keys.bvh'} (key poses only)"
+    )
+
+
 def _refuse_overwriting_input(out: Path, inputs: list[Path | None]) -> None:
     for p in inputs:
         if p is not None and out.exists() and out.resolve() == Path(p).resolve():

@@ -371,7 +371,10 @@ def _euler_columns(q: np.ndarray, order: str) -> np.ndarray:
     """Quaternions (N, 4) to Euler degrees (N, 3) in ``order``, unwrapped over time."""
     from scipy.spatial.transform import Rotation
 
-    angles = Rotation.from_quat(q).as_euler(order, degrees=True)
+    with _warnings.catch_warnings():
+        # at gimbal lock scipy sets the third angle to zero: still the same rotation
+        _warnings.filterwarnings("ignore", message="Gimbal lock")
+        angles = Rotation.from_quat(q).as_euler(order, degrees=True)
     return np.unwrap(angles, period=360.0, axis=0)
 
 

@@ -91,9 +91,10 @@ class Features:
         jsq = (self.q * self.q).sum(-1)
         self.pj = np.concatenate([np.zeros((1, jsq.shape[1])), np.cumsum(jsq, axis=0)])
 
-    def weighted(self) -> np.ndarray:
-        """Rows whose squared Euclidean distance is the weighted distance."""
-        return (self.q * np.sqrt(self.w)[None, :, None]).reshape(len(self.q), -1)
+    def weighted(self, start: int = 0, end: int | None = None) -> np.ndarray:
+        """Rows ``start:end`` scaled so that squared Euclidean distance is the weighted distance."""
+        q = self.q[start:end]
+        return (q * np.sqrt(self.w)[None, :, None]).reshape(len(q), -1)
 
 
 def features(motion: Motion, opts: Options) -> Features:
@@ -204,6 +205,14 @@ class Stats:
     spread: np.ndarray  # (S,) compared with OS (see Options.spread)
 
 
+def segment_centres(f: Features, starts: np.ndarray) -> np.ndarray:
+    """``(S, J, 4)`` per-joint normalised mean of each segment (prefix sums: ``O(S D)``)."""
+    ends = np.append(starts[1:], len(f.q))
+    m = ((f.p1[ends] - f.p1[starts]) / (ends - starts)[:, None]).reshape((len(starts),) + f.q.shape[1:])
+    norms = np.linalg.norm(m, axis=-1, keepdims=True)
+    return m / np.where(norms > 0, norms, 1.0)
+
+
 def segment_stats(f: Features, starts: np.ndarray, opts: Options) -> Stats:
     """Centres, dispersions and spreads of the segments, from prefix sums: ``O(S D)``."""
     n = len(f.q)
@@ -253,9 +262,9 @@ def refine_boundaries(f: Features, starts: np.ndarray, opts: Options, passes: in
     for _ in range(passes):
         if len(starts) < 2:
             break
-        st = segment_stats(f, starts, opts)
+        centres = segment_centres(f, starts)
         b = starts[1:]  # boundary s sits between segment s (ends at b-1) and s+1 (starts at b)
-        c_left, c_right = st.centres[:-1], st.centres[1:]
+        c_left, c_right = centres[:-1], centres[1:]
         last = f.q[b - 1]
         first = f.q[b]
         left_to_right = weighted_dist(f, last, c_right) < weighted_dist(f, last, c_left)
@@ -283,13 +292,16 @@ def _centre(total: np.ndarray, length: int, shape: tuple[int, ...]) -> np.ndarra
 def absorb_small(f: Features, starts: np.ndarray, on: int, opts: Options) -> tuple[np.ndarray, int]:
     """Merge segments shorter than ON frames into the neighbour with the nearer centre.
 
-    The smallest goes first; merged segments keep running sums, so each merge
-    costs ``O(S + D)``.
+    The smallest goes first; merged segments keep running sums and only the
+    merged centre is recomputed, so each merge costs ``O(S + D)``.
     """
     n = len(f.q)
     ends = np.append(starts[1:], n)
-    sums = f.p1[ends] - f.p1[starts]
     lengths = ends - starts
+    if len(starts) < 2 or lengths.min() >= on:
+        return starts, 0
+    sums = f.p1[ends] - f.p1[starts]
+    centres = segment_centres(f, starts)
     shape = f.q.shape[1:]
     starts = starts.copy()
     absorbed = 0
@@ -303,15 +315,15 @@ def absorb_small(f: Features, starts: np.ndarray, on: int, opts: Options) -> tup
         elif s == len(starts) - 1:
             into = s - 1
         else:
-            c = _centre(sums[s], lengths[s], shape)
-            d_left = weighted_dist(f, c, _centre(sums[s - 1], lengths[s - 1], shape))
-            d_right = weighted_dist(f, c, _centre(sums[s + 1], lengths[s + 1], shape))
+            d_left, d_right = weighted_dist(f, centres[s], centres[[s - 1, s + 1]])
             into = s - 1 if d_left <= d_right else s + 1
         keep, gone = min(s, into), max(s, into)
         sums[keep] += sums[gone]
         lengths[keep] += lengths[gone]
+        centres[keep] = _centre(sums[keep], lengths[keep], shape)
         sums = np.delete(sums, gone, axis=0)
         lengths = np.delete(lengths, gone)
+        centres = np.delete(centres, gone, axis=0)
         starts = np.delete(starts, gone)  # the boundary between them
         absorbed += 1
     return starts, absorbed
@@ -319,7 +331,7 @@ def absorb_small(f: Features, starts: np.ndarray, on: int, opts: Options) -> tup
 
 def best_cut(f: Features, start: int, end: int, min_len: int) -> int | None:
     """The cut in ``[start, end)`` minimising the halves' total within-segment SSE."""
-    x = f.weighted()[start:end]
+    x = f.weighted(start, end)
     n = len(x)
     if n < 2 * min_len:
         return None
@@ -366,14 +378,13 @@ def merge_step(
     return (np.delete(starts, drop) if drop else starts), len(drop)
 
 
-def reset_thresholds(
-    f: Features, starts: np.ndarray, st: Stats, d: np.ndarray, opts: Options
-) -> Thresholds | None:
+def reset_thresholds(f: Features, starts: np.ndarray, d: np.ndarray, opts: Options) -> Thresholds | None:
     if opts.reset == "centres":
         if len(starts) < 3:
             return None
-        dist = weighted_dist(f, st.centres[:-1], st.centres[1:])
-        return thresholds_from(dist, st.centres[:-1], st.centres[1:], opts.split, opts)
+        c = segment_centres(f, starts)
+        dist = weighted_dist(f, c[:-1], c[1:])
+        return thresholds_from(dist, c[:-1], c[1:], opts.split, opts)
     inside = np.ones(len(d), dtype=bool)
     inside[starts[1:] - 1] = False  # pair (i, i+1) straddles a boundary when i+1 starts a segment
     idx = np.flatnonzero(inside)
@@ -431,7 +442,7 @@ def cluster(
             trace.merges += done
         if done:
             changed = True
-            new = reset_thresholds(f, starts, segment_stats(f, starts, opts), d, opts)
+            new = reset_thresholds(f, starts, d, opts)
             if new is not None:
                 th = new
                 trace.resets += 1
@@ -443,33 +454,51 @@ def cluster(
 
 
 def adjust_count(f: Features, starts: np.ndarray, target: int, opts: Options) -> np.ndarray:
-    """Split (largest within-segment SSE first) or merge (closest centres first) to ``target`` segments."""
+    """Merge (closest adjacent centres first) or split (largest within-segment SSE
+    first, at the best cut) until there are ``target`` segments.
+
+    Works in rounds of disjoint merges, or of splits of distinct segments, so a
+    far target takes a few rounds rather than one round per segment.
+    """
     n = len(f.q)
     target = max(1, min(target, n))
     while len(starts) > target:
-        st = segment_stats(f, starts, opts)
-        d = weighted_dist(f, st.centres[:-1], st.centres[1:])
-        starts = np.delete(starts, int(np.argmin(d)) + 1)
+        c = segment_centres(f, starts)
+        d = weighted_dist(f, c[:-1], c[1:])
+        used = np.zeros(len(starts), dtype=bool)
+        drop = []
+        for p in np.argsort(d, kind="stable"):
+            if len(drop) >= len(starts) - target:
+                break
+            if not (used[p] or used[p + 1]):
+                used[p] = used[p + 1] = True
+                drop.append(p + 1)
+        starts = np.delete(starts, drop)
     while len(starts) < target:
         st = segment_stats(f, starts, opts)
         sse = st.dispersion * st.lengths
         sse[st.lengths < 2] = -1
-        s = int(np.argmax(sse))
-        end = int(starts[s + 1]) if s + 1 < len(starts) else n
-        cut = best_cut(f, int(starts[s]), end, 1)
-        if cut is None:
+        ends = np.append(starts[1:], n)
+        cuts = []
+        for s in np.argsort(-sse, kind="stable")[: target - len(starts)]:
+            if sse[s] < 0:
+                break
+            cut = best_cut(f, int(starts[s]), int(ends[s]), 1)
+            if cut is not None:
+                cuts.append(cut)
+        if not cuts:
             break
-        starts = np.sort(np.append(starts, cut)).astype(np.intp)
+        starts = np.sort(np.concatenate([starts, cuts])).astype(np.intp)
     return starts
 
 
 def nearest_frames(f: Features, starts: np.ndarray, opts: Options) -> np.ndarray:
     """Step 3: in each segment, the frame nearest its centre."""
-    st = segment_stats(f, starts, opts)
-    dist = weighted_dist(f, f.q, np.repeat(st.centres, st.lengths, axis=0))
-    seg = np.repeat(np.arange(len(starts)), st.lengths)
+    lengths = np.diff(np.append(starts, len(f.q)))
+    dist = weighted_dist(f, f.q, np.repeat(segment_centres(f, starts), lengths, axis=0))
+    seg = np.repeat(np.arange(len(starts)), lengths)
     order = np.lexsort((dist, seg))  # by segment, then distance: first of each segment wins
-    first = np.concatenate([[0], np.cumsum(st.lengths)[:-1]])
+    first = np.concatenate([[0], np.cumsum(lengths)[:-1]])
     return np.sort(order[first])
 
 
@@ -487,6 +516,9 @@ def select(motion: Motion, count: int | None = None, **options: Any) -> Selectio
     if th is None or float(d.max()) <= 0:
         diag.update(reason="no change between frames splits into two classes: only the end frames")
         return Selection(np.array([0, n - 1]), diag)
+    if count is not None and opts.ends and count <= 2:
+        diag.update(reason=f"a count of {count}: the end frames")
+        return Selection(np.array([0, n - 1])[:count], diag)
     upper = split_distances(d, opts.split)
     k = derived_k(n, on, d, upper, opts.k_rule)
     target = None
@@ -515,7 +547,6 @@ def select(motion: Motion, count: int | None = None, **options: Any) -> Selectio
                 if opts.ends
                 else nearest_frames(f, starts, opts)
             )
-        keys = keys[:count] if len(keys) > count else keys
     diag.update(
         iterations=trace.iterations,
         clusters_per_iteration=trace.clusters,
