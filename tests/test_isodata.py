@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import warnings
 
 import numpy as np
@@ -148,9 +149,7 @@ def test_iteration_limit_and_contiguous_segments():
     for opts in ({}, {"spread": "joint-sum"}, {"reset": "members"}, {"init": "squared"}, {"split": "raw"}):
         segs = keyposer.extract(m, "isodata", **opts).params["segments"]
         assert segs[0][0] == 0 and segs[-1][1] == m.n_frames - 1
-        assert all(
-            b[0] == a[1] + 1 for a, b in zip(segs, segs[1:], strict=False)
-        )  # every frame in one segment
+        assert all(b[0] == a[1] + 1 for a, b in itertools.pairwise(segs))  # every frame in one segment
 
 
 @pytest.mark.parametrize("count", [2, 3, 7, 20])
