@@ -113,17 +113,20 @@ class Motion:
         """
         n, j = self.n_frames, self.n_joints
         local_r = quat_to_matrix(np.ascontiguousarray(self.rotations.transpose(1, 0, 2)))
-        offs = np.ascontiguousarray(np.broadcast_to(self.local_offsets(), (n, j, 3)).transpose(1, 0, 2))
+        animated = self.translations is not None
+        offs = np.ascontiguousarray(self.translations.transpose(1, 0, 2)) if animated else self.offsets
         glob_r = np.empty_like(local_r)
         glob_p = np.empty((j, n, 3))
         for k in range(j):
             p = self.parents[k]
             if p < 0:
                 glob_r[k] = local_r[k]
-                glob_p[k] = self.root_translation if k == 0 else offs[k]
+                glob_p[k] = self.root_translation
             else:
                 np.matmul(glob_r[p], local_r[k], out=glob_r[k])
-                glob_p[k] = glob_p[p] + np.einsum("nij,nj->ni", glob_r[p], offs[k])
+                # offset rotated by the parent: a per-frame (animated) or a constant vector
+                np.einsum("nij,nj->ni" if animated else "nij,j->ni", glob_r[p], offs[k], out=glob_p[k])
+                glob_p[k] += glob_p[p]
         return glob_r, glob_p
 
     def fk(self, end_sites: bool = False) -> np.ndarray:

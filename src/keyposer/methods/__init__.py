@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-from . import curve, isodata, kmeans, optimal, uniform
+from . import curve, isodata, kmeans, near_optimal, optimal, uniform
 from .base import Method, Selection
 
 METHODS: dict[str, Method] = {
@@ -19,6 +19,7 @@ METHODS: dict[str, Method] = {
     "curve": curve.select,
     "kmeans": kmeans.select,
     "optimal": optimal.select,
+    "near-optimal": near_optimal.select,
 }
 
 

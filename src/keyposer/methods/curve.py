@@ -19,26 +19,31 @@ from .base import Selection, need_count
 from .segments import SegmentCosts
 
 
-def insertion_order(costs: SegmentCosts, count: int) -> list[int]:
-    """Frames in the order the greedy adds them (the two ends first)."""
+def insertion_order(costs: SegmentCosts, count: int, stop_below: float | None = None) -> list[int]:
+    """Frames in the order the greedy adds them (the two ends first).
+
+    Stops at ``count`` frames, or as soon as the total cost of all segments is
+    at most ``stop_below``.
+    """
     n = costs.n
     order = [0, n - 1] if n > 1 else [0]
-    heap: list[tuple[float, int, int, int]] = []
+    heap: list[tuple[float, int, int, int, float]] = []
 
-    def push(a: int, b: int) -> None:
+    def push(a: int, b: int) -> float:
         if b - a < 2:
-            return
+            return 0.0
         err = costs.frame_errors(a, b)
         i = int(np.argmax(err))
+        total = float(err.sum())
         # (-error, frame) orders ties by frame index: deterministic
-        heapq.heappush(heap, (-float(err[i]), a + i, a, b))
+        heapq.heappush(heap, (-float(err[i]), a + i, a, b, total))
+        return total
 
-    push(0, n - 1)
-    while len(order) < count and heap:
-        _, t, a, b = heapq.heappop(heap)
+    total = push(0, n - 1)
+    while len(order) < count and heap and not (stop_below is not None and total <= stop_below):
+        _, t, a, b, seg_total = heapq.heappop(heap)
         order.append(t)
-        push(a, t)
-        push(t, b)
+        total += push(a, t) + push(t, b) - seg_total
     return order
 
 

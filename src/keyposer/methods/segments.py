@@ -48,11 +48,21 @@ class SegmentCosts:
 
     def __init__(self, x: np.ndarray):
         x = np.asarray(x, dtype=np.float64)
-        self.x = x - x.mean(axis=0)
-        self.n = len(x)
+        n = len(x)
+        # Remove the least-squares linear trend over time: linear interpolation
+        # reproduces it exactly, so no cost changes, but the prefix sums below
+        # stay small (a walk's root drifts metres) and lose no precision.
+        t = np.arange(n, dtype=np.float64)
+        basis = np.column_stack([np.ones(n), t - t.mean()]) if n > 1 else np.ones((n, 1))
+        coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
+        self.x = x - basis @ coef
+        self.n = n
         sq = np.einsum("nd,nd->n", self.x, self.x)
         self.sq = sq
         self.prefix_sq = np.concatenate([[0.0], np.cumsum(sq)])
+        zero = np.zeros((1, x.shape[1]))
+        self.prefix_x = np.concatenate([zero, np.cumsum(self.x, axis=0)])
+        self.prefix_tx = np.concatenate([zero, np.cumsum(self.x * t[:, None], axis=0)])
 
     @classmethod
     def of_motion(cls, motion: Motion) -> SegmentCosts:
@@ -60,13 +70,27 @@ class SegmentCosts:
 
     # -- a few segments ----------------------------------------------------
     def cost(self, a: np.ndarray | int, b: np.ndarray | int) -> np.ndarray:
-        """Cost of each segment ``(a[i], b[i])`` (``a < b``), computed directly."""
+        """Cost of each segment ``(a[i], b[i])`` (``a < b``), ``O(D)`` each from prefix sums."""
         a = np.atleast_1d(np.asarray(a, dtype=np.intp))
         b = np.atleast_1d(np.asarray(b, dtype=np.intp))
-        out = np.empty(len(a))
-        for i, (s, e) in enumerate(zip(a, b, strict=True)):
-            out[i] = self.frame_errors(int(s), int(e)).sum()
-        return out
+        L = (b - a).astype(np.float64)
+        safe = np.maximum(L, 1.0)
+        a1 = np.minimum(a + 1, b)
+        inner = self.prefix_x[b] - self.prefix_x[a1]  # sum of x_u, a < u < b
+        # sum of s_u x_u, then of (1 - s_u) x_u
+        toward_b = (self.prefix_tx[b] - self.prefix_tx[a1] - a[:, None] * inner) / safe[:, None]
+        toward_a = inner - toward_b
+        xa, xb = self.x[a], self.x[b]
+        sum_s = (L - 1) / 2
+        sum_s2 = (L - 1) * (2 * L - 1) / (6 * safe)
+        c = (
+            (self.prefix_sq[b] - self.prefix_sq[a1])
+            - 2 * np.einsum("nd,nd->n", toward_a, xa)
+            - 2 * np.einsum("nd,nd->n", toward_b, xb)
+            + sum_s2 * (self.sq[a] + self.sq[b])
+            + 2 * (sum_s - sum_s2) * np.einsum("nd,nd->n", xa, xb)
+        )
+        return np.where(L > 1, np.maximum(c, 0.0), 0.0)
 
     def frame_errors(self, a: int, b: int) -> np.ndarray:
         """Squared error of each frame ``a..b`` (zero at the ends)."""

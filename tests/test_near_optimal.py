@@ -1,0 +1,124 @@
+"""keyposer's near-optimal method."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import keyposer
+from helpers import chain_motion
+from keyposer.methods import near_optimal as no
+from keyposer.methods.curve import insertion_order
+from keyposer.methods.optimal import solve
+from keyposer.methods.segments import SegmentCosts
+from keyposer.rotations import slerp
+
+
+def objective(costs, keys):
+    return float(costs.cost(keys[:-1], keys[1:]).sum())
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_never_worse_than_its_seed_and_close_to_optimal(seed):
+    m = chain_motion(n_frames=160, n_joints=6, seed=seed)
+    x, _, _ = no.reduced_positions(m)
+    costs = SegmentCosts(x)
+    for k in (4, 9, 20):
+        seed_keys = np.sort(insertion_order(costs, k)[:k])
+        keys, _, total = no.refine(costs, seed_keys)
+        assert total <= objective(costs, seed_keys) + 1e-9
+        assert total == pytest.approx(objective(costs, keys), rel=1e-8, abs=1e-8)
+        _, best = solve(costs, k, max_gap=159)
+        assert best <= total + 1e-9 and total <= 1.15 * best + 1e-9
+
+
+def test_pair_costs_match_the_direct_formula():
+    costs = SegmentCosts(np.cumsum(np.random.default_rng(2).normal(size=(90, 7)), axis=0))
+    a = np.array([[3, 4, 5], [40, 41, 42]])
+    b = np.array([[10, 11, 12], [41, 60, 89]])
+    pc = no._pair_costs(costs, a, b)
+    for layer in range(2):
+        for i in range(3):
+            for j in range(3):
+                if a[layer, i] < b[layer, j]:
+                    direct = costs.frame_errors(a[layer, i], b[layer, j]).sum()
+                    assert pc[layer, i, j] == pytest.approx(direct, rel=1e-7, abs=1e-7)
+                else:
+                    assert np.isinf(pc[layer, i, j])
+
+
+def test_deterministic_exact_count_and_budget():
+    m = chain_motion(n_frames=400, n_joints=6, seed=7)
+    a = keyposer.extract(m, "near-optimal", count=17)
+    b = keyposer.extract(m, "near-optimal", count=17)
+    assert np.array_equal(a.keyframes, b.keyframes) and a.count == 17
+    own = keyposer.extract(m, "near-optimal")
+    assert np.array_equal(own.keyframes, keyposer.extract(m, "near-optimal").keyframes)
+    r = keyposer.extract(m, "near-optimal", max_error="0.5%")
+    assert keyposer.evaluate(m, r.keyframes)["mean_position_error_percent_height"] <= 0.5
+
+
+def double_rate(motion):
+    """The same motion at twice the frame rate (slerp midpoints between frames)."""
+    n = motion.n_frames
+    rot = np.empty((2 * n - 1, motion.n_joints, 4))
+    rot[0::2] = motion.rotations
+    rot[1::2] = slerp(motion.rotations[:-1], motion.rotations[1:], np.full((n - 1, motion.n_joints), 0.5))
+    root = np.empty((2 * n - 1, 3))
+    root[0::2] = motion.root_translation
+    root[1::2] = 0.5 * (motion.root_translation[:-1] + motion.root_translation[1:])
+    fast = motion.with_frames(rot, root)
+    fast.fps = 2 * motion.fps
+    return fast
+
+
+def test_own_count_does_not_depend_on_the_frame_rate(real_files):
+    """Every real motion, and the same motion resampled to twice the rate.
+
+    Keys per second agree within 25% on every file. Key times: on average at
+    least 90% of the keys lie within two frames (at the original rate) of a key
+    of the other run. Not every key on every file: on periodic motions (a run)
+    the objective is nearly flat along the phase and even the exact optimum
+    shifts by a few frames between the two rates (docs/benchmarks.md).
+    """
+    within = []
+    for f in real_files:
+        m = keyposer.load(f.path, asf=f.asf)
+        if m.n_frames < 60:
+            continue
+        fast = double_rate(m)
+        slow_keys = keyposer.extract(m, "near-optimal").keyframes
+        fast_keys = keyposer.extract(fast, "near-optimal").keyframes
+        kps_slow = len(slow_keys) / m.duration
+        kps_fast = len(fast_keys) / fast.duration
+        assert abs(kps_fast / kps_slow - 1) <= 0.25, (f.relative, kps_slow, kps_fast)
+        nearest = np.abs(fast_keys[:, None] / fast.fps - slow_keys[None, :] / m.fps).min(axis=1) * m.fps
+        within.append(np.mean(nearest <= 2 + 1e-9))
+    assert np.mean(within) >= 0.9, np.mean(within)
+
+
+def test_own_count_adapts_to_the_motion(data):
+    """Fast, complex motions get more key-frames per second than slow ones."""
+
+    def kps(rel, asf=None):
+        m = keyposer.load(data / rel, asf=None if asf is None else data / asf)
+        return keyposer.extract(m, "near-optimal").count / m.duration
+
+    slow = [
+        kps("cmu_asfamc__SheffieldML_GPmat/49_18.amc"),  # balance on one leg
+        kps(
+            "bandai_namco__BandaiNamcoResearchInc_Bandai-Namco-Research-Motiondataset/dataset-1_bow_normal_001.bvh"
+        ),
+        kps("cmu_asfamc__SheffieldML_GPmat/35_01.amc"),  # walk
+    ]
+    fast = [
+        kps("cmu_asfamc__Visdoom_mocapPlayer/09_06-run.amc"),
+        kps("cmu_asfamc__gsimchoni_mocap/charleston1.amc"),
+        kps("cmu_asfamc__Visdoom_mocapPlayer/49_08_cartwheel.amc", "cmu_asfamc__SheffieldML_GPmat/49.asf"),
+    ]
+    assert max(slow) < min(fast), (slow, fast)
+
+
+def test_unknown_option():
+    with pytest.raises(ValueError, match="unknown near-optimal option"):
+        keyposer.extract(chain_motion(), "near-optimal", count=4, colour=1)
