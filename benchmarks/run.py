@@ -224,6 +224,8 @@ def bench_methods() -> list[Table]:
     t_metrics = best_of(lambda: keyposer.evaluate(m5, keys), repeat=5)
     t_iso = best_of(sel(m5, "isodata"), repeat=5)
     t_iso_k = best_of(sel(m5, "isodata", count=k5), repeat=3)
+    own = keyposer.extract(m5, "isodata").count
+    t_opt_own = best_of(sel(m5, "optimal", count=own), repeat=2)
     t_iso50 = best_of(sel(m50, "isodata"), repeat=2)
     t_km = best_of(sel(m5, "kmeans", count=k5), repeat=2)
 
@@ -234,6 +236,23 @@ def bench_methods() -> list[Table]:
     t.add("optimal, k = 5%", t_opt, "<= 1 s", verdict(t_opt / 1.0, t_opt <= 1.0))
     t.add("curve, k = 5%", t_curve, "<= 0.5 s", verdict(t_curve / 0.5, t_curve <= 0.5))
     t.add("kmeans, k = 5%", t_km, "-", "-")
+    t_near = best_of(sel(m5, "near-optimal", count=k5), repeat=3)
+    t.add(
+        "near-optimal, k = 5%",
+        t_near,
+        ">= 20x faster than optimal",
+        verdict(t_opt / t_near, t_opt / t_near >= 20),
+    )
+    t_near50 = best_of(sel(m50, "near-optimal", count=round(0.05 * m50.n_frames)), repeat=1)
+    near_scale = (t_near50 / m50.n_frames) / (t_near / m5.n_frames)
+    t.add(
+        f"near-optimal, k = 5%, {m50.n_frames} frames",
+        t_near50,
+        "time/frame within 2x of 5,000",
+        verdict(near_scale, near_scale <= 2),
+    )
+    t_near_own = best_of(sel(m5, "near-optimal"), repeat=3)
+    t.add("near-optimal, own count", t_near_own, "-", "-")
     t.add("metrics (evaluate)", t_metrics, "<= 0.1 s", verdict(t_metrics / 0.1, t_metrics <= 0.1))
     t.add("isodata, parameter-free", t_iso, "<= 50 ms", verdict(t_iso / 0.05, t_iso <= 0.05))
     t.add(
@@ -241,6 +260,12 @@ def bench_methods() -> list[Table]:
         t_iso_k,
         ">= 20x faster than optimal",
         verdict(t_opt / t_iso_k, t_opt / t_iso_k >= 20),
+    )
+    t.add(
+        f"isodata, parameter-free ({own} keys) vs optimal at {own} keys ({t_opt_own:.3f} s)",
+        t_iso,
+        ">= 20x faster than optimal",
+        verdict(t_opt_own / t_iso, t_opt_own / t_iso >= 20),
     )
     per5 = t_iso / m5.n_frames
     per50 = t_iso50 / m50.n_frames
@@ -256,10 +281,23 @@ def bench_methods() -> list[Table]:
 # -- corpus ----------------------------------------------------------------
 
 
+def describe(notes: str, path: Path) -> str:
+    """A short motion description from SOURCES.md's notes."""
+    import re
+
+    m = re.search(r'CMU \d+_\d+: "([^"]+)"', notes) or re.search(r'content "([^"]+)", style "([^"]+)"', notes)
+    if m:
+        return " ".join(m.groups())
+    return path.stem
+
+
 def bench_corpus(docs: Path | None, speed_tables: list[Table]) -> None:
     root = data_dir()
-    files = [(f.path, f.asf) for f in motion_files(root)]
-    report = run_corpus(files, progress=True, root=root)
+    data = motion_files(root)
+    files = [(f.path, f.asf) for f in data]
+    report = run_corpus(
+        files, progress=True, root=root, descriptions={f.relative: describe(f.notes, f.path) for f in data}
+    )
     text = markdown(report, "make bench  (python benchmarks/run.py --docs docs/benchmarks.md)")
     if speed_tables:
         text += "\n## Speed (this machine)\n\n" + "\n".join(t.markdown() for t in speed_tables)

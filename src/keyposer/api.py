@@ -35,7 +35,7 @@ def resolve_count(n_frames: int, count: int | None, ratio: float | None) -> int 
     if ratio is not None:
         if not (0 < ratio <= 1):
             raise ValueError(f"ratio must be in (0, 1], got {ratio}")
-        count = round(ratio * n_frames)
+        count = max(1, round(ratio * n_frames))
     if count is None:
         return None
     if count < 1:

@@ -59,9 +59,90 @@ class Report:
     seconds: float
     methods: list[str]
     ratios: list[float]
+    readings: list[dict[str, Any]] = field(default_factory=list)
+    own: list[dict[str, Any]] = field(default_factory=list)
+
+
+# The METHOD.md readings of the ISODATA rules that are published side by side.
+READINGS = [
+    {"spread": "axis", "reset": "centres"},
+    {"spread": "joint-sum", "reset": "centres"},
+    {"spread": "axis", "reset": "members"},
+    {"spread": "joint-sum", "reset": "members"},
+]
+
+
+def isodata_readings(motion, evaluator, label: str) -> list[dict[str, Any]]:
+    """How often each ISODATA rule fires under each reading, and the error it gives."""
+    out = []
+    for reading in READINGS:
+        res = extract(motion, "isodata", **reading)
+        p = res.params
+        if "K" not in p:
+            continue
+        uni = extract(motion, "uniform", count=res.count)
+        out.append(
+            {
+                "file": label,
+                "reading": f"spread={reading['spread']}, reset={reading['reset']}",
+                "key_count": res.count,
+                "keys_per_second": res.count / max(motion.duration, 1e-9),
+                "iterations": p["iterations"],
+                "splits": p["splits"],
+                "merges": p["merges"],
+                "absorptions": p["absorptions"],
+                "resets": p["resets"],
+                "boundary_moves": p["boundary_moves"],
+                "error_vs_uniform": evaluator.mean_error(res.keyframes)
+                / max(evaluator.mean_error(uni.keyframes), 1e-300),
+            }
+        )
+    return out
+
+
+def double_rate(motion):
+    """The same motion at twice the frame rate (slerp midpoints between frames)."""
+    from .rotations import slerp
+
+    n = motion.n_frames
+    rot = np.empty((2 * n - 1, motion.n_joints, 4))
+    rot[0::2] = motion.rotations
+    rot[1::2] = slerp(motion.rotations[:-1], motion.rotations[1:], np.full((n - 1, motion.n_joints), 0.5))
+    root = np.empty((2 * n - 1, 3))
+    root[0::2] = motion.root_translation
+    root[1::2] = 0.5 * (motion.root_translation[:-1] + motion.root_translation[1:])
+    fast = motion.with_frames(rot, root)
+    fast.fps = 2 * motion.fps
+    return fast
+
+
+def own_counts(motion, evaluator, label: str, description: str) -> dict[str, Any]:
+    """The parameter-free counts of isodata and near-optimal, and near-optimal's frame-rate check."""
+    iso = extract(motion, "isodata")
+    near = extract(motion, "near-optimal")
+    fast = double_rate(motion)
+    near_fast = extract(fast, "near-optimal")
+    nearest = np.abs(near_fast.keyframes[:, None] / fast.fps - near.keyframes[None, :] / motion.fps).min(
+        axis=1
+    )
+    dur = max(motion.duration, 1e-9)
+    return {
+        "file": label,
+        "description": description,
+        "fps": motion.fps,
+        "frames": motion.n_frames,
+        "isodata_keys_per_second": iso.count / dur,
+        "near_keys": near.count,
+        "near_keys_per_second": near.count / dur,
+        "near_error_pct": evaluator.evaluate(near.keyframes)["mean_position_error_percent_height"],
+        "near_seconds": near.seconds,
+        "double_rate_kps_ratio": (near_fast.count / max(fast.duration, 1e-9)) / (near.count / dur),
+        "double_rate_within_2_frames": float(np.mean(nearest * motion.fps <= 2 + 1e-9)),
+    }
 
 
 def run_file(path: Path, asf: Path | None, ratios, methods, label: str | None = None) -> list[dict[str, Any]]:
+    """Every method at every ratio on one motion file: one row each."""
     motion = load(path, asf=asf)
     evaluator = Evaluator(motion)
     rows = []
@@ -95,20 +176,29 @@ def run_corpus(
     progress: bool = False,
     skipped: list[str] | None = None,
     root: Path | None = None,
+    descriptions: dict[str, str] | None = None,
+    extras: bool = True,
 ) -> Report:
+    """The benchmark over ``files``; ``extras`` adds the ISODATA readings and the own counts."""
     from tqdm import tqdm
 
     methods = list(methods or METHODS)
-    rows: list[dict[str, Any]] = []
-    skipped = list(skipped or [])
+    report = Report([], list(skipped or []), 0.0, methods, list(ratios))
     start = time.perf_counter()
     for path, asf in tqdm(files, desc="files", disable=not (progress and sys.stderr.isatty())):
         label = path.relative_to(root).as_posix() if root else str(path)
         try:
-            rows += run_file(path, asf, ratios, methods, label)
+            report.rows += run_file(path, asf, ratios, methods, label)
+            motion = load(path, asf=asf)
+            if extras and motion.n_frames >= 10:
+                evaluator = Evaluator(motion)
+                report.readings += isodata_readings(motion, evaluator, label)
+                desc = (descriptions or {}).get(label, Path(label).stem)
+                report.own.append(own_counts(motion, evaluator, label, desc))
         except MotionFileError as e:
-            skipped.append(str(e))
-    return Report(rows, skipped, time.perf_counter() - start, methods, list(ratios))
+            report.skipped.append(str(e))
+    report.seconds = time.perf_counter() - start
+    return report
 
 
 def geomean(values) -> float:
@@ -146,12 +236,44 @@ def summary(report: Report, reference: str = "optimal") -> list[dict[str, Any]]:
     return out
 
 
+def near_optimal_targets(report: Report, name: str = "near-optimal") -> list[dict[str, Any]]:
+    """Issue-5 targets per ratio: error vs optimal, share of files beating curve/uniform, worst frame."""
+    out = []
+    for ratio in report.ratios:
+        by: dict[str, dict[str, dict[str, Any]]] = {}
+        for r in report.rows:
+            if r["ratio"] == ratio:
+                by.setdefault(r["method"], {})[r["file"]] = r
+        if name not in by or "optimal" not in by:
+            continue
+        files = [f for f in by[name] if by["optimal"][f]["mean_error_pct"] > 0]
+        ratios = [by[name][f]["mean_error_pct"] / by["optimal"][f]["mean_error_pct"] for f in files]
+        row = {
+            "ratio": ratio,
+            "files": len(files),
+            "error_vs_optimal": geomean(ratios),
+            "worst_vs_optimal": max(ratios),
+        }
+        for other in ("curve", "uniform"):
+            if other in by:
+                row[f"below_{other}"] = float(
+                    np.mean([by[name][f]["mean_error_pct"] < by[other][f]["mean_error_pct"] for f in files])
+                )
+        if "curve" in by:
+            row["worst_frame_vs_curve"] = geomean(
+                [by[name][f]["max_frame_error_pct"] / by["curve"][f]["max_frame_error_pct"] for f in files]
+            )
+        out.append(row)
+    return out
+
+
 def markdown(report: Report, command: str) -> str:
     out = io.StringIO()
     w = out.write
+    n_files = len({r["file"] for r in report.rows})
     w("# Benchmarks: key-frame methods on the shared motion corpus\n\n")
-    w(f"Produced by `{command}` on {platform.machine()} ({platform.python_version()}), ")
-    w(f"{len({r['file'] for r in report.rows})} motion files, {report.seconds:.0f} s in all.\n\n")
+    w(f"Produced by `{command}` on {platform.machine()} (Python {platform.python_version()}), ")
+    w(f"{n_files} motion files, {report.seconds:.0f} s in all.\n\n")
     w("Errors are mean per-joint position errors of the slerp reconstruction, in **% of body height**; ")
     w("`worst frame` is the mean over files of each file's worst frame. Ratios to `optimal` are geometric ")
     w("means over files; time is key-frame selection only (after parsing), summed over files.\n\n")
@@ -164,6 +286,85 @@ def markdown(report: Report, command: str) -> str:
         w(
             f"| {s['ratio']:.0%} | {s['method']} | {s['mean_error_pct']:.3f} | {s['max_frame_error_pct']:.3f} | "
             f"{s['error_vs_ref']:.3f} | {s['worst_error_vs_ref']:.3f} | {s['seconds']:.2f} | {s['time_vs_ref']:.3f} |\n"
+        )
+    targets = near_optimal_targets(report)
+    if targets:
+        w("\n## near-optimal against its targets\n\n")
+        w(
+            "Targets: error within 1.05x of `optimal` (geometric mean), no file worse than 1.15x, below `curve` and "
+        )
+        w(
+            "`uniform` on at least 90% of files, worst-frame error no higher than `curve`'s (geometric mean of the ratio <= 1).\n\n"
+        )
+        w(
+            "| keys | files | error / optimal (geo-mean) | worst file / optimal | files below curve | files below uniform | worst frame / curve (geo-mean) |\n"
+        )
+        w("|---|---|---|---|---|---|---|\n")
+        for t in targets:
+            w(
+                f"| {t['ratio']:.0%} | {t['files']} | {t['error_vs_optimal']:.4f} | {t['worst_vs_optimal']:.3f} | "
+                f"{t.get('below_curve', float('nan')):.0%} | {t.get('below_uniform', float('nan')):.0%} | "
+                f"{t.get('worst_frame_vs_curve', float('nan')):.3f} |\n"
+            )
+    if report.readings:
+        w("\n## ISODATA: how often each rule fires, under each reading of METHOD.md\n\n")
+        w(
+            "Parameter-free runs on every motion. `files with splits` counts the motions on which the split rule "
+        )
+        w(
+            "fired at least once (likewise merges); error is the geometric mean over files of isodata's mean error "
+        )
+        w("divided by uniform sampling's at the same key count (below 1: isodata is better).\n\n")
+        w(
+            "| reading | files | files with splits | files with merges | splits (mean) | merges (mean) | absorptions (mean) | threshold re-sets (mean) | keys/s (median) | error / uniform |\n"
+        )
+        w("|---|---|---|---|---|---|---|---|---|---|\n")
+        for reading in dict.fromkeys(r["reading"] for r in report.readings):
+            rows = [r for r in report.readings if r["reading"] == reading]
+            w(
+                f"| {reading} | {len(rows)} | {sum(r['splits'] > 0 for r in rows)} | {sum(r['merges'] > 0 for r in rows)} | "
+                f"{np.mean([r['splits'] for r in rows]):.1f} | {np.mean([r['merges'] for r in rows]):.1f} | "
+                f"{np.mean([r['absorptions'] for r in rows]):.1f} | {np.mean([r['resets'] for r in rows]):.1f} | "
+                f"{np.median([r['keys_per_second'] for r in rows]):.2f} | {geomean([r['error_vs_uniform'] for r in rows]):.3f} |\n"
+            )
+        w("\nPer motion (default reading, spread=axis, reset=centres):\n\n")
+        w(
+            "| file | keys | keys/s | iterations | splits | merges | absorptions | re-sets | boundary moves | error / uniform |\n"
+        )
+        w("|---|---|---|---|---|---|---|---|---|---|\n")
+        for r in report.readings:
+            if r["reading"] == "spread=axis, reset=centres":
+                w(
+                    f"| `{r['file']}` | {r['key_count']} | {r['keys_per_second']:.2f} | {r['iterations']} | {r['splits']} | "
+                    f"{r['merges']} | {r['absorptions']} | {r['resets']} | {r['boundary_moves']} | {r['error_vs_uniform']:.3f} |\n"
+                )
+    if report.own:
+        w("\n## Key counts chosen without being asked\n\n")
+        w(
+            "`isodata` (the paper's rules) and `near-optimal` (fewest keys with RMS interpolation error within 1% "
+        )
+        w(
+            "of body height). The last two columns are near-optimal on the same motion resampled to twice the frame "
+        )
+        w(
+            "rate: its keys per second relative to the original, and the share of its keys that lie within two "
+        )
+        w("original frames of an original key.\n\n")
+        w(
+            "| file | motion | fps | frames | isodata keys/s | near-optimal keys/s | near-optimal error (% h) | 2x rate: keys/s ratio | 2x rate: keys within 2 frames |\n"
+        )
+        w("|---|---|---|---|---|---|---|---|---|\n")
+        for r in sorted(report.own, key=lambda r: r["near_keys_per_second"]):
+            w(
+                f"| `{r['file']}` | {r['description']} | {r['fps']:g} | {r['frames']} | {r['isodata_keys_per_second']:.2f} | "
+                f"{r['near_keys_per_second']:.2f} | {r['near_error_pct']:.3f} | {r['double_rate_kps_ratio']:.3f} | "
+                f"{r['double_rate_within_2_frames']:.0%} |\n"
+            )
+        ratios = [r["double_rate_kps_ratio"] for r in report.own]
+        within = [r["double_rate_within_2_frames"] for r in report.own]
+        w(
+            f"\nAt twice the rate: keys/s ratio {min(ratios):.3f} to {max(ratios):.3f}; keys within two frames: "
+            f"{np.mean(within):.0%} on average, all of them on {sum(x >= 1 for x in within)} of {len(within)} files.\n"
         )
     w("\n## Per file\n\n")
     files = sorted({r["file"] for r in report.rows})

@@ -40,7 +40,11 @@ class Options:
         "path"  # initial segments: equal shares of "path" (sum sqrt d), "squared" (sum d) or "uniform"
     )
     refine_passes: int = 3  # boundary-refinement passes per iteration
-    spread: str = "axis"  # cluster spread compared with OS: "axis" (max per-axis std) or "joint-sum"
+    # Cluster spread compared with OS: "joint-sum" (sum over joints of RMS distance, the form
+    # of eq. 4) or "axis" (max per-axis std, the paper's words). METHOD.md's rule picks the
+    # default: the reading under which both split and merge still fire on real motions
+    # (docs/benchmarks.md: joint-sum splits on 52 and merges on 46 of 54 motions, axis on 30 and 28).
+    spread: str = "joint-sum"
     reset: str = (
         "centres"  # OS/OC re-set from adjacent "centres" or from frame pairs inside clusters ("members")
     )

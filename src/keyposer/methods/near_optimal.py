@@ -178,13 +178,18 @@ def refine(costs: SegmentCosts, keys: np.ndarray, max_passes: int = 20) -> tuple
     total = float(costs.cost(keys[:-1], keys[1:]).sum()) if k > 1 else 0.0
     if k < 3:
         return keys, 0, total
-    windows = _Windows(costs, max(2, math.ceil((costs.n - 1) / (k - 1))))
+    gap = max(2, math.ceil((costs.n - 1) / (k - 1)))
     passes = 0
-    for passes in range(1, max_passes + 1):  # noqa: B007 - passes is reported
-        new, new_total = windowed_dp(windows, keys)
-        if new_total >= total - 1e-12 * max(total, 1.0) or np.array_equal(new, keys):
-            break
-        keys, total = new, new_total
+    # Windows of one average gap until no key moves; then of two gaps, which
+    # lets a key travel past its neighbour's old place, until that settles too.
+    for half_width in (math.ceil(1.5 * gap),):
+        windows = _Windows(costs, half_width)
+        for _ in range(max_passes):
+            passes += 1
+            new, new_total = windowed_dp(windows, keys)
+            if new_total >= total - 1e-12 * max(total, 1.0) or np.array_equal(new, keys):
+                break
+            keys, total = new, new_total
     return keys, passes, total
 
 
