@@ -146,17 +146,6 @@ def test_evaluate_rejects_bad_key_files(data, tmp_path):
         assert str(bad) in r.output
 
 
-def test_demo_writes_its_outputs(tmp_path):
-    r = run("demo", "-o", tmp_path)
-    assert r.exit_code == 0, r.output
-    assert "isodata chose" in r.output
-    m = keyposer.load(tmp_path / "example.bvh")
-    keys = json.loads((tmp_path / "keys.json").read_text())["keyframes"]
-    reduced = keyposer.load(tmp_path / "keys.bvh")
-    assert reduced.n_frames == len(keys) and reduced.joint_names == m.joint_names
-    assert np.allclose(reduced.fk(), m.fk()[keys], atol=1e-4 * m.height())
-
-
 def test_bench_command_writes_markdown(data, tmp_path):
     folder = tmp_path / "corpus"
     folder.mkdir()

@@ -6,6 +6,7 @@ file, the line or frame and what is wrong, and exits with status 2.
 
 from __future__ import annotations
 
+import csv
 import functools
 import io
 import json
@@ -25,6 +26,7 @@ from .io.atomic import atomic_write_text
 from .methods import METHODS
 from .metrics import Evaluator, evaluate
 from .motion import Motion
+from .output import keys_document, to_jsonable
 from .reconstruct import check_keyframes
 
 
@@ -179,36 +181,6 @@ def _extract(motion: Motion, method: str, count, ratio, max_error, settings) -> 
         if isinstance(e, MotionFileError):
             raise
         raise MotionFileError(motion.source, str(e)) from None
-
-
-def keys_document(motion: Motion, result: Result) -> dict[str, Any]:
-    """The key-frame JSON ``extract -o`` writes and ``evaluate`` reads."""
-    return {
-        "file": motion.source,
-        "format": motion.format,
-        "frames": motion.n_frames,
-        "fps": motion.fps,
-        "method": result.method,
-        "keyframes": [int(k) for k in result.keyframes],
-        "times_s": [float(k) / motion.fps for k in result.keyframes],
-        "compression_percent": 100.0 * result.count / motion.n_frames,
-        "params": to_jsonable(result.params),
-        "seconds": result.seconds,
-    }
-
-
-def to_jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): to_jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [to_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return to_jsonable(value.tolist())
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.floating):
-        return float(value)
-    return value
 
 
 @main.command("extract")
@@ -386,6 +358,86 @@ def bench_cmd(folders, output, csv_out, ratios) -> None:
     click.echo(f"wrote {output}" + (f" and {csv_out}" if csv_out else ""))
 
 
+def _report_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    fn = method_options(fn)
+    return click.option(
+        "--method",
+        default="isodata",
+        show_default=True,
+        type=click.Choice(list(METHODS)),
+        help="Key-frame method.",
+    )(fn)
+
+
+@main.command("reduce")
+@motion_options
+@_report_options
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="BVH of the key poses only.",
+)
+@click.option(
+    "--reconstructed",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Also write the full-length motion rebuilt from the keys (slerp).",
+)
+@_fail_cleanly
+def reduce_cmd(
+    file, asf, fps, unit, method, count, ratio, max_error, settings, output, reconstructed
+) -> None:
+    """Write a BVH holding only the key poses (and OUT.keys.json with their original frames and times)."""
+    from .report import reduce_motion
+
+    motion = _load(file, asf, fps, unit)
+    for out in (output, reconstructed):
+        if out is not None:
+            _refuse_overwriting_input(out, [file, asf])
+    result = _extract(motion, method, count, ratio, max_error, settings)
+    reduce_motion(motion, result, output, reconstructed)
+    click.echo(f"wrote {output} ({result.count} key poses) and {output.with_suffix('.keys.json')}")
+    if reconstructed:
+        click.echo(f"wrote {reconstructed} ({motion.n_frames} frames rebuilt from the key poses)")
+
+
+@main.command("report")
+@motion_options
+@_report_options
+@click.option(
+    "-o",
+    "--output",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="Folder to write the report into.",
+)
+@click.option("--compare", is_flag=True, help="Also run every other method at the same key count.")
+@_fail_cleanly
+def report_cmd(file, asf, fps, unit, method, count, ratio, max_error, settings, out_dir, compare) -> None:
+    """Write a self-contained report folder: index.html (viewer, figures), keys.json, summary.csv, PNGs."""
+    from .report import write_report
+
+    motion = _load(file, asf, fps, unit)
+    try:
+        result = write_report(
+            motion,
+            out_dir,
+            method,
+            count=count,
+            ratio=ratio,
+            max_error=max_error,
+            compare=compare,
+            **parse_settings(settings),
+        )
+    except (ValueError, TypeError) as e:
+        if isinstance(e, MotionFileError):
+            raise
+        raise MotionFileError(motion.source, str(e)) from None
+    click.echo(f"{method}: {result.count} key-frames of {motion.n_frames}; open {out_dir / 'index.html'}")
+
+
 @main.command("demo")
 @click.option(
     "-o",
@@ -399,33 +451,30 @@ def bench_cmd(folders, output, csv_out, ratios) -> None:
 def demo_cmd(out_dir: Path) -> None:
     """Run keyposer on its built-in example motion (a walk that stops, turns and waves)."""
     from .io import save_bvh
+    from .report import reduce_motion, write_report
     from .synthetic import example_motion
 
-    motion = example_motion()
     out_dir.mkdir(parents=True, exist_ok=True)
     example = out_dir / "example.bvh"
-    save_bvh(motion, example)
+    save_bvh(example_motion(), example)
     motion = load(example, unit="cm")  # from here on, exactly what a user's file goes through
-    result = extract(motion, "isodata")
-    doc = keys_document(motion, result)
-    atomic_write_text(out_dir / "keys.json", json.dumps(doc, indent=2) + "\n")
-    save_bvh(motion, out_dir / "keys.bvh", frames=result.keyframes)
-    rows = compare(motion, count=result.count)
     click.echo(
         f"example motion: {motion.n_frames} frames at {motion.fps:g} fps ({motion.duration:.1f} s), {motion.n_joints} joints"
     )
-    click.echo(
-        f"isodata chose {result.count} key-frames ({doc['compression_percent']:.1f}%): {' '.join(map(str, doc['keyframes']))}"
-    )
+    result = write_report(motion, out_dir / "report", "isodata", compare=True)
+    reduce_motion(motion, result, out_dir / "keys.bvh", out_dir / "rebuilt.bvh")
+    click.echo(f"isodata chose {result.count} key-frames: {' '.join(map(str, result.keyframes))}")
+    rows = list(csv.DictReader((out_dir / "report" / "summary.csv").open()))
     click.echo(f"\nevery method at {result.count} key-frames (position error in mm):")
-    click.echo(f"  {'method':10s} {'mean':>8s} {'worst frame':>12s} {'select ms':>10s}")
+    click.echo(f"  {'method':13s} {'mean':>8s} {'worst frame':>12s} {'select ms':>10s}")
     for r in rows:
-        m = r["metrics"]
         click.echo(
-            f"  {r['method']:10s} {m['mean_position_error_mm']:8.2f} {m['max_frame_position_error_mm']:12.2f} {r['seconds'] * 1000:10.1f}"
+            f"  {r['method']:13s} {float(r['mean_position_error_mm']):8.2f} "
+            f"{float(r['max_frame_position_error_mm']):12.2f} {float(r['selection_seconds']) * 1000:10.1f}"
         )
+    click.echo(f"\nopen {out_dir / 'report' / 'index.html'} in a browser (viewer, figures, summary)")
     click.echo(
-        f"\nwrote {example} (the motion), {out_dir / 'keys.json'} (key-frames), {out_dir / 'keys.bvh'} (key poses only)"
+        f"also written: {example} (the motion), {out_dir / 'keys.bvh'} (key poses only), {out_dir / 'rebuilt.bvh'} (rebuilt)"
     )
 
 

@@ -165,13 +165,16 @@ class Motion:
     def height(self) -> float:
         """Skeleton height in file units (vertical = Y axis, as BVH and ASF use).
 
-        The vertical extent of the rest pose including End Sites; when the rest
-        pose is flat (vertical extent under a quarter of its largest extent, e.g.
-        a skeleton lying along Z), the vertical extent of frame 0 instead.
+        The vertical extent of the rest pose including End Sites. When the rest
+        pose is not standing (its vertical extent is under 0.75 of its widest
+        horizontal extent: a skeleton lying down, or one whose spine OFFSETs
+        point sideways as in the Bandai Namco files), the vertical extent of
+        frame 0 instead. A T-pose (arm span about equal to height) counts as
+        standing.
         """
         rest = self.rest_points()
         extent = np.ptp(rest, axis=0)
-        if extent[1] >= 0.25 * extent.max() and extent[1] > 0:
+        if extent[1] > 0 and extent[1] >= 0.75 * max(extent[0], extent[2]):
             return float(extent[1])
         if self.n_frames == 0:
             return float(extent.max())

@@ -391,8 +391,8 @@ def bvh_text(motion: Motion, frames: np.ndarray | None = None) -> str:
 
     out = ["HIERARCHY"]
 
-    def fmt(v: np.ndarray) -> str:
-        return " ".join(f"{x:.6f}" for x in v)
+    def fmt(v: np.ndarray) -> str:  # offsets at full precision: they are the skeleton
+        return " ".join(f"{x:.10g}" for x in v)
 
     def emit(k: int, depth: int) -> None:
         pad = "\t" * depth

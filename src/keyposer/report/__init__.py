@@ -1,0 +1,263 @@
+"""What people take away: the reduced BVH and a self-contained HTML report.
+
+``write_report`` writes a folder that opens from disk with no network access:
+``index.html``, ``viewer.js`` and ``data.js`` (the skeleton viewer and its
+data), ``keys.json``, ``summary.csv`` and PNG figures.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import html
+import io
+import json
+import sys
+from importlib.resources import files
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..api import Result, extract
+from ..io.atomic import atomic_write_text
+from ..io.bvh import write_bvh
+from ..methods import METHODS
+from ..metrics import Evaluator
+from ..motion import Motion
+from ..output import keys_document, write_json
+from ..reconstruct import reconstruct
+from .figures import error_over_time, error_unit, isodata_step1, pose_sheet, skeleton_edges
+
+MAX_VIEWER_FRAMES = 2400  # longer motions are shown every n-th frame in the viewer
+
+SUMMARY_COLUMNS = [
+    "method",
+    "key_count",
+    "compression_percent",
+    "mean_position_error",
+    "max_frame_position_error",
+    "rms_position_error",
+    "mean_position_error_mm",
+    "max_frame_position_error_mm",
+    "mean_position_error_percent_height",
+    "max_frame_position_error_percent_height",
+    "mean_angle_error_deg",
+    "selection_seconds",
+]
+
+
+def reduce_motion(motion: Motion, result: Result, out: Path, reconstructed: Path | None = None) -> None:
+    """The key poses as a BVH of their own (``out``), its companion ``.keys.json``,
+    and optionally the full-length motion rebuilt from them (``reconstructed``)."""
+    write_bvh(motion, out, frames=result.keyframes)
+    write_json(out.with_suffix(".keys.json"), keys_document(motion, result))
+    if reconstructed is not None:
+        write_bvh(reconstruct(motion, result.keyframes), reconstructed)
+
+
+def _float32_b64(a: np.ndarray) -> str:
+    return base64.b64encode(np.ascontiguousarray(a, dtype="<f4").tobytes()).decode("ascii")
+
+
+def viewer_data(motion: Motion, keyframes: np.ndarray) -> dict[str, Any]:
+    """What the viewer plays: positions of the original and the rebuilt motion."""
+    stride = max(1, int(np.ceil(motion.n_frames / MAX_VIEWER_FRAMES)))
+    frames = np.arange(0, motion.n_frames, stride)
+    if frames[-1] != motion.n_frames - 1:
+        frames = np.append(frames, motion.n_frames - 1)
+    original = motion[frames].fk(end_sites=True)
+    rebuilt = reconstruct(motion, keyframes)[frames].fk(end_sites=True)
+    height = motion.height()
+    grid = 500.0 / motion.mm_per_unit if motion.mm_per_unit else height / 4
+    return {
+        "fps": motion.fps,
+        "stride": stride,
+        "frames": frames.tolist(),
+        "total_frames": motion.n_frames,
+        "points": int(original.shape[1]),
+        "bones": [list(e) for e in skeleton_edges(motion)],
+        "names": list(motion.joint_names),
+        "keys": [int(k) for k in keyframes],
+        "height": height,
+        "floor": float(original[..., 1].min()),
+        "grid": grid,
+        "grid_label": "0.5 m" if motion.mm_per_unit else "a quarter of the body height",
+        "original": _float32_b64(original),
+        "reconstructed": _float32_b64(rebuilt),
+    }
+
+
+def _summary_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    out = []
+    for r in rows:
+        m = r["metrics"]
+        row = {c: m.get(c) for c in SUMMARY_COLUMNS}
+        row["method"] = r["method"]
+        row["selection_seconds"] = r["seconds"]
+        out.append(row)
+    return out
+
+
+def _csv(rows: list[dict[str, Any]]) -> str:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=SUMMARY_COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    for r in rows:
+        writer.writerow({k: ("" if v is None else v) for k, v in r.items()})
+    return buf.getvalue()
+
+
+def write_report(
+    motion: Motion,
+    out_dir: Path,
+    method: str = "isodata",
+    count: int | None = None,
+    ratio: float | None = None,
+    max_error: float | str | None = None,
+    compare: bool = False,
+    progress: bool = True,
+    **options: Any,
+) -> Result:
+    """Choose key-frames with ``method`` and write the report folder; returns the result."""
+    from tqdm import tqdm
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    others = [m for m in METHODS if m != method] if compare else []
+    steps = tqdm(
+        total=4 + len(others), desc="report", disable=not (progress and sys.stderr.isatty()), leave=False
+    )
+    result = extract(motion, method, count=count, ratio=ratio, max_error=max_error, **options)
+    evaluator = Evaluator(motion)
+    rows = [
+        {
+            "method": method,
+            "keyframes": result.keyframes,
+            "seconds": result.seconds,
+            "metrics": evaluator.evaluate(result.keyframes),
+        }
+    ]
+    steps.update()
+    for name in others:  # every other method at the same key count
+        r = extract(motion, name, count=result.count)
+        rows.append(
+            {
+                "method": name,
+                "keyframes": r.keyframes,
+                "seconds": r.seconds,
+                "metrics": evaluator.evaluate(r.keyframes),
+            }
+        )
+        steps.update()
+    curves = {r["method"]: evaluator.frame_errors(r["keyframes"]) for r in rows}
+    keys = {r["method"]: r["keyframes"] for r in rows}
+    figures = [("error.png", "Reconstruction error per frame")]
+    error_over_time(motion, curves, keys, out_dir / "error.png")
+    pose_sheet(motion, result.keyframes, out_dir / "poses.png", method)
+    figures.append(("poses.png", "Key poses"))
+    if method == "isodata" and "adjacent_distances" in result.params:
+        isodata_step1(motion, result.params, result.keyframes, out_dir / "isodata-step1.png")
+        figures.append(("isodata-step1.png", "isodata step 1: adjacent-frame distances and segments"))
+    steps.update()
+    write_json(out_dir / "keys.json", keys_document(motion, result))
+    summary = _summary_rows(rows)
+    atomic_write_text(out_dir / "summary.csv", _csv(summary))
+    data = viewer_data(motion, result.keyframes)
+    atomic_write_text(out_dir / "data.js", "window.KEYPOSER_DATA = " + json.dumps(data) + ";\n")
+    atomic_write_text(
+        out_dir / "viewer.js", files(__package__).joinpath("viewer.js").read_text(encoding="utf-8")
+    )
+    steps.update()
+    atomic_write_text(out_dir / "index.html", _page(motion, result, summary, figures, data["grid_label"]))
+    steps.update()
+    steps.close()
+    return result
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return html.escape(str(v))
+
+
+def _page(motion: Motion, result: Result, summary: list[dict[str, Any]], figures, grid_label: str) -> str:
+    e = html.escape
+    unit = error_unit(motion)[1]
+    name = Path(motion.source).name if motion.source else "motion"
+    first = summary[0]
+    err_key = "mean_position_error_mm" if motion.mm_per_unit else "mean_position_error_percent_height"
+    cols = [
+        ("method", "method"),
+        ("key_count", "keys"),
+        ("compression_percent", "kept (%)"),
+        (err_key, f"mean error ({unit})"),
+        (err_key.replace("mean_", "max_frame_"), f"worst frame ({unit})"),
+        ("mean_angle_error_deg", "angle error (deg)"),
+        ("selection_seconds", "selection (s)"),
+    ]
+    table = "".join(
+        "<tr>" + "".join(f"<td>{_fmt(r.get(c))}</td>" for c, _ in cols) + "</tr>\n" for r in summary
+    )
+    head = "".join(f"<th>{e(h)}</th>" for _, h in cols)
+    figs = "".join(
+        f'<figure><img src="{e(src)}" alt="{e(alt)}"><figcaption>{e(alt)}</figcaption></figure>\n'
+        for src, alt in figures
+    )
+    return f"""<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<link rel="icon" href="data:,">
+<title>keyposer report: {e(name)}</title>
+<style>
+body {{ font-family: system-ui, sans-serif; margin: 1.5rem auto; max-width: 980px; color: #222; padding: 0 1rem; }}
+h1 {{ font-size: 1.4rem; margin-bottom: 0.2rem; }}
+.meta {{ color: #555; margin-top: 0; }}
+canvas#viewer {{ border: 1px solid #ccc; background: #fff; cursor: grab; width: 100%; max-width: 940px; }}
+canvas#timeline {{ width: 100%; max-width: 940px; cursor: pointer; }}
+.controls {{ display: flex; gap: 0.8rem; align-items: center; flex-wrap: wrap; margin: 0.4rem 0; }}
+.controls input[type=range]#frame {{ flex: 1; min-width: 200px; }}
+table {{ border-collapse: collapse; margin: 1rem 0; font-size: 0.9rem; }}
+th, td {{ border-bottom: 1px solid #ddd; padding: 0.25rem 0.6rem; text-align: right; }}
+th:first-child, td:first-child {{ text-align: left; }}
+figure {{ margin: 1.2rem 0; }} figure img {{ max-width: 100%; border: 1px solid #eee; }}
+figcaption {{ color: #555; font-size: 0.85rem; }}
+</style>
+</head>
+<body>
+<h1>keyposer report: <span id="file-name">{e(name)}</span></h1>
+<p class="meta">{e(str(motion.source or ""))}<br>{motion.n_frames} frames at {motion.fps:g} fps ({motion.duration:.2f} s),
+{motion.n_joints} joints; <strong>{e(result.method)}</strong> kept {result.count} key-frames
+({first["compression_percent"]:.2f}% of the frames); mean position error {_fmt(first.get(err_key))} {e(unit)}.</p>
+
+<h2>Viewer</h2>
+<canvas id="viewer" width="940" height="440" aria-label="skeleton viewer"></canvas>
+<canvas id="timeline" width="940" height="36" aria-label="timeline; red ticks are key-frames"></canvas>
+<div class="controls">
+  <button id="play" type="button">Play</button>
+  <input id="frame" type="range" min="0" max="0" value="0" aria-label="frame">
+  <span id="frame-label"></span>
+</div>
+<div class="controls">
+  <label>View <select id="mode"><option value="side">side by side</option><option value="overlay">overlaid</option></select></label>
+  <label>Orbit <input id="yaw" type="range" min="-180" max="180" value="35" aria-label="orbit angle (degrees)"></label>
+  <span>drag to orbit, scroll to zoom, space to play; floor grid: {e(grid_label)}; red ticks on the timeline are key-frames</span>
+</div>
+
+<h2>Summary</h2>
+<table><thead><tr>{head}</tr></thead><tbody>
+{table}</tbody></table>
+<p>Errors: distance between original and rebuilt joint positions (slerp between key-frames), averaged over joints;
+also in <a href="summary.csv">summary.csv</a>. Key-frames: <a href="keys.json">keys.json</a>.</p>
+
+<h2>Figures</h2>
+{figs}
+<script src="data.js"></script>
+<script src="viewer.js"></script>
+</body>
+</html>
+"""

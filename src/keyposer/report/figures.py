@@ -1,0 +1,153 @@
+"""PNG figures for the report (matplotlib, Agg backend: no display needed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..motion import Motion
+
+MAX_POSES = 48  # a pose sheet shows at most this many key poses
+
+
+def _pyplot():
+    try:
+        import matplotlib
+    except ImportError:  # pragma: no cover - the extra is part of make setup
+        raise ImportError("figures need matplotlib: pip install 'keyposer[report]'") from None
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def error_unit(motion: Motion) -> tuple[float, str]:
+    """Scale from file units to the unit figures use, and its label."""
+    if motion.mm_per_unit:
+        return motion.mm_per_unit, "mm"
+    return 100.0 / motion.height(), "% of body height"
+
+
+def save(fig, path: Path) -> None:
+    import io
+
+    from ..io.atomic import atomic_write_bytes
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    _pyplot().close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def error_over_time(
+    motion: Motion, curves: dict[str, np.ndarray], keys: dict[str, np.ndarray], path: Path
+) -> None:
+    """Per-frame reconstruction error, one line per method, key-frames marked."""
+    plt = _pyplot()
+    scale, unit = error_unit(motion)
+    t = np.arange(motion.n_frames) / motion.fps
+    fig, ax = plt.subplots(figsize=(10, 3.6))
+    for name, curve in curves.items():
+        line = ax.plot(t, curve * scale, lw=1.2, label=f"{name} ({len(keys[name])} keys)")[0]
+        k = keys[name]
+        ax.plot(k / motion.fps, curve[k] * scale, "|", ms=9, color=line.get_color())
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(f"mean position error ({unit})")
+    ax.set_title("Reconstruction error per frame (slerp from the key-frames); ticks mark key-frames")
+    ax.set_xlim(0, max(t[-1], 1e-9))
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    save(fig, path)
+
+
+def _camera(yaw_deg: float = 35.0, pitch_deg: float = 12.0) -> np.ndarray:
+    """A fixed view: rows are the screen x and y axes in world coordinates (Y up)."""
+    yaw, pitch = np.radians(yaw_deg), np.radians(pitch_deg)
+    right = np.array([np.cos(yaw), 0.0, -np.sin(yaw)])
+    forward = np.array([np.sin(yaw) * np.cos(pitch), -np.sin(pitch), np.cos(yaw) * np.cos(pitch)])
+    up = np.cross(forward, right)
+    return np.stack([right, up])
+
+
+def skeleton_edges(motion: Motion) -> list[tuple[int, int]]:
+    """Bones as pairs of indices into ``fk(end_sites=True)``'s points."""
+    edges = [(int(p), k) for k, p in enumerate(motion.parents) if p >= 0]
+    edges += [(int(j), motion.n_joints + e) for e, j in enumerate(motion.end_sites)]
+    return edges
+
+
+def pose_sheet(motion: Motion, keys: np.ndarray, path: Path, method: str) -> None:
+    """The key poses as stick figures in a grid, one camera and one scale for all."""
+    plt = _pyplot()
+    keys = np.asarray(keys)
+    shown = (
+        keys
+        if len(keys) <= MAX_POSES
+        else keys[np.round(np.linspace(0, len(keys) - 1, MAX_POSES)).astype(int)]
+    )
+    pts = motion[shown].fk(end_sites=True)
+    cam = _camera()
+    edges = skeleton_edges(motion)
+    # each pose centred on its root over the floor, so a walk stays in its cell
+    centred = pts - np.array([1.0, 0.0, 1.0]) * pts[:, :1, :]
+    screen = np.einsum("fpk,sk->fps", centred, cam)
+    lo, hi = screen.reshape(-1, 2).min(0), screen.reshape(-1, 2).max(0)
+    span = float((hi - lo).max()) * 1.08
+    mid = (lo + hi) / 2
+    cols = min(8, len(shown))
+    rows = int(np.ceil(len(shown) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(1.6 * cols, 2.1 * rows), squeeze=False)
+    for ax in axes.ravel():
+        ax.set_axis_off()
+    for i, frame in enumerate(shown):
+        ax = axes.ravel()[i]
+        s = screen[i]
+        for a, b in edges:
+            ax.plot(
+                [s[a, 0], s[b, 0]], [s[a, 1], s[b, 1]], "-", color="#1f4e79", lw=1.4, solid_capstyle="round"
+            )
+        ax.plot(s[0, 0], s[0, 1], "o", color="#c0392b", ms=2.5)
+        ax.set_xlim(mid[0] - span / 2, mid[0] + span / 2)
+        ax.set_ylim(mid[1] - span / 2, mid[1] + span / 2)
+        ax.set_aspect("equal")
+        ax.set_title(f"frame {int(frame)}\n{frame / motion.fps:.2f} s", fontsize=7)
+    unit = motion.unit or "file units"
+    extent = span if not motion.mm_per_unit else span * motion.mm_per_unit / 1000.0
+    extent_txt = f"{extent:.2f} m" if motion.mm_per_unit else f"{span:.3g} {unit}"
+    note = f" (every {len(keys) / len(shown):.1f}th of {len(keys)})" if len(shown) < len(keys) else ""
+    fig.suptitle(
+        f"Key poses chosen by {method}{note}; same camera and scale in every cell (cell = {extent_txt})",
+        fontsize=9,
+    )
+    fig.tight_layout(rect=(0, 0, 1, 0.96))
+    save(fig, path)
+
+
+def isodata_step1(motion: Motion, params: dict[str, Any], keys: np.ndarray, path: Path) -> None:
+    """The adjacent-frame distances, the two-class threshold DT and the final segments."""
+    plt = _pyplot()
+    d = np.asarray(params["adjacent_distances"])
+    t = (np.arange(len(d)) + 0.5) / motion.fps
+    fig, ax = plt.subplots(figsize=(10, 3.6))
+    for i, (start, end) in enumerate(params["segments"]):
+        ax.axvspan(start / motion.fps, (end + 1) / motion.fps, color="#d6e4f0" if i % 2 else "#f3e5d8", lw=0)
+    ax.semilogy(
+        t, np.maximum(d, 1e-12), lw=1.0, color="#1f4e79", label="distance between adjacent frames (eq. 5)"
+    )
+    ax.axhline(
+        params["DT"], color="#c0392b", lw=1.2, ls="--", label=f"DT = {params['DT']:.3g} (two-class threshold)"
+    )
+    for k in keys:
+        ax.axvline(k / motion.fps, color="#555555", lw=0.6, alpha=0.6)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("weighted squared quaternion distance (unitless)")
+    ax.set_title(f"isodata step 1: {len(params['segments'])} final segments shaded, key-frames as grey lines")
+    ax.set_xlim(0, len(d) / motion.fps)
+    ax.legend(loc="lower left", fontsize=8, framealpha=0.9)
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    save(fig, path)
