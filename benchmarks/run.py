@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import io
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -278,6 +279,58 @@ def bench_methods() -> list[Table]:
     return [t]
 
 
+# -- batch -----------------------------------------------------------------
+
+
+def bench_batch() -> list[Table]:
+    import shutil
+    import tempfile
+
+    from keyposer.batch import run_batch
+
+    root = data_dir()
+    devnull = open(os.devnull, "w")  # the per-file log is not the benchmark
+    t = Table(
+        "Batch over all of ../shared/data (method isodata)",
+        ["engine", "seconds", "frames/s", "vs 1 worker", "target"],
+    )
+    base = None
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, kw in (
+            ("1 worker", {"workers": 1}),
+            ("2 workers", {"workers": 2}),
+            ("dask local, 2 workers", {"dask": "local", "workers": 2}),
+        ):
+            out = Path(tmp) / name.replace(" ", "_")
+            start = time.perf_counter()
+            res = run_batch([root], out, stream=devnull, **kw)
+            secs = time.perf_counter() - start
+            frames = sum(int(r["frames"]) for r in res.rows if r["status"] == "ok")
+            rate = frames / secs
+            base = base or rate
+            target = "-"
+            if name == "2 workers":
+                target = f">= 1.7x of 1 worker: {verdict(rate / base, rate / base >= 1.7)}"
+            t.add(name, secs, rate, rate / base, target)
+        tiny_src = Path(tmp) / "tiny"
+        tiny_src.mkdir()
+        example = root / "peer_tests__Wasserwecken_bvhio/example.bvh"
+        n = 200
+        for i in range(n):
+            shutil.copy(example, tiny_src / f"t{i:03d}.bvh")
+        start = time.perf_counter()
+        run_batch([tiny_src], Path(tmp) / "tiny_out", workers=1, stream=devnull)
+        per_file = (time.perf_counter() - start) / n
+    devnull.close()
+    t2 = Table("Batch per-file overhead", ["input", "ms per file (all of it)", "target"])
+    t2.add(
+        f"{n} copies of a 2-frame BVH, 1 worker",
+        per_file * 1000,
+        f"{verdict(per_file / 0.020, per_file <= 0.020)} of 20 ms",
+    )
+    return [t, t2]
+
+
 # -- corpus ----------------------------------------------------------------
 
 
@@ -313,13 +366,15 @@ def bench_corpus(docs: Path | None, speed_tables: list[Table]) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--docs", type=Path, help="write the Markdown report here (docs/benchmarks.md)")
-    ap.add_argument("--only", choices=["readers", "methods", "corpus"], help="run one part")
+    ap.add_argument("--only", choices=["readers", "methods", "batch", "corpus"], help="run one part")
     args = ap.parse_args(argv)
     tables: list[Table] = []
     if args.only in (None, "readers"):
         tables += bench_readers()
     if args.only in (None, "methods"):
         tables += bench_methods()
+    if args.only in (None, "batch"):
+        tables += bench_batch()
     for t in tables:
         t.print()
     sys.stdout.flush()

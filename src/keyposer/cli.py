@@ -438,6 +438,54 @@ def report_cmd(file, asf, fps, unit, method, count, ratio, max_error, settings, 
     click.echo(f"{method}: {result.count} key-frames of {motion.n_frames}; open {out_dir / 'index.html'}")
 
 
+@main.command("batch")
+@click.argument("inputs", nargs=-1, required=True)
+@click.option(
+    "-o",
+    "--output",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="Folder for the outputs and summary.csv.",
+)
+@_report_options
+@click.option("--workers", type=click.IntRange(min=1), help="Worker processes (default: the number of CPUs).")
+@click.option(
+    "--dask", metavar="ADDRESS|local", help="Run on a Dask scheduler at ADDRESS, or on a local cluster."
+)
+@click.option(
+    "--resume", is_flag=True, help="Skip files whose outputs are complete and newer than the input."
+)
+@click.option("--reduce", is_flag=True, help="Also write each file's key poses as BVH.")
+@click.option("--report", "with_report", is_flag=True, help="Also write each file's HTML report.")
+def batch_cmd(
+    inputs, out_dir, method, count, ratio, max_error, settings, workers, dask, resume, reduce, with_report
+) -> None:
+    """Key-frames for every motion file in INPUTS (files, folders, globs): one summary.csv.
+
+    Exit status: 0 every file succeeded, 1 some failed, 2 bad arguments, 130 interrupted.
+    """
+    from .batch import BatchError, run_batch
+
+    try:
+        result = run_batch(
+            inputs, out_dir, method, count=count, ratio=ratio, max_error=max_error, options=parse_settings(settings),
+            workers=workers, dask=dask, resume=resume, reduce=reduce, report=with_report,
+        )  # fmt: skip
+    except BatchError as e:
+        click.echo(f"keyposer: error: {e}", err=True)
+        sys.exit(2)
+    ok = len(result.rows) - result.failed
+    line = f"{len(result.rows)} of {result.total} files: {ok} ok, {result.failed} failed"
+    if result.skipped:
+        line += f" ({result.skipped} up to date, not redone)"
+    click.echo(line + f"; summary: {result.summary_path}")
+    if result.interrupted:
+        click.echo("interrupted: run the same command with --resume to finish", err=True)
+        sys.exit(130)
+    sys.exit(1 if result.failed else 0)
+
+
 @main.command("demo")
 @click.option(
     "-o",

@@ -1,0 +1,459 @@
+"""Many motion files at once: a process pool locally, Dask when asked.
+
+Every file is one task, ``process_file``: load, choose key-frames, measure,
+write ``<OUTDIR>/<relative path>.keys.json`` (and the reduced BVH or report),
+return one summary row. Tasks never raise: a file that fails becomes a row with
+``status = failed`` and its error. Outputs are written atomically, and each
+``.keys.json`` carries its summary row, so ``--resume`` rebuilds the summary of
+finished files without redoing them.
+"""
+
+from __future__ import annotations
+
+import csv
+import glob
+import io
+import json
+import multiprocessing
+import os
+import signal
+import sys
+import time
+from collections.abc import Callable, Iterable
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .errors import MotionFileError
+
+MOTION_SUFFIXES = (".bvh", ".amc", ".c3d")
+COLUMNS = [
+    "path",
+    "format",
+    "frames",
+    "fps",
+    "method",
+    "key_count",
+    "compression_percent",
+    "mean_position_error",
+    "mean_position_error_percent_height",
+    "seconds",
+    "status",
+    "error",
+    "keyframes",
+]
+TIMING_COLUMNS = ("seconds",)
+
+
+@dataclass(frozen=True)
+class Task:
+    """One input file and everything needed to process it (picklable)."""
+
+    path: str
+    relative: str
+    out_dir: str
+    method: str
+    count: int | None = None
+    ratio: float | None = None
+    max_error: str | None = None
+    options: tuple[tuple[str, Any], ...] = ()
+    reduce: bool = False
+    report: bool = False
+
+    @property
+    def keys_path(self) -> Path:
+        return Path(self.out_dir) / (self.relative + ".keys.json")
+
+    def outputs(self) -> list[Path]:
+        out = [self.keys_path]
+        if self.reduce:
+            out.append(Path(self.out_dir) / (self.relative + ".keys.bvh"))
+        if self.report:
+            out.append(Path(self.out_dir) / (self.relative + ".report") / "index.html")
+        return out
+
+
+class BatchError(ValueError):
+    """Bad batch arguments (exit status 2)."""
+
+
+# -- inputs ----------------------------------------------------------------
+
+
+def expand_inputs(inputs: Iterable[str | Path]) -> list[Path]:
+    """Files, folders (recursive) and globs to motion files, in a stable order.
+
+    ASF files are skeletons, not rows: they are paired with their AMC files
+    when those are processed.
+    """
+    found: list[Path] = []
+    for item in inputs:
+        text = str(item)
+        p = Path(text)
+        if p.is_dir():
+            found += sorted(q for q in p.rglob("*") if q.is_file() and q.suffix.lower() in MOTION_SUFFIXES)
+        elif p.is_file():
+            if p.suffix.lower() == ".asf":
+                continue
+            found.append(p)
+        else:
+            matches = sorted(glob.glob(text, recursive=True))
+            if not matches:
+                raise BatchError(f"{text}: no such file, folder or matching files")
+            found += [
+                Path(m) for m in matches if Path(m).is_file() and Path(m).suffix.lower() in MOTION_SUFFIXES
+            ]
+    unique: dict[str, Path] = {}
+    for p in found:
+        unique.setdefault(os.path.realpath(p), p)
+    return list(unique.values())
+
+
+def relative_names(paths: list[Path]) -> list[str]:
+    """Output names below OUTDIR: each path relative to the inputs' common folder.
+
+    Resolved first, so ``..``, absolute paths and symlinks all end up as plain
+    relative names with no ``..`` in them.
+    """
+    real = [Path(os.path.realpath(p)) for p in paths]
+    if not real:
+        return []
+    common = Path(os.path.commonpath([str(r.parent) for r in real]))
+    return [r.relative_to(common).as_posix() for r in real]
+
+
+def make_tasks(paths: list[Path], out_dir: Path, **settings: Any) -> list[Task]:
+    out_dir = Path(out_dir)
+    tasks = []
+    out_real = Path(os.path.realpath(out_dir))
+    for p, rel in zip(paths, relative_names(paths), strict=True):
+        target = Path(os.path.realpath(out_dir / (rel + ".keys.json")))
+        if not target.is_relative_to(out_real):  # cannot happen with the names above; checked anyway
+            raise BatchError(f"{p}: output would leave {out_dir}")
+        if Path(os.path.realpath(p)).is_relative_to(out_real):
+            raise BatchError(f"{p}: input lies inside the output folder {out_dir}")
+        tasks.append(Task(str(p), rel, str(out_dir), **settings))
+    return tasks
+
+
+# -- one file --------------------------------------------------------------
+
+
+def _failed(task: Task, message: str, fmt: str = "") -> dict[str, Any]:
+    row = dict.fromkeys(COLUMNS, "")
+    row.update(path=task.path, format=fmt or Path(task.path).suffix.lower().lstrip("."), method=task.method)
+    row.update(status="failed", error=message)
+    return row
+
+
+def process_file(task: Task) -> dict[str, Any]:
+    """Load, choose key-frames, measure and write the outputs of one file; never raises."""
+    start = time.perf_counter()
+    try:
+        from .api import extract
+        from .io import load
+        from .metrics import Evaluator
+        from .output import keys_document, write_json
+
+        if Path(task.path).suffix.lower() == ".c3d":
+            raise MotionFileError(
+                task.path, "C3D marker files are not supported yet (keyposer reads .bvh and .amc)"
+            )
+        motion = load(task.path)
+        options = dict(task.options)
+        result = extract(
+            motion, task.method, count=task.count, ratio=task.ratio, max_error=task.max_error, **options
+        )
+        metrics = Evaluator(motion).evaluate(result.keyframes)
+        row = {
+            "path": task.path,
+            "format": motion.format,
+            "frames": motion.n_frames,
+            "fps": motion.fps,
+            "method": task.method,
+            "key_count": result.count,
+            "compression_percent": metrics["compression_percent"],
+            "mean_position_error": metrics["mean_position_error"],
+            "mean_position_error_percent_height": metrics["mean_position_error_percent_height"],
+            "seconds": 0.0,
+            "status": "ok",
+            "error": "",
+            "keyframes": " ".join(str(int(k)) for k in result.keyframes),
+        }
+        if task.reduce:
+            from .report import reduce_motion
+
+            reduce_motion(motion, result, Path(task.out_dir) / (task.relative + ".keys.bvh"))
+        if task.report:
+            from .report import write_report
+
+            write_report(
+                motion, Path(task.out_dir) / (task.relative + ".report"), task.method,
+                count=task.count, ratio=task.ratio, max_error=task.max_error, progress=False, **options,
+            )  # fmt: skip
+        # Timings stay out of the files, so that every output is identical whatever the
+        # engine or worker count; only summary.csv's "seconds" column has them.
+        doc = keys_document(motion, result)
+        doc.pop("seconds", None)
+        doc["summary"] = dict(row, seconds="")  # lets --resume rebuild the summary without redoing the file
+        write_json(task.keys_path, doc)  # last: its presence means the file is complete
+        row["seconds"] = time.perf_counter() - start
+        return row
+    except MotionFileError as e:
+        return _failed(task, str(e))
+    except Exception as e:  # a bug or an exotic file: recorded, and the batch goes on
+        return _failed(task, f"{task.path}: internal error: {type(e).__name__}: {e}")
+
+
+def finished_row(task: Task) -> dict[str, Any] | None:
+    """The row of a file whose outputs are all there and newer than its inputs, else None."""
+    try:
+        newest_input = os.path.getmtime(task.path)
+        if task.path.lower().endswith(".amc"):
+            from .io import find_asf
+
+            try:
+                newest_input = max(newest_input, os.path.getmtime(find_asf(task.path)))
+            except MotionFileError:
+                return None
+        for out in task.outputs():
+            if os.path.getmtime(out) < newest_input:
+                return None
+        doc = json.loads(task.keys_path.read_text(encoding="utf-8"))
+        row = doc["summary"]
+        if row.get("status") != "ok" or row.get("method") != task.method:
+            return None
+        return row
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+# -- engines ---------------------------------------------------------------
+
+
+class Progress:
+    """A bar on a terminal (files, failures, rate, ETA); one line per file otherwise."""
+
+    def __init__(self, total: int, already: int = 0, stream=None):
+        from tqdm import tqdm
+
+        self.stream = stream or sys.stderr
+        self.total = total
+        self.done = already
+        self.failed = 0
+        self.bar = None
+        if self.stream.isatty():
+            self.bar = tqdm(total=total, initial=already, unit="file", file=self.stream, dynamic_ncols=True)
+
+    def update(self, row: dict[str, Any]) -> None:
+        self.done += 1
+        if row["status"] != "ok":
+            self.failed += 1
+        if self.bar is not None:
+            self.bar.set_postfix(failed=self.failed)
+            self.bar.update()
+        else:
+            what = f"{row['key_count']} keys" if row["status"] == "ok" else row["error"]
+            print(
+                f"[{self.done}/{self.total}] {row['status']} {row['path']}: {what}",
+                file=self.stream,
+                flush=True,
+            )
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def run_local(
+    tasks: list[Task], workers: int, on_row: Callable[[int, dict], None], task_fn: Callable = process_file
+) -> None:
+    """Tasks on a process pool.
+
+    A worker that dies (killed, out of memory, a crash in native code) breaks
+    the pool without saying which task killed it, so the tasks left unfinished
+    are run again one at a time, each in a fresh one-worker pool: a task that
+    kills that one too is marked failed, the others complete.
+    """
+    if workers <= 1:
+        for i, t in enumerate(tasks):
+            on_row(i, task_fn(t))
+        return
+    ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+    unfinished = _run_pool(dict(enumerate(tasks)), workers, ctx, on_row, task_fn)
+    for i in sorted(unfinished):  # isolation: one task per pool
+        left = _run_pool({i: tasks[i]}, 1, ctx, on_row, task_fn)
+        if left:
+            on_row(i, _failed(tasks[i], f"{tasks[i].path}: the worker process died while processing it"))
+
+
+def _run_pool(pending: dict[int, Task], workers: int, ctx, on_row, task_fn) -> set[int]:
+    """Run ``pending`` on one pool; the indices left unfinished if the pool broke."""
+    left = set(pending)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint) as pool:
+        # Largest files first: the pool's tail is then short files, so workers finish together.
+        order = sorted(pending, key=lambda i: -_size(pending[i].path))
+        futures: dict[Future, int] = {pool.submit(task_fn, pending[i]): i for i in order}
+        while futures:
+            done, _ = wait(futures, return_when=FIRST_COMPLETED)
+            for fut in done:
+                i = futures.pop(fut)
+                try:
+                    row = fut.result()
+                except BrokenProcessPool:
+                    continue
+                left.discard(i)
+                on_row(i, row)
+    return left
+
+
+def _size(path: str) -> int:
+    try:
+        return os.path.getsize(path)
+    except OSError:
+        return 0
+
+
+def _ignore_sigint() -> None:  # Ctrl-C is the parent's to handle
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def run_dask(tasks: list[Task], address: str, workers: int, on_row: Callable[[int, dict], None]) -> None:
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise BatchError("--dask needs Dask: pip install 'keyposer[dask]'") from None
+    cluster = None
+    if address == "local":
+        cluster = LocalCluster(
+            n_workers=max(1, workers), threads_per_worker=1, processes=True,
+            host="127.0.0.1", dashboard_address=None,
+        )  # fmt: skip
+        client = Client(cluster)
+    else:
+        try:
+            client = Client(address, timeout="10s")
+        except OSError as e:
+            raise BatchError(f"cannot reach the Dask scheduler at {address}: {e}") from None
+    try:
+        order = sorted(range(len(tasks)), key=lambda i: -_size(tasks[i].path))  # largest first
+        futures = client.map(process_file, [tasks[i] for i in order], pure=False, retries=1)
+        index = {f.key: i for f, i in zip(futures, order, strict=True)}
+        for fut in as_completed(futures):
+            i = index[fut.key]
+            try:
+                row = fut.result()
+            except Exception as e:  # a lost worker, twice: recorded
+                row = _failed(tasks[i], f"{tasks[i].path}: Dask task failed: {type(e).__name__}: {e}")
+            on_row(i, row)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+# -- the whole batch ---------------------------------------------------------
+
+
+@dataclass
+class BatchResult:
+    rows: list[dict[str, Any]]
+    total: int
+    skipped: int
+    interrupted: bool
+    summary_path: Path
+
+    @property
+    def failed(self) -> int:
+        return sum(r["status"] != "ok" for r in self.rows)
+
+
+def write_summary(rows: list[dict[str, Any]], out_dir: Path) -> Path:
+    from .io.atomic import atomic_write_bytes, atomic_write_text
+
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    for r in rows:
+        writer.writerow({c: r.get(c, "") for c in COLUMNS})
+    path = Path(out_dir) / "summary.csv"
+    atomic_write_text(path, buf.getvalue())
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return path
+    table = pa.Table.from_pylist(
+        [{c: (None if r.get(c, "") == "" else r.get(c)) for c in COLUMNS} for r in rows]
+    )
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink)
+    atomic_write_bytes(Path(out_dir) / "summary.parquet", sink.getvalue().to_pybytes())
+    return path
+
+
+def run_batch(
+    inputs: Iterable[str | Path],
+    out_dir: Path,
+    method: str = "isodata",
+    count: int | None = None,
+    ratio: float | None = None,
+    max_error: str | None = None,
+    options: dict[str, Any] | None = None,
+    workers: int | None = None,
+    dask: str | None = None,
+    resume: bool = False,
+    reduce: bool = False,
+    report: bool = False,
+    stream=None,
+    _task_fn: Callable = process_file,  # tests inject faults (a worker that dies) here
+) -> BatchResult:
+    """Process every motion file of ``inputs`` into ``out_dir``; see the module docs."""
+    from .methods import METHODS
+
+    if method not in METHODS:
+        raise BatchError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    paths = expand_inputs(inputs)
+    if not paths:
+        raise BatchError("no motion files (.bvh, .amc, .c3d) in the inputs")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    settings = dict(
+        method=method, count=count, ratio=ratio, max_error=max_error,
+        options=tuple(sorted((options or {}).items())), reduce=reduce, report=report,
+    )  # fmt: skip
+    tasks = make_tasks(paths, out_dir, **settings)
+    rows: list[dict[str, Any] | None] = [None] * len(tasks)
+    todo = []
+    for i, t in enumerate(tasks):
+        row = finished_row(t) if resume else None
+        if row is not None:
+            rows[i] = row
+        else:
+            todo.append(i)
+    skipped = len(tasks) - len(todo)
+    progress = Progress(len(tasks), skipped, stream)
+    sub = [tasks[i] for i in todo]
+
+    def on_row(j: int, row: dict[str, Any]) -> None:
+        rows[todo[j]] = row
+        progress.update(row)
+
+    interrupted = False
+    try:
+        if dask:
+            run_dask(sub, dask, workers or os.cpu_count() or 1, on_row)
+        else:
+            run_local(sub, workers or os.cpu_count() or 1, on_row, _task_fn)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        progress.close()
+    done = [r for r in rows if r is not None]
+    summary = write_summary(done, out_dir)
+    return BatchResult(done, len(tasks), skipped, interrupted, summary)
+
+
+__all__ = ["COLUMNS", "BatchError", "BatchResult", "Task", "expand_inputs", "process_file", "run_batch"]

@@ -1,0 +1,185 @@
+"""Batch runs over the shared data: engines agree, faults are isolated, resume works."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from keyposer.batch import COLUMNS, TIMING_COLUMNS, process_file, run_batch
+from keyposer.datasets import NO_SKELETON
+
+
+def read_summary(out: Path) -> list[dict[str, str]]:
+    with (out / "summary.csv").open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    return [{k: v for k, v in r.items() if k not in TIMING_COLUMNS} for r in rows]
+
+
+def output_files(out: Path) -> dict[str, bytes]:
+    return {p.relative_to(out).as_posix(): p.read_bytes() for p in sorted(out.rglob("*.json"))}
+
+
+@pytest.fixture(scope="module")
+def corpus_runs(data, tmp_path_factory):
+    """The whole shared corpus with 1 worker, 2 workers and a local Dask cluster."""
+    runs = {}
+    for name, kw in (
+        ("w1", {"workers": 1}),
+        ("w2", {"workers": 2}),
+        ("dask", {"dask": "local", "workers": 2}),
+    ):
+        out = tmp_path_factory.mktemp(name)
+        res = run_batch([data], out, method="isodata", **kw)
+        runs[name] = (out, res)
+    return runs
+
+
+def test_one_row_per_motion_file_in_input_order(data, corpus_runs):
+    out, res = corpus_runs["w1"]
+    rows = read_summary(out)
+    motion_files = sorted(p for p in data.rglob("*") if p.suffix.lower() in (".bvh", ".amc", ".c3d"))
+    assert [r["path"] for r in rows] == [str(p) for p in motion_files]
+    assert list(rows[0]) == [c for c in COLUMNS if c not in TIMING_COLUMNS]
+    by_path = {r["path"]: r for r in rows}
+    for rel in NO_SKELETON:
+        r = by_path[str(data / rel)]
+        assert r["status"] == "failed" and "no skeleton found" in r["error"] and r["path"] in r["error"]
+    ok = [r for r in rows if r["status"] == "ok"]
+    assert len(ok) >= 50 and all(int(r["key_count"]) == len(r["keyframes"].split()) for r in ok)
+    assert res.failed == len(rows) - len(ok)
+
+
+def test_engines_and_worker_counts_give_identical_results(corpus_runs):
+    (o1, _), (o2, _), (od, _) = corpus_runs["w1"], corpus_runs["w2"], corpus_runs["dask"]
+    assert read_summary(o1) == read_summary(o2) == read_summary(od)
+    assert output_files(o1) == output_files(o2) == output_files(od)
+
+
+def _small_corpus(data, tmp_path) -> Path:
+    src = tmp_path / "in"
+    src.mkdir()
+    for rel in (
+        "cmu_asfamc__Visdoom_mocapPlayer/07-walk.asf",
+        "cmu_asfamc__Visdoom_mocapPlayer/07_01-walk.amc",
+        "cmu_asfamc__Visdoom_mocapPlayer/07_05-walk.amc",
+        "cmu_asfamc__Visdoom_mocapPlayer/07_12-walk.amc",
+        "peer_tests__OlafHaag_bvh-toolbox/walk01.bvh",
+        "cmu_bvh__SheffieldML_GPmat/10_01.bvh",
+        "cmu_bvh__SheffieldML_GPmat/11_01.bvh",
+        "cmu_bvh__yuki-koyama_bvh11/131_01.bvh",
+        "cmu_bvh__yuki-koyama_bvh11/131_02.bvh",
+    ):
+        (src / Path(rel).name).write_bytes((data / rel).read_bytes())
+    return src
+
+
+def test_killed_batch_resumes_to_the_same_summary(data, tmp_path):
+    src = _small_corpus(data, tmp_path)
+    reference = tmp_path / "reference"
+    run_batch([src], reference, method="optimal", ratio=0.05, workers=1)
+    out = tmp_path / "out"
+    cmd = [
+        sys.executable,
+        "-m",
+        "keyposer.cli",
+        "batch",
+        str(src),
+        "-o",
+        str(out),
+        "--method",
+        "optimal",
+        "--ratio",
+        "0.05",
+        "--workers",
+        "1",
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(out.glob("*.keys.json"))) < 3:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    finished = {p.name: p.stat().st_mtime_ns for p in out.glob("*.keys.json")}
+    assert 3 <= len(finished) < 8, finished
+    assert not list(out.glob(".*.tmp"))  # nothing half-written is left behind as a real file
+    r = subprocess.run([*cmd, "--resume"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert f"({len(finished)} up to date, not redone)" in r.stdout
+    assert read_summary(out) == read_summary(reference)
+    for name, mtime in finished.items():
+        assert (out / name).stat().st_mtime_ns == mtime, f"{name} was redone"
+
+
+CRASH_MARK = "KEYPOSER_TEST_CRASH_DIR"
+
+
+def crashing_task(task):
+    """A worker that dies (os._exit) on 10_01.bvh: always, or once when a marker file says so."""
+    if task.path.endswith("10_01.bvh"):
+        marker = Path(os.environ[CRASH_MARK]) / "crashed-once"
+        if os.environ.get("KEYPOSER_TEST_CRASH_ALWAYS") or not marker.exists():
+            marker.touch()
+            os._exit(1)
+    return process_file(task)
+
+
+@pytest.mark.parametrize("always", [False, True])
+def test_a_worker_killed_mid_file_leaves_no_partial_output(data, tmp_path, monkeypatch, always):
+    src = _small_corpus(data, tmp_path)
+    monkeypatch.setenv(CRASH_MARK, str(tmp_path))
+    if always:
+        monkeypatch.setenv("KEYPOSER_TEST_CRASH_ALWAYS", "1")
+    out = tmp_path / "out"
+    res = run_batch([src], out, method="uniform", ratio=0.05, workers=2, _task_fn=crashing_task)
+    rows = {Path(r["path"]).name: r for r in res.rows}
+    assert len(rows) == 8  # every motion file has its row (the ASF is a skeleton)
+    crashed = rows["10_01.bvh"]
+    if always:
+        assert crashed["status"] == "failed" and "worker process died" in crashed["error"]
+        assert not (out / "10_01.bvh.keys.json").exists()
+    else:  # retried on a fresh pool, and done
+        assert (
+            crashed["status"] == "ok" and json.loads((out / "10_01.bvh.keys.json").read_text())["keyframes"]
+        )
+    assert all(r["status"] == "ok" for name, r in rows.items() if name != "10_01.bvh")
+    assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]
+
+
+def test_outputs_stay_inside_outdir(data, tmp_path):
+    src = _small_corpus(data, tmp_path)
+    link = tmp_path / "elsewhere"
+    link.symlink_to(src)
+    out = tmp_path / "out"
+    weird = [str(src / ".." / "in" / "walk01.bvh"), str(link / "11_01.bvh")]
+    res = run_batch(weird, out, method="uniform", ratio=0.1, workers=1)
+    assert [r["status"] for r in res.rows] == ["ok", "ok"]
+    for p in out.rglob("*"):
+        assert p.resolve().is_relative_to(out.resolve())
+    assert (src / "walk01.bvh").read_bytes() == (
+        data / "peer_tests__OlafHaag_bvh-toolbox/walk01.bvh"
+    ).read_bytes()
+
+
+def test_bad_arguments_exit_2(tmp_path):
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "keyposer.cli",
+            "batch",
+            str(tmp_path / "nothing*.bvh"),
+            "-o",
+            str(tmp_path / "o"),
+        ],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and "no such file" in r.stderr and "Traceback" not in r.stderr
