@@ -67,8 +67,14 @@ def double_rate(motion):
     root = np.empty((2 * n - 1, 3))
     root[0::2] = motion.root_translation
     root[1::2] = 0.5 * (motion.root_translation[:-1] + motion.root_translation[1:])
-    fast = motion.with_frames(rot, root)
+    trans = None
+    if motion.translations is not None:
+        trans = np.empty((2 * n - 1, motion.n_joints, 3))
+        trans[0::2] = motion.translations
+        trans[1::2] = 0.5 * (motion.translations[:-1] + motion.translations[1:])
+    fast = motion.with_frames(rot, root, trans)
     fast.fps = 2 * motion.fps
+    fast.point_mask = None if motion.point_mask is None else np.repeat(motion.point_mask, 2, axis=0)[: 2 * n - 1]
     return fast
 
 

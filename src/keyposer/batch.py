@@ -157,10 +157,6 @@ def process_file(task: Task) -> dict[str, Any]:
         from .metrics import Evaluator
         from .output import keys_document, write_json
 
-        if Path(task.path).suffix.lower() == ".c3d":
-            raise MotionFileError(
-                task.path, "C3D marker files are not supported yet (keyposer reads .bvh and .amc)"
-            )
         motion = load(task.path)
         options = dict(task.options)
         result = extract(

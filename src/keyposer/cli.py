@@ -65,27 +65,36 @@ def _load(file: Path, asf: Path | None, fps: float | None, unit: str | None) -> 
 
 
 def motion_info(motion: Motion) -> dict[str, Any]:
-    """The facts ``keyposer info`` reports."""
-    return {
+    """The facts ``keyposer info`` reports (for a C3D file, "joints" are its markers)."""
+    names = motion.joint_names[1:] if motion.markers else motion.joint_names
+    facts = {
         "file": motion.source,
         "format": motion.format,
         "frames": motion.n_frames,
         "fps": motion.fps,
         "duration_s": motion.duration,
-        "joints": motion.n_joints,
-        "joint_names": list(motion.joint_names),
+        "joints": len(names),
+        "joint_names": list(names),
         "end_sites": len(motion.end_sites),
         "height": motion.height(),
         "height_mm": motion.height() * motion.mm_per_unit if motion.mm_per_unit else None,
         "unit": motion.unit,
         "warnings": list(motion.warnings),
     }
+    if motion.markers:
+        facts.update(
+            markers=len(names),
+            first_frame=motion.first_frame,
+            missing_samples=int((~motion.point_mask).sum()) if motion.point_mask is not None else 0,
+            up_axis="XYZ"[motion.up_axis],
+        )
+    return facts
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="keyposer")
 def main() -> None:
-    """keyposer: key poses from dense motion capture (BVH, ASF/AMC)."""
+    """keyposer: key poses from dense motion capture (BVH, ASF/AMC, C3D)."""
 
 
 @main.command()
@@ -102,7 +111,12 @@ def info(file: Path, asf: Path | None, fps: float | None, unit: str | None, as_j
     click.echo(f"{facts['file']}")
     click.echo(f"  format    {facts['format']}")
     click.echo(f"  frames    {facts['frames']} at {facts['fps']:g} fps ({facts['duration_s']:.2f} s)")
-    click.echo(f"  joints    {facts['joints']} (+{facts['end_sites']} end sites)")
+    if facts.get("markers"):
+        click.echo(
+            f"  markers   {facts['markers']} ({facts['missing_samples']} samples missing), first frame {facts['first_frame']}, {facts['up_axis']} up"
+        )
+    else:
+        click.echo(f"  joints    {facts['joints']} (+{facts['end_sites']} end sites)")
     height = f"{facts['height']:.4g} ({unit_txt})"
     if facts["height_mm"]:
         height += f" = {facts['height_mm']:.0f} mm"
@@ -246,6 +260,10 @@ def read_keys(path: Path, n_frames: int) -> np.ndarray:
         raise MotionFileError(path, f"{e} (the motion has {n_frames} frames)") from None
 
 
+def _num(v: float | None) -> str:
+    return "-" if v is None else f"{v:.3f}"
+
+
 def _error_columns(motion: Motion) -> tuple[str, str]:
     """Which position-error figures to show: mm when the unit is known."""
     return ("_mm", "mm") if motion.mm_per_unit else ("_percent_height", "% height")
@@ -273,7 +291,8 @@ def evaluate_cmd(file, asf, fps, unit, keys, as_json) -> None:
             line += f" = {metrics[name + '_mm']:.2f} mm"
         line += f" = {metrics[name + '_percent_height']:.3f}% of height"
         click.echo(line)
-    click.echo(f"  {'mean_angle_error_deg':26s} {metrics['mean_angle_error_deg']:.3f} deg")
+    if metrics["mean_angle_error_deg"] is not None:  # markers have no rotations
+        click.echo(f"  {'mean_angle_error_deg':26s} {metrics['mean_angle_error_deg']:.3f} deg")
 
 
 @main.command("compare")
@@ -300,7 +319,7 @@ def compare_cmd(file, asf, fps, unit, count, ratio, as_json) -> None:
         m = r["metrics"]
         click.echo(
             f"{r['method']:14s} {m['key_count']:5d} {m['mean_position_error' + suffix]:9.3f} "
-            f"{m['max_frame_position_error' + suffix]:12.3f} {m['mean_angle_error_deg']:10.3f} {r['seconds']:9.4f}"
+            f"{m['max_frame_position_error' + suffix]:12.3f} {_num(m['mean_angle_error_deg']):>10s} {r['seconds']:9.4f}"
         )
 
 

@@ -64,7 +64,7 @@ class DataFile:
 
     @property
     def format(self) -> str:
-        return "bvh" if self.path.suffix.lower() == ".bvh" else "asf/amc"
+        return {".bvh": "bvh", ".amc": "asf/amc", ".c3d": "c3d"}[self.path.suffix.lower()]
 
 
 def _sources_table(root: Path) -> dict[str, tuple[int | None, str]]:
@@ -82,12 +82,12 @@ def _sources_table(root: Path) -> dict[str, tuple[int | None, str]]:
 
 
 def motion_files(root: Path | None = None, with_skeleton_only: bool = True) -> list[DataFile]:
-    """Every BVH and AMC file of the shared data, sorted by path."""
+    """Every BVH, AMC and C3D file of the shared data, sorted by path."""
     root = root or data_dir()
     facts = _sources_table(root)
     out = []
     for path in sorted(root.rglob("*")):
-        if path.suffix.lower() not in (".bvh", ".amc") or not path.is_file():
+        if path.suffix.lower() not in (".bvh", ".amc", ".c3d") or not path.is_file():
             continue
         rel = path.relative_to(root).as_posix()
         if with_skeleton_only and rel in NO_SKELETON:

@@ -45,6 +45,12 @@ class Motion:
             measured (``p = pos[joint] + R[joint] @ offset``); by default every
             joint origin. ASF motions use the root and every bone's end point.
         warnings: what the reader had to forgive (a dropped truncated frame...).
+        markers: a marker motion (C3D): every "joint" after the fixed virtual root
+            0 is a marker, placed by ``translations``; no bones, no rotations.
+        up_axis: the vertical axis (1 = Y for BVH and ASF; C3D files say Z or Y).
+        point_mask: ``(N, P)`` which error-point samples were measured (C3D gaps
+            are filled for computing, but left out of error averages).
+        first_frame: the file's number for frame 0 (C3D files may start at 187).
     """
 
     joint_names: list[str]
@@ -64,6 +70,10 @@ class Motion:
     point_joints: np.ndarray | None = None
     point_offsets: np.ndarray | None = None
     warnings: list[str] = field(default_factory=list)
+    markers: bool = False
+    up_axis: int = 1
+    point_mask: np.ndarray | None = None
+    first_frame: int = 0
 
     def __post_init__(self) -> None:
         self.parents = np.asarray(self.parents, dtype=np.intp)
@@ -163,23 +173,29 @@ class Motion:
         return rest.fk(end_sites=True)[0]
 
     def height(self) -> float:
-        """Skeleton height in file units (vertical = Y axis, as BVH and ASF use).
+        """Skeleton height in file units, along ``up_axis`` (Y for BVH and ASF).
 
         The vertical extent of the rest pose including End Sites. When the rest
         pose is not standing (its vertical extent is under 0.75 of its widest
         horizontal extent: a skeleton lying down, or one whose spine OFFSETs
         point sideways as in the Bandai Namco files), the vertical extent of
         frame 0 instead. A T-pose (arm span about equal to height) counts as
-        standing.
+        standing. For a marker cloud: the median over frames of its vertical
+        extent.
         """
+        if self.markers:
+            pts = self.points()[..., self.up_axis]
+            return float(np.median(np.ptp(pts, axis=1))) if self.n_frames else 0.0
         rest = self.rest_points()
         extent = np.ptp(rest, axis=0)
-        if extent[1] > 0 and extent[1] >= 0.75 * max(extent[0], extent[2]):
-            return float(extent[1])
+        up = self.up_axis
+        horizontal = [extent[a] for a in range(3) if a != up]
+        if extent[up] > 0 and extent[up] >= 0.75 * max(horizontal):
+            return float(extent[up])
         if self.n_frames == 0:
             return float(extent.max())
         first = self[0:1].fk(end_sites=True)[0]
-        h = float(np.ptp(first[:, 1]))
+        h = float(np.ptp(first[:, up]))
         return h if h > 0 else float(extent.max())
 
     def subtree_sizes(self) -> np.ndarray:
@@ -199,6 +215,7 @@ class Motion:
             rotations=self.rotations[idx],
             root_translation=self.root_translation[idx],
             translations=None if self.translations is None else self.translations[idx],
+            point_mask=None if self.point_mask is None else self.point_mask[idx],
             warnings=list(self.warnings),
         )
 

@@ -9,7 +9,7 @@ from ..motion import Motion
 from .asfamc import find_asf, read_asf, read_asfamc
 from .bvh import read_bvh, write_bvh
 
-MOTION_SUFFIXES = (".bvh", ".amc")
+MOTION_SUFFIXES = (".bvh", ".amc", ".c3d")
 
 
 def load(
@@ -21,8 +21,8 @@ def load(
     """Read a motion file into a :class:`Motion`.
 
     Args:
-        path: a ``.bvh`` file, or an ``.amc`` file (its ASF skeleton is found
-            beside it unless ``asf`` is given).
+        path: a ``.bvh`` file, an ``.amc`` file (its ASF skeleton is found
+            beside it unless ``asf`` is given) or a ``.c3d`` marker file.
         asf: the ASF skeleton for an AMC file.
         fps: frame rate; overrides the BVH ``Frame Time``, and sets the AMC rate
             (AMC files carry none; the default is CMU's 120 Hz).
@@ -43,6 +43,10 @@ def load(
         return read_bvh(path, fps=fps, unit=unit)
     if suffix == ".amc":
         return read_asfamc(path, asf=asf, fps=fps)
+    if suffix == ".c3d":
+        from .c3d import read_c3d
+
+        return read_c3d(path, fps=fps)
     if suffix == ".asf":
         raise MotionFileError(path, "an ASF file is a skeleton without motion: give its .amc file")
     raise MotionFileError(

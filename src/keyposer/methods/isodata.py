@@ -52,6 +52,7 @@ class Options:
     oc_scale: float = 1.0
     ends: bool = True  # add the first and last frame to the key-frames
     root_velocity: bool = False  # add root velocity (body heights per second) as a feature
+    global_positions: bool = False  # C3D markers: global positions instead of relative to the centroid
 
     @classmethod
     def from_kwargs(cls, kwargs: dict[str, Any]) -> Options:
@@ -83,8 +84,9 @@ class Features:
     """Per-frame features ``F_i,t`` and prefix sums over frames, so that any
     contiguous segment's sums cost ``O(D)`` whatever its length."""
 
-    q: np.ndarray  # (N, J, 4) sign-consistent quaternions (extra 'joints' appended)
+    q: np.ndarray  # (N, J, c): sign-consistent quaternions (c = 4), or marker positions (c = 3)
     w: np.ndarray  # (J,) weights, sum 1
+    unit: bool = True  # quaternions: a centre is the normalised mean
 
     def __post_init__(self) -> None:
         n = len(self.q)
@@ -102,6 +104,11 @@ class Features:
 
 
 def features(motion: Motion, opts: Options) -> Features:
+    if motion.markers:  # C3D: each marker's position is its feature, all markers weigh the same
+        from ..features import marker_features
+
+        q = marker_features(motion, opts.global_positions)
+        return Features(q, np.full(q.shape[1], 1.0 / q.shape[1]), unit=False)
     q = motion.rotations
     w = joint_weights(motion, opts.weights)
     if opts.root_velocity:
@@ -213,6 +220,8 @@ def segment_centres(f: Features, starts: np.ndarray) -> np.ndarray:
     """``(S, J, 4)`` per-joint normalised mean of each segment (prefix sums: ``O(S D)``)."""
     ends = np.append(starts[1:], len(f.q))
     m = ((f.p1[ends] - f.p1[starts]) / (ends - starts)[:, None]).reshape((len(starts),) + f.q.shape[1:])
+    if not f.unit:
+        return m
     norms = np.linalg.norm(m, axis=-1, keepdims=True)
     return m / np.where(norms > 0, norms, 1.0)
 
@@ -228,7 +237,7 @@ def segment_stats(f: Features, starts: np.ndarray, opts: Options) -> Stats:
     var = np.maximum((f.p2[ends] - f.p2[starts]) / per - mean**2, 0.0)
     m = mean.reshape((len(starts),) + f.q.shape[1:])
     norms = np.linalg.norm(m, axis=-1, keepdims=True)
-    centres = m / np.where(norms > 0, norms, 1.0)  # per joint, the normalised mean
+    centres = m / np.where(norms > 0, norms, 1.0) if f.unit else m  # quaternions: the normalised mean
     # sum over members of |F_u,t - c_t|^2 = sum |F|^2 - 2 c . sum F + n |c|^2, per joint
     joint_sq = (
         (f.pj[ends] - f.pj[starts])
@@ -287,8 +296,10 @@ def refine_boundaries(f: Features, starts: np.ndarray, opts: Options, passes: in
     return starts, moved_total
 
 
-def _centre(total: np.ndarray, length: int, shape: tuple[int, ...]) -> np.ndarray:
+def _centre(total: np.ndarray, length: int, shape: tuple[int, ...], unit: bool = True) -> np.ndarray:
     m = (total / length).reshape(shape)
+    if not unit:
+        return m
     norms = np.linalg.norm(m, axis=-1, keepdims=True)
     return m / np.where(norms > 0, norms, 1.0)
 
@@ -324,7 +335,7 @@ def absorb_small(f: Features, starts: np.ndarray, on: int, opts: Options) -> tup
         keep, gone = min(s, into), max(s, into)
         sums[keep] += sums[gone]
         lengths[keep] += lengths[gone]
-        centres[keep] = _centre(sums[keep], lengths[keep], shape)
+        centres[keep] = _centre(sums[keep], lengths[keep], shape, f.unit)
         sums = np.delete(sums, gone, axis=0)
         lengths = np.delete(lengths, gone)
         centres = np.delete(centres, gone, axis=0)

@@ -1,7 +1,8 @@
 """k-means over per-frame pose features; a key-frame is the frame nearest each centre.
 
 Features are the joint-weighted local quaternions (the features of the ISODATA
-method). ``count - 2`` clusters, since the two end frames are always kept.
+method); for a C3D marker motion, the marker positions relative to each
+frame's centroid (``global_positions=True`` keeps them global). ``count - 2`` clusters, since the two end frames are always kept.
 Seeded k-means++ then Lloyd iterations, so the result is deterministic. Written
 here rather than taken from scipy because ``scipy.cluster.vq.kmeans2``'s
 k-means++ recomputes all centre distances at each step (``O(N k^2 D)``, seconds
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..features import rotation_features
+from ..features import pose_features
 from ..motion import Motion
 from .base import Selection, need_count
 
@@ -54,7 +55,12 @@ def kmeans(x: np.ndarray, k: int, seed: int = 0, max_iter: int = 100) -> tuple[n
 
 
 def select(
-    motion: Motion, count: int | None, seed: int = 0, weights: str = "subtree", **options: object
+    motion: Motion,
+    count: int | None,
+    seed: int = 0,
+    weights: str = "subtree",
+    global_positions: bool = False,
+    **options: object,
 ) -> Selection:
     k = need_count("kmeans", count)
     n = motion.n_frames
@@ -62,7 +68,7 @@ def select(
     clusters = min(max(k - len(chosen), 0), n - len(chosen))
     if clusters <= 0:
         return Selection(sorted(chosen)[:k], {"clusters": 0})
-    x = rotation_features(motion, weights)
+    x = pose_features(motion, weights, global_positions)
     centres, iterations = kmeans(x, clusters, seed)
     dist = _sq_dist(x, centres)
     # Nearest frame to each centre, not already taken (a frame serves one

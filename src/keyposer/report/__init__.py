@@ -27,7 +27,7 @@ from ..metrics import Evaluator
 from ..motion import Motion
 from ..output import keys_document, write_json
 from ..reconstruct import reconstruct
-from .figures import error_over_time, error_unit, isodata_step1, pose_sheet, skeleton_edges
+from .figures import display_points, error_over_time, error_unit, isodata_step1, pose_sheet, skeleton_edges
 
 MAX_VIEWER_FRAMES = 2400  # longer motions are shown every n-th frame in the viewer
 
@@ -66,8 +66,8 @@ def viewer_data(motion: Motion, keyframes: np.ndarray) -> dict[str, Any]:
     frames = np.arange(0, motion.n_frames, stride)
     if frames[-1] != motion.n_frames - 1:
         frames = np.append(frames, motion.n_frames - 1)
-    original = motion[frames].fk(end_sites=True)
-    rebuilt = reconstruct(motion, keyframes)[frames].fk(end_sites=True)
+    original = display_points(motion[frames])
+    rebuilt = display_points(reconstruct(motion, keyframes)[frames])
     height = motion.height()
     grid = 500.0 / motion.mm_per_unit if motion.mm_per_unit else height / 4
     return {
@@ -77,7 +77,8 @@ def viewer_data(motion: Motion, keyframes: np.ndarray) -> dict[str, Any]:
         "total_frames": motion.n_frames,
         "points": int(original.shape[1]),
         "bones": [list(e) for e in skeleton_edges(motion)],
-        "names": list(motion.joint_names),
+        "dots": bool(motion.markers),
+        "names": list(motion.joint_names[1:] if motion.markers else motion.joint_names),
         "keys": [int(k) for k in keyframes],
         "height": height,
         "floor": float(original[..., 1].min()),

@@ -73,8 +73,25 @@ def _camera(yaw_deg: float = 35.0, pitch_deg: float = 12.0) -> np.ndarray:
     return np.stack([right, up])
 
 
+def display_points(motion: Motion) -> np.ndarray:
+    """``(N, P, 3)`` what figures draw, Y up: joints and End Sites, or a C3D's markers."""
+    pts = motion.points() if motion.markers else motion.fk(end_sites=True)
+    if motion.up_axis == 2:  # Z up -> Y up (a rotation about X)
+        pts = np.stack([pts[..., 0], pts[..., 2], -pts[..., 1]], axis=-1)
+    elif motion.up_axis == 0:
+        pts = np.stack([-pts[..., 1], pts[..., 0], pts[..., 2]], axis=-1)
+    return pts
+
+
+def display_centre(motion: Motion, pts: np.ndarray) -> np.ndarray:
+    """``(N, 3)`` the point each drawing centres on: the root, or a marker cloud's centroid."""
+    return pts.mean(axis=1) if motion.markers else pts[:, 0]
+
+
 def skeleton_edges(motion: Motion) -> list[tuple[int, int]]:
-    """Bones as pairs of indices into ``fk(end_sites=True)``'s points."""
+    """Bones as pairs of indices into ``display_points``; none for a marker cloud."""
+    if motion.markers:
+        return []
     edges = [(int(p), k) for k, p in enumerate(motion.parents) if p >= 0]
     edges += [(int(j), motion.n_joints + e) for e, j in enumerate(motion.end_sites)]
     return edges
@@ -89,11 +106,11 @@ def pose_sheet(motion: Motion, keys: np.ndarray, path: Path, method: str) -> Non
         if len(keys) <= MAX_POSES
         else keys[np.round(np.linspace(0, len(keys) - 1, MAX_POSES)).astype(int)]
     )
-    pts = motion[shown].fk(end_sites=True)
+    pts = display_points(motion[shown])
     cam = _camera()
     edges = skeleton_edges(motion)
-    # each pose centred on its root over the floor, so a walk stays in its cell
-    centred = pts - np.array([1.0, 0.0, 1.0]) * pts[:, :1, :]
+    # each pose centred on its root (a cloud: its centroid) over the floor, so a walk stays in its cell
+    centred = pts - np.array([1.0, 0.0, 1.0]) * display_centre(motion, pts)[:, None, :]
     screen = np.einsum("fpk,sk->fps", centred, cam)
     lo, hi = screen.reshape(-1, 2).min(0), screen.reshape(-1, 2).max(0)
     span = float((hi - lo).max()) * 1.08
@@ -110,7 +127,10 @@ def pose_sheet(motion: Motion, keys: np.ndarray, path: Path, method: str) -> Non
             ax.plot(
                 [s[a, 0], s[b, 0]], [s[a, 1], s[b, 1]], "-", color="#1f4e79", lw=1.4, solid_capstyle="round"
             )
-        ax.plot(s[0, 0], s[0, 1], "o", color="#c0392b", ms=2.5)
+        if motion.markers:
+            ax.plot(s[:, 0], s[:, 1], ".", color="#1f4e79", ms=3)
+        else:
+            ax.plot(s[0, 0], s[0, 1], "o", color="#c0392b", ms=2.5)
         ax.set_xlim(mid[0] - span / 2, mid[0] + span / 2)
         ax.set_ylim(mid[1] - span / 2, mid[1] + span / 2)
         ax.set_aspect("equal")
@@ -120,7 +140,8 @@ def pose_sheet(motion: Motion, keys: np.ndarray, path: Path, method: str) -> Non
     extent_txt = f"{extent:.2f} m" if motion.mm_per_unit else f"{span:.3g} {unit}"
     note = f" (every {len(keys) / len(shown):.1f}th of {len(keys)})" if len(shown) < len(keys) else ""
     fig.suptitle(
-        f"Key poses chosen by {method}{note}; same camera and scale in every cell (cell = {extent_txt})",
+        f"Key {'marker clouds' if motion.markers else 'poses'} chosen by {method}{note}; "
+        f"same camera and scale in every cell (cell = {extent_txt})",
         fontsize=9,
     )
     fig.tight_layout(rect=(0, 0, 1, 0.96))

@@ -53,7 +53,23 @@
     }
   }
 
+  function centreOf(f) {  // the root, or a marker cloud's centroid
+    if (!D.dots) { return point(original, f, 0); }
+    var c = [0, 0, 0];
+    for (var p = 0; p < P; p++) { var v = point(original, f, p); c[0] += v[0]; c[1] += v[1]; c[2] += v[2]; }
+    return [c[0] / P, c[1] / P, c[2] / P];
+  }
+
+  function drawDots(data, f, centre, scale, ox, oy, colour) {
+    ctx.fillStyle = colour;
+    for (var p = 0; p < P; p++) {
+      var s = project(point(data, f, p), centre, scale, ox, oy);
+      ctx.beginPath(); ctx.arc(s[0], s[1], 2.5, 0, 2 * Math.PI); ctx.fill();
+    }
+  }
+
   function drawSkeleton(data, f, centre, scale, ox, oy, colour, width) {
+    if (D.dots) { drawDots(data, f, centre, scale, ox, oy, colour); return; }
     ctx.strokeStyle = colour;
     ctx.lineWidth = width;
     ctx.lineCap = "round";
@@ -77,7 +93,7 @@
   function draw() {
     var w = canvas.width, h = canvas.height, f = state.index;
     ctx.clearRect(0, 0, w, h);
-    var centre = point(original, f, 0);
+    var centre = centreOf(f);
     var side = mode.value === "side";
     var scale = (h * 0.75 / D.height) * state.zoom * (side ? 0.9 : 1.0);
     var oy = h * 0.88;
