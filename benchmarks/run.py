@@ -301,10 +301,12 @@ def bench_batch() -> list[Table]:
             ("2 workers", {"workers": 2}),
             ("dask local, 2 workers", {"dask": "local", "workers": 2}),
         ):
-            out = Path(tmp) / name.replace(" ", "_")
-            start = time.perf_counter()
-            res = run_batch([root], out, stream=devnull, **kw)
-            secs = time.perf_counter() - start
+            secs = float("inf")
+            for attempt in range(2):  # best of two: a batch of a few seconds is at the mercy of noise
+                out = Path(tmp) / f"{name.replace(' ', '_')}_{attempt}"
+                start = time.perf_counter()
+                res = run_batch([root], out, stream=devnull, **kw)
+                secs = min(secs, time.perf_counter() - start)
             frames = sum(int(r["frames"]) for r in res.rows if r["status"] == "ok")
             rate = frames / secs
             base = base or rate

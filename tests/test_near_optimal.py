@@ -11,7 +11,7 @@ from keyposer.methods import near_optimal as no
 from keyposer.methods.curve import insertion_order
 from keyposer.methods.optimal import solve
 from keyposer.methods.segments import SegmentCosts
-from keyposer.rotations import slerp
+from keyposer.reconstruct import double_rate
 
 
 def objective(costs, keys):
@@ -56,26 +56,6 @@ def test_deterministic_exact_count_and_budget():
     assert np.array_equal(own.keyframes, keyposer.extract(m, "near-optimal").keyframes)
     r = keyposer.extract(m, "near-optimal", max_error="0.5%")
     assert keyposer.evaluate(m, r.keyframes)["mean_position_error_percent_height"] <= 0.5
-
-
-def double_rate(motion):
-    """The same motion at twice the frame rate (slerp midpoints between frames)."""
-    n = motion.n_frames
-    rot = np.empty((2 * n - 1, motion.n_joints, 4))
-    rot[0::2] = motion.rotations
-    rot[1::2] = slerp(motion.rotations[:-1], motion.rotations[1:], np.full((n - 1, motion.n_joints), 0.5))
-    root = np.empty((2 * n - 1, 3))
-    root[0::2] = motion.root_translation
-    root[1::2] = 0.5 * (motion.root_translation[:-1] + motion.root_translation[1:])
-    trans = None
-    if motion.translations is not None:
-        trans = np.empty((2 * n - 1, motion.n_joints, 3))
-        trans[0::2] = motion.translations
-        trans[1::2] = 0.5 * (motion.translations[:-1] + motion.translations[1:])
-    fast = motion.with_frames(rot, root, trans)
-    fast.fps = 2 * motion.fps
-    fast.point_mask = None if motion.point_mask is None else np.repeat(motion.point_mask, 2, axis=0)[: 2 * n - 1]
-    return fast
 
 
 def test_own_count_does_not_depend_on_the_frame_rate(real_files):

@@ -24,6 +24,7 @@ from .errors import MotionFileError
 from .io import find_asf, load
 from .methods import METHODS
 from .metrics import Evaluator
+from .reconstruct import double_rate
 
 RATIOS = (0.02, 0.05, 0.1)
 
@@ -98,28 +99,6 @@ def isodata_readings(motion, evaluator, label: str) -> list[dict[str, Any]]:
             }
         )
     return out
-
-
-def double_rate(motion):
-    """The same motion at twice the frame rate (slerp midpoints between frames)."""
-    from .rotations import slerp
-
-    n = motion.n_frames
-    rot = np.empty((2 * n - 1, motion.n_joints, 4))
-    rot[0::2] = motion.rotations
-    rot[1::2] = slerp(motion.rotations[:-1], motion.rotations[1:], np.full((n - 1, motion.n_joints), 0.5))
-    root = np.empty((2 * n - 1, 3))
-    root[0::2] = motion.root_translation
-    root[1::2] = 0.5 * (motion.root_translation[:-1] + motion.root_translation[1:])
-    trans = None
-    if motion.translations is not None:
-        trans = np.empty((2 * n - 1, motion.n_joints, 3))
-        trans[0::2] = motion.translations
-        trans[1::2] = 0.5 * (motion.translations[:-1] + motion.translations[1:])
-    fast = motion.with_frames(rot, root, trans)
-    fast.fps = 2 * motion.fps
-    fast.point_mask = None if motion.point_mask is None else np.repeat(motion.point_mask, 2, axis=0)[: 2 * n - 1]
-    return fast
 
 
 def own_counts(motion, evaluator, label: str, description: str) -> dict[str, Any]:
@@ -385,7 +364,7 @@ def markdown(report: Report, command: str) -> str:
             mm = f"{r['mean_error_mm']:.2f}" if r["mean_error_mm"] is not None else "-"
             w(
                 f"| {r['ratio']:.0%} | {r['method']} | {r['key_count']} | {r['mean_error_pct']:.3f} | "
-                f"{r['max_frame_error_pct']:.3f} | {mm} | {r['angle_deg']:.2f} | {r['keys_per_second']:.2f} | "
+                f"{r['max_frame_error_pct']:.3f} | {mm} | {'-' if r['angle_deg'] is None else format(r['angle_deg'], '.2f')} | {r['keys_per_second']:.2f} | "
                 f"{r['seconds'] * 1000:.1f} |\n"
             )
         w("\n")

@@ -52,3 +52,28 @@ def reconstruct(motion: Motion, keyframes: np.ndarray | list[int]) -> Motion:
     if motion.translations is not None:
         trans = (1 - w[..., None]) * motion.translations[a] + w[..., None] * motion.translations[b]
     return motion.with_frames(rot, root, trans)
+
+
+def double_rate(motion: Motion) -> Motion:
+    """The same motion at twice the frame rate: slerp (and linear) midpoints between frames.
+
+    Used to check that a method's choices do not depend on the frame rate.
+    """
+    n = motion.n_frames
+    rot = np.empty((2 * n - 1, motion.n_joints, 4))
+    rot[0::2] = motion.rotations
+    rot[1::2] = slerp(motion.rotations[:-1], motion.rotations[1:], np.full((n - 1, motion.n_joints), 0.5))
+    root = np.empty((2 * n - 1, 3))
+    root[0::2] = motion.root_translation
+    root[1::2] = 0.5 * (motion.root_translation[:-1] + motion.root_translation[1:])
+    trans = None
+    if motion.translations is not None:
+        trans = np.empty((2 * n - 1, motion.n_joints, 3))
+        trans[0::2] = motion.translations
+        trans[1::2] = 0.5 * (motion.translations[:-1] + motion.translations[1:])
+    fast = motion.with_frames(rot, root, trans)
+    fast.fps = 2 * motion.fps
+    fast.point_mask = (
+        None if motion.point_mask is None else np.repeat(motion.point_mask, 2, axis=0)[: 2 * n - 1]
+    )
+    return fast

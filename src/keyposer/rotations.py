@@ -50,13 +50,28 @@ def euler_to_quat(angles_deg: np.ndarray, order: str) -> np.ndarray:
     BVH convention: ``Zrotation Yrotation Xrotation`` is ``Rz Ry Rx``). For the
     fixed-axis (extrinsic) convention of ASF dofs pass the reversed order and
     reversed angles.
+
+    Each step multiplies by one elementary rotation ``(c, s e_k)`` on the four
+    component arrays: ``(w, v) (c, s e_k) = (w c - s v_k, c v + s (w e_k + v x e_k))``.
     """
-    angles = np.deg2rad(np.asarray(angles_deg, dtype=np.float64))
-    q = np.zeros(angles.shape[:-1] + (4,))
-    q[..., 3] = 1.0
+    half = 0.5 * np.deg2rad(np.asarray(angles_deg, dtype=np.float64))
+    shape = half.shape[:-1]
+    w = np.ones(shape)
+    v = [np.zeros(shape), np.zeros(shape), np.zeros(shape)]
     for i, axis in enumerate(order):
-        q = quat_mul(q, elementary_quat(axis, angles[..., i]))
-    return q
+        k = AXES.index(axis.upper())
+        c, s = np.cos(half[..., i]), np.sin(half[..., i])
+        k1, k2 = (k + 1) % 3, (k + 2) % 3
+        # v x e_k has components: [k] 0, [k1] v[k2], [k2] -v[k1]
+        new_w = w * c - s * v[k]
+        new_vk = c * v[k] + s * w
+        new_vk1 = c * v[k1] + s * v[k2]
+        new_vk2 = c * v[k2] - s * v[k1]
+        w = new_w
+        v[k], v[k1], v[k2] = new_vk, new_vk1, new_vk2
+    out = np.empty(shape + (4,))
+    out[..., 0], out[..., 1], out[..., 2], out[..., 3] = v[0], v[1], v[2], w
+    return out
 
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:

@@ -517,6 +517,12 @@ def nearest_frames(f: Features, starts: np.ndarray, opts: Options) -> np.ndarray
     return np.sort(order[first])
 
 
+def key_frames(f: Features, starts: np.ndarray, opts: Options) -> np.ndarray:
+    """Step 3 and the end frames (unless ``ends=False``)."""
+    keys = nearest_frames(f, starts, opts)
+    return with_ends(keys, len(f.q)) if opts.ends else keys
+
+
 def select(motion: Motion, count: int | None = None, **options: Any) -> Selection:
     opts = Options.from_kwargs(options)
     n = motion.n_frames
@@ -549,19 +555,13 @@ def select(motion: Motion, count: int | None = None, **options: Any) -> Selectio
     starts, final_th = cluster(f, d, k, on, th, opts, iterations, trace)
     if count is not None:
         starts = adjust_count(f, starts, target, opts)
-    keys = nearest_frames(f, starts, opts)
-    if opts.ends:
-        keys = with_ends(keys, n)
+    keys = key_frames(f, starts, opts)
     if count is not None:
         extra = 0
         while len(keys) < count and len(starts) < n:  # a nearest frame coincided with an end
             extra += 1
             starts = adjust_count(f, starts, target + extra, opts)
-            keys = (
-                with_ends(nearest_frames(f, starts, opts), n)
-                if opts.ends
-                else nearest_frames(f, starts, opts)
-            )
+            keys = key_frames(f, starts, opts)
     diag.update(
         iterations=trace.iterations,
         clusters_per_iteration=trace.clusters,
