@@ -18,7 +18,9 @@ programme it
    products.
 
 Each pass costs ``O(N W d)``, linear in the length of the motion for a fixed
-key ratio. The result is never worse than the greedy seed on the objective
+key ratio. On a short motion (``k N G`` at most ``2e7``, with `optimal`'s gap
+bound ``G``) the exact programme is cheaper than the windows, and is run
+instead: there the result *is* `optimal`'s. The result is never worse than the greedy seed on the objective
 (the seed lies inside every window), and it is exactly `optimal` whenever the
 optimum lies within the windows of the seed (checked against `optimal` in the
 tests and the corpus benchmark).
@@ -40,11 +42,13 @@ import numpy as np
 from ..motion import Motion
 from .base import Selection
 from .curve import insertion_order
+from .optimal import solve
 from .segments import SegmentCosts
 
 DEFAULT_TOLERANCE = 0.01  # fraction of body height, RMS over points and frames
 PCA_KEEP = 1.0 - 1e-6  # variance kept by the projection
 LAYER_CHUNK = 512  # layers whose pair costs are held in memory at once
+EXACT_BUDGET = 2e7  # below this many k x N x G table entries the exact programme is the cheaper one
 
 
 def reduced_positions(motion: Motion) -> tuple[np.ndarray, int, int]:
@@ -193,6 +197,13 @@ def refine(costs: SegmentCosts, keys: np.ndarray, max_passes: int = 20) -> tuple
     return keys, passes, total
 
 
+def gap_bound_from(seed: np.ndarray, n: int, k: int) -> int:
+    """`optimal`'s bound on the segment length, with the greedy seed as its `curve` selection."""
+    uniform = np.round(np.linspace(0, n - 1, k)).astype(np.intp)
+    longest = max(int(np.diff(uniform).max()), int(np.diff(seed).max()))
+    return int(min(n - 1, max(math.ceil(4 * (n - 1) / max(k - 1, 1)), longest)))
+
+
 def own_count(costs: SegmentCosts, n_points: int, height: float, tolerance: float) -> tuple[int, list[int]]:
     """Fewest greedy keys whose RMS interpolation error is within ``tolerance * height``."""
     target = (tolerance * height) ** 2 * costs.n * n_points  # a total squared error
@@ -229,7 +240,13 @@ def select(
         order = insertion_order(costs, k)
     seed = np.sort(np.asarray(order[:k], dtype=np.intp))
     seed_objective = float(costs.cost(seed[:-1], seed[1:]).sum())
-    keys, passes, objective = refine(costs, seed, max_passes)
+    gap = gap_bound_from(seed, n, k)
+    if k >= 3 and k * n * gap <= EXACT_BUDGET:  # a short motion: the exact programme is cheaper
+        keys, objective = solve(costs, k, gap)
+        passes, diag["exact"] = 0, True
+    else:
+        keys, passes, objective = refine(costs, seed, max_passes)
+        diag["exact"] = False
     diag.update(
         count=len(keys),
         seed_objective=seed_objective,
