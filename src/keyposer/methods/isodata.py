@@ -43,7 +43,7 @@ class Options:
     # Cluster spread compared with OS: "joint-sum" (sum over joints of RMS distance, the form
     # of eq. 4) or "axis" (max per-axis std, the paper's words). METHOD.md's rule picks the
     # default: the reading under which both split and merge still fire on real motions
-    # (docs/benchmarks.md: joint-sum splits on 52 and merges on 46 of 54 motions, axis on 30 and 28).
+    # (docs/benchmarks.md: joint-sum splits on 58 and merges on 50 of 61 motions, axis on 33 and 31).
     spread: str = "joint-sum"
     reset: str = (
         "centres"  # OS/OC re-set from adjacent "centres" or from frame pairs inside clusters ("members")
