@@ -139,8 +139,9 @@ def export(file: Path, asf: Path | None, fps: float | None, unit: str | None, po
     """Export global joint positions (file units) as CSV: frame,<joint>_x,<joint>_y,..."""
     motion = _load(file, asf, fps, unit)
     _refuse_overwriting_input(positions_out, [file, asf])
-    pos = motion.fk()
-    header = ["frame"] + [f"{name}_{axis}" for name in motion.joint_names for axis in "xyz"]
+    pos = motion.points() if motion.markers else motion.fk()  # a C3D: its markers, not the virtual root
+    names = motion.joint_names[1:] if motion.markers else motion.joint_names
+    header = ["frame"] + [f"{name}_{axis}" for name in names for axis in "xyz"]
     table = np.column_stack([np.arange(motion.n_frames), pos.reshape(motion.n_frames, -1)])
     buf = io.StringIO()
     np.savetxt(
@@ -152,7 +153,9 @@ def export(file: Path, asf: Path | None, fps: float | None, unit: str | None, po
         comments="",
     )
     atomic_write_text(positions_out, buf.getvalue())
-    click.echo(f"wrote {positions_out} ({motion.n_frames} frames x {motion.n_joints} joints)")
+    click.echo(
+        f"wrote {positions_out} ({motion.n_frames} frames x {len(names)} {'markers' if motion.markers else 'joints'})"
+    )
 
 
 def method_options(fn: Callable[..., Any]) -> Callable[..., Any]:

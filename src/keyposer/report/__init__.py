@@ -232,7 +232,7 @@ figcaption {{ color: #555; font-size: 0.85rem; }}
 <body>
 <h1>keyposer report: <span id="file-name">{e(name)}</span></h1>
 <p class="meta">{e(str(motion.source or ""))}<br>{motion.n_frames} frames at {motion.fps:g} fps ({motion.duration:.2f} s),
-{motion.n_joints} joints; <strong>{e(result.method)}</strong> kept {result.count} key-frames
+{f"{motion.n_joints - 1} markers" if motion.markers else f"{motion.n_joints} joints"}; <strong>{e(result.method)}</strong> kept {result.count} key-frames
 ({first["compression_percent"]:.2f}% of the frames); mean position error {_fmt(first.get(err_key))} {e(unit)}.</p>
 
 <h2>Viewer</h2>
