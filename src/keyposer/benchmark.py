@@ -38,12 +38,12 @@ class Corpus:
 
 
 def discover(folders: list[Path] | tuple[Path, ...]) -> tuple[list[tuple[Path, Path | None]], list[str]]:
-    """Every .bvh and .amc below ``folders``; AMC files without a skeleton are skipped."""
+    """Every .bvh, .amc and .c3d below ``folders``; AMC files without a skeleton are skipped."""
     files, skipped = [], []
     for folder in folders:
         for path in sorted(Path(folder).rglob("*")):
             suffix = path.suffix.lower()
-            if suffix == ".bvh":
+            if suffix in (".bvh", ".c3d"):
                 files.append((path, None))
             elif suffix == ".amc":
                 try:
