@@ -1,7 +1,8 @@
 """Fuzzing the readers: every input ends in a Motion or a MotionFileError.
 
 Mutations of real files (truncation at random points, flipped bytes, deleted
-lines, swapped number fields) and random text, 1,000+ cases per reader. Any
+lines, swapped number fields) and random text, 1,000+ cases per reader (BVH,
+ASF/AMC and C3D). Any
 other exception, or a hang (pytest-timeout), fails the test.
 """
 
@@ -9,6 +10,7 @@ from __future__ import annotations
 
 import re
 import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -128,5 +130,27 @@ def test_fuzz_asfamc_reader(data, work):
 
     case()
     print(f"ASF/AMC fuzz: {sum(seen.values())} cases: {seen}")
+    assert sum(seen.values()) >= CASES
+    assert seen["motion"] > 0 and seen["error"] > 0
+
+
+@pytest.mark.timeout(600)
+def test_fuzz_c3d_reader(data, work):
+    base = (data / "hdm05__yz-cnsdqz_dynamic_clustering/HDM_dg_06-03_03_120.c3d").read_bytes()
+    seen = {"motion": 0, "error": 0}
+    target = work / "fuzz.c3d"
+    # binary: flips near the header and parameter section matter most, so bias them there
+    header_flip = st.tuples(st.just("flip"), st.floats(0, 0.05), st.integers(1, 255))
+
+    @FUZZ
+    @given(st.lists(mutation | header_flip, min_size=1, max_size=4))
+    def case(ops):
+        target.write_bytes(mutate(base, ops))
+        seen[outcome(target)] += 1
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the c3d package warns about odd parameters
+        case()
+    print(f"C3D fuzz: {sum(seen.values())} cases: {seen}")
     assert sum(seen.values()) >= CASES
     assert seen["motion"] > 0 and seen["error"] > 0

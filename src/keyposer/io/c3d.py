@@ -11,7 +11,6 @@ plates, EMG) are ignored, with a note.
 
 from __future__ import annotations
 
-import struct
 import warnings as _warnings
 from pathlib import Path
 
@@ -79,7 +78,7 @@ def read_c3d(path: str | Path, fps: float | None = None) -> Motion:
         raise
     except OSError as e:
         raise MotionFileError(path, f"cannot read: {e.strerror or e}") from None
-    except (ValueError, struct.error, AssertionError, IndexError, KeyError, TypeError, EOFError) as e:
+    except Exception as e:  # the c3d package on corrupt bytes raises almost anything
         raise MotionFileError(path, f"corrupt or truncated C3D file: {type(e).__name__}: {e}") from None
     if not frames:
         raise MotionFileError(path, "the file holds no frames")
