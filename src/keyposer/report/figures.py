@@ -165,7 +165,12 @@ def isodata_step1(motion: Motion, params: dict[str, Any], keys: np.ndarray, path
     for k in keys:
         ax.axvline(k / motion.fps, color="#555555", lw=0.6, alpha=0.6)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel("weighted squared quaternion distance (unitless)")
+    unit = motion.unit or "file units"
+    ax.set_ylabel(
+        f"mean squared marker distance ({unit}²)"
+        if motion.markers
+        else "weighted squared quaternion distance (unitless)"
+    )
     ax.set_title(f"isodata step 1: {len(params['segments'])} final segments shaded, key-frames as grey lines")
     ax.set_xlim(0, len(d) / motion.fps)
     ax.legend(loc="lower left", fontsize=8, framealpha=0.9)
