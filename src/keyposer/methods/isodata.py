@@ -93,9 +93,17 @@ class Features:
         flat = self.q.reshape(n, -1)
         zero = np.zeros((1, flat.shape[1]))
         self.p1 = np.concatenate([zero, np.cumsum(flat, axis=0)])
-        self.p2 = np.concatenate([zero, np.cumsum(flat * flat, axis=0)])
         jsq = (self.q * self.q).sum(-1)
         self.pj = np.concatenate([np.zeros((1, jsq.shape[1])), np.cumsum(jsq, axis=0)])
+        self._p2: np.ndarray | None = None
+
+    @property
+    def p2(self) -> np.ndarray:
+        """Prefix sums of squared components: only the per-axis spread (``spread="axis"``) needs them."""
+        if self._p2 is None:
+            flat = self.q.reshape(len(self.q), -1)
+            self._p2 = np.concatenate([np.zeros((1, flat.shape[1])), np.cumsum(flat * flat, axis=0)])
+        return self._p2
 
     def weighted(self, start: int = 0, end: int | None = None) -> np.ndarray:
         """Rows ``start:end`` scaled so that squared Euclidean distance is the weighted distance."""
@@ -234,7 +242,6 @@ def segment_stats(f: Features, starts: np.ndarray, opts: Options) -> Stats:
     per = lengths[:, None]
     sums = f.p1[ends] - f.p1[starts]
     mean = sums / per
-    var = np.maximum((f.p2[ends] - f.p2[starts]) / per - mean**2, 0.0)
     m = mean.reshape((len(starts),) + f.q.shape[1:])
     norms = np.linalg.norm(m, axis=-1, keepdims=True)
     centres = m / np.where(norms > 0, norms, 1.0) if f.unit else m  # quaternions: the normalised mean
@@ -247,6 +254,7 @@ def segment_stats(f: Features, starts: np.ndarray, opts: Options) -> Stats:
     joint_sq = np.maximum(joint_sq, 0.0)
     dispersion = joint_sq @ f.w / lengths
     if opts.spread == "axis":
+        var = np.maximum((f.p2[ends] - f.p2[starts]) / per - mean**2, 0.0)
         spread = np.sqrt(var).max(axis=1)
     else:  # sum over joints of each joint's RMS distance to the centre (the form of eq. 4)
         spread = np.sqrt(joint_sq / per).sum(axis=1)
