@@ -152,3 +152,35 @@ def extract(
     seconds = time.perf_counter() - start
     params.update(sel.diagnostics)
     return Result(np.asarray(sel.keyframes, dtype=np.intp), method, params, seconds)
+
+
+def comparison_row(evaluator: Evaluator, result: Result) -> dict[str, Any]:
+    """One method's line of a comparison: its keys, selection time and every metric."""
+    return {
+        "method": result.method,
+        "keyframes": result.keyframes,
+        "seconds": result.seconds,
+        "metrics": evaluator.evaluate(result.keyframes),
+    }
+
+
+def compare(
+    motion: Motion,
+    count: int | None = None,
+    ratio: float | None = None,
+    methods: list[str] | None = None,
+    progress: bool = False,
+    evaluator: Evaluator | None = None,
+) -> list[dict[str, Any]]:
+    """Every method (or ``methods``) at the same key count, one row each (``comparison_row``)."""
+    import sys
+
+    from tqdm import tqdm
+
+    evaluator = evaluator or Evaluator(motion)
+    names = list(methods or METHODS)
+    show = progress and sys.stderr.isatty()
+    return [
+        comparison_row(evaluator, extract(motion, name, count=count, ratio=ratio))
+        for name in tqdm(names, desc="methods", disable=not show, leave=False)
+    ]

@@ -126,10 +126,8 @@ def own_counts(motion, evaluator, label: str, description: str) -> dict[str, Any
     }
 
 
-def run_file(path: Path, asf: Path | None, ratios, methods, label: str | None = None) -> list[dict[str, Any]]:
-    """Every method at every ratio on one motion file: one row each."""
-    motion = load(path, asf=asf)
-    evaluator = Evaluator(motion)
+def run_file(motion, evaluator: Evaluator, ratios, methods, label: str) -> list[dict[str, Any]]:
+    """Every method at every ratio on one motion: one row each."""
     rows = []
     for ratio in ratios:
         for name in methods:
@@ -137,7 +135,7 @@ def run_file(path: Path, asf: Path | None, ratios, methods, label: str | None = 
             m = evaluator.evaluate(res.keyframes)
             rows.append(
                 {
-                    "file": label or str(path),
+                    "file": label,
                     "frames": motion.n_frames,
                     "fps": motion.fps,
                     "ratio": ratio,
@@ -173,10 +171,10 @@ def run_corpus(
     for path, asf in tqdm(files, desc="files", disable=not (progress and sys.stderr.isatty())):
         label = path.relative_to(root).as_posix() if root else str(path)
         try:
-            report.rows += run_file(path, asf, ratios, methods, label)
             motion = load(path, asf=asf)
+            evaluator = Evaluator(motion)
+            report.rows += run_file(motion, evaluator, ratios, methods, label)
             if extras and motion.n_frames >= 10:
-                evaluator = Evaluator(motion)
                 report.readings += isodata_readings(motion, evaluator, label)
                 desc = (descriptions or {}).get(label, Path(label).stem)
                 report.own.append(own_counts(motion, evaluator, label, desc))

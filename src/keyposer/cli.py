@@ -19,12 +19,12 @@ import click
 import numpy as np
 
 from . import __version__
-from .api import Result, extract
+from .api import Result, compare, extract
 from .errors import MotionFileError
 from .io import load
 from .io.atomic import atomic_write_text
 from .methods import METHODS
-from .metrics import Evaluator, evaluate
+from .metrics import evaluate
 from .motion import Motion
 from .output import keys_document, to_jsonable
 from .reconstruct import check_keyframes
@@ -309,7 +309,10 @@ def compare_cmd(file, asf, fps, unit, count, ratio, as_json) -> None:
     if (count is None) == (ratio is None):
         raise MotionFileError(file, "compare needs exactly one of --count or --ratio")
     motion = _load(file, asf, fps, unit)
-    rows = compare(motion, count=count, ratio=ratio, progress=not as_json)
+    try:
+        rows = compare(motion, count=count, ratio=ratio, progress=not as_json)
+    except ValueError as e:
+        raise MotionFileError(motion.source, str(e)) from None
     if as_json:
         click.echo(json.dumps(to_jsonable(rows), indent=2))
         return
@@ -324,28 +327,6 @@ def compare_cmd(file, asf, fps, unit, count, ratio, as_json) -> None:
             f"{r['method']:14s} {m['key_count']:5d} {m['mean_position_error' + suffix]:9.3f} "
             f"{m['max_frame_position_error' + suffix]:12.3f} {_num(m['mean_angle_error_deg']):>10s} {r['seconds']:9.4f}"
         )
-
-
-def compare(
-    motion: Motion, count=None, ratio=None, methods=None, progress: bool = False
-) -> list[dict[str, Any]]:
-    """Run every method at the same count; one row each."""
-    from tqdm import tqdm
-
-    evaluator = Evaluator(motion)
-    names = list(methods or METHODS)
-    rows = []
-    for name in tqdm(names, desc="methods", disable=not (progress and sys.stderr.isatty()), leave=False):
-        result = _extract(motion, name, count, ratio, None, ())
-        rows.append(
-            {
-                "method": name,
-                "keyframes": result.keyframes,
-                "seconds": result.seconds,
-                "metrics": evaluator.evaluate(result.keyframes),
-            }
-        )
-    return rows
 
 
 @main.command("bench")

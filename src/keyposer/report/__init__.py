@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from ..api import Result, extract
+from .. import api
+from ..api import Result, comparison_row, extract
 from ..io.atomic import atomic_write_text
 from ..io.bvh import write_bvh
 from ..methods import METHODS
@@ -131,25 +132,10 @@ def write_report(
     )
     result = extract(motion, method, count=count, ratio=ratio, max_error=max_error, **options)
     evaluator = Evaluator(motion)
-    rows = [
-        {
-            "method": method,
-            "keyframes": result.keyframes,
-            "seconds": result.seconds,
-            "metrics": evaluator.evaluate(result.keyframes),
-        }
-    ]
+    rows = [comparison_row(evaluator, result)]
     steps.update()
     for name in others:  # every other method at the same key count
-        r = extract(motion, name, count=result.count)
-        rows.append(
-            {
-                "method": name,
-                "keyframes": r.keyframes,
-                "seconds": r.seconds,
-                "metrics": evaluator.evaluate(r.keyframes),
-            }
-        )
+        rows += api.compare(motion, count=result.count, methods=[name], evaluator=evaluator)
         steps.update()
     curves = {r["method"]: evaluator.frame_errors(r["keyframes"]) for r in rows}
     keys = {r["method"]: r["keyframes"] for r in rows}
