@@ -27,8 +27,8 @@ from pathlib import Path
 from typing import Any
 
 from .errors import MotionFileError
+from .io import MOTION_SUFFIXES
 
-MOTION_SUFFIXES = (".bvh", ".amc", ".c3d")
 COLUMNS = [
     "path",
     "format",

@@ -29,14 +29,6 @@ from .reconstruct import double_rate
 RATIOS = (0.02, 0.05, 0.1)
 
 
-@dataclass
-class Corpus:
-    """Motion files to benchmark (with their skeletons), and what was left out."""
-
-    files: list[tuple[Path, Path | None]]
-    skipped: list[str] = field(default_factory=list)
-
-
 def discover(folders: list[Path] | tuple[Path, ...]) -> tuple[list[tuple[Path, Path | None]], list[str]]:
     """Every .bvh, .amc and .c3d below ``folders``; AMC files without a skeleton are skipped."""
     files, skipped = [], []

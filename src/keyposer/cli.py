@@ -6,6 +6,7 @@ file, the line or frame and what is wrong, and exits with status 2.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import functools
 import io
@@ -60,6 +61,17 @@ def motion_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     return click.argument("file", type=click.Path(path_type=Path))(fn)
 
 
+@contextlib.contextmanager
+def _input_errors(source: str | None):
+    """A bad option or count (ValueError, TypeError from the library) as an input error of ``source``."""
+    try:
+        yield
+    except MotionFileError:
+        raise
+    except (ValueError, TypeError) as e:
+        raise MotionFileError(source, str(e)) from None
+
+
 def _load(file: Path, asf: Path | None, fps: float | None, unit: str | None) -> Motion:
     return load(file, asf=asf, fps=fps, unit=unit)
 
@@ -67,6 +79,7 @@ def _load(file: Path, asf: Path | None, fps: float | None, unit: str | None) -> 
 def motion_info(motion: Motion) -> dict[str, Any]:
     """The facts ``keyposer info`` reports (for a C3D file, "joints" are its markers)."""
     names = motion.joint_names[1:] if motion.markers else motion.joint_names
+    height = motion.height()
     facts = {
         "file": motion.source,
         "format": motion.format,
@@ -76,8 +89,8 @@ def motion_info(motion: Motion) -> dict[str, Any]:
         "joints": len(names),
         "joint_names": list(names),
         "end_sites": len(motion.end_sites),
-        "height": motion.height(),
-        "height_mm": motion.height() * motion.mm_per_unit if motion.mm_per_unit else None,
+        "height": height,
+        "height_mm": height * motion.mm_per_unit if motion.mm_per_unit else None,
         "unit": motion.unit,
         "warnings": list(motion.warnings),
     }
@@ -190,14 +203,10 @@ def parse_settings(settings: tuple[str, ...]) -> dict[str, Any]:
 
 
 def _extract(motion: Motion, method: str, count, ratio, max_error, settings) -> Result:
-    try:
+    with _input_errors(motion.source):
         return extract(
             motion, method, count=count, ratio=ratio, max_error=max_error, **parse_settings(settings)
         )
-    except (ValueError, TypeError) as e:
-        if isinstance(e, MotionFileError):
-            raise
-        raise MotionFileError(motion.source, str(e)) from None
 
 
 @main.command("extract")
@@ -309,10 +318,8 @@ def compare_cmd(file, asf, fps, unit, count, ratio, as_json) -> None:
     if (count is None) == (ratio is None):
         raise MotionFileError(file, "compare needs exactly one of --count or --ratio")
     motion = _load(file, asf, fps, unit)
-    try:
+    with _input_errors(motion.source):
         rows = compare(motion, count=count, ratio=ratio, progress=not as_json)
-    except ValueError as e:
-        raise MotionFileError(motion.source, str(e)) from None
     if as_json:
         click.echo(json.dumps(to_jsonable(rows), indent=2))
         return
@@ -423,7 +430,7 @@ def report_cmd(file, asf, fps, unit, method, count, ratio, max_error, settings, 
     from .report import write_report
 
     motion = _load(file, asf, fps, unit)
-    try:
+    with _input_errors(motion.source):
         result = write_report(
             motion,
             out_dir,
@@ -434,10 +441,6 @@ def report_cmd(file, asf, fps, unit, method, count, ratio, max_error, settings, 
             compare=compare,
             **parse_settings(settings),
         )
-    except (ValueError, TypeError) as e:
-        if isinstance(e, MotionFileError):
-            raise
-        raise MotionFileError(motion.source, str(e)) from None
     click.echo(f"{method}: {result.count} key-frames of {motion.n_frames}; open {out_dir / 'index.html'}")
 
 

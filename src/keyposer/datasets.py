@@ -13,6 +13,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+from .io import MOTION_SUFFIXES
+
 ENV_VAR = "KEYPOSER_DATA"
 
 # AMC files whose skeleton lives in another folder (SOURCES.md says which), and
@@ -87,7 +89,7 @@ def motion_files(root: Path | None = None, with_skeleton_only: bool = True) -> l
     facts = _sources_table(root)
     out = []
     for path in sorted(root.rglob("*")):
-        if path.suffix.lower() not in (".bvh", ".amc", ".c3d") or not path.is_file():
+        if path.suffix.lower() not in MOTION_SUFFIXES or not path.is_file():
             continue
         rel = path.relative_to(root).as_posix()
         if with_skeleton_only and rel in NO_SKELETON:

@@ -134,12 +134,3 @@ def quat_angle(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
     """Geodesic angle (radians) between rotations, sign-independent."""
     dot = np.abs(np.sum(q0 * q1, axis=-1))
     return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
-
-
-def matrix_to_quat(m: np.ndarray) -> np.ndarray:
-    """Rotation matrices (..., 3, 3) to unit quaternions (scipy does it robustly)."""
-    from scipy.spatial.transform import Rotation
-
-    shape = m.shape[:-2]
-    q = Rotation.from_matrix(m.reshape(-1, 3, 3)).as_quat()
-    return q.reshape(shape + (4,))

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import MotionFileError
-from ..motion import Motion
+from ..motion import MM_PER_UNIT, Motion
 from ..rotations import euler_to_quat, sign_consistent
 from .atomic import atomic_write_text
 
@@ -25,7 +25,6 @@ _POS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
 _MOTION_RE = re.compile(r"^[ \t]*MOTION[ \t]*$", re.MULTILINE)
 _FRAMES_RE = re.compile(r"^[ \t]*Frames:[ \t]*(\S+)[ \t]*$")
 _FTIME_RE = re.compile(r"^[ \t]*Frame[ \t]+Time:[ \t]*(\S+)[ \t]*$")
-_LOADTXT_ROW = re.compile(r"at row (\d+)")
 
 
 class _Header:
@@ -218,8 +217,6 @@ def read_bvh(path: str | Path, fps: float | None = None, unit: str | None = None
         unit: the length unit of the file (``"cm"``, ``"mm"``, ``"m"``,
             ``"inch"``) when the caller knows it; BVH itself does not say.
     """
-    from ..motion import MM_PER_UNIT
-
     path = Path(path)
     try:
         text = path.read_bytes().decode("utf-8", errors="replace")
@@ -294,8 +291,6 @@ def read_bvh(path: str | Path, fps: float | None = None, unit: str | None = None
 def _to_motion(
     path: Path, h: _Header, values: np.ndarray, fps: float, unit: str | None, warnings: list[str]
 ) -> Motion:
-    from ..motion import MM_PER_UNIT
-
     n, j = values.shape[0], len(h.names)
     offsets = np.asarray(h.offsets, dtype=np.float64)
     rotations = np.zeros((n, j, 4))

@@ -224,14 +224,19 @@ class Stats:
     spread: np.ndarray  # (S,) compared with OS (see Options.spread)
 
 
+def _normalised(m: np.ndarray, unit: bool) -> np.ndarray:
+    """Quaternion means back onto the unit sphere, per joint (marker positions stay as they are)."""
+    if not unit:
+        return m
+    norms = np.linalg.norm(m, axis=-1, keepdims=True)
+    return m / np.where(norms > 0, norms, 1.0)
+
+
 def segment_centres(f: Features, starts: np.ndarray) -> np.ndarray:
     """``(S, J, 4)`` per-joint normalised mean of each segment (prefix sums: ``O(S D)``)."""
     ends = np.append(starts[1:], len(f.q))
     m = ((f.p1[ends] - f.p1[starts]) / (ends - starts)[:, None]).reshape((len(starts),) + f.q.shape[1:])
-    if not f.unit:
-        return m
-    norms = np.linalg.norm(m, axis=-1, keepdims=True)
-    return m / np.where(norms > 0, norms, 1.0)
+    return _normalised(m, f.unit)
 
 
 def segment_stats(f: Features, starts: np.ndarray, opts: Options) -> Stats:
@@ -243,8 +248,7 @@ def segment_stats(f: Features, starts: np.ndarray, opts: Options) -> Stats:
     sums = f.p1[ends] - f.p1[starts]
     mean = sums / per
     m = mean.reshape((len(starts),) + f.q.shape[1:])
-    norms = np.linalg.norm(m, axis=-1, keepdims=True)
-    centres = m / np.where(norms > 0, norms, 1.0) if f.unit else m  # quaternions: the normalised mean
+    centres = _normalised(m, f.unit)
     # sum over members of |F_u,t - c_t|^2 = sum |F|^2 - 2 c . sum F + n |c|^2, per joint
     joint_sq = (
         (f.pj[ends] - f.pj[starts])
@@ -305,11 +309,7 @@ def refine_boundaries(f: Features, starts: np.ndarray, opts: Options, passes: in
 
 
 def _centre(total: np.ndarray, length: int, shape: tuple[int, ...], unit: bool = True) -> np.ndarray:
-    m = (total / length).reshape(shape)
-    if not unit:
-        return m
-    norms = np.linalg.norm(m, axis=-1, keepdims=True)
-    return m / np.where(norms > 0, norms, 1.0)
+    return _normalised((total / length).reshape(shape), unit)
 
 
 def absorb_small(f: Features, starts: np.ndarray, on: int, opts: Options) -> tuple[np.ndarray, int]:

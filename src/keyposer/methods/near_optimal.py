@@ -42,7 +42,7 @@ import numpy as np
 from ..motion import Motion
 from .base import Selection
 from .curve import insertion_order
-from .optimal import solve
+from .optimal import gap_bound, solve
 from .segments import SegmentCosts
 
 DEFAULT_TOLERANCE = 0.01  # fraction of body height, RMS over points and frames
@@ -197,13 +197,6 @@ def refine(costs: SegmentCosts, keys: np.ndarray, max_passes: int = 20) -> tuple
     return keys, passes, total
 
 
-def gap_bound_from(seed: np.ndarray, n: int, k: int) -> int:
-    """`optimal`'s bound on the segment length, with the greedy seed as its `curve` selection."""
-    uniform = np.round(np.linspace(0, n - 1, k)).astype(np.intp)
-    longest = max(int(np.diff(uniform).max()), int(np.diff(seed).max()))
-    return int(min(n - 1, max(math.ceil(4 * (n - 1) / max(k - 1, 1)), longest)))
-
-
 def own_count(costs: SegmentCosts, n_points: int, height: float, tolerance: float) -> tuple[int, list[int]]:
     """Fewest greedy keys whose RMS interpolation error is within ``tolerance * height``."""
     target = (tolerance * height) ** 2 * costs.n * n_points  # a total squared error
@@ -240,7 +233,7 @@ def select(
         order = insertion_order(costs, k)
     seed = np.sort(np.asarray(order[:k], dtype=np.intp))
     seed_objective = float(costs.cost(seed[:-1], seed[1:]).sum())
-    gap = gap_bound_from(seed, n, k)
+    gap = gap_bound(costs, k, seed)
     if k >= 3 and k * n * gap <= EXACT_BUDGET:  # a short motion: the exact programme is cheaper
         keys, objective = solve(costs, k, gap)
         passes, diag["exact"] = 0, True

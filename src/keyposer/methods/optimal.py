@@ -23,10 +23,11 @@ from .curve import insertion_order
 from .segments import SegmentCosts
 
 
-def gap_bound(costs: SegmentCosts, k: int) -> int:
+def gap_bound(costs: SegmentCosts, k: int, greedy: np.ndarray | None = None) -> int:
+    """The segment-length bound G (module docs); ``greedy``: `curve`'s k keys, if already known."""
     n = costs.n
     uniform = np.round(np.linspace(0, n - 1, k)).astype(np.intp)
-    greedy = np.sort(insertion_order(costs, k))
+    greedy = np.sort(insertion_order(costs, k)) if greedy is None else np.sort(greedy)
     longest = max(int(np.diff(uniform).max()), int(np.diff(greedy).max()))
     return int(min(n - 1, max(int(np.ceil(4 * (n - 1) / (k - 1))), longest)))
 
