@@ -132,7 +132,7 @@ def test_thresholds_are_reset_after_a_round():
     if p["splits"] + p["merges"]:
         assert p["resets"] >= 1 and p["threshold_history"]
     f = iso.features(m, iso.Options())
-    d = iso.weighted_dist(f, f.q[:-1], f.q[1:])
+    d = iso.weighted_dist(f, f.x[:-1], f.x[1:])
     starts = np.array([0, 60, 68, 128, 136, 196])
     st = iso.segment_stats(f, starts, iso.Options())
     th = iso.reset_thresholds(f, starts, d, iso.Options())

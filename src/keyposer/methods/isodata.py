@@ -7,12 +7,13 @@ ours where the paper is silent is a named option below, with METHOD.md's
 default.
 
 Segments are contiguous runs of frames, held as the array of their first
-frames; per-segment sums come from ``np.add.reduceat``, so each iteration is
+frames; per-segment sums come from prefix sums over frames, so each iteration is
 vectorised over frames and loops only over clusters.
 """
 
 from __future__ import annotations
 
+import heapq
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -79,36 +80,54 @@ class Options:
 # -- features and distances ------------------------------------------------
 
 
+def _prefix(a: np.ndarray) -> np.ndarray:
+    """Prefix sums over frames with a leading zero row: ``p[e] - p[s]`` sums rows ``s..e-1``."""
+    out = np.empty((len(a) + 1,) + a.shape[1:])
+    out[0] = 0.0
+    np.cumsum(a, axis=0, out=out[1:])
+    return out
+
+
 @dataclass
 class Features:
     """Per-frame features ``F_i,t`` and prefix sums over frames, so that any
-    contiguous segment's sums cost ``O(D)`` whatever its length."""
+    contiguous segment's sums cost ``O(D)`` whatever its length.
+
+    Built from ``q`` of shape ``(N, J, c)`` (c = 4 quaternion components, or
+    3 marker coordinates). The methods work on ``x``, the same numbers laid
+    out component-major, ``x[i, comp * J + joint]``: a weighted distance is
+    then one matrix-vector product with ``wx``, and per-joint sums are sums of
+    ``c`` contiguous slices, both far cheaper than reducing a short last axis.
+    """
 
     q: np.ndarray  # (N, J, c): sign-consistent quaternions (c = 4), or marker positions (c = 3)
     w: np.ndarray  # (J,) weights, sum 1
     unit: bool = True  # quaternions: a centre is the normalised mean
 
     def __post_init__(self) -> None:
-        n = len(self.q)
-        flat = self.q.reshape(n, -1)
-        zero = np.zeros((1, flat.shape[1]))
-        self.p1 = np.concatenate([zero, np.cumsum(flat, axis=0)])
-        jsq = (self.q * self.q).sum(-1)
-        self.pj = np.concatenate([np.zeros((1, jsq.shape[1])), np.cumsum(jsq, axis=0)])
+        n, j, c = self.q.shape
+        self.joints, self.comps = j, c
+        self.x = np.ascontiguousarray(self.q.transpose(0, 2, 1)).reshape(n, c * j)
+        self.wx = np.tile(np.asarray(self.w, dtype=np.float64), c)  # weight of each column
+        self.p1 = _prefix(self.x)
+        jsq = self.per_joint_dot(self.x, self.x)
+        self.pj = _prefix(jsq)  # per-joint squared norms
+        self.pw = _prefix(jsq @ self.w)  # weighted squared norms
         self._p2: np.ndarray | None = None
+
+    def per_joint_dot(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Each joint's dot product of ``a`` and ``b``: ``(..., c J) -> (..., J)``."""
+        shape = (self.comps, self.joints)
+        return np.einsum(
+            "...cj,...cj->...j", a.reshape(a.shape[:-1] + shape), b.reshape(b.shape[:-1] + shape)
+        )
 
     @property
     def p2(self) -> np.ndarray:
         """Prefix sums of squared components: only the per-axis spread (``spread="axis"``) needs them."""
         if self._p2 is None:
-            flat = self.q.reshape(len(self.q), -1)
-            self._p2 = np.concatenate([np.zeros((1, flat.shape[1])), np.cumsum(flat * flat, axis=0)])
+            self._p2 = _prefix(self.x * self.x)
         return self._p2
-
-    def weighted(self, start: int = 0, end: int | None = None) -> np.ndarray:
-        """Rows ``start:end`` scaled so that squared Euclidean distance is the weighted distance."""
-        q = self.q[start:end]
-        return (q * np.sqrt(self.w)[None, :, None]).reshape(len(q), -1)
 
 
 def features(motion: Motion, opts: Options) -> Features:
@@ -129,13 +148,16 @@ def features(motion: Motion, opts: Options) -> Features:
 
 
 def weighted_dist(f: Features, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``sum_t w_t |a_t - b_t|^2`` over the last two axes (eq. 5)."""
-    return np.einsum("...jk,j->...", (a - b) ** 2, f.w)
+    """``sum_t w_t |a_t - b_t|^2`` for rows of ``x`` layout (eq. 5)."""
+    diff = a - b
+    diff *= diff
+    return diff @ f.wx
 
 
-def joint_sum_dist(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``sum_t |a_t - b_t|`` (eq. 4)."""
-    return np.linalg.norm(a - b, axis=-1).sum(axis=-1)
+def joint_sum_dist(f: Features, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``sum_t |a_t - b_t|`` for rows of ``x`` layout (eq. 4)."""
+    diff = a - b
+    return np.sqrt(f.per_joint_dot(diff, diff)).sum(axis=-1)
 
 
 # -- step 1 ----------------------------------------------------------------
@@ -182,7 +204,13 @@ class Thresholds:
 
 
 def thresholds_from(
-    d: np.ndarray, a: np.ndarray, b: np.ndarray, how: str, opts: Options
+    f: Features,
+    d: np.ndarray,
+    a: np.ndarray,
+    b: np.ndarray,
+    how: str,
+    opts: Options,
+    upper: np.ndarray | None = None,
 ) -> Thresholds | None:
     """Step-1 rule on distances ``d[i]`` between items ``a[i]`` and ``b[i]``.
 
@@ -191,14 +219,14 @@ def thresholds_from(
     """
     if len(d) < 2:
         return None
-    upper = split_distances(d, how)
+    upper = split_distances(d, how) if upper is None else upper
     if not upper.any():
         return None
     idx = np.flatnonzero(upper)
     i = int(idx[np.argmin(d[idx])])
     return Thresholds(
         dt=float(d[i]),
-        os=float(joint_sum_dist(a[i], b[i])) * opts.os_scale,
+        os=float(joint_sum_dist(f, a[i], b[i])) * opts.os_scale,
         oc=float(d[i]) * opts.oc_scale,
         pair=(i, i + 1),
     )
@@ -219,42 +247,41 @@ def derived_k(n: int, on: int, d: np.ndarray, upper: np.ndarray, rule: str | int
 @dataclass
 class Stats:
     lengths: np.ndarray  # (S,)
-    centres: np.ndarray  # (S, J, 4)
+    centres: np.ndarray  # (S, D) in the layout of Features.x
     dispersion: np.ndarray  # (S,) mean weighted distance of members to the centre
     spread: np.ndarray  # (S,) compared with OS (see Options.spread)
 
 
-def _normalised(m: np.ndarray, unit: bool) -> np.ndarray:
-    """Quaternion means back onto the unit sphere, per joint (marker positions stay as they are)."""
-    if not unit:
+def _normalised(f: Features, m: np.ndarray) -> np.ndarray:
+    """Quaternion means ``(..., D)`` back onto the unit sphere, per joint (marker positions stay as they are)."""
+    if not f.unit:
         return m
-    norms = np.linalg.norm(m, axis=-1, keepdims=True)
-    return m / np.where(norms > 0, norms, 1.0)
+    m3 = m.reshape(m.shape[:-1] + (f.comps, f.joints))
+    norm_sq = np.einsum("...cj,...cj->...j", m3, m3)
+    norm_sq[norm_sq == 0] = 1.0
+    return (m3 / np.sqrt(norm_sq)[..., None, :]).reshape(m.shape)
 
 
 def segment_centres(f: Features, starts: np.ndarray) -> np.ndarray:
-    """``(S, J, 4)`` per-joint normalised mean of each segment (prefix sums: ``O(S D)``)."""
-    ends = np.append(starts[1:], len(f.q))
-    m = ((f.p1[ends] - f.p1[starts]) / (ends - starts)[:, None]).reshape((len(starts),) + f.q.shape[1:])
-    return _normalised(m, f.unit)
+    """``(S, D)`` per-joint normalised mean of each segment (prefix sums: ``O(S D)``)."""
+    ends = np.append(starts[1:], len(f.x))
+    sums = f.p1[ends]
+    sums -= f.p1[starts]
+    sums /= (ends - starts)[:, None]
+    return _normalised(f, sums)
 
 
 def segment_stats(f: Features, starts: np.ndarray, opts: Options) -> Stats:
     """Centres, dispersions and spreads of the segments, from prefix sums: ``O(S D)``."""
-    n = len(f.q)
+    n = len(f.x)
     ends = np.append(starts[1:], n)
     lengths = ends - starts
     per = lengths[:, None]
     sums = f.p1[ends] - f.p1[starts]
     mean = sums / per
-    m = mean.reshape((len(starts),) + f.q.shape[1:])
-    centres = _normalised(m, f.unit)
+    centres = _normalised(f, mean)
     # sum over members of |F_u,t - c_t|^2 = sum |F|^2 - 2 c . sum F + n |c|^2, per joint
-    joint_sq = (
-        (f.pj[ends] - f.pj[starts])
-        - 2 * np.einsum("sjk,sjk->sj", centres, sums.reshape(m.shape))
-        + per * (centres**2).sum(-1)
-    )
+    joint_sq = (f.pj[ends] - f.pj[starts]) + f.per_joint_dot(centres, per * centres - 2 * sums)
     joint_sq = np.maximum(joint_sq, 0.0)
     dispersion = joint_sq @ f.w / lengths
     if opts.spread == "axis":
@@ -282,18 +309,17 @@ def initial_starts(d: np.ndarray, n: int, k: int, how: str) -> np.ndarray:
 
 def refine_boundaries(f: Features, starts: np.ndarray, opts: Options, passes: int) -> tuple[np.ndarray, int]:
     """Move frames at segment boundaries to the neighbour whose centre is nearer."""
-    n = len(f.q)
+    n = len(f.x)
     moved_total = 0
     for _ in range(passes):
         if len(starts) < 2:
             break
         centres = segment_centres(f, starts)
         b = starts[1:]  # boundary s sits between segment s (ends at b-1) and s+1 (starts at b)
-        c_left, c_right = centres[:-1], centres[1:]
-        last = f.q[b - 1]
-        first = f.q[b]
-        left_to_right = weighted_dist(f, last, c_right) < weighted_dist(f, last, c_left)
-        right_to_left = weighted_dist(f, first, c_left) < weighted_dist(f, first, c_right)
+        # dist[i, j, s]: frame (i = 0: last of segment s, 1: first of s+1) to centre (j = 0: s, 1: s+1)
+        dist = weighted_dist(f, f.x[np.stack([b - 1, b])][:, None], np.stack([centres[:-1], centres[1:]]))
+        left_to_right = dist[0, 1] < dist[0, 0]
+        right_to_left = dist[1, 0] < dist[1, 1]
         delta = np.where(left_to_right, -1, np.where(right_to_left, 1, 0))
         new = b + delta
         bounds = np.concatenate([[0], new, [n]])
@@ -308,68 +334,74 @@ def refine_boundaries(f: Features, starts: np.ndarray, opts: Options, passes: in
     return starts, moved_total
 
 
-def _centre(total: np.ndarray, length: int, shape: tuple[int, ...], unit: bool = True) -> np.ndarray:
-    return _normalised((total / length).reshape(shape), unit)
-
-
 def absorb_small(f: Features, starts: np.ndarray, on: int, opts: Options) -> tuple[np.ndarray, int]:
     """Merge segments shorter than ON frames into the neighbour with the nearer centre.
 
-    The smallest goes first; merged segments keep running sums and only the
-    merged centre is recomputed, so each merge costs ``O(S + D)``.
+    The smallest goes first (the earliest among equals). Segments are a linked
+    list with running sums and a heap of the small ones, so each merge costs
+    ``O(D + log S)``: only the merged centre is recomputed.
     """
-    n = len(f.q)
-    ends = np.append(starts[1:], n)
-    lengths = ends - starts
+    lengths = np.diff(np.append(starts, len(f.x)))
     if len(starts) < 2 or lengths.min() >= on:
         return starts, 0
-    sums = f.p1[ends] - f.p1[starts]
+    sums = f.p1[np.append(starts[1:], len(f.x))] - f.p1[starts]
     centres = segment_centres(f, starts)
-    shape = f.q.shape[1:]
-    starts = starts.copy()
+    size = lengths.tolist()
+    count = len(size)
+    prev = list(range(-1, count - 1))
+    nxt = list(range(1, count + 1))
+    nxt[-1] = -1
+    alive = np.ones(count, dtype=bool)
+    small = [(size[s], s) for s in range(count) if size[s] < on]
+    heapq.heapify(small)
     absorbed = 0
-    while len(starts) > 1:
-        small = np.flatnonzero(lengths < on)
-        if len(small) == 0:
-            break
-        s = int(small[np.argmin(lengths[small])])
-        if s == 0:
-            into = 1
-        elif s == len(starts) - 1:
-            into = s - 1
+    while small and count > 1:
+        length, s = heapq.heappop(small)
+        if not alive[s] or size[s] != length:
+            continue  # merged away, or grown since it was pushed
+        left, right = prev[s], nxt[s]
+        if left < 0 or right < 0:
+            into = right if left < 0 else left
         else:
-            d_left, d_right = weighted_dist(f, centres[s], centres[[s - 1, s + 1]])
-            into = s - 1 if d_left <= d_right else s + 1
+            d_left, d_right = weighted_dist(f, centres[[left, right]], centres[s])
+            into = left if d_left <= d_right else right
         keep, gone = min(s, into), max(s, into)
         sums[keep] += sums[gone]
-        lengths[keep] += lengths[gone]
-        centres[keep] = _centre(sums[keep], lengths[keep], shape, f.unit)
-        sums = np.delete(sums, gone, axis=0)
-        lengths = np.delete(lengths, gone)
-        centres = np.delete(centres, gone, axis=0)
-        starts = np.delete(starts, gone)  # the boundary between them
+        size[keep] += size[gone]
+        centres[keep] = _normalised(f, sums[keep] / size[keep])
+        alive[gone] = False
+        nxt[keep] = nxt[gone]
+        if nxt[gone] >= 0:
+            prev[nxt[gone]] = keep
+        count -= 1
         absorbed += 1
-    return starts, absorbed
+        if size[keep] < on:
+            heapq.heappush(small, (size[keep], keep))
+    return starts[alive], absorbed
 
 
 def best_cut(f: Features, start: int, end: int, min_len: int) -> int | None:
-    """The cut in ``[start, end)`` minimising the halves' total within-segment SSE."""
-    x = f.weighted(start, end)
-    n = len(x)
+    """The cut in ``[start, end)`` minimising the halves' total within-segment weighted SSE.
+
+    From the prefix sums: ``SSE = sum w |F|^2 - |sum F|_w^2 / n`` for each half.
+    """
+    n = end - start
     if n < 2 * min_len:
         return None
-    c1 = np.cumsum(x, axis=0)
-    c2 = np.cumsum((x * x).sum(1))
-    k = np.arange(min_len, n - min_len + 1)  # left half = x[:k]
-    left = c2[k - 1] - (c1[k - 1] ** 2).sum(1) / k
-    tot1 = c1[-1]
-    right = (c2[-1] - c2[k - 1]) - ((tot1 - c1[k - 1]) ** 2).sum(1) / (n - k)
-    return start + int(k[np.argmin(left + right)])
+    k = np.arange(min_len, n - min_len + 1)  # left half = frames start .. start + k - 1
+    left_sum = f.p1[start + k] - f.p1[start]
+    right_sum = (f.p1[end] - f.p1[start]) - left_sum
+    left_sq = f.pw[start + k] - f.pw[start]
+    right_sq = (f.pw[end] - f.pw[start]) - left_sq
+    left_sum *= left_sum
+    right_sum *= right_sum
+    sse = left_sq - (left_sum @ f.wx) / k + right_sq - (right_sum @ f.wx) / (n - k)
+    return start + int(k[np.argmin(sse)])
 
 
 def split_step(f: Features, starts: np.ndarray, st: Stats, th: Thresholds, on: int) -> tuple[np.ndarray, int]:
     """Split every cluster whose dispersion is above the mean and whose spread is above OS."""
-    n = len(f.q)
+    n = len(f.x)
     ends = np.append(starts[1:], n)
     candidates = np.flatnonzero((st.dispersion > st.dispersion.mean()) & (st.spread > th.os))
     cuts = []
@@ -407,11 +439,11 @@ def reset_thresholds(f: Features, starts: np.ndarray, d: np.ndarray, opts: Optio
             return None
         c = segment_centres(f, starts)
         dist = weighted_dist(f, c[:-1], c[1:])
-        return thresholds_from(dist, c[:-1], c[1:], opts.split, opts)
+        return thresholds_from(f, dist, c[:-1], c[1:], opts.split, opts)
     inside = np.ones(len(d), dtype=bool)
     inside[starts[1:] - 1] = False  # pair (i, i+1) straddles a boundary when i+1 starts a segment
     idx = np.flatnonzero(inside)
-    th = thresholds_from(d[idx], f.q[idx], f.q[idx + 1], opts.split, opts)
+    th = thresholds_from(f, d[idx], f.x[idx], f.x[idx + 1], opts.split, opts)
     if th is not None and th.pair is not None:
         i = int(idx[th.pair[0]])
         th.pair = (i, i + 1)
@@ -439,7 +471,7 @@ def cluster(
     f: Features, d: np.ndarray, k: int, on: int, th: Thresholds, opts: Options, iterations: int, trace: Trace
 ):
     """Step 2: temporally ordered ISODATA. Returns the final segment starts."""
-    n = len(f.q)
+    n = len(f.x)
     starts = initial_starts(d, n, k, opts.init)
     trace.clusters.append(len(starts))
     for it in range(1, iterations + 1):
@@ -483,7 +515,7 @@ def adjust_count(f: Features, starts: np.ndarray, target: int, opts: Options) ->
     Works in rounds of disjoint merges, or of splits of distinct segments, so a
     far target takes a few rounds rather than one round per segment.
     """
-    n = len(f.q)
+    n = len(f.x)
     target = max(1, min(target, n))
     while len(starts) > target:
         c = segment_centres(f, starts)
@@ -517,8 +549,8 @@ def adjust_count(f: Features, starts: np.ndarray, target: int, opts: Options) ->
 
 def nearest_frames(f: Features, starts: np.ndarray, opts: Options) -> np.ndarray:
     """Step 3: in each segment, the frame nearest its centre."""
-    lengths = np.diff(np.append(starts, len(f.q)))
-    dist = weighted_dist(f, f.q, np.repeat(segment_centres(f, starts), lengths, axis=0))
+    lengths = np.diff(np.append(starts, len(f.x)))
+    dist = weighted_dist(f, f.x, np.repeat(segment_centres(f, starts), lengths, axis=0))
     seg = np.repeat(np.arange(len(starts)), lengths)
     order = np.lexsort((dist, seg))  # by segment, then distance: first of each segment wins
     first = np.concatenate([[0], np.cumsum(lengths)[:-1]])
@@ -528,7 +560,7 @@ def nearest_frames(f: Features, starts: np.ndarray, opts: Options) -> np.ndarray
 def key_frames(f: Features, starts: np.ndarray, opts: Options) -> np.ndarray:
     """Step 3 and the end frames (unless ``ends=False``)."""
     keys = nearest_frames(f, starts, opts)
-    return with_ends(keys, len(f.q)) if opts.ends else keys
+    return with_ends(keys, len(f.x)) if opts.ends else keys
 
 
 def select(motion: Motion, count: int | None = None, **options: Any) -> Selection:
@@ -540,15 +572,15 @@ def select(motion: Motion, count: int | None = None, **options: Any) -> Selectio
         diag.update(reason="two frames or fewer: the end frames are the key-frames")
         return Selection(np.arange(n), diag)
     f = features(motion, opts)
-    d = weighted_dist(f, f.q[:-1], f.q[1:])  # adjacent-frame distances, eq. 5
-    th = thresholds_from(d, f.q[:-1], f.q[1:], opts.split, opts)
+    d = weighted_dist(f, f.x[:-1], f.x[1:])  # adjacent-frame distances, eq. 5
+    upper = split_distances(d, opts.split)
+    th = thresholds_from(f, d, f.x[:-1], f.x[1:], opts.split, opts, upper)
     if th is None or float(d.max()) <= 0:
         diag.update(reason="no change between frames splits into two classes: only the end frames")
         return Selection(np.array([0, n - 1]), diag)
     if count is not None and opts.ends and count <= 2:
         diag.update(reason=f"a count of {count}: the end frames")
         return Selection(np.array([0, n - 1])[:count], diag)
-    upper = split_distances(d, opts.split)
     k = derived_k(n, on, d, upper, opts.k_rule)
     target = None
     if count is not None:  # a target count drives the schedule
