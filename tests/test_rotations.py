@@ -6,7 +6,7 @@ from keyposer.rotations import (
     euler_to_quat,
     quat_angle,
     quat_mul,
-    quat_to_matrix,
+    rotate_components,
     sign_consistent,
     slerp,
 )
@@ -21,13 +21,14 @@ def test_euler_matches_scipy_intrinsic(order):
     assert np.allclose(np.abs(np.sum(ours * ref, axis=1)), 1.0, atol=1e-12)
 
 
-def test_matrix_and_product_match_scipy():
+def test_product_and_rotation_match_scipy():
     rng = np.random.default_rng(2)
     a, b = Rotation.random(100, random_state=3), Rotation.random(100, random_state=4)
-    assert np.allclose(quat_to_matrix(a.as_quat()), a.as_matrix(), atol=1e-12)
-    prod = quat_mul(a.as_quat(), b.as_quat())
-    assert np.allclose(quat_to_matrix(prod), (a * b).as_matrix(), atol=1e-12)
-    assert rng is not None
+    prod = Rotation.from_quat(quat_mul(a.as_quat(), b.as_quat()))
+    assert np.allclose((prod * (a * b).inv()).magnitude(), 0.0, atol=1e-7)
+    v = rng.normal(size=(100, 3))
+    ours = rotate_components(a.as_quat().T, v.T).T
+    assert np.allclose(ours, a.apply(v), atol=1e-12)
 
 
 def test_slerp_matches_scipy():

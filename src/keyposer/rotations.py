@@ -15,16 +15,43 @@ AXES = "XYZ"
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product ``a * b`` (apply ``b`` first, then ``a``), broadcasting."""
-    ax, ay, az, aw = np.moveaxis(a, -1, 0)
-    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    return np.stack(tuple(quat_mul_components(np.moveaxis(a, -1, 0), np.moveaxis(b, -1, 0))), axis=-1)
+
+
+def quat_mul_components(a, b, out: np.ndarray | None = None) -> np.ndarray:
+    """``a * b`` for quaternions given component-first, ``(x, y, z, w)`` along axis 0.
+
+    The component-first layout ("structure of arrays") keeps every term a
+    contiguous elementwise operation: this is what forward kinematics runs on.
+    """
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    if out is None:
+        out = np.empty((4,) + np.broadcast_shapes(np.shape(ax), np.shape(bx)))
+    out[0] = aw * bx + ax * bw + ay * bz - az * by
+    out[1] = aw * by - ax * bz + ay * bw + az * bx
+    out[2] = aw * bz + ax * by - ay * bx + az * bw
+    out[3] = aw * bw - ax * bx - ay * by - az * bz
+    return out
+
+
+def rotate_components(q, v) -> np.ndarray:
+    """Vectors ``v`` (components first, ``(3, ...)``) rotated by unit quaternions ``q`` (``(4, ...)``).
+
+    ``v' = v + w t + u x t`` with ``t = 2 u x v`` (``u`` the vector part): no
+    rotation matrices needed.
+    """
+    x, y, z, w = q
+    vx, vy, vz = v
+    tx = 2.0 * (y * vz - z * vy)
+    ty = 2.0 * (z * vx - x * vz)
+    tz = 2.0 * (x * vy - y * vx)
     return np.stack(
         (
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ),
-        axis=-1,
+            vx + w * tx + (y * tz - z * ty),
+            vy + w * ty + (z * tx - x * tz),
+            vz + w * tz + (x * ty - y * tx),
+        )
     )
 
 
@@ -72,25 +99,6 @@ def euler_to_quat(angles_deg: np.ndarray, order: str) -> np.ndarray:
     out = np.empty(shape + (4,))
     out[..., 0], out[..., 1], out[..., 2], out[..., 3] = v[0], v[1], v[2], w
     return out
-
-
-def quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Unit quaternions (..., 4) to rotation matrices (..., 3, 3)."""
-    x, y, z, w = np.moveaxis(q, -1, 0)
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz = x * y, x * z, y * z
-    wx, wy, wz = w * x, w * y, w * z
-    m = np.empty(q.shape[:-1] + (3, 3))
-    m[..., 0, 0] = 1 - 2 * (yy + zz)
-    m[..., 0, 1] = 2 * (xy - wz)
-    m[..., 0, 2] = 2 * (xz + wy)
-    m[..., 1, 0] = 2 * (xy + wz)
-    m[..., 1, 1] = 1 - 2 * (xx + zz)
-    m[..., 1, 2] = 2 * (yz - wx)
-    m[..., 2, 0] = 2 * (xz - wy)
-    m[..., 2, 1] = 2 * (yz + wx)
-    m[..., 2, 2] = 1 - 2 * (xx + yy)
-    return m
 
 
 def normalize(q: np.ndarray) -> np.ndarray:
