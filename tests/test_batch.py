@@ -102,17 +102,27 @@ def test_killed_batch_resumes_to_the_same_summary(data, tmp_path):
         "1",
     ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # Kill it as soon as the first file is written (polling every 2 ms): the
+    # other seven take far longer than that, so the kill lands mid-batch.
     deadline = time.time() + 120
-    while time.time() < deadline and len(list(out.glob("*.keys.json"))) < 3:
-        time.sleep(0.02)
+    while time.time() < deadline and not list(out.glob("*.keys.json")):
+        time.sleep(0.002)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     finished = {p.name: p.stat().st_mtime_ns for p in out.glob("*.keys.json")}
-    assert 3 <= len(finished) < 8, finished
-    assert not list(out.glob(".*.tmp"))  # nothing half-written is left behind as a real file
+    assert 1 <= len(finished) < 8, finished
+    for p in out.glob("*.keys.json"):  # whatever exists is complete: writes are atomic
+        json.loads(p.read_text())
+    # A SIGKILL mid-write can leave the writer's temporary file; the resumed run removes it.
+    unfinished = sorted(
+        {p.name for p in src.iterdir() if p.suffix != ".asf"} - {n[: -len(".keys.json")] for n in finished}
+    )
+    stale = out / f".{unfinished[0]}.keys.json.k1ll3d.tmp"
+    stale.write_text("{half a fi")
     r = subprocess.run([*cmd, "--resume"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert f"({len(finished)} up to date, not redone)" in r.stdout
+    assert not stale.exists() and not list(out.glob(".*.tmp"))
     assert read_summary(out) == read_summary(reference)
     for name, mtime in finished.items():
         assert (out / name).stat().st_mtime_ns == mtime, f"{name} was redone"
@@ -183,3 +193,26 @@ def test_bad_arguments_exit_2(tmp_path):
         text=True,
     )
     assert r.returncode == 2 and "no such file" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_terminated_worker_removes_the_file_it_was_writing(tmp_path):
+    """The pool terminates (SIGTERM) its other workers when one dies: they leave no temporary file."""
+    import multiprocessing
+
+    from keyposer import batch
+    from keyposer.io import atomic
+
+    tmp = tmp_path / ".x.keys.json.abcd.tmp"
+
+    def child():
+        batch._init_worker()
+        tmp.write_text("half")
+        atomic._in_progress.add(str(tmp))  # as atomic_write_bytes does while it writes
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(10)  # not reached: the handler exits
+
+    proc = multiprocessing.get_context("fork").Process(target=child)
+    proc.start()
+    proc.join(30)
+    assert proc.exitcode == 128 + signal.SIGTERM
+    assert not tmp.exists()

@@ -5,7 +5,10 @@ write ``<OUTDIR>/<relative path>.keys.json`` (and the reduced BVH or report),
 return one summary row. Tasks never raise: a file that fails becomes a row with
 ``status = failed`` and its error. Outputs are written atomically, and each
 ``.keys.json`` carries its summary row, so ``--resume`` rebuilds the summary of
-finished files without redoing them.
+finished files without redoing them. A worker terminated mid-write removes its
+temporary file; one killed outright (SIGKILL) cannot, so every run first
+removes the temporary files an earlier run left beside the outputs it will
+write.
 """
 
 from __future__ import annotations
@@ -203,6 +206,16 @@ def process_file(task: Task) -> dict[str, Any]:
         return _failed(task, f"{task.path}: internal error: {type(e).__name__}: {e}")
 
 
+def _remove_stale_partials(task: Task) -> None:
+    from .io.atomic import TMP_SUFFIX, remove_stale_partials
+
+    for out in task.outputs():
+        remove_stale_partials(out)
+    if task.report:
+        for tmp in (Path(task.out_dir) / (task.relative + ".report")).glob(f".*{TMP_SUFFIX}"):
+            tmp.unlink(missing_ok=True)
+
+
 def finished_row(task: Task) -> dict[str, Any] | None:
     """The row of a file whose outputs are all there and newer than its inputs, else None."""
     try:
@@ -288,7 +301,7 @@ def run_local(
 def _run_pool(pending: dict[int, Task], workers: int, ctx, on_row, task_fn) -> set[int]:
     """Run ``pending`` on one pool; the indices left unfinished if the pool broke."""
     left = set(pending)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint) as pool:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
         # Largest files first: the pool's tail is then short files, so workers finish together.
         order = sorted(pending, key=lambda i: -_size(pending[i].path))
         futures: dict[Future, int] = {pool.submit(task_fn, pending[i]): i for i in order}
@@ -312,8 +325,18 @@ def _size(path: str) -> int:
         return 0
 
 
-def _ignore_sigint() -> None:  # Ctrl-C is the parent's to handle
+def _init_worker() -> None:
+    """Ctrl-C is the parent's to handle; a terminated worker (the pool shuts down its
+    workers when one of them dies) removes the temporary file it was writing."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _terminated)
+
+
+def _terminated(signum, frame) -> None:
+    from .io.atomic import discard_partial_writes
+
+    discard_partial_writes()
+    os._exit(128 + signum)
 
 
 def run_dask(tasks: list[Task], address: str, workers: int, on_row: Callable[[int, dict], None]) -> None:
@@ -430,6 +453,8 @@ def run_batch(
         else:
             todo.append(i)
     skipped = len(tasks) - len(todo)
+    for i in todo:  # what a killed earlier run was writing
+        _remove_stale_partials(tasks[i])
     progress = Progress(len(tasks), skipped, stream)
     sub = [tasks[i] for i in todo]
 

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import glob
 import os
 import tempfile
 from pathlib import Path
+
+TMP_SUFFIX = ".tmp"
+_in_progress: set[str] = set()  # temporary files of this process's unfinished writes
 
 
 def _umask() -> int:
@@ -21,7 +25,8 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TMP_SUFFIX, dir=path.parent)
+    _in_progress.add(tmp)
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
@@ -32,6 +37,25 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    finally:
+        _in_progress.discard(tmp)
+
+
+def discard_partial_writes() -> None:
+    """Remove the temporary files of writes still in progress in this process.
+
+    For a signal handler: a process terminated mid-write (a batch worker when
+    its pool is shut down) leaves nothing behind.
+    """
+    for tmp in list(_in_progress):
+        Path(tmp).unlink(missing_ok=True)
+
+
+def remove_stale_partials(path: str | Path) -> None:
+    """Remove temporary files an earlier, killed writer of ``path`` left beside it."""
+    path = Path(path)
+    for tmp in path.parent.glob(f".{glob.escape(path.name)}.*{TMP_SUFFIX}"):
+        tmp.unlink(missing_ok=True)
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:
