@@ -37,3 +37,12 @@ def need_count(name: str, count: int | None) -> int:
 
 def with_ends(keys: np.ndarray, n_frames: int) -> np.ndarray:
     return np.unique(np.concatenate([np.asarray(keys, dtype=np.intp), [0, n_frames - 1]]))
+
+
+def prefix_sums(a: np.ndarray) -> np.ndarray:
+    """Sums over the first axis with a leading zero row: ``p[e] - p[s]`` sums rows ``s..e-1``."""
+    a = np.asarray(a, dtype=np.float64)
+    out = np.empty((len(a) + 1,) + a.shape[1:])
+    out[0] = 0.0
+    np.cumsum(a, axis=0, out=out[1:])
+    return out

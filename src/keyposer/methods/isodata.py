@@ -22,7 +22,7 @@ import numpy as np
 
 from ..features import WeightSpec, joint_weights
 from ..motion import Motion
-from .base import Selection, with_ends
+from .base import Selection, prefix_sums, with_ends
 
 LOG_EPS = 1e-12  # added before log(): keeps exact repeats (d = 0) finite
 
@@ -80,14 +80,6 @@ class Options:
 # -- features and distances ------------------------------------------------
 
 
-def _prefix(a: np.ndarray) -> np.ndarray:
-    """Prefix sums over frames with a leading zero row: ``p[e] - p[s]`` sums rows ``s..e-1``."""
-    out = np.empty((len(a) + 1,) + a.shape[1:])
-    out[0] = 0.0
-    np.cumsum(a, axis=0, out=out[1:])
-    return out
-
-
 @dataclass
 class Features:
     """Per-frame features ``F_i,t`` and prefix sums over frames, so that any
@@ -109,10 +101,10 @@ class Features:
         self.joints, self.comps = j, c
         self.x = np.ascontiguousarray(self.q.transpose(0, 2, 1)).reshape(n, c * j)
         self.wx = np.tile(np.asarray(self.w, dtype=np.float64), c)  # weight of each column
-        self.p1 = _prefix(self.x)
+        self.p1 = prefix_sums(self.x)
         jsq = self.per_joint_dot(self.x, self.x)
-        self.pj = _prefix(jsq)  # per-joint squared norms
-        self.pw = _prefix(jsq @ self.w)  # weighted squared norms
+        self.pj = prefix_sums(jsq)  # per-joint squared norms
+        self.pw = prefix_sums(jsq @ self.w)  # weighted squared norms
         self._p2: np.ndarray | None = None
 
     def per_joint_dot(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -126,7 +118,7 @@ class Features:
     def p2(self) -> np.ndarray:
         """Prefix sums of squared components: only the per-axis spread (``spread="axis"``) needs them."""
         if self._p2 is None:
-            self._p2 = _prefix(self.x * self.x)
+            self._p2 = prefix_sums(self.x * self.x)
         return self._p2
 
 

@@ -8,28 +8,31 @@ programme it
 1. projects the (detrended) positions onto the principal components that hold
    all but ``1e-6`` of their variance (a few dozen numbers per frame instead of
    ``3 x points``; the cost changes by at most that fraction);
-2. seeds the key-frames with the greedy insertion of `curve`, which also gives
-   the error of every key count on the way;
-3. refines them by a *windowed* dynamic programme: every key may move within
-   ``+-W`` frames of where it is (``W`` = one average gap), all keys jointly,
-   and the best such configuration is found exactly; repeated until no key
-   moves. Segment costs come from prefix sums in ``O(d)`` each, and the cross
-   terms of all candidate pairs of all layers are a handful of batched matrix
-   products.
+2. seeds the key-frames at the quantiles of the asymptotically optimal key
+   density of linear interpolation, ``|x''|^(2/5)`` (``density_seed``,
+   ``O(N d)``);
+3. refines them by *windowed* dynamic programmes: every key may move within a
+   window around where it is, all keys jointly, and the best such
+   configuration is found exactly; first coarse windows (``+-1.5`` average
+   gaps in steps of a quarter gap), which move keys to where the motion needs
+   them, then fine ones (single frames, ``+-`` one coarse step), each repeated
+   until no key moves. Segment costs come from prefix sums in ``O(d)`` each,
+   and the cross terms of all candidate pairs of all layers are a handful of
+   batched matrix products; a pass recomputes only the pairs next to a key
+   that moved.
 
-Each pass costs ``O(N W d)``, linear in the length of the motion for a fixed
-key ratio. On a short motion (``k N G`` at most ``2e7``, with `optimal`'s gap
-bound ``G``) the exact programme is cheaper than the windows, and is run
-instead: there the result *is* `optimal`'s. The result is never worse than the greedy seed on the objective
-(the seed lies inside every window), and it is exactly `optimal` whenever the
-optimum lies within the windows of the seed (checked against `optimal` in the
-tests and the corpus benchmark).
+Each pass costs ``O(k W^2 d)`` with about 13 candidates ``W`` per key: linear in
+the length of the motion for a fixed key ratio. On a short motion (``k N G``
+at most ``2e7``, with `optimal`'s gap bound ``G``) the exact programme is
+cheaper than the windows and is run instead: there the result *is*
+`optimal`'s. The result is never worse than its seed on the objective (the
+seed lies inside every window).
 
 **Its own count** (no ``count``): the fewest keys at which the RMS position
 error of the interpolation, over all points and frames, is at most
-``tolerance`` (1% of body height) along the greedy insertion. An average over
-frames does not change with the frame rate, and a motion with more going on
-needs more keys to stay within it.
+``tolerance`` (1% of body height) along the greedy insertion of `curve`. An
+average over frames does not change with the frame rate, and a motion with
+more going on needs more keys to stay within it.
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ from .segments import SegmentCosts
 DEFAULT_TOLERANCE = 0.01  # fraction of body height, RMS over points and frames
 PCA_KEEP = 1.0 - 1e-6  # variance kept by the projection
 LAYER_CHUNK = 512  # layers whose pair costs are held in memory at once
+COARSE_REACH = 1.5  # average gaps a key may move in the coarse passes
 EXACT_BUDGET = 2e7  # below this many k x N x G table entries the exact programme is the cheaper one
 
 
@@ -67,28 +71,47 @@ def reduced_positions(motion: Motion) -> tuple[np.ndarray, int, int]:
 
 
 def _pair_costs(costs: SegmentCosts, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Costs of all pairs ``(a[l, i], b[l, j])``: shape ``(layers, Wa, Wb)``; ``inf`` where ``a >= b``.
+    """Costs of all pairs ``(a[l, i], b[l, j])``: shape ``(layers, W, W)``; ``inf`` where ``a >= b``."""
+    cand = np.stack([a, b], axis=1).reshape(-1, a.shape[1])  # a[0], b[0], a[1], b[1], ...
+    return _layer_costs(costs, cand, np.arange(0, len(cand), 2))
+
+
+def _layer_costs(costs: SegmentCosts, cand: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Costs of all pairs ``(cand[l, i], cand[l + 1, j])`` for ``l`` in ``rows``: ``(len(rows), W, W)``.
 
     ``SegmentCosts.cost`` expanded so that the five a-by-b dot products are
-    batched matrix products and the rest is a few in-place passes. With
-    ``L = b - a`` and ``r = 1/L``: ``sum s^2 = L/3 - 1/2 + r/6`` and
-    ``sum s(1-s) = (L - r)/6``.
+    batched matrix products and the rest is a few in-place passes. Each key's
+    candidates are gathered once, although a key ends one layer and starts the
+    next, and ``prefix[c + 1] = prefix[c] + x[c]`` saves the gathers at ``a + 1``
+    (gathers of rows were the slowest part). With ``L = b - a`` and ``r = 1/L``:
+    ``sum s^2 = L/3 - 1/2 + r/6`` and ``sum s(1-s) = (L - r)/6``. ``inf`` where
+    ``a >= b``.
     """
-    x, px, pt, psq, sq = costs.x, costs.prefix_x, costs.prefix_tx, costs.prefix_sq, costs.sq
-    a1 = a + 1
-    xa, xb = x[a], x[b]
-    wb = b.shape[1]
-    g_b = np.matmul(xa, np.concatenate([px[b], pt[b], xb], axis=1).transpose(0, 2, 1))
+    need = np.unique(np.concatenate([rows, rows + 1]))
+    c = cand[need]
+    xc, pc, tc = costs.x[c], costs.prefix_x[c], costs.prefix_tx[c]
+    cf, sqc, psqc = c.astype(np.float64), costs.sq[c], costs.prefix_sq[c]
+    hp = np.einsum("kwd,kwd->kw", pc, xc)  # prefix_x[c] . x[c]
+    ht = np.einsum("kwd,kwd->kw", tc, xc)  # prefix_tx[c] . x[c]
+    if len(need) == len(rows) + 1:  # consecutive layers (a first pass): views, not copies
+        ia, ib = slice(0, -1), slice(1, None)
+    else:
+        ia, ib = np.searchsorted(need, rows), np.searchsorted(need, rows + 1)
+    xa, xb = xc[ia], xc[ib]
+    af, bf = cf[ia][..., None], cf[ib][:, None, :]
+    pa1 = pc[ia] + xa  # prefix_x[a + 1]
+    ta1 = tc[ia] + af * xa  # prefix_tx[a + 1]
+    wb = cand.shape[1]
+    g_b = np.matmul(xa, np.concatenate([pc[ib], tc[ib], xb], axis=1).transpose(0, 2, 1))
     g1, g2, g5 = g_b[..., :wb], g_b[..., wb : 2 * wb], g_b[..., 2 * wb :]  # px[b].xa, pt[b].xa, xa.xb
-    wa = a.shape[1]
-    g_a = np.matmul(np.concatenate([px[a1], pt[a1]], axis=1), xb.transpose(0, 2, 1))
-    g3, g4 = g_a[:, :wa], g_a[:, wa:]  # px[a+1].xb, pt[a+1].xb
-    af = a.astype(np.float64)[..., None]
-    h1 = np.einsum("lid,lid->li", px[a1], xa)[..., None]
-    h2 = np.einsum("lid,lid->li", pt[a1], xa)[..., None]
-    h3 = np.einsum("ljd,ljd->lj", px[b], xb)[:, None, :]
-    h4 = np.einsum("ljd,ljd->lj", pt[b], xb)[:, None, :]
-    L = b.astype(np.float64)[:, None, :] - af
+    g_a = np.matmul(np.concatenate([pa1, ta1], axis=1), xb.transpose(0, 2, 1))
+    g3, g4 = g_a[:, :wb], g_a[:, wb:]  # px[a+1].xb, pt[a+1].xb
+    sq_a = sqc[ia][..., None]
+    h1 = hp[ia][..., None] + sq_a  # px[a+1].xa
+    h2 = ht[ia][..., None] + af * sq_a  # pt[a+1].xa
+    h3 = hp[ib][:, None, :]  # px[b].xb
+    h4 = ht[ib][:, None, :]  # pt[b].xb
+    L = bf - af
     r = 1.0 / np.maximum(L, 1.0)
     # 2 r [g2 + g4 - a (g1 + g3) + a (h1 + h3) - h2 - h4]
     t = g1 + g3
@@ -100,31 +123,31 @@ def _pair_costs(costs: SegmentCosts, a: np.ndarray, b: np.ndarray) -> np.ndarray
     t *= r
     t *= 2.0
     # + psq[b] - psq[a+1] - 2 (g1 - h1)
-    t += psq[b][:, None, :] - psq[a1][..., None] + 2.0 * h1
+    t += psqc[ib][:, None, :] - (psqc[ia][..., None] + sq_a) + 2.0 * h1
     t -= 2.0 * g1
     # + (L/3 - 1/2 + r/6)(sq_a + sq_b) + (L - r)/3 g5
     quad = L / 3.0 - 0.5 + r / 6.0
-    quad *= sq[a][..., None] + sq[b][:, None, :]
+    quad *= sq_a + sqc[ib][:, None, :]
     t += quad
+    near = L <= 1
     L -= r
     L *= g5
     L /= 3.0
     t += L
     np.maximum(t, 0.0, out=t)
-    near = (b[:, None, :] - a[..., None]) <= 1
     t[near] = 0.0  # adjacent frames: nothing in between
-    t[b[:, None, :] <= a[..., None]] = np.inf
+    t[bf <= af] = np.inf
     return t
 
 
 class _Windows:
-    """Candidate frames (``+-half_width`` around each key) and their pair costs,
+    """Candidate frames (``+-half_width`` steps of ``step`` frames around each key) and their pair costs,
     kept between passes: a transition's costs depend only on its two keys, so a
     pass recomputes only the transitions next to a key that moved."""
 
-    def __init__(self, costs: SegmentCosts, half_width: int):
+    def __init__(self, costs: SegmentCosts, half_width: int, step: int = 1):
         self.costs = costs
-        self.offs = np.arange(-half_width, half_width + 1)
+        self.offs = step * np.arange(-half_width, half_width + 1)
         self.keys: np.ndarray | None = None
         self.pair: np.ndarray | None = None
 
@@ -146,7 +169,7 @@ class _Windows:
             todo = np.flatnonzero(moved[:-1] | moved[1:])
         for lo in range(0, len(todo), LAYER_CHUNK):
             rows = todo[lo : lo + LAYER_CHUNK]
-            pc = _pair_costs(self.costs, cand[rows], cand[rows + 1])
+            pc = _layer_costs(self.costs, cand, rows)
             pc[~ok[rows]] = np.inf
             pc.transpose(0, 2, 1)[~ok[rows + 1]] = np.inf
             self.pair[rows] = pc
@@ -162,9 +185,10 @@ def windowed_dp(windows: _Windows, keys: np.ndarray) -> tuple[np.ndarray, float]
     cols = np.arange(width)
     best = np.where(windows.offs == 0, 0.0, np.inf)
     back = np.empty((k - 1, width), dtype=np.intp)
+    tot = np.empty((width, width))
     for m in range(k - 1):  # min-plus recursion, layer by layer
-        tot = best[:, None] + pair[m]
-        i = np.argmin(tot, axis=0)
+        np.add(best[:, None], pair[m], out=tot)
+        i = tot.argmin(axis=0)
         back[m] = i
         best = tot[i, cols]
     path = np.empty(k, dtype=np.intp)
@@ -175,26 +199,64 @@ def windowed_dp(windows: _Windows, keys: np.ndarray) -> tuple[np.ndarray, float]
     return cand[np.arange(k), path], total
 
 
+def _passes(costs: SegmentCosts, keys: np.ndarray, total: float, half_width: int, step: int, max_passes: int):
+    """Windowed DP passes with one window shape until the objective stops falling."""
+    windows = _Windows(costs, half_width, step)
+    passes = 0
+    for _ in range(max_passes):
+        passes += 1
+        new, new_total = windowed_dp(windows, keys)
+        if new_total >= total - 1e-12 * max(total, 1.0) or np.array_equal(new, keys):
+            break
+        keys, total = new, new_total
+    return keys, total, passes
+
+
 def refine(costs: SegmentCosts, keys: np.ndarray, max_passes: int = 20) -> tuple[np.ndarray, int, float]:
-    """Windowed DP passes until no key moves; (keys, passes, objective)."""
+    """Coarse, then fine, windowed DP passes; (keys, passes, objective).
+
+    Coarse: every key may move ``+-1.5`` average gaps in steps of a quarter
+    gap (about 13 candidates per key), which lets keys migrate to where the
+    motion needs them. Fine: ``+-`` one step in single frames. Each stage runs
+    until no key moves; each pass is never worse than the one before.
+    """
     keys = np.asarray(keys, dtype=np.intp)
     k = len(keys)
     total = float(costs.cost(keys[:-1], keys[1:]).sum()) if k > 1 else 0.0
     if k < 3:
         return keys, 0, total
     gap = max(2, math.ceil((costs.n - 1) / (k - 1)))
-    passes = 0
-    # Windows of one average gap until no key moves; then of two gaps, which
-    # lets a key travel past its neighbour's old place, until that settles too.
-    for half_width in (math.ceil(1.5 * gap),):
-        windows = _Windows(costs, half_width)
-        for _ in range(max_passes):
-            passes += 1
-            new, new_total = windowed_dp(windows, keys)
-            if new_total >= total - 1e-12 * max(total, 1.0) or np.array_equal(new, keys):
-                break
-            keys, total = new, new_total
-    return keys, passes, total
+    step = max(1, gap // 4)
+    keys, total, coarse = _passes(costs, keys, total, math.ceil(COARSE_REACH * gap / step), step, max_passes)
+    fine = 0
+    if step > 1:
+        keys, total, fine = _passes(costs, keys, total, step, 1, max_passes)
+    return keys, coarse + fine, total
+
+
+def density_seed(costs: SegmentCosts, k: int) -> np.ndarray:
+    """``k`` keys spaced by the asymptotically optimal density of linear interpolation.
+
+    A segment of length ``h`` around frame ``t`` costs about ``|x''(t)|^2 h^5``,
+    so the total error for a key density ``rho`` is smallest with ``rho``
+    proportional to ``|x''|^(2/5)``. ``|x''(t)|^2`` is read off the cost of the
+    segment ``t - h .. t + h`` with ``h`` half an average gap (which smooths
+    the noise of a second difference at the scale the keys can resolve); the
+    keys are then the quantiles of the cumulative density. ``O(N D)``.
+    """
+    n = costs.n
+    h = max(1, round((n - 1) / (k - 1) / 2))
+    t = np.arange(n)
+    local = costs.cost(np.clip(t - h, 0, n - 1), np.clip(t + h, 0, n - 1))
+    rho = local**0.2
+    rho += 1e-9 * rho.max() + 1e-300  # still stretches still get a few keys, evenly
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (rho[1:] + rho[:-1]))])
+    keys = np.searchsorted(cum, cum[-1] * np.arange(k) / (k - 1))
+    # strictly increasing, first and last frame included
+    i = np.arange(k)
+    keys = np.minimum(np.maximum.accumulate(np.clip(keys, 0, n - 1) - i), n - k) + i
+    keys[0], keys[-1] = 0, n - 1
+    return keys.astype(np.intp)
 
 
 def own_count(costs: SegmentCosts, n_points: int, height: float, tolerance: float) -> tuple[int, list[int]]:
@@ -224,17 +286,18 @@ def select(
     costs = SegmentCosts(x)
     diag: dict[str, Any] = {"pca_dims": dims, "points": n_points}
     if count is None:
-        k, order = own_count(costs, n_points, motion.height(), tolerance)
+        k, _ = own_count(costs, n_points, motion.height(), tolerance)
         diag.update(
             rule=f"fewest keys with RMS interpolation error <= {tolerance:g} x height", tolerance=tolerance
         )
     else:
         k = max(2, count)
-        order = insertion_order(costs, k)
-    seed = np.sort(np.asarray(order[:k], dtype=np.intp))
+    seed = density_seed(costs, k)
     seed_objective = float(costs.cost(seed[:-1], seed[1:]).sum())
-    gap = gap_bound(costs, k, seed)
-    if k >= 3 and k * n * gap <= EXACT_BUDGET:  # a short motion: the exact programme is cheaper
+    # A short motion: the exact programme is the cheaper one. (4 (N-1)/(k-1) is a
+    # lower bound of optimal's gap bound G, which costs a greedy run to know.)
+    gap = gap_bound(costs, k) if k >= 3 and k * n * 4 * (n - 1) / (k - 1) <= EXACT_BUDGET else None
+    if gap is not None and k * n * gap <= EXACT_BUDGET:
         keys, objective = solve(costs, k, gap)
         passes, diag["exact"] = 0, True
     else:

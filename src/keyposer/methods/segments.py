@@ -21,6 +21,7 @@ import numpy as np
 from numpy.lib.stride_tricks import as_strided
 
 from ..motion import Motion
+from .base import prefix_sums
 
 _BLOCK = 512
 
@@ -47,22 +48,25 @@ class SegmentCosts:
     """
 
     def __init__(self, x: np.ndarray):
-        x = np.asarray(x, dtype=np.float64)
+        x = np.array(x, dtype=np.float64)  # a copy: detrended in place below
         n = len(x)
         # Remove the least-squares linear trend over time: linear interpolation
         # reproduces it exactly, so no cost changes, but the prefix sums below
-        # stay small (a walk's root drifts metres) and lose no precision.
+        # stay small (a walk's root drifts metres) and lose no precision. The
+        # basis (1, t - mean t) is orthogonal, so the fit is a mean and one
+        # matrix-vector product.
         t = np.arange(n, dtype=np.float64)
-        basis = np.column_stack([np.ones(n), t - t.mean()]) if n > 1 else np.ones((n, 1))
-        coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
-        self.x = x - basis @ coef
+        if n:
+            x -= x.mean(axis=0)
+            tc = t - t.mean()
+            if n > 1:
+                x -= np.outer(tc, (tc @ x) / (tc @ tc))
+        self.x = x
         self.n = n
-        sq = np.einsum("nd,nd->n", self.x, self.x)
-        self.sq = sq
-        self.prefix_sq = np.concatenate([[0.0], np.cumsum(sq)])
-        zero = np.zeros((1, x.shape[1]))
-        self.prefix_x = np.concatenate([zero, np.cumsum(self.x, axis=0)])
-        self.prefix_tx = np.concatenate([zero, np.cumsum(self.x * t[:, None], axis=0)])
+        self.sq = np.einsum("nd,nd->n", x, x)
+        self.prefix_sq = prefix_sums(self.sq)
+        self.prefix_x = prefix_sums(x)
+        self.prefix_tx = prefix_sums(x * t[:, None])
 
     @classmethod
     def of_motion(cls, motion: Motion) -> SegmentCosts:
