@@ -23,6 +23,7 @@ from .api import extract
 from .errors import MotionFileError
 from .io import find_asf, load
 from .methods import METHODS
+from .methods.isodata import Options as IsodataOptions
 from .metrics import Evaluator
 from .reconstruct import double_rate
 
@@ -65,6 +66,10 @@ READINGS = [
 ]
 
 
+def _reading_label(spread: str, reset: str) -> str:
+    return f"spread={spread}, reset={reset}"
+
+
 def isodata_readings(motion, evaluator, label: str) -> list[dict[str, Any]]:
     """How often each ISODATA rule fires under each reading, and the error it gives."""
     out = []
@@ -77,7 +82,7 @@ def isodata_readings(motion, evaluator, label: str) -> list[dict[str, Any]]:
         out.append(
             {
                 "file": label,
-                "reading": f"spread={reading['spread']}, reset={reading['reset']}",
+                "reading": _reading_label(reading["spread"], reading["reset"]),
                 "key_count": res.count,
                 "keys_per_second": res.count / max(motion.duration, 1e-9),
                 "iterations": p["iterations"],
@@ -302,13 +307,14 @@ def markdown(report: Report, command: str) -> str:
                 f"{np.mean([r['absorptions'] for r in rows]):.1f} | {np.mean([r['resets'] for r in rows]):.1f} | "
                 f"{np.median([r['keys_per_second'] for r in rows]):.2f} | {geomean([r['error_vs_uniform'] for r in rows]):.3f} |\n"
             )
-        w("\nPer motion (default reading, spread=axis, reset=centres):\n\n")
+        default = _reading_label(IsodataOptions().spread, IsodataOptions().reset)
+        w(f"\nPer motion (the default reading, {default}):\n\n")
         w(
             "| file | keys | keys/s | iterations | splits | merges | absorptions | re-sets | boundary moves | error / uniform |\n"
         )
         w("|---|---|---|---|---|---|---|---|---|---|\n")
         for r in report.readings:
-            if r["reading"] == "spread=axis, reset=centres":
+            if r["reading"] == default:
                 w(
                     f"| `{r['file']}` | {r['key_count']} | {r['keys_per_second']:.2f} | {r['iterations']} | {r['splits']} | "
                     f"{r['merges']} | {r['absorptions']} | {r['resets']} | {r['boundary_moves']} | {r['error_vs_uniform']:.3f} |\n"
