@@ -9,7 +9,7 @@ import keyposer
 from helpers import chain_motion
 from keyposer.methods import near_optimal as no
 from keyposer.methods.curve import insertion_order
-from keyposer.methods.optimal import solve
+from keyposer.methods.optimal import gap_bound, solve
 from keyposer.methods.segments import SegmentCosts
 from keyposer.reconstruct import double_rate
 
@@ -108,3 +108,28 @@ def test_own_count_adapts_to_the_motion(data):
 def test_unknown_option():
     with pytest.raises(ValueError, match="unknown near-optimal option"):
         keyposer.extract(chain_motion(), "near-optimal", count=4, colour=1)
+
+
+def test_density_seed_gives_k_distinct_keys_with_the_ends():
+    m = chain_motion(n_frames=300, n_joints=4, seed=3)
+    rot = m.rotations.copy()
+    rot[:120] = rot[0]  # a still stretch: no density there at all
+    still = m.with_frames(rot, m.root_translation * 0)
+    for motion in (m, still):
+        costs = SegmentCosts(no.reduced_positions(motion)[0])
+        for k in (3, 10, 150, 299, 300):
+            keys = no.density_seed(costs, k)
+            assert len(keys) == k and keys[0] == 0 and keys[-1] == 299
+            assert np.all(np.diff(keys) > 0)
+
+
+def test_a_long_motion_uses_the_windows_and_stays_close_to_optimal(data):
+    m = keyposer.load(data / "cmu_bvh__assimp_via_keenon_nimblephysics/01_03.bvh")  # 4,511 frames
+    for k in (90, 226):  # 2% and 5%
+        r = keyposer.extract(m, "near-optimal", count=k)
+        assert r.params["exact"] is False  # past the exact programme's budget
+        assert r.params["objective"] <= r.params["seed_objective"] + 1e-9
+        costs = SegmentCosts(no.reduced_positions(m)[0])
+        _, best = solve(costs, k, gap_bound(costs, k))
+        assert best <= r.params["objective"] + 1e-9
+        assert r.params["objective"] <= 1.05 * best
