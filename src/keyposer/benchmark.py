@@ -230,14 +230,21 @@ def near_optimal_targets(report: Report, name: str = "near-optimal") -> list[dic
         ratios = [by[name][f]["mean_error_pct"] / by["optimal"][f]["mean_error_pct"] for f in files]
         row = {
             "ratio": ratio,
+            "method": name,
             "files": len(files),
             "error_vs_optimal": geomean(ratios),
             "worst_vs_optimal": max(ratios),
         }
         for other in ("curve", "uniform"):
             if other in by:
-                row[f"below_{other}"] = float(
-                    np.mean([by[name][f]["mean_error_pct"] < by[other][f]["mean_error_pct"] for f in files])
+                ours = np.array([by[name][f]["mean_error_pct"] for f in files])
+                theirs = np.array([by[other][f]["mean_error_pct"] for f in files])
+                # A tie is the same selection: on a file so short that the count leaves no
+                # choice (2 keys: the end frames), every method returns the same frames.
+                tied = np.abs(ours - theirs) <= 1e-12 * np.maximum(ours, theirs)
+                row[f"tied_{other}"] = int(tied.sum())
+                row[f"below_{other}"] = (
+                    float(np.mean((ours < theirs)[~tied])) if (~tied).any() else float("nan")
                 )
         if "curve" in by:
             row["worst_frame_vs_curve"] = geomean(
@@ -267,23 +274,29 @@ def markdown(report: Report, command: str) -> str:
             f"| {s['ratio']:.0%} | {s['method']} | {s['mean_error_pct']:.3f} | {s['max_frame_error_pct']:.3f} | "
             f"{s['error_vs_ref']:.3f} | {s['worst_error_vs_ref']:.3f} | {s['seconds']:.2f} | {s['time_vs_ref']:.3f} |\n"
         )
-    targets = near_optimal_targets(report)
+    # optimal's own row: how far the exact optimum of the proxy gets on the same targets
+    targets = near_optimal_targets(report) + near_optimal_targets(report, "optimal")
+    targets.sort(key=lambda t: (t["ratio"], t["method"] == "optimal"))
     if targets:
         w("\n## near-optimal against its targets\n\n")
         w(
             "Targets: error within 1.05x of `optimal` (geometric mean), no file worse than 1.15x, below `curve` and "
         )
         w(
-            "`uniform` on at least 90% of files, worst-frame error no higher than `curve`'s (geometric mean of the ratio <= 1).\n\n"
+            "`uniform` on at least 90% of files, worst-frame error no higher than `curve`'s (geometric mean of the ratio <= 1). "
+            "`optimal`'s rows show how far the exact optimum of the interpolation proxy itself gets on the same measures. "
+            "Shares below `curve` and `uniform` leave out the files where both return the same frames (in brackets: a file "
+            "so short that the count leaves no choice, such as 2 keys, the end frames, at 2% of a 100-frame file).\n\n"
         )
         w(
-            "| keys | files | error / optimal (geo-mean) | worst file / optimal | files below curve | files below uniform | worst frame / curve (geo-mean) |\n"
+            "| keys | method | files | error / optimal (geo-mean) | worst file / optimal | files below curve | files below uniform | worst frame / curve (geo-mean) |\n"
         )
-        w("|---|---|---|---|---|---|---|\n")
+        w("|---|---|---|---|---|---|---|---|\n")
         for t in targets:
             w(
-                f"| {t['ratio']:.0%} | {t['files']} | {t['error_vs_optimal']:.4f} | {t['worst_vs_optimal']:.3f} | "
-                f"{t.get('below_curve', float('nan')):.0%} | {t.get('below_uniform', float('nan')):.0%} | "
+                f"| {t['ratio']:.0%} | {t['method']} | {t['files']} | {t['error_vs_optimal']:.4f} | {t['worst_vs_optimal']:.3f} | "
+                f"{t.get('below_curve', float('nan')):.0%} ({t.get('tied_curve', 0)} tied) | "
+                f"{t.get('below_uniform', float('nan')):.0%} ({t.get('tied_uniform', 0)} tied) | "
                 f"{t.get('worst_frame_vs_curve', float('nan')):.3f} |\n"
             )
     if report.readings:
