@@ -254,13 +254,24 @@ def _normalised(f: Features, m: np.ndarray) -> np.ndarray:
     return (m3 / np.sqrt(norm_sq)[..., None, :]).reshape(m.shape)
 
 
+def segment_sums(prefix: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """Per-segment sums from prefix sums: one gather of the ``S + 1`` bounds (rows
+    of a large prefix array are the costly part), then differences."""
+    bounds = prefix[np.append(starts, len(prefix) - 1)]
+    return bounds[1:] - bounds[:-1]
+
+
+def _centres(f: Features, sums: np.ndarray, lengths) -> np.ndarray:
+    """Centres from segment sums: quaternion means normalised per joint (the mean's
+    ``1 / length`` cancels, so it is skipped), marker means as they are."""
+    if f.unit:
+        return _normalised(f, sums)
+    return sums / np.asarray(lengths, dtype=np.float64)[..., None]
+
+
 def segment_centres(f: Features, starts: np.ndarray) -> np.ndarray:
     """``(S, D)`` per-joint normalised mean of each segment (prefix sums: ``O(S D)``)."""
-    ends = np.append(starts[1:], len(f.x))
-    sums = f.p1[ends]
-    sums -= f.p1[starts]
-    sums /= (ends - starts)[:, None]
-    return _normalised(f, sums)
+    return _centres(f, segment_sums(f.p1, starts), np.diff(np.append(starts, len(f.x))))
 
 
 def segment_stats(f: Features, starts: np.ndarray, opts: Options) -> Stats:
@@ -269,15 +280,15 @@ def segment_stats(f: Features, starts: np.ndarray, opts: Options) -> Stats:
     ends = np.append(starts[1:], n)
     lengths = ends - starts
     per = lengths[:, None]
-    sums = f.p1[ends] - f.p1[starts]
-    mean = sums / per
-    centres = _normalised(f, mean)
+    sums = segment_sums(f.p1, starts)
+    centres = _centres(f, sums, lengths)
     # sum over members of |F_u,t - c_t|^2 = sum |F|^2 - 2 c . sum F + n |c|^2, per joint
-    joint_sq = (f.pj[ends] - f.pj[starts]) + f.per_joint_dot(centres, per * centres - 2 * sums)
+    joint_sq = segment_sums(f.pj, starts) + f.per_joint_dot(centres, per * centres - 2 * sums)
     joint_sq = np.maximum(joint_sq, 0.0)
     dispersion = joint_sq @ f.w / lengths
     if opts.spread == "axis":
-        var = np.maximum((f.p2[ends] - f.p2[starts]) / per - mean**2, 0.0)
+        mean = sums / per
+        var = np.maximum(segment_sums(f.p2, starts) / per - mean**2, 0.0)
         spread = np.sqrt(var).max(axis=1)
     else:  # sum over joints of each joint's RMS distance to the centre (the form of eq. 4)
         spread = np.sqrt(joint_sq / per).sum(axis=1)
@@ -308,10 +319,16 @@ def refine_boundaries(f: Features, starts: np.ndarray, opts: Options, passes: in
             break
         centres = segment_centres(f, starts)
         b = starts[1:]  # boundary s sits between segment s (ends at b-1) and s+1 (starts at b)
-        # dist[i, j, s]: frame (i = 0: last of segment s, 1: first of s+1) to centre (j = 0: s, 1: s+1)
-        dist = weighted_dist(f, f.x[np.stack([b - 1, b])][:, None], np.stack([centres[:-1], centres[1:]]))
-        left_to_right = dist[0, 1] < dist[0, 0]
-        right_to_left = dist[1, 0] < dist[1, 1]
+        # d(x, right) - d(x, left) = |c_r|^2 - |c_l|^2 - 2 x . w (c_r - c_l), for the last
+        # frame of each segment and the first of the next: one product instead of four distances
+        toward = centres[1:] - centres[:-1]
+        toward *= f.wx
+        sq = (centres * centres) @ f.wx
+        gain = np.einsum("isd,sd->is", f.x[np.stack([b - 1, b])], toward)
+        gain *= 2.0
+        gain -= sq[1:] - sq[:-1]  # > 0: nearer the right-hand centre
+        left_to_right = gain[0] > 0
+        right_to_left = gain[1] < 0
         delta = np.where(left_to_right, -1, np.where(right_to_left, 1, 0))
         new = b + delta
         bounds = np.concatenate([[0], new, [n]])
@@ -336,7 +353,7 @@ def absorb_small(f: Features, starts: np.ndarray, on: int, opts: Options) -> tup
     lengths = np.diff(np.append(starts, len(f.x)))
     if len(starts) < 2 or lengths.min() >= on:
         return starts, 0
-    sums = f.p1[np.append(starts[1:], len(f.x))] - f.p1[starts]
+    sums = segment_sums(f.p1, starts)
     centres = segment_centres(f, starts)
     size = lengths.tolist()
     count = len(size)
@@ -360,7 +377,7 @@ def absorb_small(f: Features, starts: np.ndarray, on: int, opts: Options) -> tup
         keep, gone = min(s, into), max(s, into)
         sums[keep] += sums[gone]
         size[keep] += size[gone]
-        centres[keep] = _normalised(f, sums[keep] / size[keep])
+        centres[keep] = _centres(f, sums[keep], size[keep])
         alive[gone] = False
         nxt[keep] = nxt[gone]
         if nxt[gone] >= 0:
