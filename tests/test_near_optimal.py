@@ -133,3 +133,14 @@ def test_a_long_motion_uses_the_windows_and_stays_close_to_optimal(data):
         _, best = solve(costs, k, gap_bound(costs, k))
         assert best <= r.params["objective"] + 1e-9
         assert r.params["objective"] <= 1.05 * best
+
+
+def test_on_a_short_motion_it_returns_optimal_s_selection(data):
+    """Where the exact programme is the cheaper one, near-optimal says so and is optimal."""
+    m = keyposer.load(
+        data / "cmu_asfamc__SheffieldML_GPmat/35_01.amc", asf=data / "cmu_asfamc__SheffieldML_GPmat/35.asf"
+    )
+    for ratio in (0.02, 0.05, 0.1):
+        r = keyposer.extract(m, "near-optimal", ratio=ratio)
+        assert r.params["exact"] is True
+        assert np.array_equal(r.keyframes, keyposer.extract(m, "optimal", ratio=ratio).keyframes)

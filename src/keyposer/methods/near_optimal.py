@@ -7,7 +7,8 @@ programme it
 
 1. projects the (detrended) positions onto the principal components that hold
    all but ``1e-6`` of their variance (a few dozen numbers per frame instead of
-   ``3 x points``; the cost changes by at most that fraction);
+   ``3 x points``; the objective changes slightly: 4% at 10% keys on a short
+   walk, whose interpolation error is itself tiny against its variance);
 2. seeds the key-frames at the quantiles of the asymptotically optimal key
    density of linear interpolation, ``|x''|^(2/5)`` (``density_seed``,
    ``O(N d)``);
@@ -24,8 +25,8 @@ programme it
 Each pass costs ``O(k W^2 d)`` with about 13 candidates ``W`` per key: linear in
 the length of the motion for a fixed key ratio. On a short motion (``k N G``
 at most ``2e7``, with `optimal`'s gap bound ``G``) the exact programme is
-cheaper than the windows and is run instead: there the result *is*
-`optimal`'s. The result is never worse than its seed on the objective (the
+cheaper than the windows and is run instead, on the full positions: there
+the result *is* `optimal`'s. The result is never worse than its seed on the objective (the
 seed lies inside every window).
 
 **Its own count** (no ``count``): the fewest keys at which the RMS position
@@ -55,9 +56,10 @@ COARSE_REACH = 1.5  # average gaps a key may move in the coarse passes
 EXACT_BUDGET = 2e7  # below this many k x N x G table entries the exact programme is the cheaper one
 
 
-def reduced_positions(motion: Motion) -> tuple[np.ndarray, int, int]:
-    """Positions of the error points on their principal components; (x, dims, points)."""
-    pts = motion.points()
+def reduced_positions(motion: Motion, pts: np.ndarray | None = None) -> tuple[np.ndarray, int, int]:
+    """Positions of the error points (``motion.points()``, unless given) on their
+    principal components; (x, dims, points)."""
+    pts = motion.points() if pts is None else pts
     x = pts.reshape(motion.n_frames, -1)
     x = x - x.mean(axis=0)
     if motion.n_frames < 3:
@@ -282,7 +284,8 @@ def select(
         return Selection(np.arange(n), {"reason": "every frame is a key-frame"})
     if not tolerance > 0:
         raise ValueError("near-optimal tolerance must be positive (a fraction of body height)")
-    x, dims, n_points = reduced_positions(motion)
+    pts = motion.points()
+    x, dims, n_points = reduced_positions(motion, pts)
     costs = SegmentCosts(x)
     diag: dict[str, Any] = {"pca_dims": dims, "points": n_points}
     if count is None:
@@ -294,11 +297,16 @@ def select(
         k = max(2, count)
     seed = density_seed(costs, k)
     seed_objective = float(costs.cost(seed[:-1], seed[1:]).sum())
-    # A short motion: the exact programme is the cheaper one. (4 (N-1)/(k-1) is a
-    # lower bound of optimal's gap bound G, which costs a greedy run to know.)
-    gap = gap_bound(costs, k) if k >= 3 and k * n * 4 * (n - 1) / (k - 1) <= EXACT_BUDGET else None
-    if gap is not None and k * n * gap <= EXACT_BUDGET:
-        keys, objective = solve(costs, k, gap)
+    # A short motion: the exact programme is the cheaper one, and runs on the full
+    # positions, optimal's own objective. (4 (N-1)/(k-1) is a lower bound of
+    # optimal's gap bound G, which costs a greedy run to know.)
+    exact = None
+    if k >= 3 and k * n * 4 * (n - 1) / (k - 1) <= EXACT_BUDGET:
+        full = SegmentCosts(pts.reshape(n, -1))
+        gap = gap_bound(full, k)
+        exact = (full, gap) if k * n * gap <= EXACT_BUDGET else None
+    if exact is not None:
+        keys, objective = solve(exact[0], k, exact[1])
         passes, diag["exact"] = 0, True
     else:
         keys, passes, objective = refine(costs, seed, max_passes)
