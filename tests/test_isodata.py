@@ -181,3 +181,18 @@ def test_every_real_motion_terminates_deterministically_within_1_to_15_percent(r
         assert np.array_equal(a.keyframes, b.keyframes), f.relative
         pct = 100 * a.count / m.n_frames
         assert 1.0 <= pct <= 15.0, (f.relative, pct)
+
+
+def test_root_velocity_centre_is_a_mean_velocity_not_a_unit_vector():
+    """With ``root_velocity``, the extra feature is a velocity: its centre is the segment's mean."""
+    m, _ = still_poses_motion(poses=3)
+    m = m.with_frames(m.rotations, np.cumsum(np.full((m.n_frames, 3), 0.01), axis=0))  # a steady drift
+    opts = iso.Options(root_velocity=True)
+    f = iso.features(m, opts)
+    starts = np.array([0, 40, 90])
+    centres = iso.segment_centres(f, starts).reshape(len(starts), f.comps, f.joints)
+    velocity = f.q[:, -1, :]  # the extra joint's features
+    for s, (a, b) in enumerate([(0, 40), (40, 90), (90, m.n_frames)]):
+        assert np.allclose(centres[s, :, -1], velocity[a:b].mean(axis=0))
+        assert np.allclose(np.linalg.norm(centres[s, :, :-1], axis=0), 1.0)  # the joints: unit quaternions
+    assert keyposer.extract(m, "isodata", root_velocity=True).count >= 2

@@ -94,11 +94,13 @@ class Features:
 
     q: np.ndarray  # (N, J, c): sign-consistent quaternions (c = 4), or marker positions (c = 3)
     w: np.ndarray  # (J,) weights, sum 1
-    unit: bool = True  # quaternions: a centre is the normalised mean
+    unit: bool | np.ndarray = True  # per joint (or all): a quaternion, whose centre is the normalised mean
 
     def __post_init__(self) -> None:
         n, j, c = self.q.shape
         self.joints, self.comps = j, c
+        self.unit_mask = np.broadcast_to(np.asarray(self.unit, dtype=bool), (j,)).copy()
+        self.all_unit, self.any_unit = bool(self.unit_mask.all()), bool(self.unit_mask.any())
         self.x = np.ascontiguousarray(self.q.transpose(0, 2, 1)).reshape(n, c * j)
         self.wx = np.tile(np.asarray(self.w, dtype=np.float64), c)  # weight of each column
         self.p1 = prefix_sums(self.x)
@@ -136,6 +138,9 @@ def features(motion: Motion, opts: Options) -> Features:
         q = np.concatenate([q, extra], axis=1)
         w = np.append(w, w[0])
         w = w / w.sum()
+        return Features(
+            q, w, unit=np.append(np.ones(q.shape[1] - 1, dtype=bool), False)
+        )  # a velocity is no quaternion
     return Features(q, w)
 
 
@@ -245,12 +250,15 @@ class Stats:
 
 
 def _normalised(f: Features, m: np.ndarray) -> np.ndarray:
-    """Quaternion means ``(..., D)`` back onto the unit sphere, per joint (marker positions stay as they are)."""
-    if not f.unit:
+    """Quaternion means ``(..., D)`` back onto the unit sphere, per joint (marker positions and
+    the root velocity stay as they are)."""
+    if not f.any_unit:
         return m
     m3 = m.reshape(m.shape[:-1] + (f.comps, f.joints))
     norm_sq = np.einsum("...cj,...cj->...j", m3, m3)
     norm_sq[norm_sq == 0] = 1.0
+    if not f.all_unit:
+        norm_sq[..., ~f.unit_mask] = 1.0
     return (m3 / np.sqrt(norm_sq)[..., None, :]).reshape(m.shape)
 
 
@@ -264,9 +272,9 @@ def segment_sums(prefix: np.ndarray, starts: np.ndarray) -> np.ndarray:
 def _centres(f: Features, sums: np.ndarray, lengths) -> np.ndarray:
     """Centres from segment sums: quaternion means normalised per joint (the mean's
     ``1 / length`` cancels, so it is skipped), marker means as they are."""
-    if f.unit:
+    if f.all_unit:
         return _normalised(f, sums)
-    return sums / np.asarray(lengths, dtype=np.float64)[..., None]
+    return _normalised(f, sums / np.asarray(lengths, dtype=np.float64)[..., None])
 
 
 def segment_centres(f: Features, starts: np.ndarray) -> np.ndarray:
