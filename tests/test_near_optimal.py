@@ -32,11 +32,12 @@ def test_never_worse_than_its_seed_and_close_to_optimal(seed):
         assert best <= total + 1e-9 and total <= 1.15 * best + 1e-9
 
 
-def test_pair_costs_match_the_direct_formula():
+def test_layer_costs_match_the_direct_formula():
     costs = SegmentCosts(np.cumsum(np.random.default_rng(2).normal(size=(90, 7)), axis=0))
     a = np.array([[3, 4, 5], [40, 41, 42]])
     b = np.array([[10, 11, 12], [41, 60, 89]])
-    pc = no._pair_costs(costs, a, b)
+    cand = np.stack([a, b], axis=1).reshape(-1, a.shape[1])  # layer l: cand[2l] -> cand[2l + 1]
+    pc = no._layer_costs(costs, cand, np.arange(0, len(cand), 2))
     for layer in range(2):
         for i in range(3):
             for j in range(3):

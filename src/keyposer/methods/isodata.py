@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -88,8 +88,9 @@ class Features:
     Built from ``q`` of shape ``(N, J, c)`` (c = 4 quaternion components, or
     3 marker coordinates). The methods work on ``x``, the same numbers laid
     out component-major, ``x[i, comp * J + joint]``: a weighted distance is
-    then one matrix-vector product with ``wx``, and per-joint sums are sums of
-    ``c`` contiguous slices, both far cheaper than reducing a short last axis.
+    then one matrix-vector product with ``wx``, and a per-joint sum adds ``c``
+    contiguous blocks of ``J`` columns, both far cheaper than reducing a short
+    last axis.
     """
 
     q: np.ndarray  # (N, J, c): sign-consistent quaternions (c = 4), or marker positions (c = 3)
@@ -472,16 +473,18 @@ def reset_thresholds(f: Features, starts: np.ndarray, d: np.ndarray, opts: Optio
 
 @dataclass
 class Trace:
-    clusters: list[int] = field(default_factory=list)
+    """What step 2 did; its fields are the diagnostics of the same names."""
+
+    iterations: int = 0
+    clusters_per_iteration: list[int] = field(default_factory=list)
     splits: int = 0
     merges: int = 0
     absorptions: int = 0
     boundary_moves: int = 0
     resets: int = 0
-    split_tried: int = 0
-    merge_tried: int = 0
-    iterations: int = 0
-    thresholds: list[dict[str, float]] = field(default_factory=list)
+    split_rounds: int = 0
+    merge_rounds: int = 0
+    threshold_history: list[dict[str, float]] = field(default_factory=list)
 
 
 def cluster(
@@ -490,7 +493,7 @@ def cluster(
     """Step 2: temporally ordered ISODATA. Returns the final segment starts."""
     n = len(f.x)
     starts = initial_starts(d, n, k, opts.init)
-    trace.clusters.append(len(starts))
+    trace.clusters_per_iteration.append(len(starts))
     for it in range(1, iterations + 1):
         trace.iterations = it
         starts, moved = refine_boundaries(f, starts, opts, opts.refine_passes)
@@ -505,11 +508,11 @@ def cluster(
         try_merge = c > 2 * k or (it % 2 == 0 and in_band)
         done = 0
         if try_split:
-            trace.split_tried += 1
+            trace.split_rounds += 1
             starts, done = split_step(f, starts, st, th, on)
             trace.splits += done
         elif try_merge:
-            trace.merge_tried += 1
+            trace.merge_rounds += 1
             starts, done = merge_step(f, starts, st, th, opts.max_merges)
             trace.merges += done
         if done:
@@ -518,8 +521,8 @@ def cluster(
             if new is not None:
                 th = new
                 trace.resets += 1
-            trace.thresholds.append({"iteration": it, "OS": th.os, "OC": th.oc})
-        trace.clusters.append(len(starts))
+            trace.threshold_history.append({"iteration": it, "OS": th.os, "OC": th.oc})
+        trace.clusters_per_iteration.append(len(starts))
         if not changed and k / 2 <= len(starts) <= 2 * k:
             break
     return starts, th
@@ -620,16 +623,7 @@ def select(motion: Motion, count: int | None = None, **options: Any) -> Selectio
             starts = adjust_count(f, starts, target + extra, opts)
             keys = key_frames(f, starts, opts)
     diag.update(
-        iterations=trace.iterations,
-        clusters_per_iteration=trace.clusters,
-        splits=trace.splits,
-        merges=trace.merges,
-        absorptions=trace.absorptions,
-        boundary_moves=trace.boundary_moves,
-        resets=trace.resets,
-        split_rounds=trace.split_tried,
-        merge_rounds=trace.merge_tried,
-        threshold_history=trace.thresholds,
+        asdict(trace),
         final_OS=final_th.os,
         final_OC=final_th.oc,
         segments=[[int(s), int(e) - 1] for s, e in zip(starts, np.append(starts[1:], n), strict=True)],

@@ -72,12 +72,6 @@ def reduced_positions(motion: Motion, pts: np.ndarray | None = None) -> tuple[np
     return x @ v[:, :d], d, pts.shape[1]
 
 
-def _pair_costs(costs: SegmentCosts, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Costs of all pairs ``(a[l, i], b[l, j])``: shape ``(layers, W, W)``; ``inf`` where ``a >= b``."""
-    cand = np.stack([a, b], axis=1).reshape(-1, a.shape[1])  # a[0], b[0], a[1], b[1], ...
-    return _layer_costs(costs, cand, np.arange(0, len(cand), 2))
-
-
 def _layer_costs(costs: SegmentCosts, cand: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """Costs of all pairs ``(cand[l, i], cand[l + 1, j])`` for ``l`` in ``rows``: ``(len(rows), W, W)``.
 
