@@ -206,14 +206,23 @@ def process_file(task: Task) -> dict[str, Any]:
         return _failed(task, f"{task.path}: internal error: {type(e).__name__}: {e}")
 
 
-def _remove_stale_partials(task: Task) -> None:
-    from .io.atomic import TMP_SUFFIX, remove_stale_partials
+def _remove_stale_partials(tasks: Iterable[Task]) -> None:
+    """Remove the temporary files a killed earlier run left beside these tasks' outputs
+    (in a report folder, all of them): one listing per output folder."""
+    from .io.atomic import stale_partials
 
-    for out in task.outputs():
-        remove_stale_partials(out)
-    if task.report:
-        for tmp in (Path(task.out_dir) / (task.relative + ".report")).glob(f".*{TMP_SUFFIX}"):
-            tmp.unlink(missing_ok=True)
+    wanted: dict[Path, set[str] | None] = {}  # folder -> output names (None: every file)
+    for task in tasks:
+        for out in task.outputs():
+            names = wanted.setdefault(out.parent, set())
+            if names is not None:
+                names.add(out.name)
+        if task.report:
+            wanted[Path(task.out_dir) / (task.relative + ".report")] = None
+    for folder, names in wanted.items():
+        for tmp, target in stale_partials(folder):
+            if names is None or target in names:
+                tmp.unlink(missing_ok=True)
 
 
 def finished_row(task: Task) -> dict[str, Any] | None:
@@ -453,10 +462,9 @@ def run_batch(
         else:
             todo.append(i)
     skipped = len(tasks) - len(todo)
-    for i in todo:  # what a killed earlier run was writing
-        _remove_stale_partials(tasks[i])
-    progress = Progress(len(tasks), skipped, stream)
     sub = [tasks[i] for i in todo]
+    _remove_stale_partials(sub)  # what a killed earlier run was writing
+    progress = Progress(len(tasks), skipped, stream)
 
     def on_row(j: int, row: dict[str, Any]) -> None:
         rows[todo[j]] = row

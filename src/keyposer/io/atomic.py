@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import glob
 import os
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
 TMP_SUFFIX = ".tmp"
@@ -51,11 +51,12 @@ def discard_partial_writes() -> None:
         Path(tmp).unlink(missing_ok=True)
 
 
-def remove_stale_partials(path: str | Path) -> None:
-    """Remove temporary files an earlier, killed writer of ``path`` left beside it."""
-    path = Path(path)
-    for tmp in path.parent.glob(f".{glob.escape(path.name)}.*{TMP_SUFFIX}"):
-        tmp.unlink(missing_ok=True)
+def stale_partials(folder: str | Path) -> Iterator[tuple[Path, str]]:
+    """Temporary files in ``folder`` that unfinished writes left, each with the name it was to become."""
+    for tmp in Path(folder).glob(f".*{TMP_SUFFIX}"):
+        target = tmp.name[1 : -len(TMP_SUFFIX)].rpartition(".")[0]  # ".<name>.<random>.tmp"
+        if target:
+            yield tmp, target
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:
