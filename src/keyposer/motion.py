@@ -149,8 +149,7 @@ class Motion:
         """
         glob_q, glob_p = self.fk_global()
         if end_sites and len(self.end_sites):
-            e = self.end_sites
-            ends = glob_p[:, e] + rotate_components(glob_q[:, e], self.end_offsets.T[:, :, None])
+            ends = _attached(glob_q, glob_p, self.end_sites, self.end_offsets)
             glob_p = np.concatenate([glob_p, ends], axis=1)
         return np.ascontiguousarray(glob_p.transpose(2, 1, 0))
 
@@ -158,9 +157,7 @@ class Motion:
         """``(N, P, 3)`` positions of the points position errors are measured at."""
         if self.point_joints is None:
             return self.fk()
-        glob_q, glob_p = self.fk_global()
-        pj = self.point_joints
-        pts = glob_p[:, pj] + rotate_components(glob_q[:, pj], self.point_offsets.T[:, :, None])
+        pts = _attached(*self.fk_global(), self.point_joints, self.point_offsets)
         return np.ascontiguousarray(pts.transpose(2, 1, 0))
 
     # -- derived facts -----------------------------------------------------
@@ -242,3 +239,8 @@ class Motion:
             f"Motion({self.format}, {self.n_frames} frames, {self.n_joints} joints, "
             f"{self.fps:g} fps, source={self.source!r})"
         )
+
+
+def _attached(glob_q: np.ndarray, glob_p: np.ndarray, joints: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Points fixed in the frames of ``joints`` at ``offsets`` ``(P, 3)``: positions ``(3, P, N)``."""
+    return glob_p[:, joints] + rotate_components(glob_q[:, joints], offsets.T[:, :, None])
