@@ -163,6 +163,28 @@ def test_a_worker_killed_mid_file_leaves_no_partial_output(data, tmp_path, monke
     assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]
 
 
+def test_a_pool_that_breaks_while_tasks_are_submitted_still_finishes_them(data, tmp_path, monkeypatch):
+    """A worker can die before the parent has submitted every task (CI saw it: the
+    crashing file is the largest, so it goes first); the later submits then raise
+    BrokenProcessPool. Here the third submit raises, as a broken pool's would."""
+    import keyposer.batch as batch
+
+    class BreaksOnThirdSubmit(batch.ProcessPoolExecutor):
+        calls = 0
+
+        def submit(self, fn, /, *args, **kwargs):
+            type(self).calls += 1
+            if type(self).calls == 3:
+                raise batch.BrokenProcessPool("a child process terminated abruptly")
+            return super().submit(fn, *args, **kwargs)
+
+    monkeypatch.setattr(batch, "ProcessPoolExecutor", BreaksOnThirdSubmit)
+    src = _small_corpus(data, tmp_path)
+    res = run_batch([src], tmp_path / "out", method="uniform", ratio=0.05, workers=2)
+    assert len(res.rows) == 8 and all(r["status"] == "ok" for r in res.rows)
+    assert BreaksOnThirdSubmit.calls > 8  # the unsubmitted tasks were run again, one pool each
+
+
 def test_outputs_stay_inside_outdir(data, tmp_path):
     src = _small_corpus(data, tmp_path)
     link = tmp_path / "elsewhere"

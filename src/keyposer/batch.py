@@ -313,7 +313,12 @@ def _run_pool(pending: dict[int, Task], workers: int, ctx, on_row, task_fn) -> s
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
         # Largest files first: the pool's tail is then short files, so workers finish together.
         order = sorted(pending, key=lambda i: -_size(pending[i].path))
-        futures: dict[Future, int] = {pool.submit(task_fn, pending[i]): i for i in order}
+        futures: dict[Future, int] = {}
+        for i in order:
+            try:
+                futures[pool.submit(task_fn, pending[i])] = i
+            except BrokenProcessPool:  # a worker already died: the rest are left unfinished
+                break
         while futures:
             done, _ = wait(futures, return_when=FIRST_COMPLETED)
             for fut in done:
