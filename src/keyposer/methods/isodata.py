@@ -398,23 +398,37 @@ def absorb_small(f: Features, starts: np.ndarray, on: int, opts: Options) -> tup
     return starts[alive], absorbed
 
 
-def best_cut(f: Features, start: int, end: int, min_len: int) -> int | None:
-    """The cut in ``[start, end)`` minimising the halves' total within-segment weighted SSE.
+def best_cuts(f: Features, starts: np.ndarray, ends: np.ndarray, min_len: int) -> np.ndarray:
+    """For each segment ``[starts[i], ends[i])``, the cut minimising the halves' total
+    within-segment weighted SSE; ``-1`` where the segment is shorter than ``2 min_len``.
 
     From the prefix sums: ``SSE = sum w |F|^2 - |sum F|_w^2 / n`` for each half.
+    All segments' candidate cuts are evaluated in one batch, and the first
+    minimum of each segment wins (as ``argmin`` would).
     """
-    n = end - start
-    if n < 2 * min_len:
-        return None
-    k = np.arange(min_len, n - min_len + 1)  # left half = frames start .. start + k - 1
-    left_sum = f.p1[start + k] - f.p1[start]
-    right_sum = (f.p1[end] - f.p1[start]) - left_sum
-    left_sq = f.pw[start + k] - f.pw[start]
-    right_sq = (f.pw[end] - f.pw[start]) - left_sq
+    starts, ends = np.asarray(starts, dtype=np.intp), np.asarray(ends, dtype=np.intp)
+    cuts = np.full(len(starts), -1, dtype=np.intp)
+    n = ends - starts
+    ok = np.flatnonzero(n >= 2 * min_len)
+    if not len(ok):
+        return cuts
+    s, e, count = starts[ok], ends[ok], n[ok] - 2 * min_len + 1  # candidates per segment
+    seg = np.repeat(np.arange(len(ok)), count)
+    first = np.cumsum(count) - count
+    k = np.arange(len(seg)) - first[seg] + min_len  # left half = frames start .. start + k - 1
+    s_, e_, cut = s[seg], e[seg], s[seg] + k
+    left_sum = f.p1[cut] - f.p1[s_]
+    right_sum = (f.p1[e_] - f.p1[s_]) - left_sum
+    left_sq = f.pw[cut] - f.pw[s_]
+    right_sq = (f.pw[e_] - f.pw[s_]) - left_sq
     left_sum *= left_sum
     right_sum *= right_sum
-    sse = left_sq - (left_sum @ f.wx) / k + right_sq - (right_sum @ f.wx) / (n - k)
-    return start + int(k[np.argmin(sse)])
+    sse = left_sq - (left_sum @ f.wx) / k + right_sq - (right_sum @ f.wx) / (n[ok][seg] - k)
+    lowest = np.minimum.reduceat(sse, first)
+    at_min = np.flatnonzero(sse == lowest[seg])
+    _, firsts = np.unique(seg[at_min], return_index=True)
+    cuts[ok] = cut[at_min[firsts]]
+    return cuts
 
 
 def split_step(f: Features, starts: np.ndarray, st: Stats, th: Thresholds, on: int) -> tuple[np.ndarray, int]:
@@ -422,12 +436,9 @@ def split_step(f: Features, starts: np.ndarray, st: Stats, th: Thresholds, on: i
     n = len(f.x)
     ends = np.append(starts[1:], n)
     candidates = np.flatnonzero((st.dispersion > st.dispersion.mean()) & (st.spread > th.os))
-    cuts = []
-    for s in candidates:
-        cut = best_cut(f, int(starts[s]), int(ends[s]), max(on, 1))
-        if cut is not None:
-            cuts.append(cut)
-    if not cuts:
+    cuts = best_cuts(f, starts[candidates], ends[candidates], max(on, 1))
+    cuts = cuts[cuts >= 0]
+    if not len(cuts):
         return starts, 0
     return np.unique(np.concatenate([starts, cuts])).astype(np.intp), len(cuts)
 
@@ -554,14 +565,11 @@ def adjust_count(f: Features, starts: np.ndarray, target: int, opts: Options) ->
         sse = st.dispersion * st.lengths
         sse[st.lengths < 2] = -1
         ends = np.append(starts[1:], n)
-        cuts = []
-        for s in np.argsort(-sse, kind="stable")[: target - len(starts)]:
-            if sse[s] < 0:
-                break
-            cut = best_cut(f, int(starts[s]), int(ends[s]), 1)
-            if cut is not None:
-                cuts.append(cut)
-        if not cuts:
+        chosen = np.argsort(-sse, kind="stable")[: target - len(starts)]
+        chosen = chosen[sse[chosen] >= 0]  # sorted by sse: the same as stopping at the first < 0
+        cuts = best_cuts(f, starts[chosen], ends[chosen], 1)
+        cuts = cuts[cuts >= 0]
+        if not len(cuts):
             break
         starts = np.sort(np.concatenate([starts, cuts])).astype(np.intp)
     return starts
