@@ -143,12 +143,25 @@ def crashing_task(task):
 
 @pytest.mark.parametrize("always", [False, True])
 def test_a_worker_killed_mid_file_leaves_no_partial_output(data, tmp_path, monkeypatch, always):
+    import keyposer.batch as batch
+
+    pools = []
+
+    class CountedPool(batch.ProcessPoolExecutor):
+        def __init__(self, *args, **kwargs):
+            pools.append(kwargs.get("max_workers"))
+            super().__init__(*args, **kwargs)
+
+    monkeypatch.setattr(batch, "ProcessPoolExecutor", CountedPool)
     src = _small_corpus(data, tmp_path)
     monkeypatch.setenv(CRASH_MARK, str(tmp_path))
     if always:
         monkeypatch.setenv("KEYPOSER_TEST_CRASH_ALWAYS", "1")
     out = tmp_path / "out"
     res = run_batch([src], out, method="uniform", ratio=0.05, workers=2, _task_fn=crashing_task)
+    # Only the tasks running at the crash (one per worker) are retried alone; the rest
+    # share one fresh two-worker pool: not a pool per unfinished file.
+    assert len(pools) <= 4 and pools.count(1) <= 2, pools
     rows = {Path(r["path"]).name: r for r in res.rows}
     assert len(rows) == 8  # every motion file has its row (the ASF is a skeleton)
     crashed = rows["10_01.bvh"]

@@ -291,32 +291,43 @@ def run_local(
     """Tasks on a process pool.
 
     A worker that dies (killed, out of memory, a crash in native code) breaks
-    the pool without saying which task killed it, so the tasks left unfinished
-    are run again one at a time, each in a fresh one-worker pool: a task that
-    kills that one too is marked failed, the others complete.
+    the pool and every task not yet finished with it. Each worker marks the
+    tasks it begins in shared memory, so the suspects are known: the tasks
+    begun and not finished (at most one per worker). Each suspect runs again
+    alone in a fresh one-worker pool (a task that kills that one too is marked
+    failed); the other unfinished tasks go to a fresh pool of full width, so a
+    crash costs a few pools, not the rest of the batch run one file at a time.
     """
     if workers <= 1:
         for i, t in enumerate(tasks):
             on_row(i, task_fn(t))
         return
     ctx = multiprocessing.get_context("fork" if sys.platform.startswith("linux") else "spawn")
-    unfinished = _run_pool(dict(enumerate(tasks)), workers, ctx, on_row, task_fn)
-    for i in sorted(unfinished):  # isolation: one task per pool
-        left = _run_pool({i: tasks[i]}, 1, ctx, on_row, task_fn)
-        if left:
-            on_row(i, _failed(tasks[i], f"{tasks[i].path}: the worker process died while processing it"))
+    started = ctx.Array("b", len(tasks), lock=False)  # set by the worker that begins a task
+    left = set(range(len(tasks)))
+    while left:
+        unfinished = _run_pool({i: tasks[i] for i in left}, workers, ctx, on_row, task_fn, started)
+        suspects = {i for i in unfinished if started[i]} or unfinished  # none known: isolate them all
+        for i in sorted(suspects):
+            if _run_pool({i: tasks[i]}, 1, ctx, on_row, task_fn, started):
+                on_row(i, _failed(tasks[i], f"{tasks[i].path}: the worker process died while processing it"))
+        left = unfinished - suspects
 
 
-def _run_pool(pending: dict[int, Task], workers: int, ctx, on_row, task_fn) -> set[int]:
+def _run_pool(pending: dict[int, Task], workers: int, ctx, on_row, task_fn, started) -> set[int]:
     """Run ``pending`` on one pool; the indices left unfinished if the pool broke."""
     left = set(pending)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker) as pool:
+    for i in pending:
+        started[i] = 0
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(started,)
+    ) as pool:
         # Largest files first: the pool's tail is then short files, so workers finish together.
         order = sorted(pending, key=lambda i: -_size(pending[i].path))
         futures: dict[Future, int] = {}
         for i in order:
             try:
-                futures[pool.submit(task_fn, pending[i])] = i
+                futures[pool.submit(_begin, task_fn, i, pending[i])] = i
             except BrokenProcessPool:  # a worker already died: the rest are left unfinished
                 break
         while futures:
@@ -332,6 +343,15 @@ def _run_pool(pending: dict[int, Task], workers: int, ctx, on_row, task_fn) -> s
     return left
 
 
+_started = None  # in a worker: the shared flags of the tasks begun (see run_local)
+
+
+def _begin(task_fn: Callable, index: int, task: Task) -> dict[str, Any]:
+    if _started is not None:
+        _started[index] = 1
+    return task_fn(task)
+
+
 def _size(path: str) -> int:
     try:
         return os.path.getsize(path)
@@ -339,9 +359,11 @@ def _size(path: str) -> int:
         return 0
 
 
-def _init_worker() -> None:
+def _init_worker(started=None) -> None:
     """Ctrl-C is the parent's to handle; a terminated worker (the pool shuts down its
     workers when one of them dies) removes the temporary file it was writing."""
+    global _started
+    _started = started
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _terminated)
 
