@@ -412,18 +412,21 @@ def best_cuts(f: Features, starts: np.ndarray, ends: np.ndarray, min_len: int) -
     ok = np.flatnonzero(n >= 2 * min_len)
     if not len(ok):
         return cuts
-    s, e, count = starts[ok], ends[ok], n[ok] - 2 * min_len + 1  # candidates per segment
+    s, e, length = starts[ok], ends[ok], n[ok]
+    count = length - 2 * min_len + 1  # candidate cuts per segment
     seg = np.repeat(np.arange(len(ok)), count)
     first = np.cumsum(count) - count
     k = np.arange(len(seg)) - first[seg] + min_len  # left half = frames start .. start + k - 1
-    s_, e_, cut = s[seg], e[seg], s[seg] + k
-    left_sum = f.p1[cut] - f.p1[s_]
-    right_sum = (f.p1[e_] - f.p1[s_]) - left_sum
-    left_sq = f.pw[cut] - f.pw[s_]
-    right_sq = (f.pw[e_] - f.pw[s_]) - left_sq
+    cut = s[seg] + k
+    # each segment's start row and total once; per candidate only the row at the cut
+    base, total = f.p1[s], f.p1[e] - f.p1[s]
+    left_sum = f.p1[cut] - base[seg]
+    right_sum = total[seg] - left_sum
+    left_sq = f.pw[cut] - f.pw[s][seg]
+    right_sq = (f.pw[e] - f.pw[s])[seg] - left_sq
     left_sum *= left_sum
     right_sum *= right_sum
-    sse = left_sq - (left_sum @ f.wx) / k + right_sq - (right_sum @ f.wx) / (n[ok][seg] - k)
+    sse = left_sq - (left_sum @ f.wx) / k + right_sq - (right_sum @ f.wx) / (length[seg] - k)
     lowest = np.minimum.reduceat(sse, first)
     at_min = np.flatnonzero(sse == lowest[seg])
     _, firsts = np.unique(seg[at_min], return_index=True)
