@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 DEMO_DIR ?= demo-output
 
-.PHONY: setup test lint wheel-check pytest demo bench clean
+.PHONY: setup test lint wheel-check pytest demo bench golden clean
 
 setup: $(STAMP)
 
@@ -37,6 +37,10 @@ test: lint pytest wheel-check
 
 demo: setup
 	$(BIN)/keyposer demo -o $(DEMO_DIR)
+
+# Regenerate the golden key-frames: only when a change is meant to move keys (say why in the commit).
+golden: setup
+	$(BIN)/python tests/golden/make_golden.py
 
 bench: setup
 	$(BIN)/python benchmarks/run.py

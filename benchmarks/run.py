@@ -23,8 +23,10 @@ from pathlib import Path
 import numpy as np
 
 import keyposer
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))  # the corpus helper
+from corpus import data_dir, motion_files
 from keyposer.benchmark import markdown, run_corpus
-from keyposer.datasets import data_dir, motion_files
 from keyposer.io.bvh import _MOTION_RE
 from keyposer.motion import Motion
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from keyposer.datasets import DataFile, DataMissing, data_dir, motion_files
+from corpus import DataFile, DataMissing, data_dir, motion_files
 
 
 @pytest.fixture(scope="session")

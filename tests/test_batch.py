@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from corpus import NO_SKELETON
 from keyposer.batch import COLUMNS, TIMING_COLUMNS, process_file, run_batch
-from keyposer.datasets import NO_SKELETON
 
 
 def read_summary(out: Path) -> list[dict[str, str]]:

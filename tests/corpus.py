@@ -13,7 +13,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from .io import MOTION_SUFFIXES
+from keyposer.io import MOTION_SUFFIXES
 
 ENV_VAR = "KEYPOSER_DATA"
 

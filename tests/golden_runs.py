@@ -1,0 +1,31 @@
+"""The runs the golden key-frame test pins (``tests/test_golden.py``, ``make golden``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import keyposer
+from corpus import motion_files
+
+GOLDEN_PATH = Path(__file__).resolve().parent / "golden" / "keyframes.json"
+RATIOS = (0.02, 0.05)
+OWN_COUNT = ("isodata", "near-optimal")  # the methods that choose their own count
+
+
+def runs() -> list[tuple[str, str, float | None]]:
+    """(label, method, ratio) of every pinned run on one file; ratio None: the method's own count."""
+    out = [(f"{name}@own", name, None) for name in OWN_COUNT]
+    out += [(f"{name}@{ratio:g}", name, ratio) for name in keyposer.METHODS for ratio in RATIOS]
+    return out
+
+
+def golden_keys() -> dict[str, dict[str, str]]:
+    """``{file: {run label: "k0 k1 ..."}}`` over the whole shared corpus."""
+    out: dict[str, dict[str, str]] = {}
+    for f in motion_files():
+        motion = keyposer.load(f.path, asf=f.asf)
+        out[f.relative] = {
+            label: " ".join(str(int(k)) for k in keyposer.extract(motion, name, ratio=ratio).keyframes)
+            for label, name, ratio in runs()
+        }
+    return out
