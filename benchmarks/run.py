@@ -26,9 +26,12 @@ import keyposer
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))  # the corpus helper
 from corpus import data_dir, motion_files
-from keyposer.benchmark import markdown, run_corpus
+from corpus_tables import CorpusTables, sections
+from keyposer.bench import markdown, run_corpus
 from keyposer.io.bvh import _MOTION_RE
 from keyposer.motion import Motion
+
+RATIOS = (0.02, 0.05, 0.1)
 
 
 def best_of(fn: Callable[[], object], repeat: int = 5, min_time: float = 0.0) -> float:
@@ -290,6 +293,7 @@ def bench_batch() -> list[Table]:
 
     from keyposer.batch import run_batch
 
+    request = keyposer.Request("isodata")
     root = data_dir()
     devnull = open(os.devnull, "w")  # the per-file log is not the benchmark
     t = Table(
@@ -307,7 +311,7 @@ def bench_batch() -> list[Table]:
             for attempt in range(2):  # best of two: a batch of a few seconds is at the mercy of noise
                 out = Path(tmp) / f"{name.replace(' ', '_')}_{attempt}"
                 start = time.perf_counter()
-                res = run_batch([root], out, stream=devnull, **kw)
+                res = run_batch([root], out, request, stream=devnull, **kw)
                 secs = min(secs, time.perf_counter() - start)
             frames = sum(int(r["frames"]) for r in res.rows if r["status"] == "ok")
             rate = frames / secs
@@ -323,7 +327,7 @@ def bench_batch() -> list[Table]:
         for i in range(n):
             shutil.copy(example, tiny_src / f"t{i:03d}.bvh")
         start = time.perf_counter()
-        run_batch([tiny_src], Path(tmp) / "tiny_out", workers=1, stream=devnull)
+        run_batch([tiny_src], Path(tmp) / "tiny_out", request, workers=1, stream=devnull)
         per_file = (time.perf_counter() - start) / n
     devnull.close()
     t2 = Table("Batch per-file overhead", ["input", "ms per file (all of it)", "target"])
@@ -351,17 +355,22 @@ def describe(notes: str, path: Path) -> str:
 def bench_corpus(docs: Path | None, speed_tables: list[Table]) -> None:
     root = data_dir()
     data = motion_files(root)
-    files = [(f.path, f.asf) for f in data]
+    by_path = {f.path: f for f in data}
+    tables = CorpusTables(descriptions={f.relative: describe(f.notes, f.path) for f in data})
     report = run_corpus(
-        files, progress=True, root=root, descriptions={f.relative: describe(f.notes, f.path) for f in data}
+        [f.path for f in data],
+        [keyposer.Request("uniform", ratio=r) for r in RATIOS],
+        progress=True,
+        label=lambda p: by_path[p].relative,
+        asf_for=lambda p: str(by_path[p].asf) if by_path[p].asf else None,
+        per_motion=tables.add,
     )
-    text = markdown(report, "make bench  (python benchmarks/run.py --docs docs/benchmarks.md)")
+    command = "make bench  (python benchmarks/run.py --docs docs/benchmarks.md)"
+    text = markdown(report, command, sections(report, tables))
     if speed_tables:
         text += "\n## Speed (this machine)\n\n" + "\n".join(t.markdown() for t in speed_tables)
     if docs:
-        from keyposer.io.atomic import atomic_write_text
-
-        atomic_write_text(docs, text)
+        docs.write_text(text, encoding="utf-8")
         print(f"\nwrote {docs}")
     else:
         print(text.split("## Per file")[0])

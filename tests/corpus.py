@@ -13,7 +13,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from keyposer.io import MOTION_SUFFIXES
+from keyposer.io import find_motion_files
 
 ENV_VAR = "KEYPOSER_DATA"
 
@@ -88,9 +88,7 @@ def motion_files(root: Path | None = None, with_skeleton_only: bool = True) -> l
     root = root or data_dir()
     facts = _sources_table(root)
     out = []
-    for path in sorted(root.rglob("*")):
-        if path.suffix.lower() not in MOTION_SUFFIXES or not path.is_file():
-            continue
+    for path in find_motion_files([root]):
         rel = path.relative_to(root).as_posix()
         if with_skeleton_only and rel in NO_SKELETON:
             continue

@@ -14,7 +14,9 @@ from pathlib import Path
 import pytest
 
 from corpus import NO_SKELETON
-from keyposer.batch import COLUMNS, TIMING_COLUMNS, process_file, run_batch
+from keyposer import Request
+from keyposer.batch import process_file, run_batch
+from keyposer.summary import COLUMNS, TIMING_COLUMNS
 
 
 def read_summary(out: Path) -> list[dict[str, str]]:
@@ -37,7 +39,7 @@ def corpus_runs(data, tmp_path_factory):
         ("dask", {"dask": "local", "workers": 2}),
     ):
         out = tmp_path_factory.mktemp(name)
-        res = run_batch([data], out, method="isodata", **kw)
+        res = run_batch([data], out, Request("isodata"), **kw)
         runs[name] = (out, res)
     return runs
 
@@ -51,7 +53,11 @@ def test_one_row_per_motion_file_in_input_order(data, corpus_runs):
     by_path = {r["path"]: r for r in rows}
     for rel in NO_SKELETON:
         r = by_path[str(data / rel)]
-        assert r["status"] == "failed" and "no skeleton found" in r["error"] and r["path"] in r["error"]
+        assert (
+            r["status"] == "failed"
+            and r["error"].startswith("no skeleton found")
+            and r["path"] not in r["error"]
+        )
     ok = [r for r in rows if r["status"] == "ok"]
     assert len(ok) >= 50 and all(int(r["key_count"]) == len(r["keyframes"].split()) for r in ok)
     assert res.failed == len(rows) - len(ok)
@@ -84,7 +90,7 @@ def _small_corpus(data, tmp_path) -> Path:
 def test_killed_batch_resumes_to_the_same_summary(data, tmp_path):
     src = _small_corpus(data, tmp_path)
     reference = tmp_path / "reference"
-    run_batch([src], reference, method="optimal", ratio=0.05, workers=1)
+    run_batch([src], reference, Request("optimal", ratio=0.05), workers=1)
     out = tmp_path / "out"
     cmd = [
         sys.executable,
@@ -158,7 +164,7 @@ def test_a_worker_killed_mid_file_leaves_no_partial_output(data, tmp_path, monke
     if always:
         monkeypatch.setenv("KEYPOSER_TEST_CRASH_ALWAYS", "1")
     out = tmp_path / "out"
-    res = run_batch([src], out, method="uniform", ratio=0.05, workers=2, _task_fn=crashing_task)
+    res = run_batch([src], out, Request("uniform", ratio=0.05), workers=2, _task_fn=crashing_task)
     # Only the tasks running at the crash (one per worker) are retried alone; the rest
     # share one fresh two-worker pool: not a pool per unfinished file.
     assert len(pools) <= 4 and pools.count(1) <= 2, pools
@@ -193,7 +199,7 @@ def test_a_pool_that_breaks_while_tasks_are_submitted_still_finishes_them(data, 
 
     monkeypatch.setattr(batch, "ProcessPoolExecutor", BreaksOnThirdSubmit)
     src = _small_corpus(data, tmp_path)
-    res = run_batch([src], tmp_path / "out", method="uniform", ratio=0.05, workers=2)
+    res = run_batch([src], tmp_path / "out", Request("uniform", ratio=0.05), workers=2)
     assert len(res.rows) == 8 and all(r["status"] == "ok" for r in res.rows)
     assert BreaksOnThirdSubmit.calls > 8  # the unsubmitted tasks were run again, one pool each
 
@@ -204,7 +210,7 @@ def test_outputs_stay_inside_outdir(data, tmp_path):
     link.symlink_to(src)
     out = tmp_path / "out"
     weird = [str(src / ".." / "in" / "walk01.bvh"), str(link / "11_01.bvh")]
-    res = run_batch(weird, out, method="uniform", ratio=0.1, workers=1)
+    res = run_batch(weird, out, Request("uniform", ratio=0.1), workers=1)
     assert [r["status"] for r in res.rows] == ["ok", "ok"]
     for p in out.rglob("*"):
         assert p.resolve().is_relative_to(out.resolve())

@@ -72,8 +72,10 @@ def test_gaps_are_filled_for_computing_and_left_out_of_errors(data):
     assert not mask.all() and np.isfinite(m.points()).all()
     assert any("missing in every frame" in w for w in m.warnings)
     # every frame as a key: zero error wherever a sample was measured
-    assert keyposer.evaluate(m, np.arange(m.n_frames))["mean_position_error"] == pytest.approx(0, abs=1e-9)
-    ev = keyposer.evaluate(m, [0, m.n_frames - 1])
+    assert keyposer.evaluate(m, np.arange(m.n_frames)).to_dict()["mean_position_error"] == pytest.approx(
+        0, abs=1e-9
+    )
+    ev = keyposer.evaluate(m, [0, m.n_frames - 1]).to_dict()
     assert ev["mean_angle_error_deg"] is None and ev["mean_position_error_mm"] > 0
 
 
@@ -166,6 +168,7 @@ def test_cli_and_batch_take_c3d(data, tmp_path):
     res = run_batch(
         [data / "cmu_c3d__keenon_nimblephysics", data / "c3d_gait__keenon_nimblephysics"],
         tmp_path / "b",
+        keyposer.Request("isodata"),
         workers=1,
     )
     assert [r["status"] for r in res.rows] == ["ok"] * 6, [r["error"] for r in res.rows]

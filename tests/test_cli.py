@@ -92,7 +92,8 @@ def test_extract_json_and_evaluate_round_trip(data, tmp_path):
         "method",
         "keyframes",
         "compression_percent",
-        "params",
+        "request",
+        "diagnostics",
         "seconds",
     ):
         assert key in doc
@@ -101,7 +102,7 @@ def test_extract_json_and_evaluate_round_trip(data, tmp_path):
     assert r.exit_code == 0, r.output
     ev = json.loads(r.output)
     m = keyposer.load(data / RUN)
-    assert ev == keyposer.evaluate(m, doc["keyframes"])
+    assert ev == keyposer.evaluate(m, doc["keyframes"]).to_dict()
     for key in (
         "mean_position_error", "max_frame_position_error", "rms_position_error",
         "mean_position_error_mm", "mean_position_error_percent_height",
@@ -110,8 +111,11 @@ def test_extract_json_and_evaluate_round_trip(data, tmp_path):
         assert key in ev
 
 
-def test_extract_defaults_to_isodata_and_explains(data):
+def test_extract_defaults_to_near_optimal_and_explains(data):
     r = run("extract", data / RUN, "--explain")
+    assert r.exit_code == 0, r.output
+    assert r.output.startswith("near-optimal:") and "objective" in r.output
+    r = run("extract", data / RUN, "--method", "isodata", "--explain")
     assert r.exit_code == 0, r.output
     assert r.output.startswith("isodata:") and "step 1" in r.output and "DT =" in r.output
 
@@ -120,10 +124,11 @@ def test_extract_budget_and_method_settings(data):
     r = run("extract", data / RUN, "--method", "optimal", "--max-error", "2%", "--json")
     assert r.exit_code == 0, r.output
     doc = json.loads(r.output)
-    assert doc["params"]["budget_search"]
-    r = run("extract", data / RUN, "--set", "spread=joint-sum", "--set", "reset=members", "--json")
-    assert r.exit_code == 0 and json.loads(r.output)["params"]["options"]["spread"] == "joint-sum"
-    bad = run("extract", data / RUN, "--set", "spread=sideways")
+    assert doc["budget_search"]["tried"] and doc["request"]["max_error"] == "2%"
+    args = ["--method", "isodata", "--set", "spread=axis", "--set", "reset=members", "--json"]
+    r = run("extract", data / RUN, *args)
+    assert r.exit_code == 0 and json.loads(r.output)["request"]["options"]["spread"] == "axis"
+    bad = run("extract", data / RUN, "--method", "isodata", "--set", "spread=sideways")
     assert bad.exit_code == 2 and "spread must be one of" in bad.output
 
 

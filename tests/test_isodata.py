@@ -66,7 +66,7 @@ def test_constant_or_tiny_motion_gives_only_the_end_frames(n):
 def test_derived_values_follow_method_md():
     m, _ = still_poses_motion()
     r = keyposer.extract(m, "isodata")
-    p = r.params
+    p = r.diagnostics.to_dict() | {"adjacent_distances": r.diagnostics.adjacent_distances}
     n = m.n_frames
     assert p["ON"] == 25 and p["L"] == 2
     assert p["K"] == max(2, round(n / 25))
@@ -128,7 +128,7 @@ def test_merge_cap_l_and_each_segment_once():
 
 def test_thresholds_are_reset_after_a_round():
     m, _ = still_poses_motion(poses=6)
-    p = keyposer.extract(m, "isodata").params
+    p = keyposer.extract(m, "isodata").diagnostics.to_dict()
     if p["splits"] + p["merges"]:
         assert p["resets"] >= 1 and p["threshold_history"]
     f = iso.features(m, iso.Options())
@@ -144,10 +144,10 @@ def test_thresholds_are_reset_after_a_round():
 
 def test_iteration_limit_and_contiguous_segments():
     m, _ = still_poses_motion(poses=5)
-    r = keyposer.extract(m, "isodata", max_iterations=1)
-    assert r.params["iterations"] == 1
+    r = keyposer.extract(m, "isodata", options={"max_iterations": 1})
+    assert r.diagnostics.iterations == 1
     for opts in ({}, {"spread": "joint-sum"}, {"reset": "members"}, {"init": "squared"}, {"split": "raw"}):
-        segs = keyposer.extract(m, "isodata", **opts).params["segments"]
+        segs = keyposer.extract(m, "isodata", options=opts).diagnostics.segments
         assert segs[0][0] == 0 and segs[-1][1] == m.n_frames - 1
         assert all(b[0] == a[1] + 1 for a, b in itertools.pairwise(segs))  # every frame in one segment
 
@@ -161,14 +161,14 @@ def test_count_is_exact(count):
 
 def test_pure_paper_output_without_end_frames():
     m, _ = still_poses_motion(poses=4)
-    r = keyposer.extract(m, "isodata", ends=False)
-    assert len(r.keyframes) == len(r.params["segments"])
+    r = keyposer.extract(m, "isodata", options={"ends": False})
+    assert len(r.keyframes) == len(r.diagnostics.segments)
 
 
 def test_unknown_option_is_a_clear_error():
     m, _ = still_poses_motion()
-    with pytest.raises(ValueError, match="unknown isodata option"):
-        keyposer.extract(m, "isodata", colour="red")
+    with pytest.raises(keyposer.RequestError, match="isodata has no option 'colour'"):
+        keyposer.extract(m, "isodata", options={"colour": "red"})
 
 
 def test_every_real_motion_terminates_deterministically_within_1_to_15_percent(real_files):
@@ -195,4 +195,4 @@ def test_root_velocity_centre_is_a_mean_velocity_not_a_unit_vector():
     for s, (a, b) in enumerate([(0, 40), (40, 90), (90, m.n_frames)]):
         assert np.allclose(centres[s, :, -1], velocity[a:b].mean(axis=0))
         assert np.allclose(np.linalg.norm(centres[s, :, :-1], axis=0), 1.0)  # the joints: unit quaternions
-    assert keyposer.extract(m, "isodata", root_velocity=True).count >= 2
+    assert keyposer.extract(m, "isodata", options={"root_velocity": True}).count >= 2

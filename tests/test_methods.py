@@ -19,7 +19,7 @@ from keyposer.rotations import euler_to_quat
 
 def test_all_frames_as_keys_give_zero_error():
     m = chain_motion(n_frames=40)
-    ev = keyposer.evaluate(m, np.arange(40))
+    ev = keyposer.evaluate(m, np.arange(40)).to_dict()
     assert ev["mean_position_error"] < 1e-12 and ev["mean_angle_error_deg"] < 1e-5
     assert ev["compression_percent"] == 100.0
 
@@ -29,7 +29,7 @@ def test_metrics_on_a_hand_computed_example():
     root = np.array([[0.0, 0, 0], [1.0, 0, 0], [4.0, 0, 0]])
     rot = euler_to_quat(np.array([[[0, 0, 0]], [[10, 0, 0]], [[40, 0, 0]]], dtype=float), "ZYX")
     m = Motion(["root"], [-1], np.zeros((1, 3)), rot, root, fps=10.0, mm_per_unit=10.0, unit="cm")
-    ev = keyposer.evaluate(m, [0, 2])
+    ev = keyposer.evaluate(m, [0, 2]).to_dict()
     # frame 1 is rebuilt at x = 2 (error 1) and at 20 degrees (error 10)
     assert ev["mean_position_error"] == pytest.approx(1 / 3)
     assert ev["max_frame_position_error"] == pytest.approx(1.0)
@@ -37,7 +37,7 @@ def test_metrics_on_a_hand_computed_example():
     assert ev["mean_position_error_mm"] == pytest.approx(10 / 3)
     assert ev["mean_angle_error_deg"] == pytest.approx(10 / 3)
     assert ev["compression_percent"] == pytest.approx(200 / 3)
-    assert list(keyposer.frame_errors(m, [0, 2])) == pytest.approx([0, 1, 0])
+    assert list(keyposer.evaluate(m, [0, 2]).per_frame) == pytest.approx([0, 1, 0])
 
 
 def test_reconstruction_holds_outside_the_keys():
@@ -121,9 +121,12 @@ def test_ratio_and_budget_modes():
     budget = 0.01 * m.height()
     for name in ("uniform", "curve", "optimal"):
         r = keyposer.extract(m, name, max_error="1%")
-        assert keyposer.evaluate(m, r.keyframes)["mean_position_error"] <= budget
+        assert keyposer.evaluate(m, r.keyframes).to_dict()["mean_position_error"] <= budget
         fewer = keyposer.extract(m, name, count=r.count - 1)
-        assert keyposer.evaluate(m, fewer.keyframes)["mean_position_error"] > budget or name == "uniform"
+        assert (
+            keyposer.evaluate(m, fewer.keyframes).to_dict()["mean_position_error"] > budget
+            or name == "uniform"
+        )
 
 
 def test_bad_method_options_are_value_errors():

@@ -32,22 +32,6 @@ def test_never_worse_than_its_seed_and_close_to_optimal(seed):
         assert best <= total + 1e-9 and total <= 1.15 * best + 1e-9
 
 
-def test_layer_costs_match_the_direct_formula():
-    costs = SegmentCosts(np.cumsum(np.random.default_rng(2).normal(size=(90, 7)), axis=0))
-    a = np.array([[3, 4, 5], [40, 41, 42]])
-    b = np.array([[10, 11, 12], [41, 60, 89]])
-    cand = np.stack([a, b], axis=1).reshape(-1, a.shape[1])  # layer l: cand[2l] -> cand[2l + 1]
-    pc = no._layer_costs(costs, cand, np.arange(0, len(cand), 2))
-    for layer in range(2):
-        for i in range(3):
-            for j in range(3):
-                if a[layer, i] < b[layer, j]:
-                    direct = costs.frame_errors(a[layer, i], b[layer, j]).sum()
-                    assert pc[layer, i, j] == pytest.approx(direct, rel=1e-7, abs=1e-7)
-                else:
-                    assert np.isinf(pc[layer, i, j])
-
-
 def test_deterministic_exact_count_and_budget():
     m = chain_motion(n_frames=400, n_joints=6, seed=7)
     a = keyposer.extract(m, "near-optimal", count=17)
@@ -56,7 +40,7 @@ def test_deterministic_exact_count_and_budget():
     own = keyposer.extract(m, "near-optimal")
     assert np.array_equal(own.keyframes, keyposer.extract(m, "near-optimal").keyframes)
     r = keyposer.extract(m, "near-optimal", max_error="0.5%")
-    assert keyposer.evaluate(m, r.keyframes)["mean_position_error_percent_height"] <= 0.5
+    assert keyposer.evaluate(m, r.keyframes).to_dict()["mean_position_error_percent_height"] <= 0.5
 
 
 def test_own_count_does_not_depend_on_the_frame_rate(real_files):
@@ -107,8 +91,8 @@ def test_own_count_adapts_to_the_motion(data):
 
 
 def test_unknown_option():
-    with pytest.raises(ValueError, match="unknown near-optimal option"):
-        keyposer.extract(chain_motion(), "near-optimal", count=4, colour=1)
+    with pytest.raises(keyposer.RequestError, match="near-optimal has no option 'colour'"):
+        keyposer.extract(chain_motion(), "near-optimal", count=4, options={"colour": 1})
 
 
 def test_density_seed_gives_k_distinct_keys_with_the_ends():
@@ -128,12 +112,12 @@ def test_a_long_motion_uses_the_windows_and_stays_close_to_optimal(data):
     m = keyposer.load(data / "cmu_bvh__assimp_via_keenon_nimblephysics/01_03.bvh")  # 4,511 frames
     for k in (90, 226):  # 2% and 5%
         r = keyposer.extract(m, "near-optimal", count=k)
-        assert r.params["exact"] is False  # past the exact programme's budget
-        assert r.params["objective"] <= r.params["seed_objective"] + 1e-9
+        assert r.diagnostics.exact is False  # past the exact programme's budget
+        assert r.diagnostics.objective <= r.diagnostics.seed_objective + 1e-9
         costs = SegmentCosts(no.reduced_positions(m)[0])
         _, best = solve(costs, k, gap_bound(costs, k))
-        assert best <= r.params["objective"] + 1e-9
-        assert r.params["objective"] <= 1.05 * best
+        assert best <= r.diagnostics.objective + 1e-9
+        assert r.diagnostics.objective <= 1.05 * best
 
 
 def test_on_a_short_motion_it_returns_optimal_s_selection(data):
@@ -143,5 +127,5 @@ def test_on_a_short_motion_it_returns_optimal_s_selection(data):
     )
     for ratio in (0.02, 0.05, 0.1):
         r = keyposer.extract(m, "near-optimal", ratio=ratio)
-        assert r.params["exact"] is True
+        assert r.diagnostics.exact is True
         assert np.array_equal(r.keyframes, keyposer.extract(m, "optimal", ratio=ratio).keyframes)

@@ -14,6 +14,7 @@ from click.testing import CliRunner
 
 import keyposer
 from keyposer.cli import main
+from keyposer.summary import COLUMNS
 
 WALK = "peer_tests__OlafHaag_bvh-toolbox/walk01.bvh"
 KICK = (
@@ -48,13 +49,13 @@ def test_reduce_keeps_the_hierarchy_and_only_the_keys(data, tmp_path, rel):
     expected = keyposer.evaluate(original, doc["keyframes"])
     if original.format == "bvh":  # same error points: the rebuilt file's error is evaluate's figure
         measured = np.linalg.norm(rebuilt.fk() - original.fk(), axis=-1).mean()
-        assert measured == pytest.approx(expected["mean_position_error"], rel=1e-3, abs=tol)
+        assert measured == pytest.approx(expected.mean_position_error, rel=1e-3, abs=tol)
 
 
 @pytest.fixture(scope="module")
 def report_dir(data, tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
-    r = run("report", data / KICK, "-o", out, "--compare")
+    r = run("report", data / KICK, "-o", out, "--method", "isodata", "--compare")
     assert r.exit_code == 0, r.output
     return out
 
@@ -72,7 +73,8 @@ def test_report_folder_has_every_file(report_dir):
     ):
         assert (report_dir / name).is_file() and (report_dir / name).stat().st_size > 0, name
     rows = (report_dir / "summary.csv").read_text().splitlines()
-    assert len(rows) == 1 + len(keyposer.METHODS) and rows[1].startswith("isodata,")
+    assert len(rows) == 1 + len(keyposer.METHODS) and rows[0].startswith("path,format,")
+    assert rows[1].split(",")[COLUMNS.index("method")] == "isodata"
 
 
 def test_index_references_nothing_outside_the_folder(report_dir):

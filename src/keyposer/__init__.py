@@ -4,13 +4,14 @@ from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
-from .api import Result, extract
+from .api import BudgetSearch, Comparison, Result, compare, extract
 from .errors import MotionFileError
-from .io import load, save_bvh
-from .methods import METHODS
-from .metrics import evaluate, frame_errors
+from .io import Reading, load, save_bvh
+from .methods import DEFAULT_METHOD, METHODS, OptionError
+from .metrics import Evaluator, Metrics, evaluate
 from .motion import Motion
 from .reconstruct import reconstruct
+from .request import Budget, Request, RequestError
 
 try:
     __version__ = version("keyposer")
@@ -18,14 +19,24 @@ except PackageNotFoundError:  # running from a source tree without installing
     __version__ = "0.0.0+unknown"
 
 __all__ = [
+    "DEFAULT_METHOD",
     "METHODS",
+    "Budget",
+    "BudgetSearch",
+    "Comparison",
+    "Evaluator",
+    "Metrics",
     "Motion",
     "MotionFileError",
+    "OptionError",
+    "Reading",
+    "Request",
+    "RequestError",
     "Result",
     "__version__",
+    "compare",
     "evaluate",
     "extract",
-    "frame_errors",
     "load",
     "reconstruct",
     "save_bvh",

@@ -1,78 +1,59 @@
-"""``keyposer.extract``: any method, with a count, a ratio or an error budget."""
+"""``keyposer.extract`` and ``keyposer.compare``: any method, with a count, a ratio or an error budget."""
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from .errors import MotionFileError
-from .methods import METHODS, Selection
-from .metrics import Evaluator
+from .methods import METHODS, Diagnostics, Selection
+from .metrics import Evaluator, Metrics
 from .motion import Motion
+from .request import Budget, Request, RequestError
 
 
-@dataclass
+@dataclass(frozen=True)
+class BudgetSearch:
+    """How an error budget was met: the budget in file units and every count tried."""
+
+    budget: Budget
+    budget_file_units: float
+    tried: tuple[tuple[int, float], ...]  # (key count, mean position error in file units)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "max_error": str(self.budget),
+            "budget_file_units": self.budget_file_units,
+            "tried": [{"count": c, "mean_position_error": e} for c, e in self.tried],
+        }
+
+
+@dataclass(frozen=True)
 class Result:
-    """The key-frames a method chose, and how it got there."""
+    """What a method found for a request: the key-frames, its diagnostics and how long it took."""
 
+    request: Request
     keyframes: np.ndarray
-    method: str
-    params: dict[str, Any] = field(default_factory=dict)
-    seconds: float = 0.0
+    diagnostics: Diagnostics
+    seconds: float
+    budget_search: BudgetSearch | None = None
+    notes: tuple[str, ...] = ()  # what the user should know (a count that was clamped)
+
+    @property
+    def method(self) -> str:
+        return self.request.method
 
     @property
     def count(self) -> int:
         return len(self.keyframes)
 
 
-def resolve_count(n_frames: int, count: int | None, ratio: float | None) -> int | None:
-    """The key count asked for, clamped to ``[min(2, N), N]``."""
-    if count is not None and ratio is not None:
-        raise ValueError("give a count or a ratio, not both")
-    if ratio is not None:
-        if not (0 < ratio <= 1):
-            raise ValueError(f"ratio must be in (0, 1], got {ratio}")
-        count = max(1, round(ratio * n_frames))
-    if count is None:
-        return None
-    if count < 1:
-        raise ValueError(f"count must be at least 1, got {count}")
-    return int(min(n_frames, max(count, min(2, n_frames))))
-
-
-def budget_in_file_units(motion: Motion, max_error: float | str) -> float:
-    """An error budget as a number of file units.
-
-    A number is in file units; a string may end in ``mm`` (needs a known unit)
-    or ``%`` (percent of the skeleton height): ``"20mm"``, ``"1%"``.
-    """
-    if isinstance(max_error, int | float):
-        value = float(max_error)
-    else:
-        text = str(max_error).strip().lower()
-        try:
-            if text.endswith("%"):
-                value = float(text[:-1]) / 100.0 * motion.height()
-            elif text.endswith("mm"):
-                if not motion.mm_per_unit:
-                    raise MotionFileError(
-                        motion.source, "an error budget in mm needs a known length unit (use --unit)"
-                    )
-                value = float(text[:-2]) / motion.mm_per_unit
-            else:
-                value = float(text)
-        except ValueError:
-            raise ValueError(f"error budget {max_error!r} is not a number, N mm or N%") from None
-    if not (value > 0 and np.isfinite(value)):
-        raise ValueError(f"error budget must be positive, got {max_error!r}")
-    return value
-
-
 def smallest_count_within(
-    motion: Motion, select_at: Any, budget: float, evaluator: Evaluator
+    select_at: Callable[[int], Selection], n_frames: int, budget: float, evaluator: Evaluator
 ) -> tuple[Selection, list[tuple[int, float]]]:
     """Fewest key-frames whose mean position error is within ``budget``.
 
@@ -81,7 +62,7 @@ def smallest_count_within(
     grows; where a method is not monotone, the count returned still meets the
     budget but may not be the smallest.
     """
-    n = motion.n_frames
+    n = n_frames
     tried: list[tuple[int, float]] = []
     cache: dict[int, tuple[Selection, float]] = {}
 
@@ -107,72 +88,71 @@ def smallest_count_within(
 
 def extract(
     motion: Motion,
-    method: str = "isodata",
+    request: Request | str | None = None,
+    *,
     count: int | None = None,
     ratio: float | None = None,
     max_error: float | str | None = None,
-    **options: Any,
+    options: Mapping[str, Any] | None = None,
 ) -> Result:
-    """Choose key-frames of ``motion`` with ``method``.
+    """Choose key-frames of ``motion``.
 
     Args:
         motion: the motion.
-        method: a name from ``keyposer.methods.METHODS``.
+        request: a :class:`Request`, or the name of a method (default ``near-optimal``)
+            with the rest given here:
         count: exactly this many key-frames.
         ratio: this fraction of the frames (rounded).
-        max_error: the fewest key-frames whose mean position error (slerp
-            reconstruction) is at most this: file units, ``"N mm"`` or ``"N%"``
-            of body height.
-        options: method-specific options.
+        max_error: the fewest key-frames whose mean position error is at most
+            this: file units, ``"N mm"``, ``"N cm"``, ``"N m"`` or ``"N%"`` of body height.
+        options: the method's options by name (``keyposer extract --method NAME
+            --help-options`` lists them); unknown names and bad values raise.
 
     Returns:
-        A :class:`Result` with sorted ``keyframes``, the ``method``, ``params``
-        (the options and the method's diagnostics) and the selection time.
+        A :class:`Result` with sorted ``keyframes``, the validated ``request``,
+        the method's ``diagnostics`` and the selection time.
     """
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    if isinstance(request, Request):
+        if count is not None or ratio is not None or max_error is not None or options:
+            raise RequestError("give a Request, or a method name with its settings, not both")
+    else:
+        request = Request.create(request, count=count, ratio=ratio, max_error=max_error, options=options)
     if motion.n_frames == 0:
         raise MotionFileError(motion.source, "the motion has no frames")
-    select = METHODS[method]
-    k = resolve_count(motion.n_frames, count, ratio)
-    if max_error is not None and k is not None:
-        raise ValueError("give a count/ratio or an error budget, not both")
+    spec = request.spec
+    k, note = request.key_count(motion.n_frames)
     start = time.perf_counter()
-    params: dict[str, Any] = {"options": dict(options)}
-    if max_error is not None:
-        budget = budget_in_file_units(motion, max_error)
-        evaluator = Evaluator(motion)
-        sel, tried = smallest_count_within(motion, lambda c: select(motion, c, **options), budget, evaluator)
-        params["max_error"] = max_error
-        params["budget_file_units"] = budget
-        params["budget_search"] = [{"count": c, "mean_position_error": e} for c, e in tried]
+    search = None
+    if request.max_error is not None:
+        budget = request.max_error.in_file_units(motion)
+        sel, tried = smallest_count_within(
+            lambda c: spec.select(motion, c, request.options), motion.n_frames, budget, Evaluator(motion)
+        )
+        search = BudgetSearch(request.max_error, budget, tuple(tried))
     else:
-        sel = select(motion, k, **options)
-        params["count"] = k
+        sel = spec.select(motion, k, request.options)
     seconds = time.perf_counter() - start
-    params.update(sel.diagnostics)
-    return Result(np.asarray(sel.keyframes, dtype=np.intp), method, params, seconds)
+    keys = np.asarray(sel.keyframes, dtype=np.intp)
+    return Result(request, keys, sel.diagnostics, seconds, search, (note,) if note else ())
 
 
-def comparison_row(evaluator: Evaluator, result: Result) -> dict[str, Any]:
-    """One method's line of a comparison: its keys, selection time and every metric."""
-    return {
-        "method": result.method,
-        "keyframes": result.keyframes,
-        "seconds": result.seconds,
-        "metrics": evaluator.evaluate(result.keyframes),
-    }
+@dataclass(frozen=True)
+class Comparison:
+    """One method's line of a comparison: its result and every metric of its keys."""
+
+    result: Result
+    metrics: Metrics
 
 
 def compare(
     motion: Motion,
-    count: int | None = None,
-    ratio: float | None = None,
-    methods: list[str] | None = None,
+    request: Request,
+    methods: Iterable[str] | None = None,
     progress: bool = False,
     evaluator: Evaluator | None = None,
-) -> list[dict[str, Any]]:
-    """Every method (or ``methods``) at the same key count, one row each (``comparison_row``)."""
+) -> list[Comparison]:
+    """Every method (or ``methods``) at the count, ratio or budget of ``request``, one row each;
+    ``request``'s own method runs with its options, the others with their defaults."""
     import sys
 
     from tqdm import tqdm
@@ -180,7 +160,8 @@ def compare(
     evaluator = evaluator or Evaluator(motion)
     names = list(methods or METHODS)
     show = progress and sys.stderr.isatty()
-    return [
-        comparison_row(evaluator, extract(motion, name, count=count, ratio=ratio))
-        for name in tqdm(names, desc="methods", disable=not show, leave=False)
-    ]
+    rows = []
+    for name in tqdm(names, desc="methods", disable=not show, leave=False):
+        result = extract(motion, request if name == request.method else request.with_method(name))
+        rows.append(Comparison(result, evaluator.evaluate(result.keyframes)))
+    return rows

@@ -13,14 +13,13 @@ write.
 
 from __future__ import annotations
 
-import csv
 import glob
-import io
 import json
 import multiprocessing
 import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -30,24 +29,9 @@ from pathlib import Path
 from typing import Any
 
 from .errors import MotionFileError
-from .io import MOTION_SUFFIXES
-
-COLUMNS = [
-    "path",
-    "format",
-    "frames",
-    "fps",
-    "method",
-    "key_count",
-    "compression_percent",
-    "mean_position_error",
-    "mean_position_error_percent_height",
-    "seconds",
-    "status",
-    "error",
-    "keyframes",
-]
-TIMING_COLUMNS = ("seconds",)
+from .io import MOTION_SUFFIXES, Reading, find_motion_files
+from .request import Request
+from .summary import COLUMNS, failed_row
 
 
 @dataclass(frozen=True)
@@ -57,13 +41,11 @@ class Task:
     path: str
     relative: str
     out_dir: str
-    method: str
-    count: int | None = None
-    ratio: float | None = None
-    max_error: str | None = None
-    options: tuple[tuple[str, Any], ...] = ()
+    request: Request
+    reading: Reading = Reading()
     reduce: bool = False
     report: bool = False
+    timeout: float | None = None  # seconds; a file that takes longer is a failed row
 
     @property
     def keys_path(self) -> Path:
@@ -96,7 +78,7 @@ def expand_inputs(inputs: Iterable[str | Path]) -> list[Path]:
         text = str(item)
         p = Path(text)
         if p.is_dir():
-            found += sorted(q for q in p.rglob("*") if q.is_file() and q.suffix.lower() in MOTION_SUFFIXES)
+            found += find_motion_files([p])
         elif p.is_file():
             if p.suffix.lower() == ".asf":
                 continue
@@ -128,6 +110,7 @@ def relative_names(paths: list[Path]) -> list[str]:
 
 
 def make_tasks(paths: list[Path], out_dir: Path, **settings: Any) -> list[Task]:
+    """One task per input file; ``settings`` are the other fields of :class:`Task`."""
     out_dir = Path(out_dir)
     tasks = []
     out_real = Path(os.path.realpath(out_dir))
@@ -145,42 +128,51 @@ def make_tasks(paths: list[Path], out_dir: Path, **settings: Any) -> list[Task]:
 
 
 def _failed(task: Task, message: str, fmt: str = "") -> dict[str, Any]:
-    row = dict.fromkeys(COLUMNS, "")
-    row.update(path=task.path, format=fmt or Path(task.path).suffix.lower().lstrip("."), method=task.method)
-    row.update(status="failed", error=message)
-    return row
+    return failed_row(
+        task.path, task.request.method, message, fmt or Path(task.path).suffix.lower().lstrip(".")
+    )
+
+
+class _Timeout(Exception):
+    pass
+
+
+def _on_alarm(signum, frame) -> None:
+    raise _Timeout
 
 
 def process_file(task: Task) -> dict[str, Any]:
-    """Load, choose key-frames, measure and write the outputs of one file; never raises."""
-    start = time.perf_counter()
-    try:
-        from .api import extract
-        from .io import load
-        from .metrics import Evaluator
-        from .output import keys_document, write_json
+    """Load, choose key-frames, measure and write the outputs of one file; never raises.
 
-        motion = load(task.path)
-        options = dict(task.options)
-        result = extract(
-            motion, task.method, count=task.count, ratio=task.ratio, max_error=task.max_error, **options
-        )
-        metrics = Evaluator(motion).evaluate(result.keyframes)
-        row = {
-            "path": task.path,
-            "format": motion.format,
-            "frames": motion.n_frames,
-            "fps": motion.fps,
-            "method": task.method,
-            "key_count": result.count,
-            "compression_percent": metrics["compression_percent"],
-            "mean_position_error": metrics["mean_position_error"],
-            "mean_position_error_percent_height": metrics["mean_position_error_percent_height"],
-            "seconds": 0.0,
-            "status": "ok",
-            "error": "",
-            "keyframes": " ".join(str(int(k)) for k in result.keyframes),
-        }
+    With ``task.timeout``, a file still running after that many seconds stops
+    (between two numpy calls) and becomes a failed row.
+    """
+    timed = task.timeout is not None and threading.current_thread() is threading.main_thread()
+    if timed:
+        previous = signal.signal(signal.SIGALRM, _on_alarm)
+        signal.setitimer(signal.ITIMER_REAL, task.timeout)
+    try:
+        return _process(task)
+    except _Timeout:
+        return _failed(task, f"took longer than --timeout {task.timeout:g} s")
+    finally:
+        if timed:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, previous)
+
+
+def _process(task: Task) -> dict[str, Any]:
+    try:
+        from .api import Comparison, extract
+        from .keys_file import keys_document, write_json
+        from .metrics import Evaluator
+        from .summary import summary_row
+
+        motion = task.reading.load(task.path)
+        result = extract(motion, task.request)
+        task.keys_path.parent.mkdir(parents=True, exist_ok=True)  # inside OUTDIR (make_tasks checked)
+        row = summary_row(motion, Comparison(result, Evaluator(motion).evaluate(result.keyframes)))
+        row["path"] = task.path
         if task.reduce:
             from .report import reduce_motion
 
@@ -189,21 +181,26 @@ def process_file(task: Task) -> dict[str, Any]:
             from .report import write_report
 
             write_report(
-                motion, Path(task.out_dir) / (task.relative + ".report"), task.method,
-                count=task.count, ratio=task.ratio, max_error=task.max_error, progress=False, **options,
-            )  # fmt: skip
+                motion, Path(task.out_dir) / (task.relative + ".report"), task.request, progress=False
+            )
         # Timings stay out of the files, so that every output is identical whatever the
-        # engine or worker count; only summary.csv's "seconds" column has them.
+        # engine or worker count; only summary.csv's timing column has them.
         doc = keys_document(motion, result)
         doc.pop("seconds", None)
-        doc["summary"] = dict(row, seconds="")  # lets --resume rebuild the summary without redoing the file
+        doc["summary"] = dict(
+            row, selection_seconds=""
+        )  # lets --resume rebuild the summary without redoing the file
+        doc["reading"] = task.reading.to_dict()
         write_json(task.keys_path, doc)  # last: its presence means the file is complete
-        row["seconds"] = time.perf_counter() - start
+        row["selection_seconds"] = result.seconds
         return row
     except MotionFileError as e:
-        return _failed(task, str(e))
+        same_file = e.path is not None and os.path.realpath(e.path) == os.path.realpath(task.path)
+        return _failed(task, e.without_path() if same_file else str(e))
+    except _Timeout:
+        raise
     except Exception as e:  # a bug or an exotic file: recorded, and the batch goes on
-        return _failed(task, f"{task.path}: internal error: {type(e).__name__}: {e}")
+        return _failed(task, f"internal error: {type(e).__name__}: {e}")
 
 
 def _remove_stale_partials(tasks: Iterable[Task]) -> None:
@@ -233,7 +230,8 @@ def finished_row(task: Task) -> dict[str, Any] | None:
             from .io import find_asf
 
             try:
-                newest_input = max(newest_input, os.path.getmtime(find_asf(task.path)))
+                asf = task.reading.asf or find_asf(task.path)
+                newest_input = max(newest_input, os.path.getmtime(asf))
             except MotionFileError:
                 return None
         for out in task.outputs():
@@ -241,7 +239,13 @@ def finished_row(task: Task) -> dict[str, Any] | None:
                 return None
         doc = json.loads(task.keys_path.read_text(encoding="utf-8"))
         row = doc["summary"]
-        if row.get("status") != "ok" or row.get("method") != task.method:
+        # any setting that changes the result makes the file out of date (the request
+        # carries the method, count, ratio, budget, options, interpolation and version)
+        if (
+            row.get("status") != "ok"
+            or doc.get("request") != task.request.to_dict()
+            or doc.get("reading") != task.reading.to_dict()
+        ):
             return None
         return row
     except (OSError, ValueError, KeyError, TypeError):
@@ -310,21 +314,27 @@ def run_local(
         suspects = {i for i in unfinished if started[i]} or unfinished  # none known: isolate them all
         for i in sorted(suspects):
             if _run_pool({i: tasks[i]}, 1, ctx, on_row, task_fn, started):
-                on_row(i, _failed(tasks[i], f"{tasks[i].path}: the worker process died while processing it"))
+                on_row(i, _failed(tasks[i], "the worker process died while processing it"))
         left = unfinished - suspects
 
 
 def _run_pool(pending: dict[int, Task], workers: int, ctx, on_row, task_fn, started) -> set[int]:
-    """Run ``pending`` on one pool; the indices left unfinished if the pool broke."""
+    """Run ``pending`` on one pool; the indices left unfinished if the pool broke.
+
+    On Ctrl-C (or SIGTERM) the rows already finished are kept, the workers are
+    terminated at once rather than left to finish their files, and the
+    interrupt goes on to the caller.
+    """
     left = set(pending)
     for i in pending:
         started[i] = 0
-    with ProcessPoolExecutor(
+    pool = ProcessPoolExecutor(
         max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(started,)
-    ) as pool:
+    )
+    futures: dict[Future, int] = {}
+    try:
         # Largest files first: the pool's tail is then short files, so workers finish together.
         order = sorted(pending, key=lambda i: -_size(pending[i].path))
-        futures: dict[Future, int] = {}
         for i in order:
             try:
                 futures[pool.submit(_begin, task_fn, i, pending[i])] = i
@@ -340,7 +350,30 @@ def _run_pool(pending: dict[int, Task], workers: int, ctx, on_row, task_fn, star
                     continue
                 left.discard(i)
                 on_row(i, row)
+    except KeyboardInterrupt:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # a second Ctrl-C must not break the clean-up
+        for fut, i in futures.items():  # finished before the signal, not yet collected
+            if fut.done() and not fut.cancelled() and fut.exception() is None:
+                on_row(i, fut.result())
+        _terminate(pool)
+        raise
+    pool.shutdown(wait=True)
     return left
+
+
+def _terminate(pool: ProcessPoolExecutor) -> None:
+    """Stop a pool now: its workers get SIGTERM (they remove their temporary files), then SIGKILL."""
+    processes = list(getattr(pool, "_processes", {}).values())  # no public handle on the workers
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in processes:
+        if p.is_alive():
+            p.terminate()
+    deadline = time.monotonic() + 1.0
+    for p in processes:
+        p.join(max(0.0, deadline - time.monotonic()))
+        if p.is_alive():
+            p.kill()
+            p.join(1.0)
 
 
 _started = None  # in a worker: the shared flags of the tasks begun (see run_local)
@@ -359,13 +392,32 @@ def _size(path: str) -> int:
         return 0
 
 
+def _die_with_parent() -> None:
+    """Linux: the kernel kills this worker when the batch process dies, however it dies."""
+    if not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() == 1:  # the parent died before prctl took effect
+        os._exit(1)
+
+
 def _init_worker(started=None) -> None:
     """Ctrl-C is the parent's to handle; a terminated worker (the pool shuts down its
-    workers when one of them dies) removes the temporary file it was writing."""
+    workers when one of them dies) removes the temporary file it was writing; native
+    libraries use one thread each, since the workers already share the cores."""
     global _started
     _started = started
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _terminated)
+    _die_with_parent()
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
 
 
 def _terminated(signum, frame) -> None:
@@ -375,22 +427,43 @@ def _terminated(signum, frame) -> None:
     os._exit(128 + signum)
 
 
+def _private_local_cluster(workers: int):
+    """A local Dask cluster that other users and processes of this machine cannot use:
+    TLS with a temporary certificate (a client needs it to connect), loopback only, and
+    HTTP servers that answer only ``/health`` on random ports (no dashboard)."""
+    import dask
+    from dask.distributed import Client, LocalCluster
+    from distributed.security import Security
+
+    try:
+        security = Security.temporary()
+    except ImportError:
+        raise BatchError(
+            "--dask local needs the cryptography package: pip install 'keyposer[dask]'"
+        ) from None
+    health_only = ["distributed.http.health"]
+    with dask.config.set(
+        {"distributed.scheduler.http.routes": health_only, "distributed.worker.http.routes": health_only}
+    ):
+        cluster = LocalCluster(
+            n_workers=max(1, workers), threads_per_worker=1, processes=True, host="127.0.0.1",
+            protocol="tls://", security=security, dashboard_address="127.0.0.1:0", worker_dashboard_address=None,
+        )  # fmt: skip
+    return Client(cluster, security=security), cluster
+
+
 def run_dask(tasks: list[Task], address: str, workers: int, on_row: Callable[[int, dict], None]) -> None:
     try:
-        from dask.distributed import Client, LocalCluster, as_completed
+        from dask.distributed import Client, as_completed
     except ImportError:
         raise BatchError("--dask needs Dask: pip install 'keyposer[dask]'") from None
     cluster = None
     if address == "local":
-        cluster = LocalCluster(
-            n_workers=max(1, workers), threads_per_worker=1, processes=True,
-            host="127.0.0.1", dashboard_address=None,
-        )  # fmt: skip
-        client = Client(cluster)
+        client, cluster = _private_local_cluster(workers)
     else:
         try:
             client = Client(address, timeout="10s")
-        except OSError as e:
+        except (OSError, TypeError, ValueError) as e:
             raise BatchError(f"cannot reach the Dask scheduler at {address}: {e}") from None
     try:
         order = sorted(range(len(tasks)), key=lambda i: -_size(tasks[i].path))  # largest first
@@ -401,7 +474,7 @@ def run_dask(tasks: list[Task], address: str, workers: int, on_row: Callable[[in
             try:
                 row = fut.result()
             except Exception as e:  # a lost worker, twice: recorded
-                row = _failed(tasks[i], f"{tasks[i].path}: Dask task failed: {type(e).__name__}: {e}")
+                row = _failed(tasks[i], f"Dask task failed: {type(e).__name__}: {e}")
             on_row(i, row)
     finally:
         client.close()
@@ -410,6 +483,11 @@ def run_dask(tasks: list[Task], address: str, workers: int, on_row: Callable[[in
 
 
 # -- the whole batch ---------------------------------------------------------
+
+
+def _interrupt(signum, frame) -> None:
+    """SIGTERM to the batch process: stop as Ctrl-C does (finished rows kept)."""
+    raise KeyboardInterrupt
 
 
 @dataclass
@@ -426,60 +504,45 @@ class BatchResult:
 
 
 def write_summary(rows: list[dict[str, Any]], out_dir: Path) -> Path:
-    from .io.atomic import atomic_write_bytes, atomic_write_text
+    from .io.atomic import atomic_write_text
+    from .summary import to_csv
 
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
-    writer.writeheader()
-    for r in rows:
-        writer.writerow({c: r.get(c, "") for c in COLUMNS})
     path = Path(out_dir) / "summary.csv"
-    atomic_write_text(path, buf.getvalue())
-    try:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-    except ImportError:
-        return path
-    table = pa.Table.from_pylist(
-        [{c: (None if r.get(c, "") == "" else r.get(c)) for c in COLUMNS} for r in rows]
-    )
-    sink = pa.BufferOutputStream()
-    pq.write_table(table, sink)
-    atomic_write_bytes(Path(out_dir) / "summary.parquet", sink.getvalue().to_pybytes())
+    atomic_write_text(path, to_csv(rows))
     return path
 
 
 def run_batch(
     inputs: Iterable[str | Path],
     out_dir: Path,
-    method: str = "isodata",
-    count: int | None = None,
-    ratio: float | None = None,
-    max_error: str | None = None,
-    options: dict[str, Any] | None = None,
+    request: Request,
+    reading: Reading = Reading(),
     workers: int | None = None,
     dask: str | None = None,
     resume: bool = False,
+    timeout: float | None = None,
     reduce: bool = False,
     report: bool = False,
     stream=None,
     _task_fn: Callable = process_file,  # tests inject faults (a worker that dies) here
 ) -> BatchResult:
-    """Process every motion file of ``inputs`` into ``out_dir``; see the module docs."""
-    from .methods import METHODS
+    """Process every motion file of ``inputs`` into ``out_dir``; see the module docs.
 
-    if method not in METHODS:
-        raise BatchError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+    Ctrl-C (SIGINT) or SIGTERM stops the run within a second or two: the rows
+    finished by then are in ``summary.csv`` and ``interrupted`` is set.
+    """
+    if timeout is not None and dask:
+        raise BatchError("--timeout is not available with --dask (Dask runs files in threads)")
+    if timeout is not None and not (timeout > 0):
+        raise BatchError(f"--timeout must be a positive number of seconds, got {timeout}")
     paths = expand_inputs(inputs)
     if not paths:
         raise BatchError("no motion files (.bvh, .amc, .c3d) in the inputs")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    settings = dict(
-        method=method, count=count, ratio=ratio, max_error=max_error,
-        options=tuple(sorted((options or {}).items())), reduce=reduce, report=report,
-    )  # fmt: skip
-    tasks = make_tasks(paths, out_dir, **settings)
+    tasks = make_tasks(
+        paths, out_dir, request=request, reading=reading, reduce=reduce, report=report, timeout=timeout
+    )
     rows: list[dict[str, Any] | None] = [None] * len(tasks)
     todo = []
     for i, t in enumerate(tasks):
@@ -498,6 +561,7 @@ def run_batch(
         progress.update(row)
 
     interrupted = False
+    previous_term = signal.signal(signal.SIGTERM, _interrupt)
     try:
         if dask:
             run_dask(sub, dask, workers or os.cpu_count() or 1, on_row)
@@ -506,6 +570,7 @@ def run_batch(
     except KeyboardInterrupt:
         interrupted = True
     finally:
+        signal.signal(signal.SIGTERM, previous_term)
         progress.close()
     done = [r for r in rows if r is not None]
     summary = write_summary(done, out_dir)

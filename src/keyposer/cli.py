@@ -1,16 +1,14 @@
 """The ``keyposer`` command: a thin layer over the library.
 
-Bad input (a malformed file, an impossible option) prints one line naming the
-file, the line or frame and what is wrong, and exits with status 2.
+Bad input (a malformed file, an impossible option, an output that cannot be
+written) prints one line naming the file, the line or frame and what is
+wrong, and exits with status 2, before any work where it can be known then.
 """
 
 from __future__ import annotations
 
-import contextlib
-import csv
 import functools
 import io
-import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -20,73 +18,147 @@ import click
 import numpy as np
 
 from . import __version__
-from .api import Result, compare, extract
+from .api import Comparison, Result, compare, extract
 from .errors import MotionFileError
-from .io import load
-from .io.atomic import atomic_write_text
-from .methods import METHODS
-from .metrics import evaluate
+from .io import Reading
+from .io.atomic import atomic_write_text, check_output
+from .keys_file import dumps, keys_document, read_keys, to_jsonable
+from .methods import DEFAULT_METHOD, METHODS
+from .metrics import POSITION_FIGURES, Metrics, error_unit, evaluate
 from .motion import Motion
-from .output import keys_document, to_jsonable
-from .reconstruct import check_keyframes
+from .request import Request, RequestError
+
+STDOUT = "-"
+
+
+class _OneLineErrors(click.Group):
+    """click's usage errors as keyposer's: one line on stderr, exit status 2; Ctrl-C is 130."""
+
+    def main(self, *args: Any, **kwargs: Any) -> Any:  # type: ignore[override]
+        kwargs["standalone_mode"] = False
+        try:
+            return super().main(*args, **kwargs)
+        except click.UsageError as e:
+            hint = f" (see keyposer {e.ctx.command.name} --help)" if e.ctx and e.ctx.command.name else ""
+            click.echo(f"keyposer: error: {e.format_message()}{hint}", err=True)
+            sys.exit(2)
+        except click.ClickException as e:
+            click.echo(f"keyposer: error: {e.format_message()}", err=True)
+            sys.exit(e.exit_code)
+        except click.exceptions.Exit as e:
+            sys.exit(e.exit_code)
+        except (click.Abort, KeyboardInterrupt):
+            click.echo("keyposer: interrupted", err=True)
+            sys.exit(130)
 
 
 def _fail_cleanly(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Turn keyposer's input errors into one line on stderr and exit status 2."""
+    """keyposer's input errors as one line on stderr and exit status 2."""
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         try:
             return fn(*args, **kwargs)
-        except MotionFileError as e:
+        except (MotionFileError, RequestError) as e:
             click.echo(f"keyposer: error: {e}", err=True)
             sys.exit(2)
 
     return wrapper
 
 
-def motion_options(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Options every command that reads a motion file takes."""
+# -- shared options ------------------------------------------------------------
+
+
+def reading_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """How to read motion files: every command that reads one takes these."""
     fn = click.option(
         "--unit",
         type=click.Choice(["mm", "cm", "m", "inch"]),
         help="Length unit of a BVH file (BVH does not say).",
     )(fn)
     fn = click.option("--fps", type=float, help="Frame rate (AMC files carry none; default 120 Hz).")(fn)
-    fn = click.option(
+    return click.option(
         "--asf",
         type=click.Path(dir_okay=False, path_type=Path),
-        help="ASF skeleton for an .amc file (default: found beside it).",
+        help="ASF skeleton for .amc files (default: found beside each).",
     )(fn)
-    return click.argument("file", type=click.Path(path_type=Path))(fn)
 
 
-@contextlib.contextmanager
-def _input_errors(source: str | None):
-    """A bad option or count (ValueError, TypeError from the library) as an input error of ``source``."""
-    try:
-        yield
-    except MotionFileError:
-        raise
-    except (ValueError, TypeError) as e:
-        raise MotionFileError(source, str(e)) from None
+def motion_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """A motion FILE argument and the reading options."""
+    return click.argument("file", type=click.Path(path_type=Path))(reading_options(fn))
 
 
-def _load(file: Path, asf: Path | None, fps: float | None, unit: str | None) -> Motion:
-    return load(file, asf=asf, fps=fps, unit=unit)
+def request_options(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """What to ask of a method: which, how many key-frames, and its options."""
+    fn = click.option(
+        "--set",
+        "settings",
+        multiple=True,
+        metavar="NAME=VALUE",
+        help="A method option, e.g. --set spread=axis (repeatable; `keyposer methods NAME` lists them).",
+    )(fn)
+    fn = click.option(
+        "--max-error",
+        help="Fewest key-frames with mean position error at most this: file units, or N mm, N cm, N m, N%.",
+    )(fn)
+    fn = click.option("--ratio", type=float, help="Keep this fraction of the frames (e.g. 0.05).")(fn)
+    fn = click.option("--count", type=int, help="Exactly this many key-frames.")(fn)
+    return click.option(
+        "--method",
+        default=DEFAULT_METHOD,
+        show_default=True,
+        help=f"Key-frame method: {', '.join(METHODS)}.",
+    )(fn)
+
+
+def build_request(method: str, count, ratio, max_error, settings: tuple[str, ...]) -> Request:
+    options: dict[str, str] = {}
+    for item in settings:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise RequestError(f"--set {item!r} is not NAME=VALUE")
+        options[name] = value
+    return Request.create(method, count=count, ratio=ratio, max_error=max_error, options=options)
+
+
+def _reading(asf: Path | None, fps: float | None, unit: str | None) -> Reading:
+    return Reading(asf=str(asf) if asf is not None else None, fps=fps, unit=unit)
+
+
+def _outputs(paths: list[Path | None], inputs: list[Path | None]) -> None:
+    """Every output checked before any work; ``-`` (stdout) needs no check."""
+    for p in paths:
+        if p is not None and str(p) != STDOUT:
+            check_output(p, inputs)
+
+
+def _notes(notes: tuple[str, ...] | list[str]) -> None:
+    for note in notes:
+        click.echo(f"note: {note}", err=True)
+
+
+# -- the commands ----------------------------------------------------------------
+
+
+@click.group(cls=_OneLineErrors, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="keyposer")
+def main() -> None:
+    """keyposer: key poses from dense motion capture (BVH, ASF/AMC, C3D)."""
 
 
 def motion_info(motion: Motion) -> dict[str, Any]:
-    """The facts ``keyposer info`` reports (for a C3D file, "joints" are its markers)."""
+    """The facts ``keyposer info`` reports (for a C3D file, its markers)."""
     names = motion.joint_names[1:] if motion.markers else motion.joint_names
     height = motion.height()
     facts = {
         "file": motion.source,
         "format": motion.format,
+        "skeleton": motion.skeleton_source,
         "frames": motion.n_frames,
         "fps": motion.fps,
         "duration_s": motion.duration,
-        "joints": len(names),
+        "joints": None if motion.markers else len(names),
         "joint_names": list(names),
         "end_sites": len(motion.end_sites),
         "height": height,
@@ -104,29 +176,26 @@ def motion_info(motion: Motion) -> dict[str, Any]:
     return facts
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(__version__, prog_name="keyposer")
-def main() -> None:
-    """keyposer: key poses from dense motion capture (BVH, ASF/AMC, C3D)."""
-
-
 @main.command()
 @motion_options
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of text.")
 @_fail_cleanly
 def info(file: Path, asf: Path | None, fps: float | None, unit: str | None, as_json: bool) -> None:
-    """Show what a motion file holds: frames, rate, joints, height, unit."""
-    facts = motion_info(_load(file, asf, fps, unit))
+    """Show what a motion file holds: frames, rate, joints or markers, height, unit."""
+    facts = motion_info(_reading(asf, fps, unit).load(file))
     if as_json:
-        click.echo(json.dumps(facts, indent=2))
+        click.echo(dumps(facts), nl=False)
         return
     unit_txt = facts["unit"] or "unknown unit"
     click.echo(f"{facts['file']}")
     click.echo(f"  format    {facts['format']}")
+    if facts["skeleton"]:
+        click.echo(f"  skeleton  {facts['skeleton']}")
     click.echo(f"  frames    {facts['frames']} at {facts['fps']:g} fps ({facts['duration_s']:.2f} s)")
     if facts.get("markers"):
         click.echo(
-            f"  markers   {facts['markers']} ({facts['missing_samples']} samples missing), first frame {facts['first_frame']}, {facts['up_axis']} up"
+            f"  markers   {facts['markers']} ({facts['missing_samples']} samples missing), "
+            f"first frame {facts['first_frame']}, {facts['up_axis']} up"
         )
     else:
         click.echo(f"  joints    {facts['joints']} (+{facts['end_sites']} end sites)")
@@ -145,17 +214,24 @@ def info(file: Path, asf: Path | None, fps: float | None, unit: str | None, as_j
     "positions_out",
     type=click.Path(dir_okay=False, path_type=Path),
     required=True,
-    help="CSV of global joint positions per frame.",
+    help="CSV of global joint (or marker) positions per frame; - for stdout.",
 )
 @_fail_cleanly
 def export(file: Path, asf: Path | None, fps: float | None, unit: str | None, positions_out: Path) -> None:
-    """Export global joint positions (file units) as CSV: frame,<joint>_x,<joint>_y,..."""
-    motion = _load(file, asf, fps, unit)
-    _refuse_overwriting_input(positions_out, [file, asf])
+    """Export global joint positions (file units) as CSV: frame,<joint>_x,<joint>_y,...
+
+    Frames are numbered as the file numbers them (a C3D file may start at 833).
+    For a C3D file, a sample the file marks as missing is an empty cell.
+    """
+    _outputs([positions_out], [file, asf])
+    motion = _reading(asf, fps, unit).load(file)
     pos = motion.points() if motion.markers else motion.fk()  # a C3D: its markers, not the virtual root
     names = motion.joint_names[1:] if motion.markers else motion.joint_names
     header = ["frame"] + [f"{name}_{axis}" for name in names for axis in "xyz"]
-    table = np.column_stack([np.arange(motion.n_frames), pos.reshape(motion.n_frames, -1)])
+    values = pos.reshape(motion.n_frames, -1)
+    if motion.point_mask is not None:  # gaps were filled for computing: not measured, so not exported
+        values = np.where(np.repeat(motion.point_mask, 3, axis=1), values, np.nan)
+    table = np.column_stack([motion.first_frame + np.arange(motion.n_frames), values])
     buf = io.StringIO()
     np.savetxt(
         buf,
@@ -165,63 +241,44 @@ def export(file: Path, asf: Path | None, fps: float | None, unit: str | None, po
         header=",".join(header),
         comments="",
     )
-    atomic_write_text(positions_out, buf.getvalue())
-    click.echo(
-        f"wrote {positions_out} ({motion.n_frames} frames x {len(names)} {'markers' if motion.markers else 'joints'})"
-    )
+    text = buf.getvalue().replace(",nan", ",")
+    if str(positions_out) == STDOUT:
+        click.echo(text, nl=False)
+        return
+    atomic_write_text(positions_out, text)
+    what = "markers" if motion.markers else "joints"
+    click.echo(f"wrote {positions_out} ({motion.n_frames} frames x {len(names)} {what})")
 
 
-def method_options(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """How many key-frames: a count, a ratio or an error budget; and method options."""
-    fn = click.option(
-        "--set",
-        "settings",
-        multiple=True,
-        metavar="KEY=VALUE",
-        help="A method option, e.g. --set spread=joint-sum (repeatable; see docs/method.md).",
-    )(fn)
-    fn = click.option(
-        "--max-error",
-        help="Fewest key-frames with mean position error at most this: file units, 'Nmm' or 'N%' of height.",
-    )(fn)
-    fn = click.option("--ratio", type=float, help="Keep this fraction of the frames (e.g. 0.05).")(fn)
-    fn = click.option("--count", type=int, help="Exactly this many key-frames.")(fn)
-    return fn
-
-
-def parse_settings(settings: tuple[str, ...]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for item in settings:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise click.BadParameter(f"{item!r} is not KEY=VALUE", param_hint="--set")
-        try:
-            out[key.replace("-", "_")] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key.replace("-", "_")] = value
-    return out
-
-
-def _extract(motion: Motion, method: str, count, ratio, max_error, settings) -> Result:
-    with _input_errors(motion.source):
-        return extract(
-            motion, method, count=count, ratio=ratio, max_error=max_error, **parse_settings(settings)
-        )
+@main.command()
+@click.argument("name", required=False)
+def methods(name: str | None) -> None:
+    """List the key-frame methods, or the options of method NAME (for --set NAME=VALUE)."""
+    if name is None:
+        for spec in METHODS.values():
+            count = "chooses its own count" if spec.chooses_count else "needs --count, --ratio or --max-error"
+            default = " (the default)" if spec.name == DEFAULT_METHOD else ""
+            click.echo(f"{spec.name}{default}: {spec.summary}; {count}")
+        return
+    if name not in METHODS:
+        raise click.UsageError(f"unknown method {name!r}; choose from {', '.join(METHODS)}")
+    spec = METHODS[name]
+    click.echo(f"{spec.name}: {spec.summary}")
+    lines = spec.options.help_lines()
+    click.echo("options (--set NAME=VALUE):" if lines else "no options")
+    for line in lines:
+        click.echo(f"  {line}")
 
 
 @main.command("extract")
 @motion_options
-@click.option(
-    "--method",
-    default="isodata",
-    show_default=True,
-    type=click.Choice(list(METHODS)),
-    help="Key-frame method.",
-)
-@method_options
+@request_options
 @click.option("--json", "as_json", is_flag=True, help="Print the key-frame JSON.")
 @click.option(
-    "-o", "--output", type=click.Path(dir_okay=False, path_type=Path), help="Write the key-frame JSON here."
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Write the key-frame JSON here (- for stdout).",
 )
 @click.option("--explain", is_flag=True, help="Print how the method arrived at its key-frames.")
 @_fail_cleanly
@@ -229,56 +286,51 @@ def extract_cmd(
     file, asf, fps, unit, method, count, ratio, max_error, settings, as_json, output, explain
 ) -> None:
     """Choose the key-frames of a motion file."""
-    motion = _load(file, asf, fps, unit)
-    result = _extract(motion, method, count, ratio, max_error, settings)
+    request = build_request(method, count, ratio, max_error, settings)
+    _outputs([output], [file, asf])
+    motion = _reading(asf, fps, unit).load(file)
+    result = extract(motion, request)
     doc = keys_document(motion, result)
-    if output:
-        _refuse_overwriting_input(output, [file, asf])
-        atomic_write_text(output, json.dumps(doc, indent=2) + "\n")
+    _notes(result.notes)
+    if output is not None and str(output) == STDOUT:
+        click.echo(dumps(doc), nl=False)
+        return
+    if output is not None:
+        atomic_write_text(output, dumps(doc))
     if as_json:
-        click.echo(json.dumps(doc, indent=2))
+        click.echo(dumps(doc), nl=False)
     else:
+        keys = "key-frame" if result.count == 1 else "key-frames"
         click.echo(
-            f"{method}: {result.count} key-frames of {motion.n_frames} "
+            f"{result.method}: {result.count} {keys} of {motion.n_frames} "
             f"({doc['compression_percent']:.2f}%) in {result.seconds * 1000:.1f} ms"
         )
         click.echo("frames: " + " ".join(str(k) for k in doc["keyframes"]))
-        if output:
+        if output is not None:
             click.echo(f"wrote {output}")
     if explain:
         click.echo(explain_text(result))
 
 
 def explain_text(result: Result) -> str:
-    """A short readable trace of a method's diagnostics."""
-    from .methods import explain
-
-    return explain(result.method, result.params)
-
-
-def read_keys(path: Path, n_frames: int) -> np.ndarray:
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as e:
-        raise MotionFileError(path, f"cannot read: {e.strerror or e}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise MotionFileError(path, f"not JSON: {e}") from None
-    keys = doc.get("keyframes") if isinstance(doc, dict) else doc
-    if not isinstance(keys, list) or not all(isinstance(k, int) and not isinstance(k, bool) for k in keys):
-        raise MotionFileError(path, "expected a list of integer frame numbers under 'keyframes'")
-    try:
-        return check_keyframes(keys, n_frames)
-    except ValueError as e:
-        raise MotionFileError(path, f"{e} (the motion has {n_frames} frames)") from None
+    """A short readable trace of a method's diagnostics and of any budget search."""
+    text = result.diagnostics.explain()
+    if not text.startswith(result.method):
+        text = f"{result.method}:\n{text}"
+    if result.budget_search is not None:
+        tried = ", ".join(f"{c}: {e:.4g}" for c, e in result.budget_search.tried)
+        text += f"\n  budget {result.budget_search.budget}: counts tried (mean error, file units): {tried}"
+    return text
 
 
-def _num(v: float | None) -> str:
-    return "-" if v is None else f"{v:.3f}"
-
-
-def _error_columns(motion: Motion) -> tuple[str, str]:
-    """Which position-error figures to show: mm when the unit is known."""
-    return ("_mm", "mm") if motion.mm_per_unit else ("_percent_height", "% height")
+def _figure(metrics: Metrics, name: str) -> str:
+    d = metrics.to_dict()
+    line = f"  {name:26s} {d[name]:.4g} ({metrics.unit or 'file units'})"
+    if d[f"{name}_mm"] is not None:
+        line += f" = {d[name + '_mm']:.2f} mm"
+    if d[f"{name}_percent_height"] is not None:
+        line += f" = {d[name + '_percent_height']:.3f}% of height"
+    return line
 
 
 @main.command("evaluate")
@@ -288,23 +340,19 @@ def _error_columns(motion: Motion) -> tuple[str, str]:
 @_fail_cleanly
 def evaluate_cmd(file, asf, fps, unit, keys, as_json) -> None:
     """Measure how well key-frames (a KEYS.json from extract) reconstruct the motion."""
-    motion = _load(file, asf, fps, unit)
-    metrics = evaluate(motion, read_keys(keys, motion.n_frames))
+    motion = _reading(asf, fps, unit).load(file)
+    keys_file = read_keys(keys, motion)
+    _notes(keys_file.notes)
+    metrics = evaluate(motion, keys_file.keyframes)
     if as_json:
-        click.echo(json.dumps(metrics, indent=2))
+        click.echo(dumps(metrics.to_dict()), nl=False)
         return
-    unit_txt = motion.unit or "file units"
-    click.echo(
-        f"{metrics['key_count']} key-frames of {metrics['frames']} ({metrics['compression_percent']:.2f}%)"
-    )
-    for name in ("mean_position_error", "max_frame_position_error", "rms_position_error"):
-        line = f"  {name:26s} {metrics[name]:.4g} ({unit_txt})"
-        if f"{name}_mm" in metrics:
-            line += f" = {metrics[name + '_mm']:.2f} mm"
-        line += f" = {metrics[name + '_percent_height']:.3f}% of height"
-        click.echo(line)
-    if metrics["mean_angle_error_deg"] is not None:  # markers have no rotations
-        click.echo(f"  {'mean_angle_error_deg':26s} {metrics['mean_angle_error_deg']:.3f} deg")
+    click.echo(f"{metrics.key_count} key-frames of {metrics.frames} ({metrics.compression_percent:.2f}%)")
+    for name in POSITION_FIGURES:
+        click.echo(_figure(metrics, name))
+    click.echo(f"  {'worst_frame':26s} {metrics.worst_frame}")
+    if metrics.mean_angle_error_deg is not None:  # markers have no rotations
+        click.echo(f"  {'mean_angle_error_deg':26s} {metrics.mean_angle_error_deg:.3f} deg")
 
 
 @main.command("compare")
@@ -314,32 +362,49 @@ def evaluate_cmd(file, asf, fps, unit, keys, as_json) -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of a table.")
 @_fail_cleanly
 def compare_cmd(file, asf, fps, unit, count, ratio, as_json) -> None:
-    """Every method at the same key count, side by side."""
+    """Every method at the same key count, side by side.
+
+    `optimal` is the exact optimum of the interpolation proxy (squared linear
+    interpolation of positions), not of the slerp error shown here.
+    """
     if (count is None) == (ratio is None):
-        raise MotionFileError(file, "compare needs exactly one of --count or --ratio")
-    motion = _load(file, asf, fps, unit)
-    with _input_errors(motion.source):
-        rows = compare(motion, count=count, ratio=ratio, progress=not as_json)
+        raise RequestError("compare needs exactly one of --count or --ratio")
+    request = Request.create("uniform", count=count, ratio=ratio)
+    motion = _reading(asf, fps, unit).load(file)
+    rows = compare(motion, request, progress=not as_json)
     if as_json:
-        click.echo(json.dumps(to_jsonable(rows), indent=2))
+        click.echo(dumps([_comparison_json(r) for r in rows]), nl=False)
         return
-    suffix, label = _error_columns(motion)
-    click.echo(f"{motion.source}: {motion.n_frames} frames, errors in {label}")
+    unit_ = error_unit(motion)
+    click.echo(f"{motion.source}: {motion.n_frames} frames, errors in {unit_.label}")
     click.echo(
         f"{'method':14s} {'keys':>5s} {'mean':>9s} {'worst frame':>12s} {'angle deg':>10s} {'select s':>9s}"
     )
     for r in rows:
-        m = r["metrics"]
+        m = r.metrics
+        angle = "-" if m.mean_angle_error_deg is None else f"{m.mean_angle_error_deg:.3f}"
         click.echo(
-            f"{r['method']:14s} {m['key_count']:5d} {m['mean_position_error' + suffix]:9.3f} "
-            f"{m['max_frame_position_error' + suffix]:12.3f} {_num(m['mean_angle_error_deg']):>10s} {r['seconds']:9.4f}"
+            f"{r.result.method:14s} {m.key_count:5d} {m.in_unit('mean_position_error', unit_):9.3f} "
+            f"{m.in_unit('max_frame_position_error', unit_):12.3f} {angle:>10s} {r.result.seconds:9.4f}"
         )
+
+
+def _comparison_json(row: Comparison) -> dict[str, Any]:
+    return to_jsonable(
+        {
+            "method": row.result.method,
+            "keyframes": row.result.keyframes,
+            "seconds": row.result.seconds,
+            "metrics": row.metrics.to_dict(),
+        }
+    )
 
 
 @main.command("bench")
 @click.argument(
     "folders", nargs=-1, required=True, type=click.Path(exists=True, file_okay=False, path_type=Path)
 )
+@reading_options
 @click.option(
     "-o",
     "--output",
@@ -352,69 +417,71 @@ def compare_cmd(file, asf, fps, unit, count, ratio, as_json) -> None:
 )
 @click.option("--ratios", default="0.02,0.05,0.1", show_default=True, help="Key-frame ratios to compare at.")
 @_fail_cleanly
-def bench_cmd(folders, output, csv_out, ratios) -> None:
+def bench_cmd(folders, asf, fps, unit, output, csv_out, ratios) -> None:
     """Every method on every motion in FOLDERS at several key ratios (Markdown + CSV)."""
-    from .benchmark import discover, run_corpus, write_reports
+    from .bench import run_corpus, write_reports
+    from .io import find_motion_files
 
-    files, skipped = discover(folders)
     try:
         ratio_list = [float(r) for r in ratios.split(",")]
+        requests = [Request.create("uniform", ratio=r) for r in ratio_list]
     except ValueError:
-        raise click.BadParameter(
-            f"{ratios!r} is not a comma-separated list of numbers", param_hint="--ratios"
+        raise RequestError(
+            f"--ratios {ratios!r} is not a comma-separated list of fractions in (0, 1]"
         ) from None
-    report = run_corpus(files, ratio_list, progress=True, skipped=skipped)
+    _outputs([output, csv_out], [])
+    files = find_motion_files(folders)
+    report = run_corpus(files, requests, _reading(asf, fps, unit), progress=True)
     write_reports(report, output, csv_out, command="keyposer bench " + " ".join(str(f) for f in folders))
     click.echo(f"wrote {output}" + (f" and {csv_out}" if csv_out else ""))
 
 
-def _report_options(fn: Callable[..., Any]) -> Callable[..., Any]:
-    fn = method_options(fn)
-    return click.option(
-        "--method",
-        default="isodata",
-        show_default=True,
-        type=click.Choice(list(METHODS)),
-        help="Key-frame method.",
-    )(fn)
-
-
 @main.command("reduce")
 @motion_options
-@_report_options
+@request_options
 @click.option(
     "-o",
     "--output",
     type=click.Path(dir_okay=False, path_type=Path),
     required=True,
-    help="BVH of the key poses only.",
+    help="BVH of the key poses only, one after another (a pose list; the times are in OUT.keys.json).",
 )
 @click.option(
     "--reconstructed",
     type=click.Path(dir_okay=False, path_type=Path),
-    help="Also write the full-length motion rebuilt from the keys (slerp).",
+    help="Also write the full-length motion rebuilt from the keys (slerp), at the original rate.",
 )
 @_fail_cleanly
 def reduce_cmd(
     file, asf, fps, unit, method, count, ratio, max_error, settings, output, reconstructed
 ) -> None:
-    """Write a BVH holding only the key poses (and OUT.keys.json with their original frames and times)."""
+    """Write the key poses as a BVH pose list (and OUT.keys.json with their original frames and times)."""
     from .report import reduce_motion
 
-    motion = _load(file, asf, fps, unit)
-    for out in (output, reconstructed):
-        if out is not None:
-            _refuse_overwriting_input(out, [file, asf])
-    result = _extract(motion, method, count, ratio, max_error, settings)
+    request = build_request(method, count, ratio, max_error, settings)
+    if STDOUT in (str(output), str(reconstructed)):
+        raise RequestError("reduce writes several files: give file names, not -")
+    _outputs([output, output.with_suffix(".keys.json"), reconstructed], [file, asf])
+    motion = _reading(asf, fps, unit).load(file)
+    if motion.markers:
+        raise MotionFileError(
+            file,
+            "a C3D marker motion has no skeleton to write as BVH: use extract -o KEYS.json, or export --positions",
+        )
+    result = extract(motion, request)
+    _notes(result.notes)
     reduce_motion(motion, result, output, reconstructed)
-    click.echo(f"wrote {output} ({result.count} key poses) and {output.with_suffix('.keys.json')}")
+    click.echo(
+        f"wrote {output} ({result.count} key poses as a pose list: one pose per frame, not an animation) "
+        f"and {output.with_suffix('.keys.json')} (their frames and times)"
+    )
     if reconstructed:
         click.echo(f"wrote {reconstructed} ({motion.n_frames} frames rebuilt from the key poses)")
 
 
 @main.command("report")
 @motion_options
-@_report_options
+@request_options
 @click.option(
     "-o",
     "--output",
@@ -423,25 +490,22 @@ def reduce_cmd(
     required=True,
     help="Folder to write the report into.",
 )
-@click.option("--compare", is_flag=True, help="Also run every other method at the same key count.")
+@click.option(
+    "--compare", "with_others", is_flag=True, help="Also run every other method at the same key count."
+)
 @_fail_cleanly
-def report_cmd(file, asf, fps, unit, method, count, ratio, max_error, settings, out_dir, compare) -> None:
+def report_cmd(file, asf, fps, unit, method, count, ratio, max_error, settings, out_dir, with_others) -> None:
     """Write a self-contained report folder: index.html (viewer, figures), keys.json, summary.csv, PNGs."""
     from .report import write_report
 
-    motion = _load(file, asf, fps, unit)
-    with _input_errors(motion.source):
-        result = write_report(
-            motion,
-            out_dir,
-            method,
-            count=count,
-            ratio=ratio,
-            max_error=max_error,
-            compare=compare,
-            **parse_settings(settings),
-        )
-    click.echo(f"{method}: {result.count} key-frames of {motion.n_frames}; open {out_dir / 'index.html'}")
+    request = build_request(method, count, ratio, max_error, settings)
+    check_output(out_dir, [file, asf], folder=True)
+    motion = _reading(asf, fps, unit).load(file)
+    result = write_report(motion, out_dir, request, with_others=with_others)
+    _notes(result.notes)
+    click.echo(
+        f"{result.method}: {result.count} key-frames of {motion.n_frames}; open {out_dir / 'index.html'}"
+    )
 
 
 @main.command("batch")
@@ -454,18 +518,45 @@ def report_cmd(file, asf, fps, unit, method, count, ratio, max_error, settings, 
     required=True,
     help="Folder for the outputs and summary.csv.",
 )
-@_report_options
+@reading_options
+@request_options
 @click.option("--workers", type=click.IntRange(min=1), help="Worker processes (default: the number of CPUs).")
 @click.option(
-    "--dask", metavar="ADDRESS|local", help="Run on a Dask scheduler at ADDRESS, or on a local cluster."
+    "--dask",
+    metavar="ADDRESS|local",
+    help="Run on the Dask scheduler at ADDRESS (trusted: it runs code in this process's name), "
+    "or on a private local cluster.",
 )
 @click.option(
-    "--resume", is_flag=True, help="Skip files whose outputs are complete and newer than the input."
+    "--resume",
+    is_flag=True,
+    help="Skip files whose outputs are complete, newer than the input, and made with the same settings.",
+)
+@click.option(
+    "--timeout",
+    type=click.FloatRange(min=0, min_open=True),
+    help="Seconds a file may take (failed row beyond).",
 )
 @click.option("--reduce", is_flag=True, help="Also write each file's key poses as BVH.")
 @click.option("--report", "with_report", is_flag=True, help="Also write each file's HTML report.")
+@_fail_cleanly
 def batch_cmd(
-    inputs, out_dir, method, count, ratio, max_error, settings, workers, dask, resume, reduce, with_report
+    inputs,
+    out_dir,
+    asf,
+    fps,
+    unit,
+    method,
+    count,
+    ratio,
+    max_error,
+    settings,
+    workers,
+    dask,
+    resume,
+    timeout,
+    reduce,
+    with_report,
 ) -> None:
     """Key-frames for every motion file in INPUTS (files, folders, globs): one summary.csv.
 
@@ -473,10 +564,12 @@ def batch_cmd(
     """
     from .batch import BatchError, run_batch
 
+    request = build_request(method, count, ratio, max_error, settings)
+    check_output(out_dir, [], folder=True)
     try:
         result = run_batch(
-            inputs, out_dir, method, count=count, ratio=ratio, max_error=max_error, options=parse_settings(settings),
-            workers=workers, dask=dask, resume=resume, reduce=reduce, report=with_report,
+            inputs, out_dir, request, _reading(asf, fps, unit), workers=workers, dask=dask, resume=resume,
+            timeout=timeout, reduce=reduce, report=with_report,
         )  # fmt: skip
     except BatchError as e:
         click.echo(f"keyposer: error: {e}", err=True)
@@ -504,38 +597,10 @@ def batch_cmd(
 @_fail_cleanly
 def demo_cmd(out_dir: Path) -> None:
     """Run keyposer on its built-in example motion (a walk that stops, turns and waves)."""
-    from .io import save_bvh
-    from .report import reduce_motion, write_report
-    from .synthetic import example_motion
+    from .demo import run_demo
 
-    out_dir.mkdir(parents=True, exist_ok=True)
-    example = out_dir / "example.bvh"
-    save_bvh(example_motion(), example)
-    motion = load(example, unit="cm")  # from here on, exactly what a user's file goes through
-    click.echo(
-        f"example motion: {motion.n_frames} frames at {motion.fps:g} fps ({motion.duration:.1f} s), {motion.n_joints} joints"
-    )
-    result = write_report(motion, out_dir / "report", "isodata", compare=True)
-    reduce_motion(motion, result, out_dir / "keys.bvh", out_dir / "rebuilt.bvh")
-    click.echo(f"isodata chose {result.count} key-frames: {' '.join(map(str, result.keyframes))}")
-    rows = list(csv.DictReader((out_dir / "report" / "summary.csv").open()))
-    click.echo(f"\nevery method at {result.count} key-frames (position error in mm):")
-    click.echo(f"  {'method':13s} {'mean':>8s} {'worst frame':>12s} {'select ms':>10s}")
-    for r in rows:
-        click.echo(
-            f"  {r['method']:13s} {float(r['mean_position_error_mm']):8.2f} "
-            f"{float(r['max_frame_position_error_mm']):12.2f} {float(r['selection_seconds']) * 1000:10.1f}"
-        )
-    click.echo(f"\nopen {out_dir / 'report' / 'index.html'} in a browser (viewer, figures, summary)")
-    click.echo(
-        f"also written: {example} (the motion), {out_dir / 'keys.bvh'} (key poses only), {out_dir / 'rebuilt.bvh'} (rebuilt)"
-    )
-
-
-def _refuse_overwriting_input(out: Path, inputs: list[Path | None]) -> None:
-    for p in inputs:
-        if p is not None and out.exists() and out.resolve() == Path(p).resolve():
-            raise MotionFileError(out, "refusing to overwrite an input file")
+    check_output(out_dir, [], folder=True)
+    run_demo(out_dir, click.echo)
 
 
 if __name__ == "__main__":  # pragma: no cover

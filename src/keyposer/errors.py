@@ -20,5 +20,10 @@ class MotionFileError(ValueError):
             where = f", line {line}"
         elif frame is not None:
             where = f", frame {frame}"
+        self.where = where.lstrip(", ")
         prefix = f"{self.path}{where}: " if self.path else ""
         super().__init__(f"{prefix}{what}")
+
+    def without_path(self) -> str:
+        """The message without the file name (for a table whose row already names the file)."""
+        return f"{self.where}: {self.what}" if self.where else self.what

@@ -2,15 +2,17 @@
 
 Position errors are distances between the original and the reconstructed
 global positions of the motion's error points (BVH: every ROOT and JOINT
-origin, End Sites excluded; ASF: the root and every bone's end point), averaged
-over the points of a frame. ``mean`` averages that over frames, ``max_frame``
-is the worst frame's mean, ``rms`` is the root mean square over all points and
-frames. Heights are ``Motion.height()``: the vertical extent of the rest pose
-including End Sites (frame 0 when the rest pose is flat).
+origin, End Sites excluded; ASF: the root and every bone's end point; C3D:
+the markers), averaged over the points of a frame. ``mean`` averages that over
+frames, ``max_frame`` is the worst frame's mean, ``rms`` is the root mean
+square over all points and frames. Heights are ``Motion.height()``: the
+vertical extent of the rest pose including End Sites (frame 0 when the rest
+pose is flat).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -18,6 +20,77 @@ import numpy as np
 from .motion import Motion
 from .reconstruct import check_keyframes, reconstruct
 from .rotations import quat_angle
+
+POSITION_FIGURES = ("mean_position_error", "max_frame_position_error", "rms_position_error")
+
+
+@dataclass(frozen=True)
+class ErrorUnit:
+    """The unit errors are shown in: ``scale`` turns file units into it."""
+
+    label: str  # "mm", "% of body height" or "file units"
+    suffix: str  # the suffix of the matching Metrics.to_dict() keys: "_mm", "_percent_height", ""
+    scale: float
+
+
+def error_unit(motion: Motion) -> ErrorUnit:
+    """Millimetres when the file's unit is known, else % of body height, else file units (height 0)."""
+    if motion.mm_per_unit:
+        return ErrorUnit("mm", "_mm", motion.mm_per_unit)
+    height = motion.height()
+    if height > 0:
+        return ErrorUnit("% of body height", "_percent_height", 100.0 / height)
+    return ErrorUnit("file units", "", 1.0)
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Every figure of one key-frame set; position errors in file units (see the module docs)."""
+
+    key_count: int
+    frames: int
+    mean_position_error: float
+    max_frame_position_error: float
+    rms_position_error: float
+    worst_frame: int  # the frame of max_frame_position_error
+    mean_angle_error_deg: float | None  # None for markers: they have no rotations
+    unit: str | None
+    mm_per_unit: float | None
+    height: float
+    per_frame: np.ndarray  # (N,) mean point distance per frame (file units); NaN where nothing was measured
+
+    @property
+    def compression_percent(self) -> float:
+        return 100.0 * self.key_count / self.frames
+
+    def in_unit(self, figure: str, unit: ErrorUnit) -> float:
+        """A position figure (``"mean_position_error"``...) in ``unit``."""
+        return float(getattr(self, figure)) * unit.scale
+
+    def to_dict(self) -> dict[str, Any]:
+        """The figures as JSON (``evaluate --json``): file units, and mm and % of height where they
+        can be known; a figure that cannot is ``None`` with the reason beside it."""
+        out: dict[str, Any] = {
+            "key_count": self.key_count,
+            "frames": self.frames,
+            "compression_percent": self.compression_percent,
+            "worst_frame": self.worst_frame,
+        }
+        for name in POSITION_FIGURES:
+            value = float(getattr(self, name))
+            out[name] = value
+            out[f"{name}_mm"] = value * self.mm_per_unit if self.mm_per_unit else None
+            out[f"{name}_percent_height"] = 100.0 * value / self.height if self.height > 0 else None
+        if not self.mm_per_unit:
+            out["mm_absent_because"] = "the file's length unit is unknown (give --unit)"
+        if not self.height > 0:
+            out["percent_height_absent_because"] = "the body height is 0 (a single point, or no extent)"
+        out["mean_angle_error_deg"] = self.mean_angle_error_deg
+        if self.mean_angle_error_deg is None:
+            out["angle_absent_because"] = "markers have no rotations"
+        out["unit"] = self.unit
+        out["height"] = self.height
+        return out
 
 
 class Evaluator:
@@ -34,10 +107,6 @@ class Evaluator:
         self.height = motion.height()
         self.mask = motion.point_mask
 
-    def _distances(self, keyframes: np.ndarray | list[int]) -> np.ndarray:
-        rec = reconstruct(self.motion, keyframes)
-        return np.linalg.norm(rec.points() - self.points, axis=-1)  # (N, P)
-
     def _per_frame(self, dist: np.ndarray) -> np.ndarray:
         if self.mask is None:
             return dist.mean(axis=1)
@@ -47,47 +116,36 @@ class Evaluator:
 
     def frame_errors(self, keyframes: np.ndarray | list[int]) -> np.ndarray:
         """``(N,)`` per-frame mean point distance (file units); NaN where nothing was measured."""
-        return self._per_frame(self._distances(keyframes))
+        rec = reconstruct(self.motion, keyframes)
+        return self._per_frame(np.linalg.norm(rec.points() - self.points, axis=-1))
 
     def mean_error(self, keyframes: np.ndarray | list[int]) -> float:
         return float(np.nanmean(self.frame_errors(keyframes)))
 
-    def evaluate(self, keyframes: np.ndarray | list[int]) -> dict[str, Any]:
+    def evaluate(self, keyframes: np.ndarray | list[int]) -> Metrics:
+        """Every figure and the per-frame curve, from one reconstruction."""
         m = self.motion
         keys = check_keyframes(keyframes, m.n_frames)
         rec = reconstruct(m, keys)
         dist = np.linalg.norm(rec.points() - self.points, axis=-1)  # (N, P)
         per_frame = self._per_frame(dist)
         measured = dist if self.mask is None else dist[self.mask]
-        out: dict[str, Any] = {
-            "key_count": len(keys),
-            "frames": m.n_frames,
-            "compression_percent": 100.0 * len(keys) / m.n_frames,
-        }
-        errs = {
-            "mean_position_error": float(np.nanmean(per_frame)),
-            "max_frame_position_error": float(np.nanmax(per_frame)),
-            "rms_position_error": float(np.sqrt(np.mean(measured**2))),
-        }
-        out.update(errs)
-        if m.mm_per_unit:
-            out.update({f"{k}_mm": v * m.mm_per_unit for k, v in errs.items()})
-        if self.height > 0:
-            out.update({f"{k}_percent_height": 100.0 * v / self.height for k, v in errs.items()})
-        # markers have no rotations: no angle error
-        out["mean_angle_error_deg"] = (
-            None if m.markers else float(np.degrees(quat_angle(rec.rotations, m.rotations)).mean())
+        angle = None if m.markers else float(np.degrees(quat_angle(rec.rotations, m.rotations)).mean())
+        return Metrics(
+            key_count=len(keys),
+            frames=m.n_frames,
+            mean_position_error=float(np.nanmean(per_frame)),
+            max_frame_position_error=float(np.nanmax(per_frame)),
+            rms_position_error=float(np.sqrt(np.mean(measured**2))),
+            worst_frame=int(np.nanargmax(per_frame)),
+            mean_angle_error_deg=angle,
+            unit=m.unit,
+            mm_per_unit=m.mm_per_unit,
+            height=self.height,
+            per_frame=per_frame,
         )
-        out["unit"] = m.unit
-        out["height"] = self.height
-        return out
 
 
-def evaluate(motion: Motion, keyframes: np.ndarray | list[int]) -> dict[str, Any]:
-    """All error metrics and the compression of ``keyframes`` for ``motion``."""
+def evaluate(motion: Motion, keyframes: np.ndarray | list[int]) -> Metrics:
+    """All error figures of ``keyframes`` for ``motion``."""
     return Evaluator(motion).evaluate(keyframes)
-
-
-def frame_errors(motion: Motion, keyframes: np.ndarray | list[int]) -> np.ndarray:
-    """The per-frame mean position error curve (file units), for plots."""
-    return Evaluator(motion).frame_errors(keyframes)

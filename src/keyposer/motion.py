@@ -38,6 +38,7 @@ class Motion:
             ``"inch"`` or a description such as ``"inch/0.45"``), else ``None``.
         mm_per_unit: millimetres per file unit when known.
         source: the file the motion came from.
+        skeleton_source: the ASF skeleton file of an AMC motion, and how it was found.
         format: ``"bvh"``, ``"asf/amc"`` or ``"synthetic"``.
         channels: BVH channel names per joint, kept so a written BVH keeps the
             original layout.
@@ -65,6 +66,7 @@ class Motion:
     unit: str | None = None
     mm_per_unit: float | None = None
     source: str | None = None
+    skeleton_source: str | None = None
     format: str = "synthetic"
     channels: list[tuple[str, ...]] | None = None
     point_joints: np.ndarray | None = None

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from ..errors import MotionFileError
 from ..motion import Motion
@@ -36,8 +39,10 @@ def load(
     path = Path(path)
     if fps is not None and not (fps > 0):
         raise MotionFileError(path, f"frame rate must be positive, got {fps}")
+    if path.is_dir():
+        raise MotionFileError(path, "is a folder, not a motion file (batch takes folders)")
     if not path.is_file():
-        raise MotionFileError(path, "no such file")
+        raise MotionFileError(path, "no such file" if not path.exists() else "not a regular file")
     suffix = path.suffix.lower()
     if suffix == ".bvh":
         return read_bvh(path, fps=fps, unit=unit)
@@ -50,8 +55,39 @@ def load(
     if suffix == ".asf":
         raise MotionFileError(path, "an ASF file is a skeleton without motion: give its .amc file")
     raise MotionFileError(
-        path, f"unknown motion format {suffix or '(no extension)'!r}: keyposer reads .bvh and .amc"
+        path,
+        f"unknown motion format {suffix or '(no extension)'!r}: keyposer reads .bvh, .amc (with .asf) and .c3d",
     )
+
+
+def find_motion_files(folders: Iterable[str | Path]) -> list[Path]:
+    """Every motion file (.bvh, .amc, .c3d) below ``folders``, recursively, in a stable order.
+
+    ASF files are skeletons, not motions: they are found with their AMC files
+    when those are read.
+    """
+    found: list[Path] = []
+    for folder in folders:
+        found += sorted(
+            p for p in Path(folder).rglob("*") if p.suffix.lower() in MOTION_SUFFIXES and p.is_file()
+        )
+    return found
+
+
+@dataclass(frozen=True)
+class Reading:
+    """How to read motion files beyond what they say themselves (the CLI's ``--asf``,
+    ``--fps`` and ``--unit``), for one file or a whole batch."""
+
+    asf: str | None = None
+    fps: float | None = None
+    unit: str | None = None
+
+    def load(self, path: str | Path) -> Motion:
+        return load(path, asf=self.asf, fps=self.fps, unit=self.unit)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"asf": self.asf, "fps": self.fps, "unit": self.unit}
 
 
 def save_bvh(motion: Motion, path: str | Path, frames=None) -> None:
@@ -61,7 +97,9 @@ def save_bvh(motion: Motion, path: str | Path, frames=None) -> None:
 
 __all__ = [
     "MOTION_SUFFIXES",
+    "Reading",
     "find_asf",
+    "find_motion_files",
     "load",
     "read_asf",
     "read_asfamc",

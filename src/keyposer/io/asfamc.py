@@ -512,4 +512,6 @@ def find_asf(amc: str | Path) -> Path:
 def read_asfamc(amc: str | Path, asf: str | Path | None = None, fps: float | None = None) -> Motion:
     """Read an AMC file with its ASF (found beside it unless given)."""
     asf_path = Path(asf) if asf is not None else find_asf(amc)
-    return read_amc(amc, read_asf(asf_path), fps=fps)
+    motion = read_amc(amc, read_asf(asf_path), fps=fps)
+    motion.skeleton_source = str(asf_path)
+    return motion

@@ -1,41 +1,41 @@
 """Key-frame methods, all behind one interface (see ``base.py``).
 
-Adding a method is one module with a ``select(motion, count, **options)``
-function plus one line in ``METHODS``. A module may also offer
-``explain(params) -> str`` for ``keyposer extract --explain``.
+Adding a method is one module that declares its ``Options``, its diagnostics
+and ``select(motion, count, options)``, and exports a ``SPEC``; plus one line
+in ``METHODS`` below.
 """
 
 from __future__ import annotations
 
-import sys
-from typing import Any
-
 from . import curve, isodata, kmeans, near_optimal, optimal, uniform
-from .base import Method, Selection
+from .base import Diagnostics, MethodSpec, Selection
+from .options import MethodOptions, OptionError
 
-METHODS: dict[str, Method] = {
-    "isodata": isodata.select,
-    "uniform": uniform.select,
-    "curve": curve.select,
-    "kmeans": kmeans.select,
-    "optimal": optimal.select,
-    "near-optimal": near_optimal.select,
+#: Every method by name, in the order tables list them.
+METHODS: dict[str, MethodSpec] = {
+    spec.name: spec
+    for spec in (isodata.SPEC, near_optimal.SPEC, uniform.SPEC, curve.SPEC, kmeans.SPEC, optimal.SPEC)
 }
 
-
-def explain(name: str, params: dict[str, Any]) -> str:
-    """A short readable trace of how method ``name`` chose its key-frames."""
-    module = sys.modules[METHODS[name].__module__]
-    if hasattr(module, "explain"):
-        return module.explain(params)
-    lines = [f"{name}:"]
-    for key, value in params.items():
-        if key == "budget_search":
-            for step in value:
-                lines.append(f"  tried {step['count']} keys: mean error {step['mean_position_error']:.4g}")
-        else:
-            lines.append(f"  {key}: {value}")
-    return "\n".join(lines)
+#: The method used when none is named: keyposer's own (the README says why).
+DEFAULT_METHOD = "near-optimal"
 
 
-__all__ = ["METHODS", "Method", "Selection", "explain"]
+def method_spec(name: str) -> MethodSpec:
+    """The method called ``name``; a ValueError listing the methods otherwise."""
+    try:
+        return METHODS[name]
+    except KeyError:
+        raise ValueError(f"unknown method {name!r}; choose from {', '.join(METHODS)}") from None
+
+
+__all__ = [
+    "DEFAULT_METHOD",
+    "METHODS",
+    "Diagnostics",
+    "MethodOptions",
+    "MethodSpec",
+    "OptionError",
+    "Selection",
+    "method_spec",
+]

@@ -11,12 +11,24 @@ splits and ``O(N D k)`` at worst.
 from __future__ import annotations
 
 import heapq
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..motion import Motion
-from .base import Selection, need_count
+from .base import Diagnostics, MethodSpec, Selection
+from .options import MethodOptions
 from .segments import SegmentCosts
+
+
+@dataclass(frozen=True)
+class Options(MethodOptions):
+    method = "curve"
+
+
+@dataclass
+class CurveDiagnostics(Diagnostics):
+    objective: float  # the interpolation proxy of segments.py, summed over segments
 
 
 def insertion_order(costs: SegmentCosts, count: int, stop_below: float | None = None) -> list[int]:
@@ -47,9 +59,11 @@ def insertion_order(costs: SegmentCosts, count: int, stop_below: float | None = 
     return order
 
 
-def select(motion: Motion, count: int | None, **options: object) -> Selection:
-    k = need_count("curve", count)
+def select(motion: Motion, count: int | None, options: Options) -> Selection:
+    assert count is not None  # the registry says curve needs a count
     costs = SegmentCosts.of_motion(motion)
-    order = insertion_order(costs, k)
-    keys = np.sort(order[:k])
-    return Selection(keys, {"objective": float(sum(costs.cost(keys[:-1], keys[1:])))})
+    keys = np.sort(insertion_order(costs, count)[:count])
+    return Selection(keys, CurveDiagnostics(objective=float(sum(costs.cost(keys[:-1], keys[1:])))))
+
+
+SPEC = MethodSpec("curve", "greedy curve simplification: add the worst-rebuilt frame", Options, select)

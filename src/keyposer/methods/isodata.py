@@ -20,61 +20,61 @@ from typing import Any
 
 import numpy as np
 
-from ..features import WeightSpec, joint_weights
 from ..motion import Motion
-from .base import Selection, prefix_sums, with_ends
+from .base import Diagnostics, MethodSpec, Selection, with_ends
+from .features import WEIGHTS_RULE, WeightSpec, joint_weights
+from .kernels import prefix_sums
+from .options import MethodOptions, boolean, choice, derived, either, integer, number, option
 
 LOG_EPS = 1e-12  # added before log(): keeps exact repeats (d = 0) finite
 
 
-@dataclass
-class Options:
+@dataclass(frozen=True)
+class Options(MethodOptions):
     """The method's options; defaults are METHOD.md's readings."""
 
-    weights: WeightSpec = "subtree"  # joint weights: "subtree", "uniform" or {name: weight}
-    split: str = "log"  # step-1 two-class split on "log" or "raw" distances
-    k_rule: str | int = "frames"  # K = N / ON ("frames"), "runs", or a number
-    on_frames: int | None = None  # ON; default round(25 fps / 120), at least 2
-    max_merges: int = 2  # L
-    max_iterations: int | None = None  # I; default ceil(N / 2K)
-    init: str = (
-        "path"  # initial segments: equal shares of "path" (sum sqrt d), "squared" (sum d) or "uniform"
-    )
-    refine_passes: int = 3  # boundary-refinement passes per iteration
-    # Cluster spread compared with OS: "joint-sum" (sum over joints of RMS distance, the form
-    # of eq. 4) or "axis" (max per-axis std, the paper's words). METHOD.md's rule picks the
-    # default: the reading under which both split and merge still fire on real motions
-    # (docs/benchmarks.md: joint-sum splits on 58 and merges on 50 of 61 motions, axis on 33 and 31).
-    spread: str = "joint-sum"
-    reset: str = (
-        "centres"  # OS/OC re-set from adjacent "centres" or from frame pairs inside clusters ("members")
-    )
-    os_scale: float = 1.0
-    oc_scale: float = 1.0
-    ends: bool = True  # add the first and last frame to the key-frames
-    root_velocity: bool = False  # add root velocity (body heights per second) as a feature
-    global_positions: bool = False  # C3D markers: global positions instead of relative to the centroid
+    method = "isodata"
 
-    @classmethod
-    def from_kwargs(cls, kwargs: dict[str, Any]) -> Options:
-        known = set(cls.__dataclass_fields__)
-        unknown = set(kwargs) - known
-        if unknown:
-            raise ValueError(
-                f"unknown isodata option(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(known))}"
-            )
-        opts = cls(**kwargs)
-        for name, allowed in (
-            ("split", ("log", "raw")),
-            ("init", ("path", "squared", "uniform")),
-            ("spread", ("axis", "joint-sum")),
-            ("reset", ("centres", "members")),
-        ):
-            if getattr(opts, name) not in allowed:
-                raise ValueError(f"isodata option {name} must be one of {', '.join(allowed)}")
-        if not (isinstance(opts.k_rule, int) or opts.k_rule in ("frames", "runs")):
-            raise ValueError("isodata option k_rule must be 'frames', 'runs' or a number")
-        return opts
+    weights: WeightSpec = option("subtree", "joint weights of the distance (eq. 5)", WEIGHTS_RULE)
+    split: str = option("log", "step-1 two-class split on log or raw distances", choice("log", "raw"))
+    k_rule: str | int = option(
+        "frames",
+        "K: N / ON (frames), the runs of large-change pairs (runs), or a number",
+        either(choice("frames", "runs"), integer(1)),
+    )
+    on_frames: int | None = option(
+        None, "ON, the smallest cluster in frames", derived(integer(1), "round(25 fps / 120), at least 2")
+    )
+    max_merges: int = option(2, "L, merges per merge round", integer(0))
+    max_iterations: int | None = option(None, "I, iterations of step 2", derived(integer(1), "ceil(N / 2K)"))
+    init: str = option(
+        "path",
+        "initial segments: equal shares of the path (sum sqrt d), of squared distances, or of frames",
+        choice("path", "squared", "uniform"),
+    )
+    refine_passes: int = option(3, "boundary-refinement passes per iteration", integer(0))
+    # METHOD.md's rule picks the default spread: the reading under which both split and merge
+    # still fire on real motions (docs/benchmarks.md: joint-sum splits on 58 and merges on 50
+    # of 61 motions, axis on 33 and 31).
+    spread: str = option(
+        "joint-sum",
+        "cluster spread compared with OS: sum over joints of RMS distance (eq. 4) or max per-axis std",
+        choice("joint-sum", "axis"),
+    )
+    reset: str = option(
+        "centres",
+        "OS and OC re-set from adjacent cluster centres or from frame pairs inside clusters",
+        choice("centres", "members"),
+    )
+    os_scale: float = option(1.0, "factor on OS", number(0, low_open=True))
+    oc_scale: float = option(1.0, "factor on OC", number(0, low_open=True))
+    ends: bool = option(True, "add the first and last frame to the key-frames", boolean())
+    root_velocity: bool = option(
+        False, "add the root velocity (body heights per second) as a feature", boolean()
+    )
+    global_positions: bool = option(
+        False, "C3D markers: global positions instead of relative to each frame's centroid", boolean()
+    )
 
 
 # -- features and distances ------------------------------------------------
@@ -127,7 +127,7 @@ class Features:
 
 def features(motion: Motion, opts: Options) -> Features:
     if motion.markers:  # C3D: each marker's position is its feature, all markers weigh the same
-        from ..features import marker_features
+        from .features import marker_features
 
         q = marker_features(motion, opts.global_positions)
         return Features(q, np.full(q.shape[1], 1.0 / q.shape[1]), unit=False)
@@ -594,34 +594,81 @@ def key_frames(f: Features, starts: np.ndarray, opts: Options) -> np.ndarray:
     return with_ends(keys, len(f.x)) if opts.ends else keys
 
 
-def select(motion: Motion, count: int | None = None, **options: Any) -> Selection:
-    opts = Options.from_kwargs(options)
+@dataclass
+class IsodataDiagnostics(Diagnostics):
+    """Step 1's derived values, what step 2 did (the fields of :class:`Trace`), and the final segments.
+
+    Only ``ON`` and ``L`` (and ``reason``) are set when no clustering was needed."""
+
+    ON: int
+    L: int
+    reason: str | None = None  # why no clustering ran
+    K: int | None = None
+    I: int | None = None
+    DT: float | None = None
+    DT_pair: list[int] | None = None
+    OS: float | None = None
+    OC: float | None = None
+    large_change_pairs: int | None = None
+    adjacent_distances: np.ndarray | None = None  # eq. 5 between frames t and t+1 (not written to files)
+    iterations: int | None = None
+    clusters_per_iteration: list[int] | None = None
+    splits: int | None = None
+    merges: int | None = None
+    absorptions: int | None = None
+    boundary_moves: int | None = None
+    resets: int | None = None
+    split_rounds: int | None = None
+    merge_rounds: int | None = None
+    threshold_history: list[dict[str, float]] | None = None
+    final_OS: float | None = None
+    final_OC: float | None = None
+    segments: list[list[int]] | None = None  # [first, last] frame of each final segment
+    ends: bool = True  # the end frames were added
+
+    def to_dict(self) -> dict[str, Any]:
+        out = super().to_dict()
+        out.pop("adjacent_distances")  # N - 1 numbers: for the step-1 figure, not for key files
+        return out
+
+    def explain(self) -> str:
+        return explain(self)
+
+
+def select(motion: Motion, count: int | None, options: Options) -> Selection:
+    opts = options
     n = motion.n_frames
-    on = int(opts.on_frames) if opts.on_frames else max(2, round(25 * motion.fps / 120))
-    diag: dict[str, Any] = {"ON": on, "L": opts.max_merges, "options": _options_dict(opts)}
+    on = opts.on_frames if opts.on_frames is not None else max(2, round(25 * motion.fps / 120))
+    diag = IsodataDiagnostics(ON=on, L=opts.max_merges, ends=opts.ends)
     if n <= 2:
-        diag.update(reason="two frames or fewer: the end frames are the key-frames")
+        diag.reason = "two frames or fewer: the end frames are the key-frames"
         return Selection(np.arange(n), diag)
     f = features(motion, opts)
     d = weighted_dist(f, f.x[:-1], f.x[1:])  # adjacent-frame distances, eq. 5
     upper = split_distances(d, opts.split)
     th = thresholds_from(f, d, f.x[:-1], f.x[1:], opts.split, opts, upper)
     if th is None or float(d.max()) <= 0:
-        diag.update(reason="no change between frames splits into two classes: only the end frames")
+        diag.reason = "no change between frames splits into two classes: only the end frames"
         return Selection(np.array([0, n - 1]), diag)
     if count is not None and opts.ends and count <= 2:
-        diag.update(reason=f"a count of {count}: the end frames")
+        diag.reason = f"a count of {count}: the end frames"
         return Selection(np.array([0, n - 1])[:count], diag)
     k = derived_k(n, on, d, upper, opts.k_rule)
-    target = None
+    target = 0
     if count is not None:  # a target count drives the schedule
         target = max(1, count - 2) if opts.ends else count
         k = target
-    iterations = int(opts.max_iterations) if opts.max_iterations else math.ceil(n / (2 * k))
-    diag.update(
-        K=k, I=iterations, DT=th.dt, DT_pair=list(th.pair), OS=th.os, OC=th.oc,
-        large_change_pairs=int(upper.sum()), adjacent_distances=d,
-    )  # fmt: skip
+    iterations = opts.max_iterations if opts.max_iterations is not None else math.ceil(n / (2 * k))
+    assert th.pair is not None
+    diag.K, diag.I, diag.DT, diag.DT_pair, diag.OS, diag.OC = (
+        k,
+        iterations,
+        th.dt,
+        list(th.pair),
+        th.os,
+        th.oc,
+    )
+    diag.large_change_pairs, diag.adjacent_distances = int(upper.sum()), d
     trace = Trace()
     starts, final_th = cluster(f, d, k, on, th, opts, iterations, trace)
     if count is not None:
@@ -633,39 +680,39 @@ def select(motion: Motion, count: int | None = None, **options: Any) -> Selectio
             extra += 1
             starts = adjust_count(f, starts, target + extra, opts)
             keys = key_frames(f, starts, opts)
-    diag.update(
-        asdict(trace),
-        final_OS=final_th.os,
-        final_OC=final_th.oc,
-        segments=[[int(s), int(e) - 1] for s, e in zip(starts, np.append(starts[1:], n), strict=True)],
-    )
+    for name, value in asdict(trace).items():
+        setattr(diag, name, value)
+    diag.final_OS, diag.final_OC = final_th.os, final_th.oc
+    diag.segments = [[int(s), int(e) - 1] for s, e in zip(starts, np.append(starts[1:], n), strict=True)]
     return Selection(keys, diag)
 
 
-def _options_dict(opts: Options) -> dict[str, Any]:
-    return {k: getattr(opts, k) for k in opts.__dataclass_fields__}
-
-
-def explain(params: dict[str, Any]) -> str:
+def explain(p: IsodataDiagnostics) -> str:
     """``keyposer extract --explain``: the method's derived values and what each rule did."""
-    p = params
-    if "K" not in p:
-        return "isodata: " + p.get("reason", "no clustering was needed")
+    if p.K is None:
+        return "isodata: " + (p.reason or "no clustering was needed")
+    assert p.adjacent_distances is not None and p.DT_pair is not None and p.segments is not None
     lines = [
         "isodata (Zhang et al. 2013), step by step:",
-        f"  step 1  {p['large_change_pairs']} of {len(p['adjacent_distances'])} adjacent pairs are 'large change';",
-        f"          DT = {p['DT']:.4g} (frames {p['DT_pair'][0]}-{p['DT_pair'][1]}), OS = {p['OS']:.4g}, OC = {p['OC']:.4g}",
-        f"          K = {p['K']}, ON = {p['ON']} frames, L = {p['L']}, I = {p['I']} iterations",
-        f"  step 2  {p['iterations']} iterations; clusters per iteration: {p['clusters_per_iteration']}",
-        f"          splits {p['splits']} (in {p['split_rounds']} split rounds), merges {p['merges']} "
-        f"(in {p['merge_rounds']} merge rounds),",
-        f"          small-cluster absorptions {p['absorptions']}, boundary moves {p['boundary_moves']}, "
-        f"threshold re-sets {p['resets']}",
-        f"          final OS = {p['final_OS']:.4g}, OC = {p['final_OC']:.4g}",
-        f"  step 3  {len(p['segments'])} segments -> the frame nearest each centre"
-        + (" + the end frames" if p["options"]["ends"] else ""),
+        f"  step 1  {p.large_change_pairs} of {len(p.adjacent_distances)} adjacent pairs are 'large change';",
+        f"          DT = {p.DT:.4g} (frames {p.DT_pair[0]}-{p.DT_pair[1]}), OS = {p.OS:.4g}, OC = {p.OC:.4g}",
+        f"          K = {p.K}, ON = {p.ON} frames, L = {p.L}, I = {p.I} iterations",
+        f"  step 2  {p.iterations} iterations; clusters per iteration: {p.clusters_per_iteration}",
+        f"          splits {p.splits} (in {p.split_rounds} split rounds), merges {p.merges} "
+        f"(in {p.merge_rounds} merge rounds),",
+        f"          small-cluster absorptions {p.absorptions}, boundary moves {p.boundary_moves}, "
+        f"threshold re-sets {p.resets}",
+        f"          final OS = {p.final_OS:.4g}, OC = {p.final_OC:.4g}",
+        f"  step 3  {len(p.segments)} segments -> the frame nearest each centre"
+        + (" + the end frames" if p.ends else ""),
     ]
-    if "budget_search" in p:
-        tried = ", ".join(f"{s['count']}: {s['mean_position_error']:.3g}" for s in p["budget_search"])
-        lines.append(f"  budget  counts tried (mean error): {tried}")
     return "\n".join(lines)
+
+
+SPEC = MethodSpec(
+    "isodata",
+    "the paper's method (Zhang et al. 2013): adaptive temporal ISODATA clustering, the frame nearest each centre",
+    Options,
+    select,
+    chooses_count=True,
+)

@@ -11,11 +11,31 @@ at a few hundred clusters); this one updates them incrementally (``O(N k D)``).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from ..features import pose_features
 from ..motion import Motion
-from .base import Selection, need_count
+from .base import Diagnostics, MethodSpec, Selection
+from .features import WEIGHTS_RULE, WeightSpec, pose_features
+from .options import MethodOptions, boolean, integer, option
+
+
+@dataclass(frozen=True)
+class Options(MethodOptions):
+    method = "kmeans"
+
+    seed: int = option(0, "seed of the k-means++ start", integer(0))
+    weights: WeightSpec = option("subtree", "joint weights of the pose features", WEIGHTS_RULE)
+    global_positions: bool = option(
+        False, "C3D markers: global positions instead of relative to each frame's centroid", boolean()
+    )
+
+
+@dataclass
+class KmeansDiagnostics(Diagnostics):
+    clusters: int
+    iterations: int = 0  # Lloyd iterations run
 
 
 def _sq_dist(x: np.ndarray, centres: np.ndarray) -> np.ndarray:
@@ -54,22 +74,15 @@ def kmeans(x: np.ndarray, k: int, seed: int = 0, max_iter: int = 100) -> tuple[n
     return centres, max_iter
 
 
-def select(
-    motion: Motion,
-    count: int | None,
-    seed: int = 0,
-    weights: str = "subtree",
-    global_positions: bool = False,
-    **options: object,
-) -> Selection:
-    k = need_count("kmeans", count)
-    n = motion.n_frames
+def select(motion: Motion, count: int | None, options: Options) -> Selection:
+    assert count is not None  # the registry says kmeans needs a count
+    k, n = count, motion.n_frames
     chosen = {0, n - 1}
     clusters = min(max(k - len(chosen), 0), n - len(chosen))
     if clusters <= 0:
-        return Selection(sorted(chosen)[:k], {"clusters": 0})
-    x = pose_features(motion, weights, global_positions)
-    centres, iterations = kmeans(x, clusters, seed)
+        return Selection(np.array(sorted(chosen)[:k]), KmeansDiagnostics(clusters=0))
+    x = pose_features(motion, options.weights, options.global_positions)
+    centres, iterations = kmeans(x, clusters, options.seed)
     dist = _sq_dist(x, centres)
     # Nearest frame to each centre, not already taken (a frame serves one
     # centre, so the count is exact); centres with the closest frames go first.
@@ -79,4 +92,7 @@ def select(
             if int(t) not in chosen:
                 chosen.add(int(t))
                 break
-    return Selection(sorted(chosen), {"clusters": clusters, "seed": seed, "iterations": iterations})
+    return Selection(np.array(sorted(chosen)), KmeansDiagnostics(clusters=clusters, iterations=iterations))
+
+
+SPEC = MethodSpec("kmeans", "k-means over pose features: the frame nearest each centre", Options, select)

@@ -39,14 +39,16 @@ more going on needs more keys to stay within it.
 from __future__ import annotations
 
 import math
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..motion import Motion
-from .base import Selection
+from .base import Diagnostics, MethodSpec, Selection
 from .curve import insertion_order
+from .kernels import layer_costs
 from .optimal import gap_bound, solve
+from .options import MethodOptions, integer, number, option
 from .segments import SegmentCosts
 
 DEFAULT_TOLERANCE = 0.01  # fraction of body height, RMS over points and frames
@@ -56,84 +58,58 @@ COARSE_REACH = 1.5  # average gaps a key may move in the coarse passes
 EXACT_BUDGET = 2e7  # below this many k x N x G table entries the exact programme is the cheaper one
 
 
+@dataclass(frozen=True)
+class Options(MethodOptions):
+    method = "near-optimal"
+
+    tolerance: float = option(
+        DEFAULT_TOLERANCE,
+        "own count: fewest keys with RMS interpolation error at most this fraction of body height",
+        number(0, 1, low_open=True),
+    )
+    max_passes: int = option(20, "windowed passes per stage, at most", integer(1))
+
+
+@dataclass
+class NearOptimalDiagnostics(Diagnostics):
+    reason: str | None = None  # why no selection ran
+    pca_dims: int | None = None  # components the positions were projected on
+    points: int | None = None  # error points
+    rule: str | None = None  # the own-count rule, when it chose the count
+    exact: bool | None = None  # the exact programme ran (a short motion)
+    seed_objective: float | None = None
+    objective: float | None = None  # the interpolation proxy of segments.py, summed over segments
+    refine_passes: int | None = None
+    keys_per_second: float | None = None
+
+
 def reduced_positions(motion: Motion, pts: np.ndarray | None = None) -> tuple[np.ndarray, int, int]:
     """Positions of the error points (``motion.points()``, unless given) on their
     principal components; (x, dims, points)."""
     pts = motion.points() if pts is None else pts
     x = pts.reshape(motion.n_frames, -1)
     x = x - x.mean(axis=0)
-    if motion.n_frames < 3:
-        return x, x.shape[1], pts.shape[1]
-    w, v = np.linalg.eigh(x.T @ x)
-    w, v = w[::-1], v[:, ::-1]
+    n, width = x.shape
+    if n < 3:
+        return x, width, pts.shape[1]
+    if width <= n:  # the components from the (3P)^2 covariance
+        w, v = np.linalg.eigh(x.T @ x)
+        w, v = w[::-1], v[:, ::-1]
+        d = _kept(w, width)
+        return x @ v[:, :d], d, pts.shape[1]
+    # More coordinates than frames (a face rig, a dense marker set): the same projections
+    # from the N^2 Gram matrix, x v_i = u_i sqrt(w_i), so cost stays linear in the points.
+    w, u = np.linalg.eigh(x @ x.T)
+    w, u = np.maximum(w[::-1], 0.0), u[:, ::-1]
+    d = _kept(w, n)
+    return u[:, :d] * np.sqrt(w[:d]), d, pts.shape[1]
+
+
+def _kept(w: np.ndarray, most: int) -> int:
+    """Components holding all but ``1 - PCA_KEEP`` of the variance (eigenvalues ``w``, descending)."""
     total = w.sum()
-    d = x.shape[1] if total <= 0 else int(np.searchsorted(np.cumsum(w) / total, PCA_KEEP)) + 1
-    d = max(1, min(d, x.shape[1]))
-    return x @ v[:, :d], d, pts.shape[1]
-
-
-def _layer_costs(costs: SegmentCosts, cand: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """Costs of all pairs ``(cand[l, i], cand[l + 1, j])`` for ``l`` in ``rows``: ``(len(rows), W, W)``.
-
-    ``SegmentCosts.cost`` expanded so that the five a-by-b dot products are
-    batched matrix products and the rest is a few in-place passes. Each key's
-    candidates are gathered once, although a key ends one layer and starts the
-    next, and ``prefix[c + 1] = prefix[c] + x[c]`` saves the gathers at ``a + 1``
-    (gathers of rows were the slowest part). With ``L = b - a`` and ``r = 1/L``:
-    ``sum s^2 = L/3 - 1/2 + r/6`` and ``sum s(1-s) = (L - r)/6``. ``inf`` where
-    ``a >= b``.
-    """
-    need = np.unique(np.concatenate([rows, rows + 1]))
-    c = cand[need]
-    xc, pc, tc = costs.x[c], costs.prefix_x[c], costs.prefix_tx[c]
-    cf, sqc, psqc = c.astype(np.float64), costs.sq[c], costs.prefix_sq[c]
-    hp = np.einsum("kwd,kwd->kw", pc, xc)  # prefix_x[c] . x[c]
-    ht = np.einsum("kwd,kwd->kw", tc, xc)  # prefix_tx[c] . x[c]
-    if len(need) == len(rows) + 1:  # consecutive layers (a first pass): views, not copies
-        ia, ib = slice(0, -1), slice(1, None)
-    else:
-        ia, ib = np.searchsorted(need, rows), np.searchsorted(need, rows + 1)
-    xa, xb = xc[ia], xc[ib]
-    af, bf = cf[ia][..., None], cf[ib][:, None, :]
-    pa1 = pc[ia] + xa  # prefix_x[a + 1]
-    ta1 = tc[ia] + af * xa  # prefix_tx[a + 1]
-    wb = cand.shape[1]
-    g_b = np.matmul(xa, np.concatenate([pc[ib], tc[ib], xb], axis=1).transpose(0, 2, 1))
-    g1, g2, g5 = g_b[..., :wb], g_b[..., wb : 2 * wb], g_b[..., 2 * wb :]  # px[b].xa, pt[b].xa, xa.xb
-    g_a = np.matmul(np.concatenate([pa1, ta1], axis=1), xb.transpose(0, 2, 1))
-    g3, g4 = g_a[:, :wb], g_a[:, wb:]  # px[a+1].xb, pt[a+1].xb
-    sq_a = sqc[ia][..., None]
-    h1 = hp[ia][..., None] + sq_a  # px[a+1].xa
-    h2 = ht[ia][..., None] + af * sq_a  # pt[a+1].xa
-    h3 = hp[ib][:, None, :]  # px[b].xb
-    h4 = ht[ib][:, None, :]  # pt[b].xb
-    L = bf - af
-    r = 1.0 / np.maximum(L, 1.0)
-    # 2 r [g2 + g4 - a (g1 + g3) + a (h1 + h3) - h2 - h4]
-    t = g1 + g3
-    t -= h1 + h3
-    t *= -af
-    t += g2
-    t += g4
-    t -= h2 + h4
-    t *= r
-    t *= 2.0
-    # + psq[b] - psq[a+1] - 2 (g1 - h1)
-    t += psqc[ib][:, None, :] - (psqc[ia][..., None] + sq_a) + 2.0 * h1
-    t -= 2.0 * g1
-    # + (L/3 - 1/2 + r/6)(sq_a + sq_b) + (L - r)/3 g5
-    quad = L / 3.0 - 0.5 + r / 6.0
-    quad *= sq_a + sqc[ib][:, None, :]
-    t += quad
-    near = L <= 1
-    L -= r
-    L *= g5
-    L /= 3.0
-    t += L
-    np.maximum(t, 0.0, out=t)
-    t[near] = 0.0  # adjacent frames: nothing in between
-    t[bf <= af] = np.inf
-    return t
+    d = most if total <= 0 else int(np.searchsorted(np.cumsum(w) / total, PCA_KEEP)) + 1
+    return max(1, min(d, most))
 
 
 class _Windows:
@@ -165,7 +141,7 @@ class _Windows:
             todo = np.flatnonzero(moved[:-1] | moved[1:])
         for lo in range(0, len(todo), LAYER_CHUNK):
             rows = todo[lo : lo + LAYER_CHUNK]
-            pc = _layer_costs(self.costs, cand, rows)
+            pc = layer_costs(self.costs, cand, rows)
             pc[~ok[rows]] = np.inf
             pc.transpose(0, 2, 1)[~ok[rows + 1]] = np.inf
             self.pair[rows] = pc
@@ -262,35 +238,21 @@ def own_count(costs: SegmentCosts, n_points: int, height: float, tolerance: floa
     return len(order), order
 
 
-def select(
-    motion: Motion,
-    count: int | None = None,
-    tolerance: float = DEFAULT_TOLERANCE,
-    max_passes: int = 20,
-    **options: Any,
-) -> Selection:
-    if options:
-        raise ValueError(
-            f"unknown near-optimal option(s) {', '.join(sorted(options))}; known: tolerance, max_passes"
-        )
+def select(motion: Motion, count: int | None, options: Options) -> Selection:
     n = motion.n_frames
     if n <= 2 or (count is not None and count >= n):
-        return Selection(np.arange(n), {"reason": "every frame is a key-frame"})
-    if not tolerance > 0:
-        raise ValueError("near-optimal tolerance must be positive (a fraction of body height)")
+        return Selection(np.arange(n), NearOptimalDiagnostics(reason="every frame is a key-frame"))
     pts = motion.points()
     x, dims, n_points = reduced_positions(motion, pts)
     costs = SegmentCosts(x)
-    diag: dict[str, Any] = {"pca_dims": dims, "points": n_points}
+    diag = NearOptimalDiagnostics(pca_dims=dims, points=n_points)
     if count is None:
-        k, _ = own_count(costs, n_points, motion.height(), tolerance)
-        diag.update(
-            rule=f"fewest keys with RMS interpolation error <= {tolerance:g} x height", tolerance=tolerance
-        )
+        k, _ = own_count(costs, n_points, motion.height(), options.tolerance)
+        diag.rule = f"fewest keys with RMS interpolation error <= {options.tolerance:g} x height"
     else:
         k = max(2, count)
     seed = density_seed(costs, k)
-    seed_objective = float(costs.cost(seed[:-1], seed[1:]).sum())
+    diag.seed_objective = float(costs.cost(seed[:-1], seed[1:]).sum())
     # A short motion: the exact programme is the cheaper one, and runs on the full
     # positions, optimal's own objective. (4 (N-1)/(k-1) is a lower bound of
     # optimal's gap bound G, which costs a greedy run to know.)
@@ -301,15 +263,19 @@ def select(
         exact = (full, gap) if k * n * gap <= EXACT_BUDGET else None
     if exact is not None:
         keys, objective = solve(exact[0], k, exact[1])
-        passes, diag["exact"] = 0, True
+        passes, diag.exact = 0, True
     else:
-        keys, passes, objective = refine(costs, seed, max_passes)
-        diag["exact"] = False
-    diag.update(
-        count=len(keys),
-        seed_objective=seed_objective,
-        objective=objective,
-        refine_passes=passes,
-        keys_per_second=len(keys) / motion.duration if motion.duration > 0 else None,
-    )
+        keys, passes, objective = refine(costs, seed, options.max_passes)
+        diag.exact = False
+    diag.objective, diag.refine_passes = objective, passes
+    diag.keys_per_second = len(keys) / motion.duration if motion.duration > 0 else None
     return Selection(keys, diag)
+
+
+SPEC = MethodSpec(
+    "near-optimal",
+    "keyposer's own: within 0.1% of optimal's objective, fast, with a key count of its own",
+    Options,
+    select,
+    chooses_count=True,
+)

@@ -15,12 +15,30 @@ while a segment four times the average length is still allowed anywhere.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..motion import Motion
-from .base import Selection, need_count
+from .base import Diagnostics, MethodSpec, Selection
 from .curve import insertion_order
+from .options import MethodOptions, derived, integer, option
 from .segments import SegmentCosts
+
+
+@dataclass(frozen=True)
+class Options(MethodOptions):
+    method = "optimal"
+
+    max_gap: int | None = option(
+        None, "longest segment between two keys, in frames", derived(integer(1), "the bound G of the docs")
+    )
+
+
+@dataclass
+class OptimalDiagnostics(Diagnostics):
+    objective: float  # the interpolation proxy of segments.py, summed over segments: what is optimal
+    max_gap: int | None = None  # the bound G used
 
 
 def gap_bound(costs: SegmentCosts, k: int, greedy: np.ndarray | None = None) -> int:
@@ -61,12 +79,20 @@ def solve(costs: SegmentCosts, k: int, max_gap: int) -> tuple[np.ndarray, float]
     return np.array(keys[::-1], dtype=np.intp), total
 
 
-def select(motion: Motion, count: int | None, max_gap: int | None = None, **options: object) -> Selection:
-    k = need_count("optimal", count)
-    n = motion.n_frames
+def select(motion: Motion, count: int | None, options: Options) -> Selection:
+    assert count is not None  # the registry says optimal needs a count
+    k, n = count, motion.n_frames
     if k >= n or n <= 2:
-        return Selection(np.arange(n)[:k] if k < n else np.arange(n), {"objective": 0.0})
+        return Selection(np.arange(n)[:k] if k < n else np.arange(n), OptimalDiagnostics(objective=0.0))
     costs = SegmentCosts.of_motion(motion)
-    G = int(max_gap) if max_gap else gap_bound(costs, k)
-    keys, total = solve(costs, k, G)
-    return Selection(keys, {"objective": total, "max_gap": G})
+    G = options.max_gap if options.max_gap is not None else gap_bound(costs, k)
+    keys, total = solve(costs, k, min(G, n - 1))
+    return Selection(keys, OptimalDiagnostics(objective=total, max_gap=G))
+
+
+SPEC = MethodSpec(
+    "optimal",
+    "the exact optimum of the interpolation proxy (squared linear interpolation of positions), by dynamic programming",
+    Options,
+    select,
+)

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.lib.stride_tricks import as_strided
 
 from ..motion import Motion
-from .base import prefix_sums
+from .kernels import prefix_sums
 
 _BLOCK = 512
 

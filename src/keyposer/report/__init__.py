@@ -8,9 +8,7 @@ data), ``keys.json``, ``summary.csv`` and PNG figures.
 from __future__ import annotations
 
 import base64
-import csv
 import html
-import io
 import json
 import sys
 from importlib.resources import files
@@ -19,33 +17,20 @@ from typing import Any
 
 import numpy as np
 
-from .. import api
-from ..api import Result, comparison_row, extract
+from ..api import Comparison, Result, compare, extract
 from ..io.atomic import atomic_write_text
 from ..io.bvh import write_bvh
+from ..keys_file import keys_document, write_json
 from ..methods import METHODS
-from ..metrics import Evaluator
+from ..methods.isodata import IsodataDiagnostics
+from ..metrics import Evaluator, error_unit
 from ..motion import Motion
-from ..output import keys_document, write_json
 from ..reconstruct import reconstruct
-from .figures import display_points, error_over_time, error_unit, isodata_step1, pose_sheet, skeleton_edges
+from ..request import Request
+from ..summary import summary_row, to_csv
+from .figures import display_points, error_over_time, isodata_step1, pose_sheet, skeleton_edges
 
 MAX_VIEWER_FRAMES = 2400  # longer motions are shown every n-th frame in the viewer
-
-SUMMARY_COLUMNS = [
-    "method",
-    "key_count",
-    "compression_percent",
-    "mean_position_error",
-    "max_frame_position_error",
-    "rms_position_error",
-    "mean_position_error_mm",
-    "max_frame_position_error_mm",
-    "mean_position_error_percent_height",
-    "max_frame_position_error_percent_height",
-    "mean_angle_error_deg",
-    "selection_seconds",
-]
 
 
 def reduce_motion(motion: Motion, result: Result, out: Path, reconstructed: Path | None = None) -> None:
@@ -90,73 +75,53 @@ def viewer_data(motion: Motion, keyframes: np.ndarray) -> dict[str, Any]:
     }
 
 
-def _summary_rows(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    out = []
-    for r in rows:
-        m = r["metrics"]
-        row = {c: m.get(c) for c in SUMMARY_COLUMNS}
-        row["method"] = r["method"]
-        row["selection_seconds"] = r["seconds"]
-        out.append(row)
-    return out
-
-
-def _csv(rows: list[dict[str, Any]]) -> str:
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=SUMMARY_COLUMNS, lineterminator="\n")
-    writer.writeheader()
-    for r in rows:
-        writer.writerow({k: ("" if v is None else v) for k, v in r.items()})
-    return buf.getvalue()
-
-
 def write_report(
     motion: Motion,
     out_dir: Path,
-    method: str = "isodata",
-    count: int | None = None,
-    ratio: float | None = None,
-    max_error: float | str | None = None,
-    compare: bool = False,
+    request: Request,
+    with_others: bool = False,
     progress: bool = True,
-    **options: Any,
 ) -> Result:
-    """Choose key-frames with ``method`` and write the report folder; returns the result."""
+    """Choose key-frames as ``request`` asks and write the report folder; returns the result.
+
+    ``with_others``: every other method at the same key count, in the table and the error plot.
+    """
     from tqdm import tqdm
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    others = [m for m in METHODS if m != method] if compare else []
+    others = [m for m in METHODS if m != request.method] if with_others else []
     steps = tqdm(
         total=4 + len(others), desc="report", disable=not (progress and sys.stderr.isatty()), leave=False
     )
-    result = extract(motion, method, count=count, ratio=ratio, max_error=max_error, **options)
+    result = extract(motion, request)
     evaluator = Evaluator(motion)
-    rows = [comparison_row(evaluator, result)]
+    rows = [Comparison(result, evaluator.evaluate(result.keyframes))]
     steps.update()
+    same_count = Request(request.method, count=result.count, options=request.options)
     for name in others:  # every other method at the same key count
-        rows += api.compare(motion, count=result.count, methods=[name], evaluator=evaluator)
+        rows += compare(motion, same_count, methods=[name], evaluator=evaluator)
         steps.update()
-    curves = {r["method"]: evaluator.frame_errors(r["keyframes"]) for r in rows}
-    keys = {r["method"]: r["keyframes"] for r in rows}
+    curves = {r.result.method: r.metrics.per_frame for r in rows}
+    keys = {r.result.method: r.result.keyframes for r in rows}
     figures = [("error.png", "Reconstruction error per frame")]
     error_over_time(motion, curves, keys, out_dir / "error.png")
-    pose_sheet(motion, result.keyframes, out_dir / "poses.png", method)
+    pose_sheet(motion, result.keyframes, out_dir / "poses.png", request.method)
     figures.append(("poses.png", "Key poses"))
-    if method == "isodata" and "adjacent_distances" in result.params:
-        isodata_step1(motion, result.params, result.keyframes, out_dir / "isodata-step1.png")
+    diag = result.diagnostics
+    if isinstance(diag, IsodataDiagnostics) and diag.adjacent_distances is not None:
+        isodata_step1(motion, diag, result.keyframes, out_dir / "isodata-step1.png")
         figures.append(("isodata-step1.png", "isodata step 1: adjacent-frame distances and segments"))
     steps.update()
     write_json(out_dir / "keys.json", keys_document(motion, result))
-    summary = _summary_rows(rows)
-    atomic_write_text(out_dir / "summary.csv", _csv(summary))
+    atomic_write_text(out_dir / "summary.csv", to_csv([summary_row(motion, r) for r in rows]))
     data = viewer_data(motion, result.keyframes)
     atomic_write_text(out_dir / "data.js", "window.KEYPOSER_DATA = " + json.dumps(data) + ";\n")
     atomic_write_text(
         out_dir / "viewer.js", files(__package__).joinpath("viewer.js").read_text(encoding="utf-8")
     )
     steps.update()
-    atomic_write_text(out_dir / "index.html", _page(motion, result, summary, figures, data["grid_label"]))
+    atomic_write_text(out_dir / "index.html", _page(motion, result, rows, figures, data["grid_label"]))
     steps.update()
     steps.close()
     return result
@@ -170,29 +135,31 @@ def _fmt(v: Any) -> str:
     return html.escape(str(v))
 
 
-def _page(motion: Motion, result: Result, summary: list[dict[str, Any]], figures, grid_label: str) -> str:
+def _page(motion: Motion, result: Result, rows: list[Comparison], figures, grid_label: str) -> str:
     e = html.escape
-    unit = error_unit(motion)[1]
+    unit = error_unit(motion)
     name = Path(motion.source).name if motion.source else "motion"
-    first = summary[0]
-    err_key = "mean_position_error_mm" if motion.mm_per_unit else "mean_position_error_percent_height"
-    cols = [
-        ("method", "method"),
-        ("key_count", "keys"),
-        ("compression_percent", "kept (%)"),
-        (err_key, f"mean error ({unit})"),
-        (err_key.replace("mean_", "max_frame_"), f"worst frame ({unit})"),
-        ("mean_angle_error_deg", "angle error (deg)"),
-        ("selection_seconds", "selection (s)"),
+    first = rows[0].metrics
+
+    def err(m, figure: str) -> float:
+        return m.in_unit(figure, unit)
+
+    cols: list[tuple[str, Any]] = [
+        ("method", lambda r: r.result.method),
+        ("keys", lambda r: r.metrics.key_count),
+        ("kept (%)", lambda r: r.metrics.compression_percent),
+        (f"mean error ({unit.label})", lambda r: err(r.metrics, "mean_position_error")),
+        (f"worst frame ({unit.label})", lambda r: err(r.metrics, "max_frame_position_error")),
+        ("angle error (deg)", lambda r: r.metrics.mean_angle_error_deg),
+        ("selection (s)", lambda r: r.result.seconds),
     ]
-    table = "".join(
-        "<tr>" + "".join(f"<td>{_fmt(r.get(c))}</td>" for c, _ in cols) + "</tr>\n" for r in summary
-    )
-    head = "".join(f"<th>{e(h)}</th>" for _, h in cols)
+    table = "".join("<tr>" + "".join(f"<td>{_fmt(get(r))}</td>" for _, get in cols) + "</tr>\n" for r in rows)
+    head = "".join(f"<th>{e(h)}</th>" for h, _ in cols)
     figs = "".join(
         f'<figure><img src="{e(src)}" alt="{e(alt)}"><figcaption>{e(alt)}</figcaption></figure>\n'
         for src, alt in figures
     )
+    mean_error = err(first, "mean_position_error")
     return f"""<!DOCTYPE html>
 <html lang="en">
 <head>
@@ -219,7 +186,7 @@ figcaption {{ color: #555; font-size: 0.85rem; }}
 <h1>keyposer report: <span id="file-name">{e(name)}</span></h1>
 <p class="meta">{e(str(motion.source or ""))}<br>{motion.n_frames} frames at {motion.fps:g} fps ({motion.duration:.2f} s),
 {f"{motion.n_joints - 1} markers" if motion.markers else f"{motion.n_joints} joints"}; <strong>{e(result.method)}</strong> kept {result.count} key-frames
-({first["compression_percent"]:.2f}% of the frames); mean position error {_fmt(first.get(err_key))} {e(unit)}.</p>
+({first.compression_percent:.2f}% of the frames); mean position error {_fmt(mean_error)} {e(unit.label)}.</p>
 
 <h2>Viewer</h2>
 <canvas id="viewer" width="940" height="440" aria-label="skeleton viewer"></canvas>

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
+from ..methods.isodata import IsodataDiagnostics
+from ..metrics import error_unit
 from ..motion import Motion
 
 MAX_POSES = 48  # a pose sheet shows at most this many key poses
@@ -21,13 +22,6 @@ def _pyplot():
     import matplotlib.pyplot as plt
 
     return plt
-
-
-def error_unit(motion: Motion) -> tuple[float, str]:
-    """Scale from file units to the unit figures use, and its label."""
-    if motion.mm_per_unit:
-        return motion.mm_per_unit, "mm"
-    return 100.0 / motion.height(), "% of body height"
 
 
 def save(fig, path: Path) -> None:
@@ -46,15 +40,15 @@ def error_over_time(
 ) -> None:
     """Per-frame reconstruction error, one line per method, key-frames marked."""
     plt = _pyplot()
-    scale, unit = error_unit(motion)
+    unit = error_unit(motion)
     t = np.arange(motion.n_frames) / motion.fps
     fig, ax = plt.subplots(figsize=(10, 3.6))
     for name, curve in curves.items():
-        line = ax.plot(t, curve * scale, lw=1.2, label=f"{name} ({len(keys[name])} keys)")[0]
+        line = ax.plot(t, curve * unit.scale, lw=1.2, label=f"{name} ({len(keys[name])} keys)")[0]
         k = keys[name]
-        ax.plot(k / motion.fps, curve[k] * scale, "|", ms=9, color=line.get_color())
+        ax.plot(k / motion.fps, curve[k] * unit.scale, "|", ms=9, color=line.get_color())
     ax.set_xlabel("time (s)")
-    ax.set_ylabel(f"mean position error ({unit})")
+    ax.set_ylabel(f"mean position error ({unit.label})")
     ax.set_title("Reconstruction error per frame (slerp from the key-frames); ticks mark key-frames")
     ax.set_xlim(0, max(t[-1], 1e-9))
     ax.set_ylim(bottom=0)
@@ -148,20 +142,19 @@ def pose_sheet(motion: Motion, keys: np.ndarray, path: Path, method: str) -> Non
     save(fig, path)
 
 
-def isodata_step1(motion: Motion, params: dict[str, Any], keys: np.ndarray, path: Path) -> None:
+def isodata_step1(motion: Motion, diag: IsodataDiagnostics, keys: np.ndarray, path: Path) -> None:
     """The adjacent-frame distances, the two-class threshold DT and the final segments."""
     plt = _pyplot()
-    d = np.asarray(params["adjacent_distances"])
+    assert diag.adjacent_distances is not None and diag.segments is not None and diag.DT is not None
+    d = np.asarray(diag.adjacent_distances)
     t = (np.arange(len(d)) + 0.5) / motion.fps
     fig, ax = plt.subplots(figsize=(10, 3.6))
-    for i, (start, end) in enumerate(params["segments"]):
+    for i, (start, end) in enumerate(diag.segments):
         ax.axvspan(start / motion.fps, (end + 1) / motion.fps, color="#d6e4f0" if i % 2 else "#f3e5d8", lw=0)
     ax.semilogy(
         t, np.maximum(d, 1e-12), lw=1.0, color="#1f4e79", label="distance between adjacent frames (eq. 5)"
     )
-    ax.axhline(
-        params["DT"], color="#c0392b", lw=1.2, ls="--", label=f"DT = {params['DT']:.3g} (two-class threshold)"
-    )
+    ax.axhline(diag.DT, color="#c0392b", lw=1.2, ls="--", label=f"DT = {diag.DT:.3g} (two-class threshold)")
     for k in keys:
         ax.axvline(k / motion.fps, color="#555555", lw=0.6, alpha=0.6)
     ax.set_xlabel("time (s)")
@@ -171,7 +164,7 @@ def isodata_step1(motion: Motion, params: dict[str, Any], keys: np.ndarray, path
         if motion.markers
         else "weighted squared quaternion distance (unitless)"
     )
-    ax.set_title(f"isodata step 1: {len(params['segments'])} final segments shaded, key-frames as grey lines")
+    ax.set_title(f"isodata step 1: {len(diag.segments)} final segments shaded, key-frames as grey lines")
     ax.set_xlim(0, len(d) / motion.fps)
     ax.legend(loc="lower left", fontsize=8, framealpha=0.9)
     ax.grid(alpha=0.3, which="both")

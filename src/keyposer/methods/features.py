@@ -2,13 +2,42 @@
 
 from __future__ import annotations
 
+import json
+import math
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
-from .motion import Motion
+from ..motion import Motion
+from .options import Rule
 
 WeightSpec = str | Mapping[str, float]
+
+
+def _weights(value: Any) -> WeightSpec:
+    if isinstance(value, str) and value.lstrip().startswith("{"):
+        value = json.loads(value)
+    if value in ("subtree", "uniform"):
+        return str(value)
+    if isinstance(value, Mapping) and value:
+        table = {}
+        for name, w in value.items():
+            if isinstance(w, bool) or not isinstance(w, int | float) or not (math.isfinite(w) and w >= 0):
+                raise ValueError
+            table[str(name)] = float(w)
+        if sum(table.values()) <= 0:
+            raise ValueError
+        return table
+    raise ValueError
+
+
+#: The rule of every ``weights`` option (isodata, kmeans).
+WEIGHTS_RULE = Rule(
+    'subtree, uniform, or a table of joint weights such as {"LeftArm": 2, "RightArm": 2} '
+    "(non-negative, not all zero; joints not named weigh 0)",
+    _weights,
+)
 
 
 def joint_weights(motion: Motion, weights: WeightSpec = "subtree") -> np.ndarray:

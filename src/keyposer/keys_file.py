@@ -1,0 +1,105 @@
+"""The key-frame file (``KEYS.json``): written by ``extract -o``, ``reduce``, ``report`` and
+``batch``, read by ``evaluate``. One module for both directions, so they cannot drift apart."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .api import Result
+from .errors import MotionFileError
+from .io.atomic import atomic_write_text
+from .motion import Motion
+from .reconstruct import check_keyframes
+
+
+def keys_document(motion: Motion, result: Result) -> dict[str, Any]:
+    """What was asked, what was found, and the motion it was found on."""
+    return {
+        "file": motion.source,
+        "format": motion.format,
+        "frames": motion.n_frames,
+        "fps": motion.fps,
+        "skeleton": getattr(motion, "skeleton_source", None),
+        "request": result.request.to_dict(),
+        "method": result.method,
+        "keyframes": [int(k) for k in result.keyframes],
+        "times_s": [float(k) / motion.fps for k in result.keyframes],
+        "compression_percent": 100.0 * result.count / motion.n_frames,
+        "diagnostics": to_jsonable(result.diagnostics.to_dict()),
+        "budget_search": None if result.budget_search is None else result.budget_search.to_dict(),
+        "notes": list(result.notes),
+        "seconds": result.seconds,
+    }
+
+
+def to_jsonable(value: Any) -> Any:
+    """Plain JSON values; a non-finite float becomes ``None`` (JSON has no inf or nan)."""
+    if isinstance(value, dict):
+        return {str(k): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [to_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return to_jsonable(value.tolist())
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
+    return value
+
+
+def dumps(doc: Any) -> str:
+    return json.dumps(to_jsonable(doc), indent=2, allow_nan=False) + "\n"
+
+
+def write_json(path: Path, doc: Any) -> None:
+    atomic_write_text(path, dumps(doc))
+
+
+@dataclass(frozen=True)
+class KeysFile:
+    """A key-frame file as read: its key-frames, checked against the motion, and the document."""
+
+    keyframes: np.ndarray
+    document: dict[str, Any]
+    notes: tuple[str, ...] = ()
+
+
+def read_keys(path: Path, motion: Motion) -> KeysFile:
+    """The key-frames of ``path`` for ``motion``.
+
+    A file that records another frame count was made for another motion: an
+    error. One that names another file of the same length is used, with a note.
+    """
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8-sig"))
+    except OSError as e:
+        raise MotionFileError(path, f"cannot read: {e.strerror or e}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise MotionFileError(path, f"not JSON: {e}") from None
+    keys = doc.get("keyframes") if isinstance(doc, dict) else doc
+    if not isinstance(keys, list) or not all(isinstance(k, int) and not isinstance(k, bool) for k in keys):
+        raise MotionFileError(path, "expected a list of integer frame numbers under 'keyframes'")
+    notes = []
+    if isinstance(doc, dict):
+        frames = doc.get("frames")
+        if isinstance(frames, int) and frames != motion.n_frames:
+            made_for = doc.get("file") or "another motion"
+            raise MotionFileError(
+                path, f"made for {made_for} of {frames} frames; {motion.source} has {motion.n_frames}"
+            )
+        made_for = doc.get("file")
+        if made_for and motion.source and Path(str(made_for)).name != Path(motion.source).name:
+            notes.append(f"{path} was made for {made_for}; used for {motion.source} (same frame count)")
+    else:
+        doc = {"keyframes": keys}
+    try:
+        checked = check_keyframes(keys, motion.n_frames)
+    except ValueError as e:
+        raise MotionFileError(path, f"{e} (the motion has {motion.n_frames} frames)") from None
+    return KeysFile(checked, doc, tuple(notes))

@@ -1,0 +1,204 @@
+"""What a user asks for: a method and its options, how many key-frames, and how they play back.
+
+A :class:`Request` is built once (by the library, the CLI, ``batch`` and
+``report`` alike) and validated as it is built, so a bad count, an unknown
+option or a method that needs a count it was not given fails before any file
+is read. It holds only what was asked; what was found is a
+:class:`~keyposer.api.Result`.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from .errors import MotionFileError
+from .methods import DEFAULT_METHOD, MethodOptions, MethodSpec, method_spec
+from .motion import Motion
+
+#: How key poses are joined into a motion: whole poses, slerp of local rotations and a
+#: straight line for the root (the only model so far; the request carries it so that
+#: every key file and resume check says which model its numbers are for).
+INTERPOLATIONS = ("slerp",)
+
+#: Lengths an error budget may be given in, as millimetres per unit.
+BUDGET_UNITS_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
+
+
+class RequestError(ValueError):
+    """A request that cannot be run: the message names the setting and what it allows."""
+
+
+@dataclass(frozen=True)
+class Budget:
+    """An error budget: the fewest key-frames whose mean position error is at most this.
+
+    ``unit`` is ``"file"`` (the file's own length unit), ``"mm"``, ``"cm"``,
+    ``"m"`` or ``"%"`` (percent of body height).
+    """
+
+    value: float
+    unit: str = "file"
+
+    @classmethod
+    def parse(cls, spec: float | str) -> Budget:
+        """``5`` (file units), ``"5mm"``, ``"0.5cm"``, ``"1%"``."""
+        if isinstance(spec, bool):
+            raise RequestError(f"error budget {spec!r} is not a number")
+        if isinstance(spec, int | float):
+            value, unit = float(spec), "file"
+        else:
+            m = re.fullmatch(r"\s*([-+0-9.eE]+|inf|nan)\s*(mm|cm|m|%)?\s*", str(spec), re.IGNORECASE)
+            try:
+                value, unit = (
+                    float(m.group(1)) if m else math.nan,
+                    (m.group(2) or "file").lower() if m else "",
+                )
+            except ValueError:
+                value, unit = math.nan, ""
+            if not unit:
+                raise RequestError(f"error budget {spec!r} is not N (file units), N mm, N cm, N m or N%")
+        if not (math.isfinite(value) and value > 0):
+            raise RequestError(f"error budget must be a positive finite number, got {spec!r}")
+        return cls(value, unit)
+
+    def in_file_units(self, motion: Motion) -> float:
+        """The budget as a length in ``motion``'s file units."""
+        if self.unit == "file":
+            return self.value
+        if self.unit == "%":
+            height = motion.height()
+            if not height > 0:
+                raise MotionFileError(
+                    motion.source, "an error budget in % of height needs a body height above 0"
+                )
+            return self.value / 100.0 * height
+        if not motion.mm_per_unit:
+            raise MotionFileError(
+                motion.source,
+                f"an error budget in {self.unit} needs the file's length unit, which is unknown (use --unit)",
+            )
+        return self.value * BUDGET_UNITS_MM[self.unit] / motion.mm_per_unit
+
+    def __str__(self) -> str:
+        return f"{self.value:g}" + ("" if self.unit == "file" else self.unit)
+
+
+def _whole(name: str, value: Any, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not float(value).is_integer():
+        raise RequestError(f"{name} must be a whole number, got {value!r}")
+    if value < low:
+        raise RequestError(f"{name} must be at least {low}, got {value!r}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class Request:
+    """A method with validated options, at most one of count, ratio and error budget, and the
+    interpolation that plays the keys. Build one with :meth:`create` from loose values."""
+
+    method: str = DEFAULT_METHOD
+    count: int | None = None
+    ratio: float | None = None
+    max_error: Budget | None = None
+    interpolation: str = "slerp"
+    options: MethodOptions = field(default_factory=MethodOptions)
+
+    def __post_init__(self) -> None:
+        spec = method_spec(self.method)
+        given = [n for n in ("count", "ratio", "max_error") if getattr(self, n) is not None]
+        if len(given) > 1:
+            raise RequestError(f"give one of count, ratio or an error budget, not {' and '.join(given)}")
+        if not given and not spec.chooses_count:
+            raise RequestError(
+                f"method {self.method} needs a key count: give a count, a ratio or an error budget"
+            )
+        if self.count is not None:
+            object.__setattr__(self, "count", _whole("count", self.count, 1))
+        if self.ratio is not None:
+            r = self.ratio
+            if isinstance(r, bool) or not isinstance(r, int | float) or not (0 < r <= 1):
+                raise RequestError(f"ratio must be a fraction of the frames in (0, 1], got {r!r}")
+        if self.interpolation not in INTERPOLATIONS:
+            raise RequestError(
+                f"unknown interpolation {self.interpolation!r}; choose from {', '.join(INTERPOLATIONS)}"
+            )
+        if type(self.options) is MethodOptions:  # the default: the method's own defaults
+            object.__setattr__(self, "options", spec.options())
+        elif not isinstance(self.options, spec.options):
+            raise RequestError(
+                f"options of {type(self.options).__name__} do not belong to method {self.method}"
+            )
+
+    @classmethod
+    def create(
+        cls,
+        method: str | None = None,
+        *,
+        count: int | None = None,
+        ratio: float | None = None,
+        max_error: float | str | Budget | None = None,
+        interpolation: str = "slerp",
+        options: Mapping[str, Any] | None = None,
+    ) -> Request:
+        """A request from loose values: option values may be text (``--set``), the budget a string."""
+        try:
+            spec = method_spec(method or DEFAULT_METHOD)
+        except ValueError as e:
+            raise RequestError(str(e)) from None
+        budget = max_error if isinstance(max_error, Budget) or max_error is None else Budget.parse(max_error)
+        try:
+            opts = spec.parse_options(dict(options or {}))
+        except ValueError as e:
+            raise RequestError(str(e)) from None
+        return cls(spec.name, count, ratio, budget, interpolation, opts)
+
+    @property
+    def spec(self) -> MethodSpec:
+        return method_spec(self.method)
+
+    def with_method(self, method: str) -> Request:
+        """The same count, ratio or budget for another method, with that method's default options."""
+        spec = method_spec(method)
+        return replace(self, method=method, options=spec.options())
+
+    def key_count(self, n_frames: int) -> tuple[int | None, str | None]:
+        """The key count this asks of a motion of ``n_frames`` frames, and a note when it was clamped
+        to ``[min(2, N), N]`` (``None`` when the method chooses, or a budget decides)."""
+        if self.ratio is not None:
+            wanted = max(1, round(self.ratio * n_frames))
+        elif self.count is not None:
+            wanted = self.count
+        else:
+            return None, None
+        k = int(min(n_frames, max(wanted, min(2, n_frames))))
+        note = None
+        if k > wanted:
+            note = f"asked for {wanted} key-frame{'s' if wanted != 1 else ''}; {k} is the fewest (the first and last frame)"
+        elif k < wanted:
+            note = f"asked for {wanted} key-frames; the motion has only {n_frames} frames, so every frame is a key"
+        return k, note
+
+    def to_dict(self) -> dict[str, Any]:
+        """What was asked, as JSON: key files carry it, ``batch --resume`` compares it."""
+        return {
+            "method": self.method,
+            "count": self.count,
+            "ratio": self.ratio,
+            "max_error": None if self.max_error is None else str(self.max_error),
+            "interpolation": self.interpolation,
+            "options": dict(self.options.to_dict()),
+            "keyposer_version": _version(),
+        }
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("keyposer")
+    except PackageNotFoundError:
+        return "0.0.0+unknown"

@@ -1,0 +1,87 @@
+"""``summary.csv``: one row per method and file, the same layout for ``batch`` and ``report``.
+
+Lengths are in file units and, where they can be known, in mm and % of body
+height (empty otherwise: the key file says why). Text cells that a spreadsheet
+would run as a formula (starting ``=``, ``+``, ``-``, ``@``) are quoted with a
+leading apostrophe.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from typing import Any
+
+from .api import Comparison
+from .motion import Motion
+
+COLUMNS = [
+    "path",
+    "format",
+    "frames",
+    "fps",
+    "unit",
+    "skeleton",
+    "method",
+    "key_count",
+    "compression_percent",
+    "mean_position_error",
+    "max_frame_position_error",
+    "rms_position_error",
+    "mean_position_error_mm",
+    "max_frame_position_error_mm",
+    "mean_position_error_percent_height",
+    "max_frame_position_error_percent_height",
+    "worst_frame",
+    "mean_angle_error_deg",
+    "selection_seconds",
+    "status",
+    "error",
+    "warnings",
+    "keyframes",
+]
+TIMING_COLUMNS = ("selection_seconds",)  # the only cells that differ between identical runs
+
+
+def summary_row(motion: Motion, row: Comparison) -> dict[str, Any]:
+    """The summary row of one method's keys on ``motion``."""
+    metrics = row.metrics.to_dict()
+    out: dict[str, Any] = dict.fromkeys(COLUMNS, "")
+    out.update({c: metrics[c] for c in COLUMNS if c in metrics})
+    out.update(
+        path=motion.source or "",
+        format=motion.format,
+        frames=motion.n_frames,
+        fps=float(f"{motion.fps:.6g}"),
+        unit=motion.unit or "",
+        skeleton=motion.skeleton_source or "",
+        method=row.result.method,
+        selection_seconds=row.result.seconds,
+        status="ok",
+        warnings=" | ".join(motion.warnings),
+        keyframes=" ".join(str(int(k)) for k in row.result.keyframes),
+    )
+    return out
+
+
+def failed_row(path: str, method: str, message: str, fmt: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = dict.fromkeys(COLUMNS, "")
+    out.update(path=path, format=fmt, method=method, status="failed", error=message)
+    return out
+
+
+def _cell(value: Any) -> Any:
+    if value is None:
+        return ""
+    if isinstance(value, str) and value[:1] in ("=", "+", "-", "@", "\t", "\r"):
+        return "'" + value
+    return value
+
+
+def to_csv(rows: list[dict[str, Any]]) -> str:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
+    writer.writeheader()
+    for r in rows:
+        writer.writerow({c: _cell(r.get(c)) for c in COLUMNS})
+    return buf.getvalue()

@@ -1,0 +1,74 @@
+"""Every hand-optimised kernel agrees with the plain version beside it (methods/kernels.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from keyposer.methods import kernels
+from keyposer.methods.segments import SegmentCosts
+
+
+@pytest.mark.parametrize(
+    "shape", [(0, 3), (1,), (7,), (50, 3), (1023, 40), (1024, 8), (5000, 124), (4097, 9, 2)]
+)
+def test_prefix_sums_agree_with_cumsum(shape):
+    a = np.random.default_rng(sum(shape)).normal(size=shape)
+    fast, ref = kernels.prefix_sums(a), kernels.prefix_sums_reference(a)
+    assert fast.shape == ref.shape == (shape[0] + 1, *shape[1:])
+    assert np.allclose(fast, ref, rtol=1e-12, atol=1e-9 * max(1, shape[0]))
+    assert np.all(fast[0] == 0)
+
+
+def _random_windows(rng, n: int, keys: int, width: int) -> np.ndarray:
+    centre = np.sort(rng.choice(np.arange(1, n - 1), size=keys, replace=False))
+    cand = centre[:, None] + rng.integers(-width, width + 1, size=(keys, 2 * width + 1))
+    return np.clip(cand, 0, n - 1)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_layer_costs_agree_with_segment_costs(seed):
+    rng = np.random.default_rng(seed)
+    n, d = int(rng.integers(40, 400)), int(rng.integers(1, 30))
+    costs = SegmentCosts(np.cumsum(rng.normal(size=(n, d)), axis=0))
+    cand = _random_windows(rng, n, keys=int(rng.integers(3, 12)), width=int(rng.integers(1, 6)))
+    for rows in (np.arange(len(cand) - 1), np.sort(rng.choice(len(cand) - 1, size=2, replace=False))):
+        fast = kernels.layer_costs(costs, cand, rows)
+        ref = kernels.layer_costs_reference(costs, cand, rows)
+        assert np.array_equal(np.isinf(fast), np.isinf(ref))  # a >= b: no segment
+        finite = np.isfinite(ref)
+        scale = max(1.0, float(np.abs(ref[finite]).max()))
+        assert np.allclose(fast[finite], ref[finite], rtol=1e-7, atol=1e-9 * scale)
+
+
+def test_layer_costs_reference_is_the_direct_sum_of_frame_errors():
+    costs = SegmentCosts(np.cumsum(np.random.default_rng(2).normal(size=(90, 7)), axis=0))
+    a = np.array([[3, 4, 5], [40, 41, 42]])
+    b = np.array([[10, 11, 12], [41, 60, 89]])
+    cand = np.stack([a, b], axis=1).reshape(-1, a.shape[1])  # layer l: cand[2l] -> cand[2l + 1]
+    for kernel in (kernels.layer_costs, kernels.layer_costs_reference):
+        pc = kernel(costs, cand, np.arange(0, len(cand), 2))
+        for layer in range(2):
+            for i in range(3):
+                for j in range(3):
+                    if a[layer, i] < b[layer, j]:
+                        direct = costs.frame_errors(a[layer, i], b[layer, j]).sum()
+                        assert pc[layer, i, j] == pytest.approx(direct, rel=1e-7, abs=1e-7)
+                    else:
+                        assert np.isinf(pc[layer, i, j])
+
+
+def test_kernels_agree_on_a_real_motion(real_files):
+    import keyposer
+
+    f = next(f for f in real_files if f.relative.endswith("131_01.bvh"))
+    m = keyposer.load(f.path)
+    x = m.points().reshape(m.n_frames, -1)
+    assert np.allclose(kernels.prefix_sums(x), kernels.prefix_sums_reference(x), rtol=1e-12, atol=1e-6)
+    costs = SegmentCosts(x)
+    cand = _random_windows(np.random.default_rng(0), m.n_frames, keys=40, width=4)
+    fast = kernels.layer_costs(costs, cand, np.arange(len(cand) - 1))
+    ref = kernels.layer_costs_reference(costs, cand, np.arange(len(cand) - 1))
+    finite = np.isfinite(ref)
+    assert np.array_equal(finite, np.isfinite(fast))
+    assert np.allclose(fast[finite], ref[finite], rtol=1e-6, atol=1e-9 * ref[finite].max())
