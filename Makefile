@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 DEMO_DIR ?= demo-output
 
-.PHONY: setup test lint wheel-check pytest demo bench golden clean
+.PHONY: setup test test-corpus lint wheel-check pytest demo bench golden clean
 
 setup: $(STAMP)
 
@@ -19,6 +19,7 @@ $(STAMP): pyproject.toml
 lint: setup
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/mypy
 
 # Build the wheel and install it into a brand-new venv: proves the package
 # ships everything it needs outside this checkout.
@@ -30,10 +31,16 @@ wheel-check: setup
 	build/wheel-check/venv/bin/python -m pip install --quiet build/wheel-check/dist/*.whl
 	cd build && wheel-check/venv/bin/keyposer --version
 
+# The everyday suite: every test but the corpus-wide ones (under 2 minutes with lint and the wheel).
 pytest: setup
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -m "not corpus"
 
 test: lint pytest wheel-check
+
+# The corpus-wide tests (golden key-frames of every method on every shared file, batch
+# engines over the corpus, ...): slower; CI runs them after make test.
+test-corpus: setup
+	$(BIN)/python -m pytest -m corpus
 
 demo: setup
 	$(BIN)/keyposer demo -o $(DEMO_DIR)

@@ -44,6 +44,7 @@ def corpus_runs(data, tmp_path_factory):
     return runs
 
 
+@pytest.mark.corpus
 def test_one_row_per_motion_file_in_input_order(data, corpus_runs):
     out, res = corpus_runs["w1"]
     rows = read_summary(out)
@@ -63,6 +64,7 @@ def test_one_row_per_motion_file_in_input_order(data, corpus_runs):
     assert res.failed == len(rows) - len(ok)
 
 
+@pytest.mark.corpus
 def test_engines_and_worker_counts_give_identical_results(corpus_runs):
     (o1, _), (o2, _), (od, _) = corpus_runs["w1"], corpus_runs["w2"], corpus_runs["dask"]
     assert read_summary(o1) == read_summary(o2) == read_summary(od)

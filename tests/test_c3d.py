@@ -42,8 +42,13 @@ def test_shared_c3d_files_match_sources_md(data):
         m = keyposer.load(data / rel)
         left_out = [w for w in m.warnings if "missing in every frame" in w]
         dropped = int(left_out[0].split()[0]) if left_out else 0
-        assert m.markers and m.format == "c3d" and m.unit == "mm" and m.mm_per_unit == 1.0, rel
-        assert m.n_joints - 1 + dropped == markers, rel
+        assert (
+            isinstance(m, keyposer.MarkerMotion)
+            and m.format == "c3d"
+            and m.unit == "mm"
+            and m.mm_per_unit == 1.0
+        ), rel
+        assert m.n_markers + dropped == markers, rel
         assert (m.n_frames, m.fps, m.first_frame) == (frames, fps, first), rel
         assert 1000 < m.height() < 2000, (rel, m.height())  # a person, in mm
         if rel.endswith(("JA1Gait35.c3d", "trial2.c3d")):
@@ -58,7 +63,7 @@ def test_positions_agree_with_ezc3d(data):
         labels = [s.strip() for s in ref["parameters"]["POINT"]["LABELS"]["value"]]
         pts = ref["data"]["points"][:3].transpose(2, 1, 0)  # (N, M, 3)
         ours = m.points()
-        for j, name in enumerate(m.joint_names[1:]):
+        for j, name in enumerate(m.marker_names):
             k = labels.index(name)
             valid = m.point_mask[:, j]
             expected = pts[valid, k]

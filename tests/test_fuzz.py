@@ -76,6 +76,9 @@ def outcome(path: Path, **kw) -> str:
         assert str(e), "empty error message"
         return "error"
     assert m.n_frames >= 1
+    if isinstance(m, keyposer.MarkerMotion):
+        assert np.isfinite(m.positions).all()
+        return "motion"
     assert np.isfinite(m.rotations).all() and np.isfinite(m.root_translation).all()
     m.fk(end_sites=True)
     return "motion"

@@ -171,6 +171,7 @@ def test_unknown_option_is_a_clear_error():
         keyposer.extract(m, "isodata", options={"colour": "red"})
 
 
+@pytest.mark.corpus
 def test_every_real_motion_terminates_deterministically_within_1_to_15_percent(real_files):
     for f in real_files:
         m = keyposer.load(f.path, asf=f.asf)

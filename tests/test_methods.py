@@ -164,6 +164,7 @@ def test_real_errors_fall_with_more_keys(mid_motions):
             assert errs[0] > errs[1] > errs[2], (m.source, name, errs)
 
 
+@pytest.mark.corpus
 def test_real_budget_needs_fewer_keys_with_curve_and_optimal(mid_motions):
     """Over these files, a 1%-of-height budget costs fewer keys with curve and optimal.
 

@@ -43,6 +43,7 @@ def test_deterministic_exact_count_and_budget():
     assert keyposer.evaluate(m, r.keyframes).to_dict()["mean_position_error_percent_height"] <= 0.5
 
 
+@pytest.mark.corpus
 def test_own_count_does_not_depend_on_the_frame_rate(real_files):
     """Every real motion, and the same motion resampled to twice the rate.
 

@@ -16,7 +16,9 @@ def test_every_real_file_with_a_skeleton_loads(real_files):
     loaded = 0
     for f in real_files:
         m = keyposer.load(f.path, asf=f.asf)
-        assert m.n_frames > 0 and np.isfinite(m.fk()).all(), f.relative
+        assert m.n_frames > 0 and np.isfinite(m.points()).all(), f.relative
+        if isinstance(m, keyposer.MarkerMotion):
+            continue  # tests/test_c3d.py checks the markers
         assert np.allclose(np.linalg.norm(m.rotations, axis=-1), 1.0), f.relative
         assert np.all(np.sum(m.rotations[1:] * m.rotations[:-1], axis=-1) >= 0), f.relative
         assert f.frames is not None, f"{f.relative} missing from SOURCES.md"

@@ -9,7 +9,7 @@ from .errors import MotionFileError
 from .io import Reading, load, save_bvh
 from .methods import DEFAULT_METHOD, METHODS, OptionError
 from .metrics import Evaluator, Metrics, evaluate
-from .motion import Motion
+from .motion import AnyMotion, MarkerMotion, Motion
 from .reconstruct import reconstruct
 from .request import Budget, Request, RequestError
 
@@ -21,10 +21,12 @@ except PackageNotFoundError:  # running from a source tree without installing
 __all__ = [
     "DEFAULT_METHOD",
     "METHODS",
+    "AnyMotion",
     "Budget",
     "BudgetSearch",
     "Comparison",
     "Evaluator",
+    "MarkerMotion",
     "Metrics",
     "Motion",
     "MotionFileError",

@@ -12,7 +12,7 @@ import numpy as np
 from .errors import MotionFileError
 from .methods import METHODS, Diagnostics, Selection
 from .metrics import Evaluator, Metrics
-from .motion import Motion
+from .motion import AnyMotion
 from .request import Budget, Request, RequestError
 
 
@@ -87,7 +87,7 @@ def smallest_count_within(
 
 
 def extract(
-    motion: Motion,
+    motion: AnyMotion,
     request: Request | str | None = None,
     *,
     count: int | None = None,
@@ -145,7 +145,7 @@ class Comparison:
 
 
 def compare(
-    motion: Motion,
+    motion: AnyMotion,
     request: Request,
     methods: Iterable[str] | None = None,
     progress: bool = False,

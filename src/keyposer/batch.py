@@ -148,7 +148,7 @@ def process_file(task: Task) -> dict[str, Any]:
     (between two numpy calls) and becomes a failed row.
     """
     timed = task.timeout is not None and threading.current_thread() is threading.main_thread()
-    if timed:
+    if task.timeout is not None and timed:
         previous = signal.signal(signal.SIGALRM, _on_alarm)
         signal.setitimer(signal.ITIMER_REAL, task.timeout)
     try:
@@ -174,8 +174,14 @@ def _process(task: Task) -> dict[str, Any]:
         row = summary_row(motion, Comparison(result, Evaluator(motion).evaluate(result.keyframes)))
         row["path"] = task.path
         if task.reduce:
+            from .motion import MarkerMotion
             from .report import reduce_motion
 
+            if isinstance(motion, MarkerMotion):
+                raise MotionFileError(
+                    task.path,
+                    "--reduce writes BVH, which needs a skeleton; C3D markers have none (keys.json is their output)",
+                )
             reduce_motion(motion, result, Path(task.out_dir) / (task.relative + ".keys.bvh"))
         if task.report:
             from .report import write_report

@@ -26,11 +26,11 @@ from .errors import MotionFileError
 from .io import Reading
 from .methods import METHODS
 from .metrics import Evaluator
-from .motion import Motion
+from .motion import AnyMotion
 from .request import Request
 
 #: Called once per motion that loaded, for tables of one's own: (motion, evaluator, label).
-PerMotion = Callable[[Motion, Evaluator, str], None]
+PerMotion = Callable[[AnyMotion, Evaluator, str], None]
 
 
 @dataclass
@@ -45,7 +45,7 @@ class BenchReport:
 
 
 def run_file(
-    motion: Motion, evaluator: Evaluator, requests: list[Request], methods, label: str
+    motion: AnyMotion, evaluator: Evaluator, requests: list[Request], methods, label: str
 ) -> list[dict[str, Any]]:
     """Every method at every ratio on one motion: one row each."""
     rows = []
@@ -194,8 +194,8 @@ def markdown(report: BenchReport, command: str, sections: str = "") -> str:
         w("\n")
     if report.skipped:
         w("## Not benchmarked\n\n")
-        for s in report.skipped:
-            w(f"- {s}\n")
+        for reason in report.skipped:
+            w(f"- {reason}\n")
     return out.getvalue()
 
 

@@ -25,7 +25,7 @@ from .io.atomic import atomic_write_text, check_output
 from .keys_file import dumps, keys_document, read_keys, to_jsonable
 from .methods import DEFAULT_METHOD, METHODS
 from .metrics import POSITION_FIGURES, Metrics, error_unit, evaluate
-from .motion import Motion
+from .motion import AnyMotion, MarkerMotion
 from .request import Request, RequestError
 
 STDOUT = "-"
@@ -147,31 +147,34 @@ def main() -> None:
     """keyposer: key poses from dense motion capture (BVH, ASF/AMC, C3D)."""
 
 
-def motion_info(motion: Motion) -> dict[str, Any]:
-    """The facts ``keyposer info`` reports (for a C3D file, its markers)."""
-    names = motion.joint_names[1:] if motion.markers else motion.joint_names
+def motion_info(motion: AnyMotion) -> dict[str, Any]:
+    """The facts ``keyposer info`` reports: a skeleton's joints, or a C3D file's markers."""
     height = motion.height()
-    facts = {
+    facts: dict[str, Any] = {
         "file": motion.source,
         "format": motion.format,
-        "skeleton": motion.skeleton_source,
         "frames": motion.n_frames,
         "fps": motion.fps,
         "duration_s": motion.duration,
-        "joints": None if motion.markers else len(names),
-        "joint_names": list(names),
-        "end_sites": len(motion.end_sites),
         "height": height,
         "height_mm": height * motion.mm_per_unit if motion.mm_per_unit else None,
         "unit": motion.unit,
         "warnings": list(motion.warnings),
     }
-    if motion.markers:
+    if isinstance(motion, MarkerMotion):
         facts.update(
-            markers=len(names),
+            markers=motion.n_markers,
+            marker_names=motion.marker_names,
             first_frame=motion.first_frame,
             missing_samples=int((~motion.point_mask).sum()) if motion.point_mask is not None else 0,
             up_axis="XYZ"[motion.up_axis],
+        )
+    else:
+        facts.update(
+            skeleton=motion.skeleton_source,
+            joints=motion.n_joints,
+            joint_names=list(motion.joint_names),
+            end_sites=len(motion.end_sites),
         )
     return facts
 
@@ -189,7 +192,7 @@ def info(file: Path, asf: Path | None, fps: float | None, unit: str | None, as_j
     unit_txt = facts["unit"] or "unknown unit"
     click.echo(f"{facts['file']}")
     click.echo(f"  format    {facts['format']}")
-    if facts["skeleton"]:
+    if facts.get("skeleton"):
         click.echo(f"  skeleton  {facts['skeleton']}")
     click.echo(f"  frames    {facts['frames']} at {facts['fps']:g} fps ({facts['duration_s']:.2f} s)")
     if facts.get("markers"):
@@ -225,8 +228,9 @@ def export(file: Path, asf: Path | None, fps: float | None, unit: str | None, po
     """
     _outputs([positions_out], [file, asf])
     motion = _reading(asf, fps, unit).load(file)
-    pos = motion.points() if motion.markers else motion.fk()  # a C3D: its markers, not the virtual root
-    names = motion.joint_names[1:] if motion.markers else motion.joint_names
+    markers = isinstance(motion, MarkerMotion)
+    pos = motion.points() if isinstance(motion, MarkerMotion) else motion.fk()
+    names = motion.marker_names if isinstance(motion, MarkerMotion) else motion.joint_names
     header = ["frame"] + [f"{name}_{axis}" for name in names for axis in "xyz"]
     values = pos.reshape(motion.n_frames, -1)
     if motion.point_mask is not None:  # gaps were filled for computing: not measured, so not exported
@@ -246,7 +250,7 @@ def export(file: Path, asf: Path | None, fps: float | None, unit: str | None, po
         click.echo(text, nl=False)
         return
     atomic_write_text(positions_out, text)
-    what = "markers" if motion.markers else "joints"
+    what = "markers" if markers else "joints"
     click.echo(f"wrote {positions_out} ({motion.n_frames} frames x {len(names)} {what})")
 
 
@@ -463,7 +467,7 @@ def reduce_cmd(
         raise RequestError("reduce writes several files: give file names, not -")
     _outputs([output, output.with_suffix(".keys.json"), reconstructed], [file, asf])
     motion = _reading(asf, fps, unit).load(file)
-    if motion.markers:
+    if isinstance(motion, MarkerMotion):
         raise MotionFileError(
             file,
             "a C3D marker motion has no skeleton to write as BVH: use extract -o KEYS.json, or export --positions",

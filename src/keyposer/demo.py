@@ -6,7 +6,8 @@ import csv
 from collections.abc import Callable
 from pathlib import Path
 
-from .io import load, save_bvh
+from .io import save_bvh
+from .io.bvh import read_bvh
 from .methods import DEFAULT_METHOD
 from .report import reduce_motion, write_report
 from .request import Request
@@ -20,7 +21,7 @@ def run_demo(out_dir: Path, echo: Callable[[str], object] = print) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     example = out_dir / "example.bvh"
     save_bvh(example_motion(), example)
-    motion = load(example, unit="cm")  # from here on, exactly what a user's file goes through
+    motion = read_bvh(example, unit="cm")  # from here on, exactly what a user's file goes through
     echo(
         f"example motion: {motion.n_frames} frames at {motion.fps:g} fps ({motion.duration:.1f} s), "
         f"{motion.n_joints} joints"

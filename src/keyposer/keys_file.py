@@ -14,18 +14,18 @@ import numpy as np
 from .api import Result
 from .errors import MotionFileError
 from .io.atomic import atomic_write_text
-from .motion import Motion
+from .motion import AnyMotion, Motion
 from .reconstruct import check_keyframes
 
 
-def keys_document(motion: Motion, result: Result) -> dict[str, Any]:
+def keys_document(motion: AnyMotion, result: Result) -> dict[str, Any]:
     """What was asked, what was found, and the motion it was found on."""
     return {
         "file": motion.source,
         "format": motion.format,
         "frames": motion.n_frames,
         "fps": motion.fps,
-        "skeleton": getattr(motion, "skeleton_source", None),
+        "skeleton": motion.skeleton_source if isinstance(motion, Motion) else None,
         "request": result.request.to_dict(),
         "method": result.method,
         "keyframes": [int(k) for k in result.keyframes],
@@ -70,7 +70,7 @@ class KeysFile:
     notes: tuple[str, ...] = ()
 
 
-def read_keys(path: Path, motion: Motion) -> KeysFile:
+def read_keys(path: Path, motion: AnyMotion) -> KeysFile:
     """The key-frames of ``path`` for ``motion``.
 
     A file that records another frame count was made for another motion: an

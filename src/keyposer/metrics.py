@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from .motion import Motion
+from .motion import AnyMotion, MarkerMotion
 from .reconstruct import check_keyframes, reconstruct
 from .rotations import quat_angle
 
@@ -33,7 +33,7 @@ class ErrorUnit:
     scale: float
 
 
-def error_unit(motion: Motion) -> ErrorUnit:
+def error_unit(motion: AnyMotion) -> ErrorUnit:
     """Millimetres when the file's unit is known, else % of body height, else file units (height 0)."""
     if motion.mm_per_unit:
         return ErrorUnit("mm", "_mm", motion.mm_per_unit)
@@ -96,12 +96,12 @@ class Metrics:
 class Evaluator:
     """Evaluates many key-frame sets against one motion, computing its FK once.
 
-    Samples the motion marks as not measured (``Motion.point_mask``: C3D gaps)
+    Samples the motion marks as not measured (``MarkerMotion.point_mask``: C3D gaps)
     are left out of every average; frames with no measured point are left out
     of the per-frame figures.
     """
 
-    def __init__(self, motion: Motion):
+    def __init__(self, motion: AnyMotion):
         self.motion = motion
         self.points = motion.points()
         self.height = motion.height()
@@ -130,7 +130,9 @@ class Evaluator:
         dist = np.linalg.norm(rec.points() - self.points, axis=-1)  # (N, P)
         per_frame = self._per_frame(dist)
         measured = dist if self.mask is None else dist[self.mask]
-        angle = None if m.markers else float(np.degrees(quat_angle(rec.rotations, m.rotations)).mean())
+        angle = None
+        if not isinstance(m, MarkerMotion) and not isinstance(rec, MarkerMotion):
+            angle = float(np.degrees(quat_angle(rec.rotations, m.rotations)).mean())
         return Metrics(
             key_count=len(keys),
             frames=m.n_frames,
@@ -146,6 +148,6 @@ class Evaluator:
         )
 
 
-def evaluate(motion: Motion, keyframes: np.ndarray | list[int]) -> Metrics:
+def evaluate(motion: AnyMotion, keyframes: np.ndarray | list[int]) -> Metrics:
     """All error figures of ``keyframes`` for ``motion``."""
     return Evaluator(motion).evaluate(keyframes)

@@ -1,9 +1,17 @@
-"""The motion model: a skeleton, per-frame local rotations and root translation.
+"""The motion model: what every reader produces and every method and metric consumes.
 
-Every reader produces a :class:`Motion`; every method and metric consumes one.
-Joints are stored in topological order (a parent always comes before its
-children), so forward kinematics is one pass over the joints, vectorised over
-frames.
+Two kinds of motion, one type each:
+
+- :class:`Motion`, a skeleton: joints in topological order (a parent always
+  comes before its children), per-frame local rotations and root translation;
+  forward kinematics is one pass over the joints, vectorised over frames.
+- :class:`MarkerMotion`, a cloud of markers (C3D): per-frame positions, and
+  which samples were measured.
+
+Both offer what the key-frame methods need (``n_frames``, ``fps``,
+``points()``, ``point_names``, ``height()``, frame selection); code branches on
+the kind once, where the difference matters (reconstruction, features,
+drawing, BVH output). ``AnyMotion`` is either.
 """
 
 from __future__ import annotations
@@ -12,15 +20,45 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .rotations import quat_mul_components, rotate_components, sign_consistent
+from .rotations import euler_to_quat, quat_mul_components, rotate_components, sign_consistent
 
 #: Millimetres per file unit for the unit names keyposer knows.
 MM_PER_UNIT = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "inch": 25.4}
 
 
+@dataclass(eq=False, kw_only=True)
+class MotionFacts:
+    """What every motion carries besides its frames.
+
+    Attributes:
+        fps: frames per second.
+        unit: length unit of the file when known (``"cm"``, ``"mm"``, ``"m"``,
+            ``"inch"`` or a description such as ``"inch/0.45"``), else ``None``.
+        mm_per_unit: millimetres per file unit when known.
+        source: the file the motion came from.
+        format: ``"bvh"``, ``"asf/amc"``, ``"c3d"``, ``"arrays"`` or ``"synthetic"``.
+        warnings: what the reader had to forgive (a dropped truncated frame...).
+        first_frame: the file's number for frame 0 (C3D files may start at 833).
+    """
+
+    fps: float
+    unit: str | None = None
+    mm_per_unit: float | None = None
+    source: str | None = None
+    format: str = "synthetic"
+    warnings: list[str] = field(default_factory=list)
+    first_frame: int = 0
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the first to the last frame."""
+        n = self.n_frames  # type: ignore[attr-defined]
+        return (n - 1) / self.fps if n else 0.0
+
+
 @dataclass(eq=False)
-class Motion:
-    """A skeletal motion of ``N`` frames and ``J`` joints.
+class Motion(MotionFacts):
+    """A skeletal motion of ``N`` frames and ``J`` joints (see :class:`MotionFacts` for the rest).
 
     Attributes:
         joint_names: ``J`` names, in topological order.
@@ -29,29 +67,16 @@ class Motion:
         rotations: ``(N, J, 4)`` local rotations, unit quaternions ``x, y, z, w``,
             sign-consistent over time.
         root_translation: ``(N, 3)`` position of the root joint (file units).
-        fps: frames per second.
         end_sites: ``(E,)`` joint index each End Site hangs from.
         end_offsets: ``(E, 3)`` End Site offsets in that joint's frame.
         translations: ``(N, J, 3)`` per-frame local joint offsets when the file
             animates them (BVH position channels on non-root joints), else ``None``.
-        unit: length unit of the file when known (``"cm"``, ``"mm"``, ``"m"``,
-            ``"inch"`` or a description such as ``"inch/0.45"``), else ``None``.
-        mm_per_unit: millimetres per file unit when known.
-        source: the file the motion came from.
-        skeleton_source: the ASF skeleton file of an AMC motion, and how it was found.
-        format: ``"bvh"``, ``"asf/amc"`` or ``"synthetic"``.
         channels: BVH channel names per joint, kept so a written BVH keeps the
             original layout.
         point_joints, point_offsets: the points at which position errors are
             measured (``p = pos[joint] + R[joint] @ offset``); by default every
             joint origin. ASF motions use the root and every bone's end point.
-        warnings: what the reader had to forgive (a dropped truncated frame...).
-        markers: a marker motion (C3D): every "joint" after the fixed virtual root
-            0 is a marker, placed by ``translations``; no bones, no rotations.
-        up_axis: the vertical axis (1 = Y for BVH and ASF; C3D files say Z or Y).
-        point_mask: ``(N, P)`` which error-point samples were measured (C3D gaps
-            are filled for computing, but left out of error averages).
-        first_frame: the file's number for frame 0 (C3D files may start at 187).
+        skeleton_source: the ASF skeleton file of an AMC motion.
     """
 
     joint_names: list[str]
@@ -59,23 +84,16 @@ class Motion:
     offsets: np.ndarray
     rotations: np.ndarray
     root_translation: np.ndarray
-    fps: float
     end_sites: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
     end_offsets: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     translations: np.ndarray | None = None
-    unit: str | None = None
-    mm_per_unit: float | None = None
-    source: str | None = None
-    skeleton_source: str | None = None
-    format: str = "synthetic"
     channels: list[tuple[str, ...]] | None = None
     point_joints: np.ndarray | None = None
     point_offsets: np.ndarray | None = None
-    warnings: list[str] = field(default_factory=list)
-    markers: bool = False
-    up_axis: int = 1
-    point_mask: np.ndarray | None = None
-    first_frame: int = 0
+    skeleton_source: str | None = None
+
+    up_axis = 1  # Y, in BVH and ASF
+    point_mask = None  # every sample of a skeleton is known
 
     def __post_init__(self) -> None:
         self.parents = np.asarray(self.parents, dtype=np.intp)
@@ -84,6 +102,8 @@ class Motion:
         self.root_translation = np.asarray(self.root_translation, dtype=np.float64)
         self.end_sites = np.asarray(self.end_sites, dtype=np.intp).reshape(-1)
         self.end_offsets = np.asarray(self.end_offsets, dtype=np.float64).reshape(-1, 3)
+        if self.rotations.ndim != 3 or self.rotations.shape[-1] != 4:
+            raise ValueError("rotations must be (N, J, 4) quaternions")
         n, j = self.rotations.shape[:2]
         if len(self.joint_names) != j or self.parents.shape != (j,) or self.offsets.shape != (j, 3):
             raise ValueError("joint_names, parents, offsets and rotations disagree on J")
@@ -93,8 +113,63 @@ class Motion:
             raise ValueError("root_translation must be (N, 3)")
         if self.translations is not None and self.translations.shape != (n, j, 3):
             raise ValueError("translations must be (N, J, 3)")
-        if self.rotations.shape[-1] != 4:
-            raise ValueError("rotations must be (N, J, 4) quaternions")
+
+    @classmethod
+    def from_arrays(
+        cls,
+        parents: np.ndarray | list[int],
+        offsets: np.ndarray,
+        root_translation: np.ndarray,
+        fps: float,
+        *,
+        quaternions: np.ndarray | None = None,
+        euler_degrees: np.ndarray | None = None,
+        euler_order: str = "ZYX",
+        joint_names: list[str] | None = None,
+        unit: str | None = None,
+    ) -> Motion:
+        """A skeletal motion from numpy arrays, for data that is not in a file.
+
+        Args:
+            parents: ``(J,)`` parent of each joint, ``-1`` for the root; parents first.
+            offsets: ``(J, 3)`` each joint's origin in its parent's frame.
+            root_translation: ``(N, 3)`` the root's position per frame.
+            fps: frames per second.
+            quaternions: ``(N, J, 4)`` local rotations as ``x, y, z, w``; or
+            euler_degrees: ``(N, J, 3)`` local rotations as Euler angles in degrees,
+                ``euler_degrees[..., i]`` about axis ``euler_order[i]``, intrinsic
+                (``"ZYX"`` is ``Rz Ry Rx``, BVH's ``Zrotation Yrotation Xrotation``).
+            joint_names: ``J`` names (default ``joint0``, ``joint1``...).
+            unit: the length unit (``"mm"``, ``"cm"``, ``"m"``, ``"inch"``), if known.
+        """
+        if (quaternions is None) == (euler_degrees is None):
+            raise ValueError("give the rotations once: quaternions or euler_degrees")
+        if quaternions is not None:
+            q = np.asarray(quaternions, dtype=np.float64)
+            norm = np.linalg.norm(q, axis=-1, keepdims=True)
+            if q.shape[-1:] != (4,) or not np.all(np.isfinite(q)) or np.any(norm == 0):
+                raise ValueError("quaternions must be (N, J, 4), finite and non-zero")
+            q = q / norm
+        else:
+            order = euler_order.upper()
+            if sorted(order) != ["X", "Y", "Z"]:
+                raise ValueError(f"euler_order must be an order of X, Y and Z, got {euler_order!r}")
+            q = euler_to_quat(np.asarray(euler_degrees, dtype=np.float64), order)
+        parents = np.asarray(parents, dtype=np.intp)
+        names = list(joint_names) if joint_names is not None else [f"joint{k}" for k in range(len(parents))]
+        if unit is not None and unit not in MM_PER_UNIT:
+            raise ValueError(f"unit must be one of {', '.join(MM_PER_UNIT)}, got {unit!r}")
+        return cls(
+            joint_names=names,
+            parents=parents,
+            offsets=offsets,
+            rotations=sign_consistent(q),
+            root_translation=root_translation,
+            fps=float(fps),
+            unit=unit,
+            mm_per_unit=MM_PER_UNIT.get(unit) if unit else None,
+            format="arrays",
+        )
 
     # -- shape -------------------------------------------------------------
     @property
@@ -104,11 +179,6 @@ class Motion:
     @property
     def n_joints(self) -> int:
         return int(self.rotations.shape[1])
-
-    @property
-    def duration(self) -> float:
-        """Seconds from the first to the last frame."""
-        return (self.n_frames - 1) / self.fps if self.n_frames else 0.0
 
     # -- kinematics --------------------------------------------------------
     def local_offsets(self) -> np.ndarray:
@@ -155,9 +225,16 @@ class Motion:
             glob_p = np.concatenate([glob_p, ends], axis=1)
         return np.ascontiguousarray(glob_p.transpose(2, 1, 0))
 
+    @property
+    def point_names(self) -> list[str]:
+        """A name for each error point (``points()``)."""
+        if self.point_joints is None:
+            return list(self.joint_names)
+        return [f"{self.joint_names[j]}:end" for j in self.point_joints]
+
     def points(self) -> np.ndarray:
         """``(N, P, 3)`` positions of the points position errors are measured at."""
-        if self.point_joints is None:
+        if self.point_joints is None or self.point_offsets is None:
             return self.fk()
         pts = _attached(*self.fk_global(), self.point_joints, self.point_offsets)
         return np.ascontiguousarray(pts.transpose(2, 1, 0))
@@ -182,12 +259,8 @@ class Motion:
         horizontal extent: a skeleton lying down, or one whose spine OFFSETs
         point sideways as in the Bandai Namco files), the vertical extent of
         frame 0 instead. A T-pose (arm span about equal to height) counts as
-        standing. For a marker cloud: the median over frames of its vertical
-        extent.
+        standing.
         """
-        if self.markers:
-            pts = self.points()[..., self.up_axis]
-            return float(np.median(np.ptp(pts, axis=1))) if self.n_frames else 0.0
         rest = self.rest_points()
         extent = np.ptp(rest, axis=0)
         up = self.up_axis
@@ -217,7 +290,6 @@ class Motion:
             rotations=self.rotations[idx],
             root_translation=self.root_translation[idx],
             translations=None if self.translations is None else self.translations[idx],
-            point_mask=None if self.point_mask is None else self.point_mask[idx],
             warnings=list(self.warnings),
         )
 
@@ -241,6 +313,111 @@ class Motion:
             f"Motion({self.format}, {self.n_frames} frames, {self.n_joints} joints, "
             f"{self.fps:g} fps, source={self.source!r})"
         )
+
+
+@dataclass(eq=False)
+class MarkerMotion(MotionFacts):
+    """A motion of ``M`` markers over ``N`` frames (see :class:`MotionFacts` for the rest).
+
+    Attributes:
+        marker_names: ``M`` labels.
+        positions: ``(N, M, 3)`` marker positions (file units); samples the file
+            lacks are filled (linear interpolation along time) for computing.
+        point_mask: ``(N, M)`` which samples were measured (the others are left
+            out of error averages), or ``None`` when all were.
+        up_axis: the vertical axis (0, 1 or 2: C3D files say Z or Y).
+    """
+
+    marker_names: list[str]
+    positions: np.ndarray
+    point_mask: np.ndarray | None = None
+    up_axis: int = 2
+
+    def __post_init__(self) -> None:
+        self.positions = np.asarray(self.positions, dtype=np.float64)
+        if self.positions.ndim != 3 or self.positions.shape[-1] != 3:
+            raise ValueError("positions must be (N, M, 3)")
+        if len(self.marker_names) != self.positions.shape[1]:
+            raise ValueError("marker_names and positions disagree on M")
+        if self.point_mask is not None:
+            self.point_mask = np.asarray(self.point_mask, dtype=bool)
+            if self.point_mask.shape != self.positions.shape[:2]:
+                raise ValueError("point_mask must be (N, M)")
+        if self.up_axis not in (0, 1, 2):
+            raise ValueError("up_axis must be 0, 1 or 2")
+
+    @classmethod
+    def from_arrays(
+        cls,
+        positions: np.ndarray,
+        fps: float,
+        *,
+        marker_names: list[str] | None = None,
+        measured: np.ndarray | None = None,
+        up_axis: int = 1,
+        unit: str | None = None,
+    ) -> MarkerMotion:
+        """A marker motion from a ``(N, M, 3)`` array (``measured``: the ``(N, M)`` samples that were)."""
+        positions = np.asarray(positions, dtype=np.float64)
+        names = (
+            list(marker_names)
+            if marker_names is not None
+            else [f"marker{k}" for k in range(positions.shape[1])]
+        )
+        if unit is not None and unit not in MM_PER_UNIT:
+            raise ValueError(f"unit must be one of {', '.join(MM_PER_UNIT)}, got {unit!r}")
+        return cls(
+            marker_names=names,
+            positions=positions,
+            point_mask=measured,
+            up_axis=up_axis,
+            fps=float(fps),
+            unit=unit,
+            mm_per_unit=MM_PER_UNIT.get(unit) if unit else None,
+            format="arrays",
+        )
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.positions.shape[0])
+
+    @property
+    def n_markers(self) -> int:
+        return int(self.positions.shape[1])
+
+    @property
+    def point_names(self) -> list[str]:
+        return list(self.marker_names)
+
+    def points(self) -> np.ndarray:
+        """``(N, M, 3)`` the marker positions."""
+        return self.positions
+
+    def height(self) -> float:
+        """The median over frames of the cloud's vertical extent (file units)."""
+        if self.n_frames == 0:
+            return 0.0
+        return float(np.median(np.ptp(self.positions[..., self.up_axis], axis=1)))
+
+    def __getitem__(self, frames: slice | np.ndarray | list[int]) -> MarkerMotion:
+        idx = frames if isinstance(frames, slice) else np.asarray(frames, dtype=np.intp)
+        return replace(
+            self,
+            positions=self.positions[idx],
+            point_mask=None if self.point_mask is None else self.point_mask[idx],
+            warnings=list(self.warnings),
+        )
+
+    def with_positions(self, positions: np.ndarray) -> MarkerMotion:
+        """The same markers with new per-frame positions (all of them computed, none missing)."""
+        return replace(self, positions=positions, point_mask=None, warnings=list(self.warnings))
+
+    def __repr__(self) -> str:
+        return f"MarkerMotion({self.format}, {self.n_frames} frames, {self.n_markers} markers, {self.fps:g} fps, source={self.source!r})"
+
+
+#: A motion of either kind.
+AnyMotion = Motion | MarkerMotion
 
 
 def _attached(glob_q: np.ndarray, glob_p: np.ndarray, joints: np.ndarray, offsets: np.ndarray) -> np.ndarray:

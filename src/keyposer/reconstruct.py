@@ -1,16 +1,20 @@
 """Rebuild the full motion from its key-frames.
 
-Each joint's rotation is slerped between the enclosing key-frames and the root
-translation (and any animated joint offsets) is interpolated linearly; frames
-before the first or after the last key-frame hold that key-frame. One
-vectorised pass over all frames and joints.
+A skeleton: each joint's rotation is slerped between the enclosing key-frames
+and the root translation (and any animated joint offsets) is interpolated
+linearly. Markers: each position is interpolated linearly. Frames before the
+first or after the last key-frame hold that key-frame. One vectorised pass
+over all frames and points.
 """
 
 from __future__ import annotations
 
+from dataclasses import replace
+from typing import overload
+
 import numpy as np
 
-from .motion import Motion
+from .motion import AnyMotion, MarkerMotion, Motion
 from .rotations import slerp
 
 
@@ -39,10 +43,19 @@ def interpolation_weights(keys: np.ndarray, n_frames: int) -> tuple[np.ndarray, 
     return a, b, frac
 
 
-def reconstruct(motion: Motion, keyframes: np.ndarray | list[int]) -> Motion:
+@overload
+def reconstruct(motion: Motion, keyframes: np.ndarray | list[int]) -> Motion: ...
+@overload
+def reconstruct(motion: MarkerMotion, keyframes: np.ndarray | list[int]) -> MarkerMotion: ...
+
+
+def reconstruct(motion: AnyMotion, keyframes: np.ndarray | list[int]) -> AnyMotion:
     """The full-length motion rebuilt from ``keyframes`` alone."""
     keys = check_keyframes(keyframes, motion.n_frames)
     a, b, frac = interpolation_weights(keys, motion.n_frames)
+    if isinstance(motion, MarkerMotion):
+        w3 = frac[:, None, None]
+        return motion.with_positions((1 - w3) * motion.positions[a] + w3 * motion.positions[b])
     rot = slerp(
         motion.rotations[a], motion.rotations[b], np.broadcast_to(frac[:, None], a.shape + (motion.n_joints,))
     )
@@ -54,12 +67,19 @@ def reconstruct(motion: Motion, keyframes: np.ndarray | list[int]) -> Motion:
     return motion.with_frames(rot, root, trans)
 
 
-def double_rate(motion: Motion) -> Motion:
+def double_rate(motion: AnyMotion) -> AnyMotion:
     """The same motion at twice the frame rate: slerp (and linear) midpoints between frames.
 
     Used to check that a method's choices do not depend on the frame rate.
     """
     n = motion.n_frames
+    if isinstance(motion, MarkerMotion):
+        pos = np.empty((2 * n - 1, motion.n_markers, 3))
+        pos[0::2] = motion.positions
+        pos[1::2] = 0.5 * (motion.positions[:-1] + motion.positions[1:])
+        mask = None if motion.point_mask is None else np.repeat(motion.point_mask, 2, axis=0)[: 2 * n - 1]
+        fast_markers = replace(motion, positions=pos, point_mask=mask, fps=2 * motion.fps)
+        return fast_markers
     rot = np.empty((2 * n - 1, motion.n_joints, 4))
     rot[0::2] = motion.rotations
     rot[1::2] = slerp(motion.rotations[:-1], motion.rotations[1:], np.full((n - 1, motion.n_joints), 0.5))
@@ -73,7 +93,4 @@ def double_rate(motion: Motion) -> Motion:
         trans[1::2] = 0.5 * (motion.translations[:-1] + motion.translations[1:])
     fast = motion.with_frames(rot, root, trans)
     fast.fps = 2 * motion.fps
-    fast.point_mask = (
-        None if motion.point_mask is None else np.repeat(motion.point_mask, 2, axis=0)[: 2 * n - 1]
-    )
     return fast

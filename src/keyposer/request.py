@@ -17,7 +17,7 @@ from typing import Any
 
 from .errors import MotionFileError
 from .methods import DEFAULT_METHOD, MethodOptions, MethodSpec, method_spec
-from .motion import Motion
+from .motion import AnyMotion
 
 #: How key poses are joined into a motion: whole poses, slerp of local rotations and a
 #: straight line for the root (the only model so far; the request carries it so that
@@ -65,7 +65,7 @@ class Budget:
             raise RequestError(f"error budget must be a positive finite number, got {spec!r}")
         return cls(value, unit)
 
-    def in_file_units(self, motion: Motion) -> float:
+    def in_file_units(self, motion: AnyMotion) -> float:
         """The budget as a length in ``motion``'s file units."""
         if self.unit == "file":
             return self.value

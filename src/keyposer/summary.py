@@ -13,7 +13,7 @@ import io
 from typing import Any
 
 from .api import Comparison
-from .motion import Motion
+from .motion import AnyMotion, Motion
 
 COLUMNS = [
     "path",
@@ -43,7 +43,7 @@ COLUMNS = [
 TIMING_COLUMNS = ("selection_seconds",)  # the only cells that differ between identical runs
 
 
-def summary_row(motion: Motion, row: Comparison) -> dict[str, Any]:
+def summary_row(motion: AnyMotion, row: Comparison) -> dict[str, Any]:
     """The summary row of one method's keys on ``motion``."""
     metrics = row.metrics.to_dict()
     out: dict[str, Any] = dict.fromkeys(COLUMNS, "")
@@ -54,7 +54,7 @@ def summary_row(motion: Motion, row: Comparison) -> dict[str, Any]:
         frames=motion.n_frames,
         fps=float(f"{motion.fps:.6g}"),
         unit=motion.unit or "",
-        skeleton=motion.skeleton_source or "",
+        skeleton=(motion.skeleton_source if isinstance(motion, Motion) else None) or "",
         method=row.result.method,
         selection_seconds=row.result.seconds,
         status="ok",

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import MotionFileError
-from ..motion import Motion
+from ..motion import AnyMotion, Motion
 from .asfamc import find_asf, read_asf, read_asfamc
 from .bvh import read_bvh, write_bvh
 
@@ -20,8 +20,8 @@ def load(
     asf: str | Path | None = None,
     fps: float | None = None,
     unit: str | None = None,
-) -> Motion:
-    """Read a motion file into a :class:`Motion`.
+) -> AnyMotion:
+    """Read a motion file into a :class:`Motion` (a skeleton) or a :class:`MarkerMotion` (C3D).
 
     Args:
         path: a ``.bvh`` file, an ``.amc`` file (its ASF skeleton is found
@@ -83,7 +83,7 @@ class Reading:
     fps: float | None = None
     unit: str | None = None
 
-    def load(self, path: str | Path) -> Motion:
+    def load(self, path: str | Path) -> AnyMotion:
         return load(path, asf=self.asf, fps=self.fps, unit=self.unit)
 
     def to_dict(self) -> dict[str, Any]:

@@ -290,7 +290,7 @@ def _amc_values_fast(body: str, layout: list[tuple[str, int]]) -> np.ndarray | N
         return None
     table = np.array(tokens, dtype=object).reshape(-1, per_frame)
     col = 1
-    num_cols = []
+    num_cols: list[int] = []
     for name, count in layout:
         if not np.all(table[:, col] == name):
             return None

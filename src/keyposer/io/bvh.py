@@ -310,10 +310,10 @@ def _to_motion(
             groups[order][1].append(cols)
         for i, c in enumerate(chans):
             if c in _POS:
-                target = root_translation if k == 0 else translations[:, k]
+                target = root_translation if k == 0 or translations is None else translations[:, k]
                 target[:, _POS[c]] = values[:, int(starts[k]) + i]
-    for order, (joints, cols) in groups.items():
-        angles = values[:, np.asarray(cols)]  # (N, Jg, len(order))
+    for order, (joints, group_cols) in groups.items():
+        angles = values[:, np.asarray(group_cols)]  # (N, Jg, len(order))
         rotations[:, joints] = euler_to_quat(angles, order)
     return Motion(
         joint_names=h.names,

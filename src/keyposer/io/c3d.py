@@ -1,11 +1,9 @@
 """C3D marker files (biomechanics labs), on the ``c3d`` package (extra ``[c3d]``).
 
 A C3D file holds marker positions, often with no skeleton. keyposer reads it
-into a marker motion: a fixed virtual root and one "joint" per marker, placed
-each frame by ``Motion.translations``, so forward kinematics, linear
-reconstruction and every metric work unchanged. Missing samples (residual < 0)
+into a :class:`~keyposer.motion.MarkerMotion`. Missing samples (residual < 0)
 are filled by linear interpolation along time, for computing only:
-``Motion.point_mask`` keeps them out of error averages. Analog channels (force
+``MarkerMotion.point_mask`` keeps them out of error averages. Analog channels (force
 plates, EMG) are ignored, with a note.
 """
 
@@ -17,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import MotionFileError
-from ..motion import MM_PER_UNIT, Motion
+from ..motion import MM_PER_UNIT, MarkerMotion
 
 C3D_KEY = 0x50
 
@@ -50,7 +48,7 @@ def up_axis_of(positions: np.ndarray) -> int:
     return int(np.argmax(np.median(np.ptp(positions, axis=1), axis=0)))
 
 
-def read_c3d(path: str | Path, fps: float | None = None) -> Motion:
+def read_c3d(path: str | Path, fps: float | None = None) -> MarkerMotion:
     """Read a C3D file into a marker motion."""
     path = Path(path)
     try:
@@ -114,31 +112,20 @@ def read_c3d(path: str | Path, fps: float | None = None) -> Motion:
         notes.append(f"{int(reader.analog_used)} analog channels ignored")
     filled = fill_gaps(positions, valid)
     unit = _unit(reader)
-    n, m = filled.shape[:2]
-    translations = np.concatenate([np.zeros((n, 1, 3)), filled], axis=1)
-    rotations = np.zeros((n, m + 1, 4))
-    rotations[..., 3] = 1.0
     rate = float(fps) if fps else float(reader.point_rate)
     if not rate > 0:
         raise MotionFileError(path, f"frame rate {reader.point_rate} is not positive (pass --fps)")
-    return Motion(
-        joint_names=["origin", *labels],
-        parents=np.array([-1] + [0] * m),
-        offsets=np.zeros((m + 1, 3)),
-        rotations=rotations,
-        root_translation=np.zeros((n, 3)),
+    return MarkerMotion(
+        marker_names=labels,
+        positions=filled,
+        point_mask=valid,
+        up_axis=up_axis_of(filled),
         fps=rate,
-        translations=translations,
         unit=unit,
         mm_per_unit=MM_PER_UNIT.get(unit) if unit else None,
         source=str(path),
         format="c3d",
-        point_joints=np.arange(1, m + 1),
-        point_offsets=np.zeros((m, 3)),
         warnings=notes,
-        markers=True,
-        up_axis=up_axis_of(filled),
-        point_mask=valid,
         first_frame=int(frames[0][0]),
     )
 

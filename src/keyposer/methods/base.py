@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..motion import Motion
+from ..motion import AnyMotion
 from .options import MethodOptions
 
 
@@ -49,7 +49,7 @@ class MethodSpec:
     name: str
     summary: str
     options: type[MethodOptions]
-    select: Callable[[Motion, int | None, Any], Selection]
+    select: Callable[[AnyMotion, int | None, Any], Selection]
     chooses_count: bool = False  # can run without a count
 
     def parse_options(self, values: dict[str, Any] | None = None) -> MethodOptions:

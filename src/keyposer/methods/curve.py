@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..motion import Motion
+from ..motion import AnyMotion
 from .base import Diagnostics, MethodSpec, Selection
 from .options import MethodOptions
 from .segments import SegmentCosts
@@ -59,7 +59,7 @@ def insertion_order(costs: SegmentCosts, count: int, stop_below: float | None = 
     return order
 
 
-def select(motion: Motion, count: int | None, options: Options) -> Selection:
+def select(motion: AnyMotion, count: int | None, options: Options) -> Selection:
     assert count is not None  # the registry says curve needs a count
     costs = SegmentCosts.of_motion(motion)
     keys = np.sort(insertion_order(costs, count)[:count])

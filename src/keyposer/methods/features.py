@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from ..motion import Motion
+from ..motion import AnyMotion, MarkerMotion, Motion
 from .options import Rule
 
 WeightSpec = str | Mapping[str, float]
@@ -75,22 +75,16 @@ def rotation_features(motion: Motion, weights: WeightSpec = "subtree") -> np.nda
     return (motion.rotations * np.sqrt(w)[None, :, None]).reshape(motion.n_frames, -1)
 
 
-def position_features(motion: Motion) -> np.ndarray:
-    """``(N, 3P)``: the global positions of the error points, centred over time."""
-    pts = motion.points().reshape(motion.n_frames, -1)
-    return pts - pts.mean(axis=0)
-
-
-def marker_features(motion: Motion, global_positions: bool = False) -> np.ndarray:
+def marker_features(motion: MarkerMotion, global_positions: bool = False) -> np.ndarray:
     """``(N, M, 3)`` marker positions, relative to each frame's centroid unless ``global_positions``."""
     pts = motion.points()
     return pts if global_positions else pts - pts.mean(axis=1, keepdims=True)
 
 
 def pose_features(
-    motion: Motion, weights: WeightSpec = "subtree", global_positions: bool = False
+    motion: AnyMotion, weights: WeightSpec = "subtree", global_positions: bool = False
 ) -> np.ndarray:
     """``(N, D)`` per-frame pose features: weighted quaternions, or marker positions for a C3D motion."""
-    if motion.markers:
+    if isinstance(motion, MarkerMotion):
         return marker_features(motion, global_positions).reshape(motion.n_frames, -1)
     return rotation_features(motion, weights)

@@ -20,9 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from ..motion import Motion
+from ..motion import AnyMotion, MarkerMotion
 from .base import Diagnostics, MethodSpec, Selection, with_ends
-from .features import WEIGHTS_RULE, WeightSpec, joint_weights
+from .features import WEIGHTS_RULE, WeightSpec, joint_weights, marker_features
 from .kernels import prefix_sums
 from .options import MethodOptions, boolean, choice, derived, either, integer, number, option
 
@@ -125,10 +125,8 @@ class Features:
         return self._p2
 
 
-def features(motion: Motion, opts: Options) -> Features:
-    if motion.markers:  # C3D: each marker's position is its feature, all markers weigh the same
-        from .features import marker_features
-
+def features(motion: AnyMotion, opts: Options) -> Features:
+    if isinstance(motion, MarkerMotion):  # each marker's position is its feature, all markers weigh the same
         q = marker_features(motion, opts.global_positions)
         return Features(q, np.full(q.shape[1], 1.0 / q.shape[1]), unit=False)
     q = motion.rotations
@@ -454,7 +452,7 @@ def merge_step(
         return starts, 0
     d = weighted_dist(f, st.centres[:-1], st.centres[1:])
     used = np.zeros(len(starts), dtype=bool)
-    drop = []
+    drop: list[int] = []
     for p in np.argsort(d, kind="stable"):
         if d[p] >= th.oc or len(drop) >= max_merges:
             break
@@ -555,7 +553,7 @@ def adjust_count(f: Features, starts: np.ndarray, target: int, opts: Options) ->
         c = segment_centres(f, starts)
         d = weighted_dist(f, c[:-1], c[1:])
         used = np.zeros(len(starts), dtype=bool)
-        drop = []
+        drop: list[int] = []
         for p in np.argsort(d, kind="stable"):
             if len(drop) >= len(starts) - target:
                 break
@@ -635,7 +633,7 @@ class IsodataDiagnostics(Diagnostics):
         return explain(self)
 
 
-def select(motion: Motion, count: int | None, options: Options) -> Selection:
+def select(motion: AnyMotion, count: int | None, options: Options) -> Selection:
     opts = options
     n = motion.n_frames
     on = opts.on_frames if opts.on_frames is not None else max(2, round(25 * motion.fps / 120))

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..motion import Motion
+from ..motion import AnyMotion
 from .base import Diagnostics, MethodSpec, Selection
 from .features import WEIGHTS_RULE, WeightSpec, pose_features
 from .options import MethodOptions, boolean, integer, option
@@ -74,7 +74,7 @@ def kmeans(x: np.ndarray, k: int, seed: int = 0, max_iter: int = 100) -> tuple[n
     return centres, max_iter
 
 
-def select(motion: Motion, count: int | None, options: Options) -> Selection:
+def select(motion: AnyMotion, count: int | None, options: Options) -> Selection:
     assert count is not None  # the registry says kmeans needs a count
     k, n = count, motion.n_frames
     chosen = {0, n - 1}

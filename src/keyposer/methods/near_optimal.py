@@ -43,7 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..motion import Motion
+from ..motion import AnyMotion
 from .base import Diagnostics, MethodSpec, Selection
 from .curve import insertion_order
 from .kernels import layer_costs
@@ -83,7 +83,7 @@ class NearOptimalDiagnostics(Diagnostics):
     keys_per_second: float | None = None
 
 
-def reduced_positions(motion: Motion, pts: np.ndarray | None = None) -> tuple[np.ndarray, int, int]:
+def reduced_positions(motion: AnyMotion, pts: np.ndarray | None = None) -> tuple[np.ndarray, int, int]:
     """Positions of the error points (``motion.points()``, unless given) on their
     principal components; (x, dims, points)."""
     pts = motion.points() if pts is None else pts
@@ -121,7 +121,7 @@ class _Windows:
         self.costs = costs
         self.offs = step * np.arange(-half_width, half_width + 1)
         self.keys: np.ndarray | None = None
-        self.pair: np.ndarray | None = None
+        self.pair = np.empty((0, len(self.offs), len(self.offs)))
 
     def candidates(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = self.costs.n
@@ -133,7 +133,7 @@ class _Windows:
     def pair_costs(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         cand, ok = self.candidates(keys)
         k = len(keys)
-        if self.keys is None or len(self.keys) != k:
+        if self.keys is None or len(self.keys) != k or len(self.pair) != k - 1:
             todo = np.arange(k - 1)
             self.pair = np.empty((k - 1, len(self.offs), len(self.offs)))
         else:
@@ -238,7 +238,7 @@ def own_count(costs: SegmentCosts, n_points: int, height: float, tolerance: floa
     return len(order), order
 
 
-def select(motion: Motion, count: int | None, options: Options) -> Selection:
+def select(motion: AnyMotion, count: int | None, options: Options) -> Selection:
     n = motion.n_frames
     if n <= 2 or (count is not None and count >= n):
         return Selection(np.arange(n), NearOptimalDiagnostics(reason="every frame is a key-frame"))

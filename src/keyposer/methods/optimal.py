@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..motion import Motion
+from ..motion import AnyMotion
 from .base import Diagnostics, MethodSpec, Selection
 from .curve import insertion_order
 from .options import MethodOptions, derived, integer, option
@@ -79,7 +79,7 @@ def solve(costs: SegmentCosts, k: int, max_gap: int) -> tuple[np.ndarray, float]
     return np.array(keys[::-1], dtype=np.intp), total
 
 
-def select(motion: Motion, count: int | None, options: Options) -> Selection:
+def select(motion: AnyMotion, count: int | None, options: Options) -> Selection:
     assert count is not None  # the registry says optimal needs a count
     k, n = count, motion.n_frames
     if k >= n or n <= 2:

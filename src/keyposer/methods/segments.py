@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
 
-from ..motion import Motion
+from ..motion import AnyMotion
 from .kernels import prefix_sums
 
 _BLOCK = 512
@@ -69,7 +69,7 @@ class SegmentCosts:
         self.prefix_tx = prefix_sums(x * t[:, None])
 
     @classmethod
-    def of_motion(cls, motion: Motion) -> SegmentCosts:
+    def of_motion(cls, motion: AnyMotion) -> SegmentCosts:
         return cls(motion.points().reshape(motion.n_frames, -1))
 
     # -- a few segments ----------------------------------------------------

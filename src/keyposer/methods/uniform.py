@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..motion import Motion
+from ..motion import AnyMotion
 from .base import Diagnostics, MethodSpec, Selection
 from .options import MethodOptions
 
@@ -21,7 +21,7 @@ class UniformDiagnostics(Diagnostics):
     spacing_frames: float
 
 
-def select(motion: Motion, count: int | None, options: Options) -> Selection:
+def select(motion: AnyMotion, count: int | None, options: Options) -> Selection:
     assert count is not None  # the registry says uniform needs a count
     n = motion.n_frames
     keys = np.round(np.linspace(0, n - 1, count)).astype(np.intp) if count > 1 else np.array([0])

@@ -24,7 +24,7 @@ from ..keys_file import keys_document, write_json
 from ..methods import METHODS
 from ..methods.isodata import IsodataDiagnostics
 from ..metrics import Evaluator, error_unit
-from ..motion import Motion
+from ..motion import AnyMotion, MarkerMotion, Motion
 from ..reconstruct import reconstruct
 from ..request import Request
 from ..summary import summary_row, to_csv
@@ -46,7 +46,7 @@ def _float32_b64(a: np.ndarray) -> str:
     return base64.b64encode(np.ascontiguousarray(a, dtype="<f4").tobytes()).decode("ascii")
 
 
-def viewer_data(motion: Motion, keyframes: np.ndarray) -> dict[str, Any]:
+def viewer_data(motion: AnyMotion, keyframes: np.ndarray) -> dict[str, Any]:
     """What the viewer plays: positions of the original and the rebuilt motion."""
     stride = max(1, int(np.ceil(motion.n_frames / MAX_VIEWER_FRAMES)))
     frames = np.arange(0, motion.n_frames, stride)
@@ -63,8 +63,8 @@ def viewer_data(motion: Motion, keyframes: np.ndarray) -> dict[str, Any]:
         "total_frames": motion.n_frames,
         "points": int(original.shape[1]),
         "bones": [list(e) for e in skeleton_edges(motion)],
-        "dots": bool(motion.markers),
-        "names": list(motion.joint_names[1:] if motion.markers else motion.joint_names),
+        "dots": isinstance(motion, MarkerMotion),
+        "names": list(motion.point_names if isinstance(motion, MarkerMotion) else motion.joint_names),
         "keys": [int(k) for k in keyframes],
         "height": height,
         "floor": float(original[..., 1].min()),
@@ -76,7 +76,7 @@ def viewer_data(motion: Motion, keyframes: np.ndarray) -> dict[str, Any]:
 
 
 def write_report(
-    motion: Motion,
+    motion: AnyMotion,
     out_dir: Path,
     request: Request,
     with_others: bool = False,
@@ -135,7 +135,7 @@ def _fmt(v: Any) -> str:
     return html.escape(str(v))
 
 
-def _page(motion: Motion, result: Result, rows: list[Comparison], figures, grid_label: str) -> str:
+def _page(motion: AnyMotion, result: Result, rows: list[Comparison], figures, grid_label: str) -> str:
     e = html.escape
     unit = error_unit(motion)
     name = Path(motion.source).name if motion.source else "motion"
@@ -185,7 +185,7 @@ figcaption {{ color: #555; font-size: 0.85rem; }}
 <body>
 <h1>keyposer report: <span id="file-name">{e(name)}</span></h1>
 <p class="meta">{e(str(motion.source or ""))}<br>{motion.n_frames} frames at {motion.fps:g} fps ({motion.duration:.2f} s),
-{f"{motion.n_joints - 1} markers" if motion.markers else f"{motion.n_joints} joints"}; <strong>{e(result.method)}</strong> kept {result.count} key-frames
+{f"{motion.n_markers} markers" if isinstance(motion, MarkerMotion) else f"{motion.n_joints} joints"}; <strong>{e(result.method)}</strong> kept {result.count} key-frames
 ({first.compression_percent:.2f}% of the frames); mean position error {_fmt(mean_error)} {e(unit.label)}.</p>
 
 <h2>Viewer</h2>

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..methods.isodata import IsodataDiagnostics
 from ..metrics import error_unit
-from ..motion import Motion
+from ..motion import AnyMotion, MarkerMotion
 
 MAX_POSES = 48  # a pose sheet shows at most this many key poses
 
@@ -36,7 +36,7 @@ def save(fig, path: Path) -> None:
 
 
 def error_over_time(
-    motion: Motion, curves: dict[str, np.ndarray], keys: dict[str, np.ndarray], path: Path
+    motion: AnyMotion, curves: dict[str, np.ndarray], keys: dict[str, np.ndarray], path: Path
 ) -> None:
     """Per-frame reconstruction error, one line per method, key-frames marked."""
     plt = _pyplot()
@@ -67,9 +67,9 @@ def _camera(yaw_deg: float = 35.0, pitch_deg: float = 12.0) -> np.ndarray:
     return np.stack([right, up])
 
 
-def display_points(motion: Motion) -> np.ndarray:
+def display_points(motion: AnyMotion) -> np.ndarray:
     """``(N, P, 3)`` what figures draw, Y up: joints and End Sites, or a C3D's markers."""
-    pts = motion.points() if motion.markers else motion.fk(end_sites=True)
+    pts = motion.points() if isinstance(motion, MarkerMotion) else motion.fk(end_sites=True)
     if motion.up_axis == 2:  # Z up -> Y up (a rotation about X)
         pts = np.stack([pts[..., 0], pts[..., 2], -pts[..., 1]], axis=-1)
     elif motion.up_axis == 0:
@@ -77,21 +77,21 @@ def display_points(motion: Motion) -> np.ndarray:
     return pts
 
 
-def display_centre(motion: Motion, pts: np.ndarray) -> np.ndarray:
+def display_centre(motion: AnyMotion, pts: np.ndarray) -> np.ndarray:
     """``(N, 3)`` the point each drawing centres on: the root, or a marker cloud's centroid."""
-    return pts.mean(axis=1) if motion.markers else pts[:, 0]
+    return pts.mean(axis=1) if isinstance(motion, MarkerMotion) else pts[:, 0]
 
 
-def skeleton_edges(motion: Motion) -> list[tuple[int, int]]:
+def skeleton_edges(motion: AnyMotion) -> list[tuple[int, int]]:
     """Bones as pairs of indices into ``display_points``; none for a marker cloud."""
-    if motion.markers:
+    if isinstance(motion, MarkerMotion):
         return []
     edges = [(int(p), k) for k, p in enumerate(motion.parents) if p >= 0]
     edges += [(int(j), motion.n_joints + e) for e, j in enumerate(motion.end_sites)]
     return edges
 
 
-def pose_sheet(motion: Motion, keys: np.ndarray, path: Path, method: str) -> None:
+def pose_sheet(motion: AnyMotion, keys: np.ndarray, path: Path, method: str) -> None:
     """The key poses as stick figures in a grid, one camera and one scale for all."""
     plt = _pyplot()
     keys = np.asarray(keys)
@@ -121,7 +121,7 @@ def pose_sheet(motion: Motion, keys: np.ndarray, path: Path, method: str) -> Non
             ax.plot(
                 [s[a, 0], s[b, 0]], [s[a, 1], s[b, 1]], "-", color="#1f4e79", lw=1.4, solid_capstyle="round"
             )
-        if motion.markers:
+        if isinstance(motion, MarkerMotion):
             ax.plot(s[:, 0], s[:, 1], ".", color="#1f4e79", ms=3)
         else:
             ax.plot(s[0, 0], s[0, 1], "o", color="#c0392b", ms=2.5)
@@ -134,7 +134,7 @@ def pose_sheet(motion: Motion, keys: np.ndarray, path: Path, method: str) -> Non
     extent_txt = f"{extent:.2f} m" if motion.mm_per_unit else f"{span:.3g} {unit}"
     note = f" (every {len(keys) / len(shown):.1f}th of {len(keys)})" if len(shown) < len(keys) else ""
     fig.suptitle(
-        f"Key {'marker clouds' if motion.markers else 'poses'} chosen by {method}{note}; "
+        f"Key {'marker clouds' if isinstance(motion, MarkerMotion) else 'poses'} chosen by {method}{note}; "
         f"same camera and scale in every cell (cell = {extent_txt})",
         fontsize=9,
     )
@@ -142,7 +142,7 @@ def pose_sheet(motion: Motion, keys: np.ndarray, path: Path, method: str) -> Non
     save(fig, path)
 
 
-def isodata_step1(motion: Motion, diag: IsodataDiagnostics, keys: np.ndarray, path: Path) -> None:
+def isodata_step1(motion: AnyMotion, diag: IsodataDiagnostics, keys: np.ndarray, path: Path) -> None:
     """The adjacent-frame distances, the two-class threshold DT and the final segments."""
     plt = _pyplot()
     assert diag.adjacent_distances is not None and diag.segments is not None and diag.DT is not None
@@ -161,7 +161,7 @@ def isodata_step1(motion: Motion, diag: IsodataDiagnostics, keys: np.ndarray, pa
     unit = motion.unit or "file units"
     ax.set_ylabel(
         f"mean squared marker distance ({unit}²)"
-        if motion.markers
+        if isinstance(motion, MarkerMotion)
         else "weighted squared quaternion distance (unitless)"
     )
     ax.set_title(f"isodata step 1: {len(diag.segments)} final segments shaded, key-frames as grey lines")
