@@ -56,6 +56,25 @@ class MotionFacts:
         return (n - 1) / self.fps if n else 0.0
 
 
+def _names(names: list[str] | None, prefix: str, count: int) -> list[str]:
+    return list(names) if names is not None else [f"{prefix}{k}" for k in range(count)]
+
+
+def _array_facts(fps: float, unit: str | None) -> dict:
+    """The MotionFacts of a motion made from arrays."""
+    if unit is not None and unit not in MM_PER_UNIT:
+        raise ValueError(f"unit must be one of {', '.join(MM_PER_UNIT)}, got {unit!r}")
+    fps = float(fps)
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive number, got {fps}")
+    return {
+        "fps": fps,
+        "unit": unit,
+        "mm_per_unit": MM_PER_UNIT.get(unit) if unit else None,
+        "format": "arrays",
+    }
+
+
 @dataclass(eq=False)
 class Motion(MotionFacts):
     """A skeletal motion of ``N`` frames and ``J`` joints (see :class:`MotionFacts` for the rest).
@@ -156,19 +175,13 @@ class Motion(MotionFacts):
                 raise ValueError(f"euler_order must be an order of X, Y and Z, got {euler_order!r}")
             q = euler_to_quat(np.asarray(euler_degrees, dtype=np.float64), order)
         parents = np.asarray(parents, dtype=np.intp)
-        names = list(joint_names) if joint_names is not None else [f"joint{k}" for k in range(len(parents))]
-        if unit is not None and unit not in MM_PER_UNIT:
-            raise ValueError(f"unit must be one of {', '.join(MM_PER_UNIT)}, got {unit!r}")
         return cls(
-            joint_names=names,
+            joint_names=_names(joint_names, "joint", len(parents)),
             parents=parents,
             offsets=offsets,
             rotations=sign_consistent(q),
             root_translation=root_translation,
-            fps=float(fps),
-            unit=unit,
-            mm_per_unit=MM_PER_UNIT.get(unit) if unit else None,
-            format="arrays",
+            **_array_facts(fps, unit),
         )
 
     # -- shape -------------------------------------------------------------
@@ -359,22 +372,12 @@ class MarkerMotion(MotionFacts):
     ) -> MarkerMotion:
         """A marker motion from a ``(N, M, 3)`` array (``measured``: the ``(N, M)`` samples that were)."""
         positions = np.asarray(positions, dtype=np.float64)
-        names = (
-            list(marker_names)
-            if marker_names is not None
-            else [f"marker{k}" for k in range(positions.shape[1])]
-        )
-        if unit is not None and unit not in MM_PER_UNIT:
-            raise ValueError(f"unit must be one of {', '.join(MM_PER_UNIT)}, got {unit!r}")
         return cls(
-            marker_names=names,
+            marker_names=_names(marker_names, "marker", positions.shape[1] if positions.ndim == 3 else 0),
             positions=positions,
             point_mask=measured,
             up_axis=up_axis,
-            fps=float(fps),
-            unit=unit,
-            mm_per_unit=MM_PER_UNIT.get(unit) if unit else None,
-            format="arrays",
+            **_array_facts(fps, unit),
         )
 
     @property

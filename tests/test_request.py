@@ -1,0 +1,159 @@
+"""The request: declared, validated options for every method; counts, ratios and budgets checked once."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import keyposer
+from helpers import chain_motion
+from keyposer import Budget, MarkerMotion, Motion, Request, RequestError
+from keyposer.methods import DEFAULT_METHOD, METHODS
+
+
+def test_the_default_method_is_near_optimal():
+    assert DEFAULT_METHOD == "near-optimal" == Request().method
+    assert keyposer.extract(chain_motion(n_frames=80)).method == "near-optimal"
+
+
+@pytest.mark.parametrize("name", sorted(METHODS))
+def test_every_method_rejects_an_unknown_option_naming_it_and_the_known_ones(name):
+    with pytest.raises(RequestError) as e:
+        Request.create(name, count=5, options={"seeed": 3})
+    known = [f.name for f in METHODS[name].options.fields()]
+    assert "'seeed'" in str(e.value) and all(k in str(e.value) for k in known)
+    assert str(e.value).startswith(name)
+
+
+@pytest.mark.parametrize(
+    ("method", "options", "says"),
+    [
+        ("near-optimal", {"tolerance": "abc"}, "tolerance must be a finite number"),
+        ("near-optimal", {"tolerance": 0}, "tolerance must be a finite number from 0 to 1 (not 0)"),
+        ("near-optimal", {"max_passes": 2.5}, "max_passes must be a whole number >= 1"),
+        ("isodata", {"on_frames": 0}, "on_frames must be a whole number >= 1, or auto"),
+        ("isodata", {"spread": "sideways"}, "spread must be one of joint-sum, axis"),
+        ("isodata", {"ends": "maybe"}, "ends must be true or false"),
+        ("isodata", {"k_rule": 0}, "k_rule must be one of frames, runs or a whole number >= 1"),
+        ("isodata", {"weights": {"Hips": -1}}, "weights must be subtree, uniform, or a table"),
+        ("optimal", {"max_gap": 0}, "max_gap must be a whole number >= 1, or auto"),
+        ("kmeans", {"seed": -1}, "seed must be a whole number >= 0"),
+        ("kmeans", {"seed": True}, "seed must be a whole number >= 0"),
+    ],
+)
+def test_bad_option_values_fail_before_any_work_with_what_is_allowed(method, options, says):
+    with pytest.raises(RequestError, match=says.replace("(", r"\(").replace(")", r"\)")):
+        Request.create(method, count=5, options=options)
+
+
+def test_option_text_from_the_command_line_is_converted_by_the_declaration():
+    opts = Request.create("isodata", options={"on_frames": "5", "ends": "false", "k_rule": "7"}).options
+    assert (opts.on_frames, opts.ends, opts.k_rule) == (5, False, 7)
+    assert (
+        Request.create("isodata", options={"k_rule": "runs", "on-frames": "auto"}).options.on_frames is None
+    )
+    opts = Request.create("isodata", options={"weights": '{"j0": 2, "j1": 1}'}).options
+    assert opts.weights == {"j0": 2.0, "j1": 1.0}
+    assert Request.create("near-optimal", options={"tolerance": "0.02"}).options.tolerance == 0.02
+
+
+def test_every_option_has_help_and_a_valid_default():
+    for spec in METHODS.values():
+        assert spec.summary
+        defaults = spec.options()
+        for f, line in zip(spec.options.fields(), spec.options.help_lines(), strict=True):
+            assert line.startswith(f.name) and f.metadata["help"] in line
+            assert f.metadata["rule"].convert(getattr(defaults, f.name)) == getattr(defaults, f.name)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "says"),
+    [
+        ({"method": "uniform"}, "method uniform needs a key count"),
+        ({"method": "nope", "count": 3}, "unknown method 'nope'"),
+        ({"count": 3, "ratio": 0.1}, "not count and ratio"),
+        ({"count": 3, "max_error": "1%"}, "not count and max_error"),
+        ({"count": 0}, "count must be at least 1"),
+        ({"count": 2.5}, "count must be a whole number"),
+        ({"ratio": 1.5}, r"ratio must be a fraction of the frames in \(0, 1\]"),
+        ({"ratio": 0}, r"ratio must be a fraction"),
+        ({"max_error": "abc"}, "is not N"),
+        ({"max_error": "-1mm"}, "positive finite"),
+        ({"max_error": "inf%"}, "positive finite"),
+    ],
+)
+def test_bad_requests_are_refused_before_any_motion_is_read(kwargs, says):
+    with pytest.raises(RequestError, match=says):
+        Request.create(**kwargs)
+
+
+def test_a_request_and_loose_settings_are_not_mixed():
+    with pytest.raises(RequestError, match="not both"):
+        keyposer.extract(chain_motion(), Request("uniform", count=3), count=4)
+
+
+def test_budgets_in_every_unit():
+    m = chain_motion(n_frames=60)
+    m.unit, m.mm_per_unit = "cm", 10.0
+    assert Budget.parse("5mm").in_file_units(m) == pytest.approx(0.5)
+    assert Budget.parse("0.5 cm").in_file_units(m) == pytest.approx(0.5)
+    assert Budget.parse("0.01m").in_file_units(m) == pytest.approx(1.0)
+    assert Budget.parse("10%").in_file_units(m) == pytest.approx(0.1 * m.height())
+    assert Budget.parse(2).in_file_units(m) == 2.0
+    m.unit, m.mm_per_unit = None, None
+    with pytest.raises(keyposer.MotionFileError, match="length unit, which is unknown"):
+        Budget.parse("5mm").in_file_units(m)
+
+
+def test_a_clamped_count_comes_with_a_note():
+    m = chain_motion(n_frames=30)
+    r = keyposer.extract(m, "uniform", count=1)
+    assert r.count == 2 and "fewest" in r.notes[0]
+    r = keyposer.extract(m, "uniform", count=1000)
+    assert r.count == 30 and "only 30 frames" in r.notes[0]
+    assert keyposer.extract(m, "uniform", count=5).notes == ()
+
+
+def test_what_was_asked_is_kept_apart_from_what_was_found():
+    r = keyposer.extract(chain_motion(n_frames=200), "isodata", count=12, options={"spread": "axis"})
+    asked = r.request.to_dict()
+    assert asked["method"] == "isodata" and asked["count"] == 12 and asked["options"]["spread"] == "axis"
+    assert asked["keyposer_version"] == keyposer.__version__
+    json.dumps(asked)  # plain JSON
+    found = r.diagnostics.to_dict()
+    assert "options" not in found and "count" not in found and found["K"] == 10
+
+
+def test_motion_from_arrays_euler_and_quaternions_agree_with_the_reader_model():
+    m = chain_motion(n_frames=20, n_joints=4)
+    from keyposer.rotations import euler_to_quat
+
+    angles = np.random.default_rng(1).uniform(-90, 90, size=(20, 4, 3))
+    a = Motion.from_arrays(m.parents, m.offsets, m.root_translation, 30, euler_degrees=angles, unit="cm")
+    b = Motion.from_arrays(
+        m.parents, m.offsets, m.root_translation, 30, quaternions=euler_to_quat(angles, "ZYX")
+    )
+    assert a.mm_per_unit == 10.0 and a.joint_names[0] == "joint0" and a.format == "arrays"
+    assert np.allclose(a.fk(), b.fk(), atol=1e-12)
+    assert keyposer.extract(a, count=5).count == 5
+    with pytest.raises(ValueError, match="once"):
+        Motion.from_arrays(m.parents, m.offsets, m.root_translation, 30)
+    with pytest.raises(ValueError, match="fps"):
+        Motion.from_arrays(m.parents, m.offsets, m.root_translation, 0, euler_degrees=angles)
+
+
+def test_marker_motion_from_arrays_runs_every_method():
+    t = np.linspace(0, 2 * np.pi, 120)
+    pos = np.stack(
+        [np.stack([np.cos(t + k), np.sin(t + k), 0.1 * k + 0 * t], axis=-1) for k in range(6)], axis=1
+    )
+    measured = np.ones((120, 6), dtype=bool)
+    measured[10:20, 2] = False
+    m = MarkerMotion.from_arrays(pos, 60, measured=measured, up_axis=2, unit="m")
+    for name in METHODS:
+        r = keyposer.extract(m, name, count=8)
+        assert r.count == 8
+        metrics = keyposer.evaluate(m, r.keyframes)
+        assert metrics.mean_angle_error_deg is None and np.isfinite(metrics.mean_position_error)
