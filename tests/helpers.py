@@ -29,3 +29,10 @@ def chain_motion(n_frames: int = 50, n_joints: int = 5, seed: int = 0, fps: floa
         end_sites=np.array([n_joints - 1]),
         end_offsets=np.array([[0.0, 1.0, 0.0]]),
     )
+
+
+def batch_command(src, out, *args: str) -> list[str]:
+    """``keyposer batch SRC -o OUT ARGS...`` as a subprocess command."""
+    import sys
+
+    return [sys.executable, "-m", "keyposer.cli", "batch", str(src), "-o", str(out), *map(str, args)]

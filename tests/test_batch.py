@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from corpus import NO_SKELETON
+from helpers import batch_command
 from keyposer import Request
 from keyposer.batch import process_file, run_batch
 from keyposer.summary import COLUMNS, TIMING_COLUMNS
@@ -94,21 +95,7 @@ def test_killed_batch_resumes_to_the_same_summary(data, tmp_path):
     reference = tmp_path / "reference"
     run_batch([src], reference, Request("optimal", ratio=0.05), workers=1)
     out = tmp_path / "out"
-    cmd = [
-        sys.executable,
-        "-m",
-        "keyposer.cli",
-        "batch",
-        str(src),
-        "-o",
-        str(out),
-        "--method",
-        "optimal",
-        "--ratio",
-        "0.05",
-        "--workers",
-        "1",
-    ]
+    cmd = batch_command(src, out, "--method", "optimal", "--ratio", "0.05", "--workers", "1")
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     # Kill it as soon as the first file is written (polling every 2 ms): the
     # other seven take far longer than that, so the kill lands mid-batch.
@@ -259,3 +246,34 @@ def test_a_terminated_worker_removes_the_file_it_was_writing(tmp_path):
     proc.join(30)
     assert proc.exitcode == 128 + signal.SIGTERM
     assert not tmp.exists()
+
+
+def _listening_ports() -> set[int]:
+    ports = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            local, state = line.split()[1], line.split()[3]
+            if state == "0A":  # LISTEN
+                ports.add(int(local.rsplit(":", 1)[1], 16))
+    return ports
+
+
+def test_the_local_dask_cluster_is_private():
+    """TLS with a temporary certificate: a client without it cannot connect; no dashboard on 8787."""
+    from dask.distributed import Client
+
+    from keyposer.batch import _private_local_cluster
+
+    before = _listening_ports()
+    client, cluster = _private_local_cluster(1)
+    try:
+        assert cluster.scheduler_address.startswith("tls://127.0.0.1:")
+        assert client.submit(sum, [1, 2]).result() == 3
+        assert 8787 not in _listening_ports() - before
+        with pytest.raises((OSError, TypeError, ValueError)):
+            Client(cluster.scheduler_address, timeout="3s")  # no certificate
+        with pytest.raises(OSError):
+            Client(cluster.scheduler_address.replace("tls://", "tcp://"), timeout="3s")
+    finally:
+        client.close()
+        cluster.close()

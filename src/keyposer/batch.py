@@ -575,6 +575,13 @@ def run_batch(
             run_local(sub, workers or os.cpu_count() or 1, on_row, _task_fn)
     except KeyboardInterrupt:
         interrupted = True
+        # A file whose keys were written just as the signal came may not have sent its row:
+        # its keys file carries the row (written last, atomically), so nothing finished is lost.
+        for i in todo:
+            if rows[i] is None:
+                row = finished_row(tasks[i])
+                if row is not None:
+                    rows[i] = row
     finally:
         signal.signal(signal.SIGTERM, previous_term)
         progress.close()

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import functools
 import io
+import os
 import sys
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -32,10 +34,17 @@ STDOUT = "-"
 
 
 class _OneLineErrors(click.Group):
-    """click's usage errors as keyposer's: one line on stderr, exit status 2; Ctrl-C is 130."""
+    """click's usage errors as keyposer's: one line on stderr, exit status 2; Ctrl-C is 130.
+
+    Libraries' warnings are not the user's business (keyposer reports what a
+    reader forgave as the motion's own warnings), and an internal error (a bug)
+    is one line too, with exit status 1 (``KEYPOSER_DEBUG=1`` shows the traceback).
+    """
 
     def main(self, *args: Any, **kwargs: Any) -> Any:  # type: ignore[override]
         kwargs["standalone_mode"] = False
+        warnings.simplefilter("ignore")
+        np.seterr(all="ignore")
         try:
             return super().main(*args, **kwargs)
         except click.UsageError as e:
@@ -50,6 +59,12 @@ class _OneLineErrors(click.Group):
         except (click.Abort, KeyboardInterrupt):
             click.echo("keyposer: interrupted", err=True)
             sys.exit(130)
+        except Exception as e:
+            if os.environ.get("KEYPOSER_DEBUG"):
+                raise
+            what = str(e).splitlines()[0] if str(e) else ""
+            click.echo(f"keyposer: internal error: {type(e).__name__}: {what} (please report it)", err=True)
+            sys.exit(1)
 
 
 def _fail_cleanly(fn: Callable[..., Any]) -> Callable[..., Any]:

@@ -28,7 +28,9 @@ def keys_document(motion: AnyMotion, result: Result) -> dict[str, Any]:
         "skeleton": motion.skeleton_source if isinstance(motion, Motion) else None,
         "request": result.request.to_dict(),
         "method": result.method,
-        "keyframes": [int(k) for k in result.keyframes],
+        "keyframes": [int(k) for k in result.keyframes],  # 0 is the first frame read
+        "first_frame": motion.first_frame,  # the file's own number of frame 0 (a C3D file's may be 833)
+        "file_frame_numbers": [motion.first_frame + int(k) for k in result.keyframes],
         "times_s": [float(k) / motion.fps for k in result.keyframes],
         "compression_percent": 100.0 * result.count / motion.n_frames,
         "diagnostics": to_jsonable(result.diagnostics.to_dict()),

@@ -11,6 +11,7 @@ from ..errors import MotionFileError
 from ..motion import AnyMotion, Motion
 from .asfamc import find_asf, read_asf, read_asfamc
 from .bvh import read_bvh, write_bvh
+from .plausible import check_fps, check_motion
 
 MOTION_SUFFIXES = (".bvh", ".amc", ".c3d")
 
@@ -37,21 +38,25 @@ def load(
             message names the file, the line or frame, and what is wrong.
     """
     path = Path(path)
-    if fps is not None and not (fps > 0):
-        raise MotionFileError(path, f"frame rate must be positive, got {fps}")
+    if fps is not None:
+        fps = check_fps(path, fps)
     if path.is_dir():
         raise MotionFileError(path, "is a folder, not a motion file (batch takes folders)")
     if not path.is_file():
         raise MotionFileError(path, "no such file" if not path.exists() else "not a regular file")
     suffix = path.suffix.lower()
+    if asf is not None and suffix != ".amc":
+        raise MotionFileError(path, "--asf gives the skeleton of an .amc file; this file is not one")
+    if unit is not None and suffix in (".amc", ".c3d"):
+        raise MotionFileError(path, f"--unit is for BVH files, which do not say theirs; {suffix} files do")
     if suffix == ".bvh":
-        return read_bvh(path, fps=fps, unit=unit)
+        return check_motion(read_bvh(path, fps=fps, unit=unit))
     if suffix == ".amc":
-        return read_asfamc(path, asf=asf, fps=fps)
+        return check_motion(read_asfamc(path, asf=asf, fps=fps))
     if suffix == ".c3d":
         from .c3d import read_c3d
 
-        return read_c3d(path, fps=fps)
+        return check_motion(read_c3d(path, fps=fps))
     if suffix == ".asf":
         raise MotionFileError(path, "an ASF file is a skeleton without motion: give its .amc file")
     raise MotionFileError(

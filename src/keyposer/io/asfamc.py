@@ -299,7 +299,7 @@ def _amc_values_fast(body: str, layout: list[tuple[str, int]]) -> np.ndarray | N
     try:
         np.asarray(table[:, 0], dtype=np.int64)
         return np.asarray(table[:, num_cols], dtype=np.float64)
-    except ValueError:
+    except (ValueError, OverflowError):  # the slow path finds the line at fault
         return None
 
 
@@ -469,12 +469,18 @@ _SUBJECT = re.compile(r"^([^_\-. ]+)")
 
 
 def find_asf(amc: str | Path) -> Path:
-    """The ASF skeleton for an AMC file, found beside it.
+    """The ASF skeleton for an AMC file, found beside it (see :func:`find_asf_and_rule`)."""
+    return find_asf_and_rule(amc)[0]
+
+
+def find_asf_and_rule(amc: str | Path) -> tuple[Path, str | None]:
+    """The ASF skeleton for an AMC file, found beside it, and a warning when the rule was weak.
 
     Tried in order: the same file name; the one ASF with the same subject
     prefix (CMU: ``07_01-walk.amc`` -> ``07-walk.asf``); the ASF whose name is
     the longest prefix of the AMC's (``charleston1.amc`` -> ``charleston.asf``);
-    the only ASF in the folder.
+    the only ASF in the folder, with a warning, unless both names carry CMU
+    subject numbers that differ (``03_01.amc`` is never paired with ``07.asf``).
     """
     amc = Path(amc)
     folder = amc.parent if str(amc.parent) else Path(".")
@@ -487,31 +493,50 @@ def find_asf(amc: str | Path) -> Path:
     stem = amc.stem.lower()
     same = [p for p in asfs if p.stem.lower() == stem]
     if same:
-        return same[0]
+        return same[0], None
     subject = _SUBJECT.match(stem)
     if subject:
         matches = [
             p for p in asfs if (m := _SUBJECT.match(p.stem.lower())) and m.group(1) == subject.group(1)
         ]
         if len(matches) == 1:
-            return matches[0]
+            return matches[0], None
     prefixes = [p for p in asfs if stem.startswith(p.stem.lower())]
     if prefixes:
-        return max(prefixes, key=lambda p: len(p.stem))
-    if len(asfs) == 1:
-        return asfs[0]
+        return max(prefixes, key=lambda p: len(p.stem)), None
+    other = _SUBJECT.match(asfs[0].stem.lower()) if len(asfs) == 1 else None
+    cmu_mismatch = (
+        subject is not None
+        and other is not None
+        and subject.group(1).isdigit()
+        and other.group(1).isdigit()
+        and subject.group(1) != other.group(1)
+    )
+    if len(asfs) == 1 and not cmu_mismatch:
+        return asfs[0], (
+            f"skeleton {asfs[0].name} paired only because it is the one ASF in the folder; "
+            "pass --asf to be sure"
+        )
     tried = (
         f"same name ({amc.stem}.asf), same subject prefix "
         f"({subject.group(1) if subject else '?'}*.asf), an ASF named as a prefix of the file, "
         f"the only ASF in {folder}"
     )
     found = f"found {len(asfs)} ASF files there" if asfs else "found no ASF file there"
+    if cmu_mismatch:
+        found = f"the one ASF there, {asfs[0].name}, is another CMU subject's"
     raise MotionFileError(amc, f"no skeleton found: tried {tried}; {found}. Pass one with --asf PATH")
 
 
 def read_asfamc(amc: str | Path, asf: str | Path | None = None, fps: float | None = None) -> Motion:
     """Read an AMC file with its ASF (found beside it unless given)."""
-    asf_path = Path(asf) if asf is not None else find_asf(amc)
+    weak = None
+    if asf is not None:
+        asf_path = Path(asf)
+    else:
+        asf_path, weak = find_asf_and_rule(amc)
     motion = read_amc(amc, read_asf(asf_path), fps=fps)
     motion.skeleton_source = str(asf_path)
+    if weak:
+        motion.warnings.append(weak)
     return motion

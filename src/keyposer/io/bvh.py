@@ -19,6 +19,7 @@ from ..errors import MotionFileError
 from ..motion import MM_PER_UNIT, Motion
 from ..rotations import euler_to_quat, sign_consistent
 from .atomic import atomic_write_text
+from .plausible import MAX_FPS, MIN_FPS
 
 _ROT = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
 _POS = {"Xposition": 0, "Yposition": 1, "Zposition": 2}
@@ -271,6 +272,12 @@ def read_bvh(path: str | Path, fps: float | None = None, unit: str | None = None
                 path, f"frame time {tm.group(1)} is not a positive number of seconds", line=time_no
             )
         fps = 1.0 / frame_time
+        if not (MIN_FPS <= fps <= MAX_FPS):
+            raise MotionFileError(
+                path,
+                f"Frame Time {tm.group(1)} s is {fps:g} frames per second, outside {MIN_FPS:g} to {MAX_FPS:g} (pass --fps)",
+                line=time_no,
+            )
     data = text[pos:]
     width = sum(len(c) for c in header.channels)
     first_data_line = line_no + 1

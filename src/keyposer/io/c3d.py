@@ -43,6 +43,17 @@ def fill_gaps(positions: np.ndarray, valid: np.ndarray) -> np.ndarray:
     return out
 
 
+def _distinct_notes(caught) -> list[str]:
+    """The c3d package's warnings, each once with its count; its chatter about optional parts left out."""
+    quiet = ("DESCRIPTIONS", "No analog data")
+    counts: dict[str, int] = {}
+    for w in caught:
+        text = str(w.message)
+        if not any(q in text for q in quiet):
+            counts[text] = counts.get(text, 0) + 1
+    return [f"c3d: {text}" + (f" ({n} times)" if n > 1 else "") for text, n in counts.items()]
+
+
 def up_axis_of(positions: np.ndarray) -> int:
     """The axis along which the marker cloud is tallest (median over frames)."""
     return int(np.argmax(np.median(np.ptp(positions, axis=1), axis=0)))
@@ -63,21 +74,26 @@ def read_c3d(path: str | Path, fps: float | None = None) -> MarkerMotion:
             _check_header(path, fh.read(512), size)
             fh.seek(0)
             notes: list[str] = []
-            with _warnings.catch_warnings(record=True) as caught:
+            frames: list[tuple[int, np.ndarray]] = []
+            where = "in its header or parameters"
+            with _warnings.catch_warnings(record=True) as caught, np.errstate(all="ignore"):
                 _warnings.simplefilter("always")
                 reader = c3d.Reader(fh)
                 n_markers = int(reader.point_used)
                 if n_markers <= 0:
                     raise MotionFileError(path, "the file holds no 3D points (markers)")
-                frames = [(int(i), points[:, :4].astype(np.float64)) for i, points, _ in reader.read_frames()]
-            quiet = ("DESCRIPTIONS", "No analog data")  # c3d's chatter about optional parts
-            notes += [f"c3d: {w.message}" for w in caught if not any(q in str(w.message) for q in quiet)]
+                where = f"at frame {int(reader.first_frame)}"
+                for i, points, _ in reader.read_frames():
+                    frames.append((int(i), points[:, :4].astype(np.float64)))
+                    where = f"after frame {int(i)}"
+            notes += _distinct_notes(caught)
     except MotionFileError:
         raise
     except OSError as e:
         raise MotionFileError(path, f"cannot read: {e.strerror or e}") from None
     except Exception as e:  # the c3d package on corrupt bytes raises almost anything
-        raise MotionFileError(path, f"corrupt or truncated C3D file: {type(e).__name__}: {e}") from None
+        detail = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise MotionFileError(path, f"corrupt or truncated C3D data {where}: {detail}") from None
     if not frames:
         raise MotionFileError(path, "the file holds no frames")
     declared = int(reader.last_frame) - int(reader.first_frame) + 1
