@@ -216,6 +216,66 @@ def concatenated(n_frames: int) -> Motion:
     return base.with_frames(rot, np.concatenate(trans)[:n_frames])
 
 
+def wide_chain(n_joints: int, n_frames: int) -> Motion:
+    """A smooth random chain of many joints (a face rig's or a dense marker set's width)."""
+    from keyposer.rotations import euler_to_quat
+
+    rng = np.random.default_rng(n_joints)
+    t = np.linspace(0, 1, n_frames)[:, None, None]
+    angles = 30.0 * np.sin(
+        2 * np.pi * rng.uniform(0.5, 3, (1, n_joints, 3)) * t + rng.uniform(0, 6, (1, n_joints, 3))
+    )
+    offsets = np.zeros((n_joints, 3))
+    offsets[1:, 1] = 1.0
+    root = np.column_stack([np.linspace(0, 2, n_frames), np.ones(n_frames), np.zeros(n_frames)])
+    return Motion.from_arrays(
+        np.arange(n_joints) - 1, offsets, root, 120, quaternions=euler_to_quat(angles, "ZYX")
+    )
+
+
+def bench_wide() -> list[Table]:
+    """Issue 13: no method worse than linear in joints; near-optimal within a few times optimal."""
+    t = Table(
+        "Wide skeletons (600 frames, k = 5%): seconds, best of 3",
+        ["joints", "near-optimal", "optimal", "near / optimal", "target", "near-optimal per joint vs 1,000"],
+    )
+    base = None
+    for joints in (1000, 2000, 4000):
+        m = wide_chain(joints, 600)
+        near = best_of(lambda m=m: keyposer.extract(m, "near-optimal", count=30), repeat=3)
+        opt = best_of(lambda m=m: keyposer.extract(m, "optimal", count=30), repeat=3)
+        per_joint = near / joints
+        base = base or per_joint
+        ratio = near / opt
+        t.add(joints, near, opt, ratio, f"<= 3x optimal: {verdict(ratio / 3, ratio <= 3)}", per_joint / base)
+    return [t]
+
+
+def bench_budget() -> list[Table]:
+    """Issue 13: an error budget costs at most about 2x a fixed count (the count it finds)."""
+    m5 = concatenated(5000)
+    t = Table(
+        f"--max-error 1% against --count at the count it finds ({m5.n_frames} frames), best of 3",
+        ["method", "keys", "trials", "budget s", "count s", "budget / count", "target"],
+    )
+    for name in ("near-optimal", "optimal", "curve", "isodata", "uniform"):
+        found = keyposer.extract(m5, name, max_error="1%")
+        assert found.budget_search is not None
+        budget_s = best_of(lambda name=name: keyposer.extract(m5, name, max_error="1%"), repeat=3)
+        count_s = best_of(lambda name=name, k=found.count: keyposer.extract(m5, name, count=k), repeat=3)
+        ratio = budget_s / max(count_s, 1e-9)
+        t.add(
+            name,
+            found.count,
+            len(found.budget_search.tried),
+            budget_s,
+            count_s,
+            ratio,
+            verdict(ratio / 2, ratio <= 2),
+        )
+    return [t]
+
+
 def bench_methods() -> list[Table]:
     m5 = concatenated(5000)
     m50 = concatenated(50000)
@@ -379,13 +439,19 @@ def bench_corpus(docs: Path | None, speed_tables: list[Table]) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--docs", type=Path, help="write the Markdown report here (docs/benchmarks.md)")
-    ap.add_argument("--only", choices=["readers", "methods", "batch", "corpus"], help="run one part")
+    ap.add_argument(
+        "--only", choices=["readers", "methods", "wide", "budget", "batch", "corpus"], help="run one part"
+    )
     args = ap.parse_args(argv)
     tables: list[Table] = []
     if args.only in (None, "readers"):
         tables += bench_readers()
     if args.only in (None, "methods"):
         tables += bench_methods()
+    if args.only in (None, "wide"):
+        tables += bench_wide()
+    if args.only in (None, "budget"):
+        tables += bench_budget()
     if args.only in (None, "batch"):
         tables += bench_batch()
     for t in tables:

@@ -130,3 +130,17 @@ def test_on_a_short_motion_it_returns_optimal_s_selection(data):
         r = keyposer.extract(m, "near-optimal", ratio=ratio)
         assert r.diagnostics.exact is True
         assert np.array_equal(r.keyframes, keyposer.extract(m, "optimal", ratio=ratio).keyframes)
+
+
+def test_wide_skeletons_project_through_the_frame_gram_matrix():
+    """More coordinates than frames (1,000 joints, 60 frames): the projection comes from the
+    N x N Gram matrix, never a (3 x points)^2 one, and keeps the segment costs."""
+    m = chain_motion(n_frames=60, n_joints=1000, seed=4)
+    x, dims, points = no.reduced_positions(m)
+    assert points == 1000 and x.shape == (60, dims) and dims <= 60
+    full = SegmentCosts(m.points().reshape(60, -1))
+    small = SegmentCosts(x)
+    a, b = np.array([0, 3, 10, 20]), np.array([9, 40, 59, 21])
+    assert small.cost(a, b) == pytest.approx(full.cost(a, b), rel=1e-5)
+    r = keyposer.extract(m, "near-optimal", count=6)
+    assert np.array_equal(r.keyframes, keyposer.extract(m, "optimal", count=6).keyframes)

@@ -47,3 +47,18 @@ def test_sign_consistent_removes_flips():
     fixed = sign_consistent(flipped)
     assert np.all(np.sum(fixed[1:] * fixed[:-1], axis=1) > 0)
     assert np.allclose(quat_angle(fixed, q), 0.0, atol=1e-7)
+
+
+def test_slerp_between_keys_agrees_with_slerp_frame_by_frame():
+    from keyposer.reconstruct import interpolation_weights
+    from keyposer.rotations import normalize, slerp_between_keys
+
+    rng = np.random.default_rng(3)
+    q = sign_consistent(normalize(np.cumsum(rng.normal(size=(200, 6, 4)) * 0.2, axis=0)))
+    q[50:60] = q[50]  # nearly equal keys: the normalised linear branch
+    for keys in (np.array([0, 10, 55, 57, 199]), np.array([30]), np.array([5, 190]), np.arange(0, 200, 7)):
+        a, b, frac = interpolation_weights(keys, 200)
+        segment = np.clip(np.searchsorted(keys, np.arange(200), side="right") - 1, 0, max(len(keys) - 2, 0))
+        fast = slerp_between_keys(q[keys], segment, frac)
+        ref = slerp(q[a], q[b], np.broadcast_to(frac[:, None], a.shape + (6,)))
+        assert np.allclose(fast, ref, atol=1e-12)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+import sys
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -52,38 +54,78 @@ class Result:
         return len(self.keyframes)
 
 
+SLOPE = 1.7  # error ~ k^-SLOPE: the first steps of a budget search, before two trials measure it
+
+
 def smallest_count_within(
-    select_at: Callable[[int], Selection], n_frames: int, budget: float, evaluator: Evaluator
+    select_at: Callable[[int], Selection],
+    n_frames: int,
+    budget: float,
+    evaluator: Evaluator,
+    progress: bool = False,
+    start: int | None = None,
 ) -> tuple[Selection, list[tuple[int, float]]]:
     """Fewest key-frames whose mean position error is within ``budget``.
 
-    Doubles the count from 2 until the budget is met, then bisects between the
-    last two counts tried. Bisection assumes the error falls as the count
-    grows; where a method is not monotone, the count returned still meets the
-    budget but may not be the smallest.
+    A root search on the count, each trial a full selection and evaluation.
+    The error of interpolating between ``k`` keys falls roughly as a power of
+    ``k`` (``k^-2`` for smooth motion), so each next count is where the line
+    through the last two trials crosses the budget in log-log coordinates
+    (regula falsi, with a bisection whenever the same end moves twice): a
+    handful of trials from a first guess (``start``, else 2% of the frames)
+    instead of the dozen of doubling and bisecting. The answer ``k`` meets the budget and
+    ``k - 1`` (when tried, as it is unless ``k`` is 1 or 2) does not. Where a
+    method is not monotone in ``k`` the count still meets the budget but may
+    not be the smallest.
     """
+    from tqdm import tqdm
+
     n = n_frames
     tried: list[tuple[int, float]] = []
     cache: dict[int, tuple[Selection, float]] = {}
+    bar = tqdm(desc="error budget: counts tried", unit="count", delay=2.0, leave=False, disable=not progress)
 
-    def trial(k: int) -> tuple[Selection, float]:
+    def error_at(k: int) -> float:
         if k not in cache:
             sel = select_at(k)
-            err = evaluator.mean_error(sel.keyframes)
-            cache[k] = (sel, err)
-            tried.append((k, err))
-        return cache[k]
+            cache[k] = (sel, evaluator.mean_error(sel.keyframes))
+            tried.append((k, cache[k][1]))
+            bar.update()
+        return cache[k][1]
 
-    lo, hi = 1, min(2, n)
-    while trial(hi)[1] > budget and hi < n:
-        lo, hi = hi, min(n, hi * 2)
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        if trial(mid)[1] <= budget:
-            hi = mid
+    fewest = min(2, n)  # the fewest keys a method returns
+    first = start if start is not None else round(0.02 * n)
+    low, high = fewest - 1, min(n, max(fewest, first))  # low fails (or is below fewest), high meets
+    k = high
+    while error_at(k) > budget and k < n:  # walk up along the power law until the budget is met
+        low = k
+        k = min(n, max(k + 1, math.ceil(k * (error_at(k) / budget) ** (1 / SLOPE))))
+    high = k
+    while low < fewest <= high - 1 and error_at(high) <= budget:  # walk down until a count fails
+        k = max(fewest, min(high - 1, math.floor(high * (error_at(high) / budget) ** (1 / SLOPE))))
+        if start is not None and len(tried) == 1:
+            k = high - 1  # a good first guess: its neighbour is the likeliest answer
+        if error_at(k) > budget:
+            low = k
         else:
-            lo = mid
-    return trial(hi)[0], tried
+            high = k
+    same_end, last = 0, ""
+    while high - low > 1:  # regula falsi in log-log, bisection when one end sticks
+        e_low, e_high = error_at(low), error_at(high)
+        guess = (low + high) / 2
+        if same_end < 2 and e_low > budget >= e_high > 0:
+            slope = math.log(e_high / e_low) / math.log(high / low)
+            if slope < 0:
+                guess = math.exp(math.log(low) + math.log(budget / e_low) / slope)
+        k = min(high - 1, max(low + 1, math.ceil(guess)))
+        end = "high" if error_at(k) <= budget else "low"
+        same_end, last = (same_end + 1 if end == last else 0), end
+        if end == "high":
+            high = k
+        else:
+            low = k
+    bar.close()
+    return cache[high][0], tried
 
 
 def extract(
@@ -94,6 +136,7 @@ def extract(
     ratio: float | None = None,
     max_error: float | str | None = None,
     options: Mapping[str, Any] | None = None,
+    progress: bool = False,
 ) -> Result:
     """Choose key-frames of ``motion``.
 
@@ -105,8 +148,9 @@ def extract(
         ratio: this fraction of the frames (rounded).
         max_error: the fewest key-frames whose mean position error is at most
             this: file units, ``"N mm"``, ``"N cm"``, ``"N m"`` or ``"N%"`` of body height.
-        options: the method's options by name (``keyposer extract --method NAME
-            --help-options`` lists them); unknown names and bad values raise.
+        options: the method's options by name (``keyposer methods NAME`` lists
+            them); unknown names and bad values raise.
+        progress: show a bar on stderr while an error budget search runs (after 2 s).
 
     Returns:
         A :class:`Result` with sorted ``keyframes``, the validated ``request``,
@@ -125,8 +169,21 @@ def extract(
     search = None
     if request.max_error is not None:
         budget = request.max_error.in_file_units(motion)
+        evaluator = Evaluator(motion)
+        show = progress and sys.stderr.isatty()
+        guess = None
+        if spec.budget_stand_in is not None:  # search with a fast stand-in, then confirm with the method
+            stand_in = METHODS[spec.budget_stand_in]
+            sel, _ = smallest_count_within(
+                lambda c: stand_in.select(motion, c, stand_in.options()),
+                motion.n_frames,
+                budget,
+                evaluator,
+                show,
+            )
+            guess = len(sel.keyframes)
         sel, tried = smallest_count_within(
-            lambda c: spec.select(motion, c, request.options), motion.n_frames, budget, Evaluator(motion)
+            lambda c: spec.select(motion, c, request.options), motion.n_frames, budget, evaluator, show, guess
         )
         search = BudgetSearch(request.max_error, budget, tuple(tried))
     else:
@@ -153,8 +210,6 @@ def compare(
 ) -> list[Comparison]:
     """Every method (or ``methods``) at the count, ratio or budget of ``request``, one row each;
     ``request``'s own method runs with its options, the others with their defaults."""
-    import sys
-
     from tqdm import tqdm
 
     evaluator = evaluator or Evaluator(motion)

@@ -15,7 +15,7 @@ from typing import overload
 import numpy as np
 
 from .motion import AnyMotion, MarkerMotion, Motion
-from .rotations import slerp
+from .rotations import slerp, slerp_between_keys
 
 
 def check_keyframes(keyframes: np.ndarray | list[int], n_frames: int) -> np.ndarray:
@@ -56,9 +56,10 @@ def reconstruct(motion: AnyMotion, keyframes: np.ndarray | list[int]) -> AnyMoti
     if isinstance(motion, MarkerMotion):
         w3 = frac[:, None, None]
         return motion.with_positions((1 - w3) * motion.positions[a] + w3 * motion.positions[b])
-    rot = slerp(
-        motion.rotations[a], motion.rotations[b], np.broadcast_to(frac[:, None], a.shape + (motion.n_joints,))
+    segment = np.clip(
+        np.searchsorted(keys, np.arange(motion.n_frames), side="right") - 1, 0, max(len(keys) - 2, 0)
     )
+    rot = slerp_between_keys(motion.rotations[keys], segment, frac)
     w = frac[:, None]
     root = (1 - w) * motion.root_translation[a] + w * motion.root_translation[b]
     trans = None

@@ -138,6 +138,35 @@ def slerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray) -> np.ndarray:
     return normalize(w0 * q0 + w1 * q1)
 
 
+def slerp_between_keys(keys: np.ndarray, segment: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """:func:`slerp` of whole motions, by segments: ``(N, J, 4)`` from the key rotations
+    ``keys`` ``(K, J, 4)``, each frame's ``segment`` (it lies between keys ``s`` and ``s + 1``)
+    and its fraction ``t`` ``(N,)`` of the way.
+
+    The angle between two keys is the same for every frame of their segment, so
+    the arc cosine and the short-way flip are computed once per segment and
+    joint, not once per frame; per frame remain two sines and a weighted sum.
+    Agrees with :func:`slerp` frame by frame (``tests/test_rotations.py``).
+    """
+    if len(keys) == 1:
+        return np.broadcast_to(keys, (len(segment),) + keys.shape[1:]).copy()
+    q0, q1 = keys[:-1], keys[1:]
+    dot = np.einsum("kji,kji->kj", q0, q1)
+    q1 = np.where((dot < 0.0)[..., None], -q1, q1)
+    dot = np.abs(dot)
+    close = dot > 0.9995
+    theta = np.arccos(np.clip(dot, -1.0, 1.0))
+    inv_sin = 1.0 / np.where(close, 1.0, np.sin(theta))
+    th, inv, near = theta[segment], inv_sin[segment], close[segment]  # (N, J)
+    tt = np.asarray(t, dtype=np.float64)[:, None]
+    w0 = np.where(near, 1.0 - tt, np.sin((1.0 - tt) * th) * inv)
+    w1 = np.where(near, tt, np.sin(tt * th) * inv)
+    out = w0[..., None] * q0[segment] + w1[..., None] * q1[segment]
+    if near.any():  # normalised linear interpolation where the keys nearly coincide
+        out[near] = normalize(out[near])
+    return out
+
+
 def quat_angle(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
     """Geodesic angle (radians) between rotations, sign-independent."""
     dot = np.abs(np.sum(q0 * q1, axis=-1))

@@ -51,6 +51,9 @@ class MethodSpec:
     options: type[MethodOptions]
     select: Callable[[AnyMotion, int | None, Any], Selection]
     chooses_count: bool = False  # can run without a count
+    # a faster method whose count for an error budget is close to this one's: the budget
+    # search runs on it first and confirms with this method around its count
+    budget_stand_in: str | None = None
 
     def parse_options(self, values: dict[str, Any] | None = None) -> MethodOptions:
         return self.options.from_mapping(values)

@@ -95,4 +95,5 @@ SPEC = MethodSpec(
     "the exact optimum of the interpolation proxy (squared linear interpolation of positions), by dynamic programming",
     Options,
     select,
+    budget_stand_in="near-optimal",  # within 0.1% of optimal's objective: nearly the same count
 )
