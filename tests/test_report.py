@@ -154,9 +154,33 @@ def test_viewer_in_headless_chromium(report_dir):
         assert before != after, "the viewer did not draw anything new while playing"
         page.eval_on_selector("#frame", "el => { el.value = '200'; el.dispatchEvent(new Event('input')); }")
         assert page.inner_text("#frame-label").startswith("frame 200 ")
+        page.keyboard.press(".")  # the next key-frame
+        assert page.inner_text("#frame-label").endswith("key-frame")
         page.select_option("#mode", "overlay")
         page.eval_on_selector("#yaw", "el => { el.value = '120'; el.dispatchEvent(new Event('input')); }")
         ARTIFACTS.mkdir(exist_ok=True)
         page.screenshot(path=str(ARTIFACTS / "report-viewer.png"), full_page=True)
         browser.close()
     assert errors == [], errors
+
+
+def test_the_viewer_of_a_long_motion_can_show_every_key(data):
+    """Past MAX_VIEWER_FRAMES frames the viewer shows every n-th frame, and every key-frame."""
+    from keyposer.report import MAX_VIEWER_FRAMES, viewer_data
+
+    m = keyposer.load(data / "cmu_bvh__assimp_via_keenon_nimblephysics/01_03.bvh")
+    assert m.n_frames > MAX_VIEWER_FRAMES
+    keys = keyposer.extract(m, "uniform", count=333).keyframes  # mostly odd frames, off the stride
+    d = viewer_data(m, keys)
+    assert d["stride"] == 2 and set(keys) <= set(d["frames"]) and d["frames"][-1] == m.n_frames - 1
+    assert d["frames"] == sorted(set(d["frames"]))
+
+
+def test_a_rewritten_report_folder_keeps_no_stale_figure(data, tmp_path):
+    out = tmp_path / "r"
+    assert run("report", data / WALK, "-o", out, "--method", "isodata").exit_code == 0
+    assert (out / "isodata-step1.png").is_file()
+    assert run("report", data / WALK, "-o", out, "--method", "uniform", "--count", "9").exit_code == 0
+    assert not (out / "isodata-step1.png").exists()
+    page = (out / "index.html").read_text()
+    assert str(data) not in page  # no absolute path of the input in the page

@@ -308,7 +308,7 @@ def extract_cmd(
     request = build_request(method, count, ratio, max_error, settings)
     _outputs([output], [file, asf])
     motion = _reading(asf, fps, unit).load(file)
-    result = extract(motion, request)
+    result = extract(motion, request, progress=True)
     doc = keys_document(motion, result)
     _notes(result.notes)
     if output is not None and str(output) == STDOUT:
@@ -487,7 +487,7 @@ def reduce_cmd(
             file,
             "a C3D marker motion has no skeleton to write as BVH: use extract -o KEYS.json, or export --positions",
         )
-    result = extract(motion, request)
+    result = extract(motion, request, progress=True)
     _notes(result.notes)
     reduce_motion(motion, result, output, reconstructed)
     click.echo(

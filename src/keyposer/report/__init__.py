@@ -28,7 +28,7 @@ from ..motion import AnyMotion, MarkerMotion, Motion
 from ..reconstruct import reconstruct
 from ..request import Request
 from ..summary import summary_row, to_csv
-from .figures import display_points, error_over_time, isodata_step1, pose_sheet, skeleton_edges
+from .figures import display_points, error_over_time, isodata_step1, playback, pose_sheet, skeleton_edges
 
 MAX_VIEWER_FRAMES = 2400  # longer motions are shown every n-th frame in the viewer
 
@@ -49,9 +49,8 @@ def _float32_b64(a: np.ndarray) -> str:
 def viewer_data(motion: AnyMotion, keyframes: np.ndarray) -> dict[str, Any]:
     """What the viewer plays: positions of the original and the rebuilt motion."""
     stride = max(1, int(np.ceil(motion.n_frames / MAX_VIEWER_FRAMES)))
-    frames = np.arange(0, motion.n_frames, stride)
-    if frames[-1] != motion.n_frames - 1:
-        frames = np.append(frames, motion.n_frames - 1)
+    # every n-th frame of a long motion, and always every key-frame and the last frame
+    frames = np.union1d(np.arange(0, motion.n_frames, stride), np.append(keyframes, motion.n_frames - 1))
     original = display_points(motion[frames])
     rebuilt = display_points(reconstruct(motion, keyframes)[frames])
     height = motion.height()
@@ -94,7 +93,7 @@ def write_report(
     steps = tqdm(
         total=4 + len(others), desc="report", disable=not (progress and sys.stderr.isatty()), leave=False
     )
-    result = extract(motion, request)
+    result = extract(motion, request, progress=progress)
     evaluator = Evaluator(motion)
     rows = [Comparison(result, evaluator.evaluate(result.keyframes))]
     steps.update()
@@ -104,8 +103,9 @@ def write_report(
         steps.update()
     curves = {r.result.method: r.metrics.per_frame for r in rows}
     keys = {r.result.method: r.result.keyframes for r in rows}
+    _remove_stale_figures(out_dir)
     figures = [("error.png", "Reconstruction error per frame")]
-    error_over_time(motion, curves, keys, out_dir / "error.png")
+    error_over_time(motion, curves, keys, out_dir / "error.png", request.method)
     pose_sheet(motion, result.keyframes, out_dir / "poses.png", request.method)
     figures.append(("poses.png", "Key poses"))
     diag = result.diagnostics
@@ -125,6 +125,15 @@ def write_report(
     steps.update()
     steps.close()
     return result
+
+
+FIGURES = ("error.png", "poses.png", "isodata-step1.png")  # every figure a report may hold
+
+
+def _remove_stale_figures(out_dir: Path) -> None:
+    """A report folder written again holds only this run's figures."""
+    for name in FIGURES:
+        (out_dir / name).unlink(missing_ok=True)
 
 
 def _fmt(v: Any) -> str:
@@ -151,15 +160,21 @@ def _page(motion: AnyMotion, result: Result, rows: list[Comparison], figures, gr
         (f"mean error ({unit.label})", lambda r: err(r.metrics, "mean_position_error")),
         (f"worst frame ({unit.label})", lambda r: err(r.metrics, "max_frame_position_error")),
         ("angle error (deg)", lambda r: r.metrics.mean_angle_error_deg),
-        ("selection (s)", lambda r: r.result.seconds),
+        ("selection (ms)", lambda r: f"{r.result.seconds * 1000:.1f}"),
     ]
-    table = "".join("<tr>" + "".join(f"<td>{_fmt(get(r))}</td>" for _, get in cols) + "</tr>\n" for r in rows)
+    table = "".join(
+        f"<tr{' class=chosen' if r.result.method == result.method else ''}>"
+        + "".join(f"<td>{_fmt(get(r))}</td>" for _, get in cols)
+        + "</tr>\n"
+        for r in rows
+    )
     head = "".join(f"<th>{e(h)}</th>" for h, _ in cols)
     figs = "".join(
         f'<figure><img src="{e(src)}" alt="{e(alt)}"><figcaption>{e(alt)}</figcaption></figure>\n'
         for src, alt in figures
     )
     mean_error = err(first, "mean_position_error")
+    what = "markers" if isinstance(motion, MarkerMotion) else "joints"
     return f"""<!DOCTYPE html>
 <html lang="en">
 <head>
@@ -175,16 +190,18 @@ canvas#viewer {{ border: 1px solid #ccc; background: #fff; cursor: grab; width: 
 canvas#timeline {{ width: 100%; max-width: 940px; cursor: pointer; }}
 .controls {{ display: flex; gap: 0.8rem; align-items: center; flex-wrap: wrap; margin: 0.4rem 0; }}
 .controls input[type=range]#frame {{ flex: 1; min-width: 200px; }}
+#frame-label {{ min-width: 28ch; white-space: nowrap; font-variant-numeric: tabular-nums; }}
 table {{ border-collapse: collapse; margin: 1rem 0; font-size: 0.9rem; }}
 th, td {{ border-bottom: 1px solid #ddd; padding: 0.25rem 0.6rem; text-align: right; }}
 th:first-child, td:first-child {{ text-align: left; }}
+tr.chosen td {{ font-weight: 600; background: #f3f7fb; }}
 figure {{ margin: 1.2rem 0; }} figure img {{ max-width: 100%; border: 1px solid #eee; }}
 figcaption {{ color: #555; font-size: 0.85rem; }}
 </style>
 </head>
 <body>
 <h1>keyposer report: <span id="file-name">{e(name)}</span></h1>
-<p class="meta">{e(str(motion.source or ""))}<br>{motion.n_frames} frames at {motion.fps:g} fps ({motion.duration:.2f} s),
+<p class="meta">{motion.n_frames} frames at {motion.fps:g} fps ({motion.duration:.2f} s),
 {f"{motion.n_markers} markers" if isinstance(motion, MarkerMotion) else f"{motion.n_joints} joints"}; <strong>{e(result.method)}</strong> kept {result.count} key-frames
 ({first.compression_percent:.2f}% of the frames); mean position error {_fmt(mean_error)} {e(unit.label)}.</p>
 
@@ -199,14 +216,15 @@ figcaption {{ color: #555; font-size: 0.85rem; }}
 <div class="controls">
   <label>View <select id="mode"><option value="side">side by side</option><option value="overlay">overlaid</option></select></label>
   <label>Orbit <input id="yaw" type="range" min="-180" max="180" value="35" aria-label="orbit angle (degrees)"></label>
-  <span>drag to orbit, scroll to zoom, space to play; floor grid: {e(grid_label)}; red ticks on the timeline are key-frames</span>
+  <span>drag to orbit, scroll to zoom, space to play, comma and full stop for the previous and next key-frame; floor grid: {e(grid_label)}; red ticks on the timeline are key-frames</span>
 </div>
 
 <h2>Summary</h2>
 <table><thead><tr>{head}</tr></thead><tbody>
 {table}</tbody></table>
-<p>Errors: distance between original and rebuilt joint positions (slerp between key-frames), averaged over joints;
-also in <a href="summary.csv">summary.csv</a>. Key-frames: <a href="keys.json">keys.json</a>.</p>
+<p>Errors: distance between the original and the rebuilt {what} ({e(playback(motion))}), averaged over {what};
+the chosen method's row is bold. <code>optimal</code> is optimal for its proxy (squared linear interpolation of
+positions), not for this error. Also in <a href="summary.csv">summary.csv</a>. Key-frames: <a href="keys.json">keys.json</a>.</p>
 
 <h2>Figures</h2>
 {figs}

@@ -30,31 +30,54 @@ def save(fig, path: Path) -> None:
     from ..io.atomic import atomic_write_bytes
 
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")  # legends outside the axes included
     _pyplot().close(fig)
     atomic_write_bytes(path, buf.getvalue())
 
 
+LINE_STYLES = ["-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (3, 1, 1, 1, 1, 1))]
+
+
+def playback(motion: AnyMotion) -> str:
+    """How key-frames are played back, in words, for captions."""
+    if isinstance(motion, MarkerMotion):
+        return "linear interpolation of marker positions between key-frames"
+    return "slerp of joint rotations between key-frames"
+
+
 def error_over_time(
-    motion: AnyMotion, curves: dict[str, np.ndarray], keys: dict[str, np.ndarray], path: Path
+    motion: AnyMotion, curves: dict[str, np.ndarray], keys: dict[str, np.ndarray], path: Path, chosen: str
 ) -> None:
-    """Per-frame reconstruction error, one line per method, key-frames marked."""
+    """Per-frame reconstruction error, one line per method (``chosen`` drawn thickest), and
+    each method's key-frames as a row of ticks under the curves."""
     plt = _pyplot()
     unit = error_unit(motion)
     t = np.arange(motion.n_frames) / motion.fps
-    fig, ax = plt.subplots(figsize=(10, 3.6))
-    for name, curve in curves.items():
-        line = ax.plot(t, curve * unit.scale, lw=1.2, label=f"{name} ({len(keys[name])} keys)")[0]
-        k = keys[name]
-        ax.plot(k / motion.fps, curve[k] * unit.scale, "|", ms=9, color=line.get_color())
-    ax.set_xlabel("time (s)")
+    fig, (ax, rug) = plt.subplots(
+        2, 1, figsize=(10, 3.2 + 0.22 * len(curves)), sharex=True,
+        gridspec_kw={"height_ratios": [4, 0.35 * len(curves)], "hspace": 0.06},
+    )  # fmt: skip
+    order = [chosen] + [name for name in curves if name != chosen]
+    for row, name in enumerate(order):
+        curve = curves[name]
+        style = LINE_STYLES[row % len(LINE_STYLES)]  # identical curves (optimal, near-optimal) stay visible
+        mine = name == chosen
+        label = f"{name} ({len(keys[name])} keys)" + (" - chosen" if mine else "")
+        line = ax.plot(
+            t, curve * unit.scale, lw=2.2 if mine else 1.1, ls=style, label=label, zorder=3 if mine else 2
+        )[0]
+        rug.vlines(keys[name] / motion.fps, row + 0.15, row + 0.85, color=line.get_color(), lw=1.0)
     ax.set_ylabel(f"mean position error ({unit.label})")
-    ax.set_title("Reconstruction error per frame (slerp from the key-frames); ticks mark key-frames")
+    ax.set_title(f"Reconstruction error per frame ({playback(motion)})")
     ax.set_xlim(0, max(t[-1], 1e-9))
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0)
+    rug.set_yticks(np.arange(len(order)) + 0.5, order, fontsize=7)
+    rug.set_ylim(len(order), 0)
+    rug.set_xlabel("time (s); ticks: each method's key-frames")
+    rug.tick_params(axis="y", length=0)
+    fig.align_ylabels([ax, rug])
     save(fig, path)
 
 

@@ -136,11 +136,17 @@
   function tick(now) {
     if (state.playing) {
       if (state.last !== null) {
-        state.acc += (now - state.last) / 1000 * D.fps / D.stride;
-        var steps = Math.floor(state.acc);
-        if (steps > 0) {
-          state.acc -= steps;
-          state.index = (state.index + steps) % F;
+        // play in time, not in shown frames: a long motion shows every n-th frame and every key
+        state.acc += (now - state.last) / 1000 * D.fps;
+        var target = D.frames[state.index] + state.acc, next = state.index;
+        while (next + 1 < F && D.frames[next + 1] <= target) { next++; }
+        if (next !== state.index) {
+          state.acc = target - D.frames[next];
+          state.index = next;
+          draw();
+        } else if (target > D.frames[F - 1]) {
+          state.acc = 0;
+          state.index = 0;
           draw();
         }
       }
@@ -188,6 +194,11 @@
     if (e.key === " ") { e.preventDefault(); setPlaying(!state.playing); }
     if (e.key === "ArrowRight") { state.index = Math.min(F - 1, state.index + 1); draw(); }
     if (e.key === "ArrowLeft") { state.index = Math.max(0, state.index - 1); draw(); }
+    if (e.key === "." || e.key === ",") {  // the next or the previous key-frame
+      var step = e.key === "." ? 1 : -1, i = state.index + step;
+      while (i >= 0 && i < F && !keySet[D.frames[i]]) { i += step; }
+      if (i >= 0 && i < F) { state.index = i; draw(); }
+    }
   });
 
   yawInput.value = String(Math.round(state.yaw * 180 / Math.PI));
