@@ -16,7 +16,7 @@ import pytest
 from corpus import NO_SKELETON
 from helpers import batch_command
 from keyposer import Request
-from keyposer.batch import process_file, run_batch
+from keyposer.batch import BatchError, process_file, run_batch
 from keyposer.summary import COLUMNS, TIMING_COLUMNS
 
 
@@ -277,3 +277,58 @@ def test_the_local_dask_cluster_is_private():
     finally:
         client.close()
         cluster.close()
+
+
+def test_an_output_folder_inside_the_inputs_is_not_read_back(data, tmp_path):
+    """--reduce writes BVH into OUTDIR; with OUTDIR inside the input folder, reruns and --resume work."""
+    src = tmp_path / "in"
+    src.mkdir()
+    (src / "walk.bvh").write_bytes((data / "peer_tests__OlafHaag_bvh-toolbox/walk01.bvh").read_bytes())
+    out = src / "out"
+    for extra in ([], ["--resume"], []):
+        r = subprocess.run(batch_command(src, out, "--count", "6", "--reduce", "--workers", "1", *extra),
+                           capture_output=True, text=True)  # fmt: skip
+        assert r.returncode == 0, r.stderr
+        assert r.stdout.startswith("1 of 1 files")
+    assert (out / "walk.bvh.keys.bvh").is_file()
+
+
+def test_output_names_do_not_depend_on_the_other_inputs(data, tmp_path):
+    a, b = tmp_path / "a" / "deep", tmp_path / "b"
+    a.mkdir(parents=True)
+    b.mkdir()
+    walk = (data / "peer_tests__OlafHaag_bvh-toolbox/walk01.bvh").read_bytes()
+    (a / "one.bvh").write_bytes(walk)
+    (b / "two.bvh").write_bytes(walk)
+    alone = run_batch([a], tmp_path / "o1", Request("uniform", count=4), workers=1)
+    both = run_batch([a, b], tmp_path / "o2", Request("uniform", count=4), workers=1)
+    assert [t.name for t in (tmp_path / "o1").glob("*.keys.json")] == ["one.bvh.keys.json"]
+    assert sorted(t.name for t in (tmp_path / "o2").glob("*.keys.json")) == [
+        "one.bvh.keys.json",
+        "two.bvh.keys.json",
+    ]
+    assert len(alone.rows) == 1 and len(both.rows) == 2
+    (b / "one.bvh").write_bytes(walk)
+    with pytest.raises(BatchError, match=r"would both write one\.bvh\.keys\.json"):
+        run_batch([a, b], tmp_path / "o3", Request("uniform", count=4), workers=1)
+
+
+def test_a_symlink_inside_outdir_that_leads_out_is_refused(data, tmp_path):
+    src = _small_corpus(data, tmp_path)
+    out, elsewhere = tmp_path / "out", tmp_path / "elsewhere"
+    out.mkdir()
+    elsewhere.mkdir()
+    (out / "walk01.bvh.report").symlink_to(elsewhere)
+    with pytest.raises(BatchError, match="leads outside the output folder"):
+        run_batch([src / "walk01.bvh"], out, Request("uniform", count=4), report=True, workers=1)
+    assert not list(elsewhere.iterdir())
+
+
+def test_summary_cells_are_never_spreadsheet_formulas(data, tmp_path, monkeypatch):
+    (tmp_path / "=HYPERLINK(1).bvh").write_bytes(
+        (data / "peer_tests__OlafHaag_bvh-toolbox/walk01.bvh").read_bytes()
+    )
+    monkeypatch.chdir(tmp_path)
+    run_batch(["=HYPERLINK(1).bvh"], Path("out"), Request("uniform", count=4), workers=1)
+    rows = (tmp_path / "out" / "summary.csv").read_text().splitlines()
+    assert rows[1].startswith("'=HYPERLINK(1).bvh,") and ",=" not in rows[1]

@@ -137,3 +137,24 @@ def test_malformed_bvh_gives_one_clear_error(tmp_path, mutate, message):
     with pytest.raises(MotionFileError, match=message) as e:
         keyposer.load(p)
     assert str(p) in str(e.value)
+
+
+def test_a_chain_deeper_than_the_recursion_limit_writes_and_reads_back(tmp_path):
+    import sys
+
+    import keyposer
+    from keyposer import Motion
+
+    joints = sys.getrecursionlimit() + 500
+    offsets = np.tile([0.0, 1.0, 0.0], (joints, 1))
+    offsets[5, 0] = 1.5e-11  # conversion noise: written as 0
+    m = Motion.from_arrays(
+        np.arange(joints) - 1, offsets, np.zeros((3, 3)), 120, euler_degrees=np.zeros((3, joints, 3))
+    )
+    path = tmp_path / "deep.bvh"
+    keyposer.save_bvh(m, path)
+    text = path.read_text()
+    assert "e-11" not in text and "Frame Time: 0.00833333333333" in text
+    back = keyposer.load(path)
+    assert back.n_joints == joints and np.array_equal(back.parents, m.parents)
+    assert back.fps == pytest.approx(120, rel=1e-10)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import stat
 import subprocess
 import sys
@@ -166,3 +167,51 @@ def test_batch_takes_the_reading_options(data, tmp_path):
     assert r.returncode == 0, r.stderr
     doc = json.loads((tmp_path / "b" / (amc.name + ".keys.json")).read_text())
     assert doc["fps"] == 60 and doc["skeleton"] == str(asf)
+
+
+def test_files_with_a_byte_order_mark_load(data, tmp_path):
+    for rel in (
+        WALK,
+        "cmu_asfamc__Visdoom_mocapPlayer/07_01-walk.amc",
+        "cmu_asfamc__Visdoom_mocapPlayer/07-walk.asf",
+    ):
+        (tmp_path / Path(rel).name).write_bytes(b"\xef\xbb\xbf" + (data / rel).read_bytes())
+    for name in ("walk01.bvh", "07_01-walk.amc"):
+        r = keyposer("info", tmp_path / name)
+        assert r.returncode == 0, r.stderr
+
+
+def test_evaluate_refuses_keys_made_for_another_motion(data, tmp_path):
+    keys = tmp_path / "keys.json"
+    assert keyposer("extract", data / WALK, "--count", "5", "-o", keys).returncode == 0
+    other = data / "cmu_bvh__SheffieldML_GPmat/10_01.bvh"
+    one_line_error(keyposer("evaluate", other, keys), "made for", "101 frames")
+    renamed = tmp_path / "renamed.bvh"
+    renamed.write_bytes((data / WALK).read_bytes())
+    r = keyposer("evaluate", renamed, keys)
+    assert r.returncode == 0 and "note:" in r.stderr and "was made for" in r.stderr
+
+
+@pytest.mark.parametrize(
+    ("edit", "words"),
+    [
+        (lambda t: re.sub(r"Frame Time:.*", "Frame Time: 1e-320", t), ["line 119", "frames per second"]),
+        (lambda t: t.replace("OFFSET 0 103.511 0", "OFFSET 0 1e200 0", 1), ["OFFSET of Hips", "1e+200"]),
+    ],
+)
+def test_absurd_numbers_are_refused_naming_where(data, tmp_path, edit, words):
+    text = (data / WALK).read_text()
+    bad = tmp_path / "bad.bvh"
+    bad.write_text(edit(text))
+    assert bad.read_text() != text
+    one_line_error(keyposer("info", bad), *words)
+
+
+@pytest.mark.parametrize("fps", ["inf", "1e309", "1e-300", "nan", "0"])
+def test_absurd_frame_rates_are_refused(data, fps):
+    one_line_error(keyposer("extract", data / WALK, "--fps", fps), "frame rate")
+
+
+def test_a_count_of_one_is_clamped_with_a_note(data):
+    r = keyposer("extract", data / WALK, "--count", "1")
+    assert r.returncode == 0 and "note: asked for 1 key-frame; 2 is the fewest" in r.stderr

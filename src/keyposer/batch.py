@@ -67,60 +67,84 @@ class BatchError(ValueError):
 # -- inputs ----------------------------------------------------------------
 
 
-def expand_inputs(inputs: Iterable[str | Path]) -> list[Path]:
-    """Files, folders (recursive) and globs to motion files, in a stable order.
+def expand_inputs(inputs: Iterable[str | Path], out_dir: Path | None = None) -> list[tuple[Path, str]]:
+    """Files, folders (recursive) and globs to motion files and their output names, in a stable order.
 
-    ASF files are skeletons, not rows: they are paired with their AMC files
-    when those are processed.
+    A folder's files are named by their path below that folder, a glob's below
+    its fixed leading folders, a file by its name: so a file's outputs keep
+    their names whatever else is in the batch (``--resume`` relies on it), and
+    no name climbs out of the output folder. Files inside ``out_dir`` (the
+    outputs of an earlier run, a reduced BVH among them) are never inputs. ASF
+    files are skeletons, not rows: they are paired with their AMC files when
+    those are processed. The same file given twice is processed once.
     """
-    found: list[Path] = []
+    out_real = Path(os.path.realpath(out_dir)) if out_dir is not None else None
+
+    def inside_output(p: Path) -> bool:
+        return out_real is not None and Path(os.path.realpath(p)).is_relative_to(out_real)
+
+    found: list[tuple[Path, str]] = []
     for item in inputs:
         text = str(item)
         p = Path(text)
         if p.is_dir():
-            found += find_motion_files([p])
+            found += [
+                (f, f.relative_to(p).as_posix()) for f in find_motion_files([p]) if not inside_output(f)
+            ]
         elif p.is_file():
-            if p.suffix.lower() == ".asf":
-                continue
-            found.append(p)
+            if inside_output(p):
+                raise BatchError(f"{p}: input lies inside the output folder {out_dir}")
+            if p.suffix.lower() != ".asf":
+                found.append((p, p.name))
         else:
-            matches = sorted(glob.glob(text, recursive=True))
+            matches = [Path(m) for m in sorted(glob.glob(text, recursive=True))]
             if not matches:
                 raise BatchError(f"{text}: no such file, folder or matching files")
+            base = _fixed_prefix(text)
             found += [
-                Path(m) for m in matches if Path(m).is_file() and Path(m).suffix.lower() in MOTION_SUFFIXES
+                (m, m.relative_to(base).as_posix() if m.is_relative_to(base) else m.name)
+                for m in matches
+                if m.is_file() and m.suffix.lower() in MOTION_SUFFIXES and not inside_output(m)
             ]
-    unique: dict[str, Path] = {}
-    for p in found:
-        unique.setdefault(os.path.realpath(p), p)
+    unique: dict[str, tuple[Path, str]] = {}
+    names: dict[str, Path] = {}
+    for path, name in found:
+        if os.path.realpath(path) in unique:
+            continue
+        if name in names:
+            raise BatchError(
+                f"{path} and {names[name]} would both write {name}.keys.json: give their folders"
+            )
+        unique[os.path.realpath(path)] = (path, name)
+        names[name] = path
     return list(unique.values())
 
 
-def relative_names(paths: list[Path]) -> list[str]:
-    """Output names below OUTDIR: each path relative to the inputs' common folder.
+def _fixed_prefix(pattern: str) -> Path:
+    """The leading folders of a glob pattern that hold no wildcard."""
+    parts: list[str] = []
+    for part in Path(pattern).parts[:-1]:
+        if glob.has_magic(part):
+            break
+        parts.append(part)
+    return Path(*parts) if parts else Path(".")
 
-    Resolved first, so ``..``, absolute paths and symlinks all end up as plain
-    relative names with no ``..`` in them.
+
+def make_tasks(files: list[tuple[Path, str]], out_dir: Path, **settings: Any) -> list[Task]:
+    """One task per input file and output name; ``settings`` are the other fields of :class:`Task`.
+
+    Every output must stay inside ``out_dir`` once symlinks are followed: a
+    link left there that points elsewhere is refused, not written through.
     """
-    real = [Path(os.path.realpath(p)) for p in paths]
-    if not real:
-        return []
-    common = Path(os.path.commonpath([str(r.parent) for r in real]))
-    return [r.relative_to(common).as_posix() for r in real]
-
-
-def make_tasks(paths: list[Path], out_dir: Path, **settings: Any) -> list[Task]:
-    """One task per input file; ``settings`` are the other fields of :class:`Task`."""
     out_dir = Path(out_dir)
-    tasks = []
     out_real = Path(os.path.realpath(out_dir))
-    for p, rel in zip(paths, relative_names(paths), strict=True):
-        target = Path(os.path.realpath(out_dir / (rel + ".keys.json")))
-        if not target.is_relative_to(out_real):  # cannot happen with the names above; checked anyway
-            raise BatchError(f"{p}: output would leave {out_dir}")
-        if Path(os.path.realpath(p)).is_relative_to(out_real):
-            raise BatchError(f"{p}: input lies inside the output folder {out_dir}")
-        tasks.append(Task(str(p), rel, str(out_dir), **settings))
+    tasks = []
+    for p, name in files:
+        task = Task(str(p), name, str(out_dir), **settings)
+        for out in task.outputs():
+            if not Path(os.path.realpath(out)).is_relative_to(out_real):
+                raise BatchError(f"{out}: leads outside the output folder {out_dir} (a symlink?)")
+        tasks.append(task)
     return tasks
 
 
@@ -541,14 +565,14 @@ def run_batch(
         raise BatchError("--timeout is not available with --dask (Dask runs files in threads)")
     if timeout is not None and not (timeout > 0):
         raise BatchError(f"--timeout must be a positive number of seconds, got {timeout}")
-    paths = expand_inputs(inputs)
+    out_dir = Path(out_dir)
+    paths = expand_inputs(inputs, out_dir)
     if not paths:
         raise BatchError("no motion files (.bvh, .amc, .c3d) in the inputs")
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     tasks = make_tasks(
         paths, out_dir, request=request, reading=reading, reduce=reduce, report=report, timeout=timeout
     )
+    out_dir.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any] | None] = [None] * len(tasks)
     todo = []
     for i, t in enumerate(tasks):

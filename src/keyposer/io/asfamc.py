@@ -75,7 +75,7 @@ def _nums(path: Path, line_no: int, toks: list[str], count: int, what: str) -> n
 
 def _read_text(path: Path) -> str:
     try:
-        text = path.read_bytes().decode("utf-8", errors="replace")
+        text = path.read_bytes().decode("utf-8-sig", errors="replace")  # a byte-order mark is no content
     except OSError as e:
         raise MotionFileError(path, f"cannot read: {e.strerror or e}") from None
     if "\r" in text:

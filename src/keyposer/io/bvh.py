@@ -220,7 +220,7 @@ def read_bvh(path: str | Path, fps: float | None = None, unit: str | None = None
     """
     path = Path(path)
     try:
-        text = path.read_bytes().decode("utf-8", errors="replace")
+        text = path.read_bytes().decode("utf-8-sig", errors="replace")  # a byte-order mark is no content
     except OSError as e:
         raise MotionFileError(path, f"cannot read: {e.strerror or e}") from None
     if "\r" in text:
@@ -393,27 +393,34 @@ def bvh_text(motion: Motion, frames: np.ndarray | None = None) -> str:
 
     out = ["HIERARCHY"]
 
-    def fmt(v: np.ndarray) -> str:  # offsets at full precision: they are the skeleton
-        return " ".join(f"{x:.10g}" for x in v)
+    # Offsets at full precision (they are the skeleton), less the rounding noise of a
+    # conversion (an ASF bone's 1.5e-11 is a zero).
+    noise = 1e-9 * max(float(np.abs(motion.offsets).max(initial=0.0)), 1e-300)
 
-    def emit(k: int, depth: int) -> None:
+    def fmt(v: np.ndarray) -> str:
+        return " ".join(f"{0.0 if abs(x) < noise else x:.10g}" for x in v)
+
+    # Depth first, with a stack rather than recursion: a chain of any length is written.
+    stack: list[tuple[str, int, int]] = [("open", 0, 0)]
+    while stack:
+        what, k, depth = stack.pop()
         pad = "\t" * depth
+        if what == "close":
+            for e in ends.get(k, []):
+                out.append(f"{pad}\tEnd Site")
+                out.append(f"{pad}\t{{")
+                out.append(f"{pad}\t\tOFFSET {fmt(motion.end_offsets[e])}")
+                out.append(f"{pad}\t}}")
+            out.append(pad + "}")
+            continue
         out.append(f"{pad}{'ROOT' if k == 0 else 'JOINT'} {motion.joint_names[k]}")
         out.append(pad + "{")
         out.append(f"{pad}\tOFFSET {fmt(motion.offsets[k])}")
         out.append(f"{pad}\tCHANNELS {len(layout[k])} {' '.join(layout[k])}")
-        for c in children[k]:
-            emit(c, depth + 1)
-        for e in ends.get(k, []):
-            out.append(f"{pad}\tEnd Site")
-            out.append(f"{pad}\t{{")
-            out.append(f"{pad}\t\tOFFSET {fmt(motion.end_offsets[e])}")
-            out.append(f"{pad}\t}}")
-        out.append(pad + "}")
-
-    emit(0, 0)
+        stack.append(("close", k, depth))
+        stack += [("open", c, depth + 1) for c in reversed(children[k])]
     n = sub.n_frames
-    out += ["MOTION", f"Frames: {n}", f"Frame Time: {1.0 / motion.fps:.8f}"]
+    out += ["MOTION", f"Frames: {n}", f"Frame Time: {1.0 / motion.fps:.12g}"]
     cols = []
     for k, chans in enumerate(layout):
         order = "".join(_ROT[c] for c in chans if c in _ROT)
