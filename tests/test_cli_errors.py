@@ -215,3 +215,10 @@ def test_absurd_frame_rates_are_refused(data, fps):
 def test_a_count_of_one_is_clamped_with_a_note(data):
     r = keyposer("extract", data / WALK, "--count", "1")
     assert r.returncode == 0 and "note: asked for 1 key-frame; 2 is the fewest" in r.stderr
+
+
+def test_an_error_stays_one_line_whatever_the_file_names_hold():
+    from keyposer.errors import MotionFileError
+
+    e = MotionFileError("odd\nname.c3d", "marker L.S\nr is beyond the limit", frame=2)
+    assert "\n" not in str(e) and str(e) == "odd\\nname.c3d, frame 2: marker L.S\\nr is beyond the limit"

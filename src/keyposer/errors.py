@@ -3,6 +3,12 @@
 from __future__ import annotations
 
 
+def one_line(text: str) -> str:
+    """``text`` with line breaks and other control characters shown as escapes (file names and
+    marker labels come from the file, and an error must stay one line)."""
+    return "".join(c if c.isprintable() or c == " " else repr(c)[1:-1] for c in text)
+
+
 class MotionFileError(ValueError):
     """A motion file (or an option about one) is not what keyposer can use.
 
@@ -14,15 +20,15 @@ class MotionFileError(ValueError):
         self.path = str(path) if path is not None else None
         self.line = line
         self.frame = frame
-        self.what = what
+        self.what = one_line(what)
         where = ""
         if line is not None:
             where = f", line {line}"
         elif frame is not None:
             where = f", frame {frame}"
         self.where = where.lstrip(", ")
-        prefix = f"{self.path}{where}: " if self.path else ""
-        super().__init__(f"{prefix}{what}")
+        prefix = f"{one_line(self.path)}{where}: " if self.path else ""
+        super().__init__(f"{prefix}{self.what}")
 
     def without_path(self) -> str:
         """The message without the file name (for a table whose row already names the file)."""

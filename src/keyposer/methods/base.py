@@ -47,7 +47,7 @@ class MethodSpec:
     """A key-frame method: what it is called, what it takes, and how it selects."""
 
     name: str
-    summary: str
+    summary: str  # one line: what it does
     options: type[MethodOptions]
     select: Callable[[AnyMotion, int | None, Any], Selection]
     chooses_count: bool = False  # can run without a count

@@ -274,7 +274,7 @@ def select(motion: AnyMotion, count: int | None, options: Options) -> Selection:
 
 SPEC = MethodSpec(
     "near-optimal",
-    "keyposer's own: within 0.1% of optimal's objective, fast, with a key count of its own",
+    "keyposer's own: within 0.1% of optimal's objective, at a fraction of its time",
     Options,
     select,
     chooses_count=True,
