@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -22,3 +23,10 @@ def real_files(data: Path) -> list[DataFile]:
     files = motion_files(data)
     assert len(files) >= 40, f"expected the shared corpus, found only {len(files)} motion files"
     return files
+
+
+@pytest.fixture(scope="module")
+def work():
+    """A scratch folder shared by the cases of one fuzz test."""
+    with tempfile.TemporaryDirectory() as d:
+        yield Path(d)

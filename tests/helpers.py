@@ -36,3 +36,8 @@ def batch_command(src, out, *args: str) -> list[str]:
     import sys
 
     return [sys.executable, "-m", "keyposer.cli", "batch", str(src), "-o", str(out), *map(str, args)]
+
+
+def head_lines(path, n_lines: int) -> bytes:
+    """The first ``n_lines`` lines of a file (a small, still valid, fuzzing base)."""
+    return b"\n".join(path.read_bytes().split(b"\n")[:n_lines]) + b"\n"

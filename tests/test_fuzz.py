@@ -9,7 +9,6 @@ other exception, or a hang (pytest-timeout), fails the test.
 from __future__ import annotations
 
 import re
-import tempfile
 import warnings
 from pathlib import Path
 
@@ -19,6 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import keyposer
+from helpers import head_lines as _head
 from keyposer.errors import MotionFileError
 
 CASES = 1000
@@ -82,16 +82,6 @@ def outcome(path: Path, **kw) -> str:
     assert np.isfinite(m.rotations).all() and np.isfinite(m.root_translation).all()
     m.fk(end_sites=True)
     return "motion"
-
-
-@pytest.fixture(scope="module")
-def work():
-    with tempfile.TemporaryDirectory() as d:
-        yield Path(d)
-
-
-def _head(path: Path, n_lines: int) -> bytes:
-    return b"\n".join(path.read_bytes().split(b"\n")[:n_lines]) + b"\n"
 
 
 @pytest.mark.timeout(600)

@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from pathlib import Path
 
 import pytest
@@ -18,6 +17,7 @@ from click.testing import CliRunner
 from hypothesis import given
 from hypothesis import strategies as st
 
+from helpers import head_lines as _head
 from keyposer.cli import main
 from test_fuzz import FUZZ, mutate, mutation
 
@@ -66,16 +66,6 @@ def check(target: Path, method: str, work: Path) -> str:
     assert code == 0, (code, err)
     _finite(json.loads(out, parse_constant=_reject_constant))
     return "ok"
-
-
-@pytest.fixture(scope="module")
-def work():
-    with tempfile.TemporaryDirectory() as d:
-        yield Path(d)
-
-
-def _head(path: Path, n_lines: int) -> bytes:
-    return b"\n".join(path.read_bytes().split(b"\n")[:n_lines]) + b"\n"
 
 
 @pytest.mark.timeout(900)
