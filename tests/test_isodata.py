@@ -190,10 +190,12 @@ def test_root_velocity_centre_is_a_mean_velocity_not_a_unit_vector():
     m = m.with_frames(m.rotations, np.cumsum(np.full((m.n_frames, 3), 0.01), axis=0))  # a steady drift
     opts = iso.Options(root_velocity=True)
     f = iso.features(m, opts)
+    assert f.joints == m.n_joints and f.extra_width == 3  # a feature of its own, not a joint
     starts = np.array([0, 40, 90])
-    centres = iso.segment_centres(f, starts).reshape(len(starts), f.comps, f.joints)
-    velocity = f.q[:, -1, :]  # the extra joint's features
+    centres = iso.segment_centres(f, starts)
+    joints = centres[:, : f.n_joint_cols].reshape(len(starts), f.comps, f.joints)
     for s, (a, b) in enumerate([(0, 40), (40, 90), (90, m.n_frames)]):
-        assert np.allclose(centres[s, :, -1], velocity[a:b].mean(axis=0))
-        assert np.allclose(np.linalg.norm(centres[s, :, :-1], axis=0), 1.0)  # the joints: unit quaternions
+        assert np.allclose(centres[s, f.n_joint_cols :], f.extra[a:b].mean(axis=0))
+        assert np.allclose(np.linalg.norm(joints[s], axis=0), 1.0)  # the joints: unit quaternions
+    assert f.per_joint_dot(f.x, f.x).shape == (m.n_frames, m.n_joints + 1)
     assert keyposer.extract(m, "isodata", options={"root_velocity": True}).count >= 2

@@ -86,36 +86,52 @@ class Features:
     contiguous segment's sums cost ``O(D)`` whatever its length.
 
     Built from ``q`` of shape ``(N, J, c)`` (c = 4 quaternion components, or
-    3 marker coordinates). The methods work on ``x``, the same numbers laid
-    out component-major, ``x[i, comp * J + joint]``: a weighted distance is
-    then one matrix-vector product with ``wx``, and a per-joint sum adds ``c``
-    contiguous blocks of ``J`` columns, both far cheaper than reducing a short
-    last axis.
+    3 marker coordinates), and optionally one ``extra`` feature ``(N, E)`` (the
+    root velocity) that is no joint. The methods work on ``x``, the same numbers
+    laid out component-major, ``x[i, comp * J + joint]``, with the extra
+    feature's ``E`` columns after them: a weighted distance is then one
+    matrix-vector product with ``wx``, and a per-item sum adds ``c`` contiguous
+    blocks of ``J`` columns, both far cheaper than reducing a short last axis.
+    The items are the ``J`` joints, then the extra feature.
     """
 
     q: np.ndarray  # (N, J, c): sign-consistent quaternions (c = 4), or marker positions (c = 3)
-    w: np.ndarray  # (J,) weights, sum 1
-    unit: bool | np.ndarray = True  # per joint (or all): a quaternion, whose centre is the normalised mean
+    w: np.ndarray  # (J,) weights of the joints, or (J + 1,) with the extra feature's last; sum 1
+    unit: bool = True  # the joints' features are quaternions, whose centre is the normalised mean
+    extra: np.ndarray | None = None  # (N, E): a feature that is no joint (never normalised)
 
     def __post_init__(self) -> None:
         n, j, c = self.q.shape
-        self.joints, self.comps = j, c
-        self.unit_mask = np.broadcast_to(np.asarray(self.unit, dtype=bool), (j,)).copy()
-        self.all_unit, self.any_unit = bool(self.unit_mask.all()), bool(self.unit_mask.any())
+        self.joints, self.comps, self.n_joint_cols = j, c, c * j
+        self.extra_width = 0 if self.extra is None else self.extra.shape[1]
+        self.any_unit = bool(self.unit)
+        self.all_unit = self.any_unit and self.extra_width == 0
         self.x = np.ascontiguousarray(self.q.transpose(0, 2, 1)).reshape(n, c * j)
-        self.wx = np.tile(np.asarray(self.w, dtype=np.float64), c)  # weight of each column
+        w = np.asarray(self.w, dtype=np.float64)
+        self.wx = np.tile(w[:j], c)  # weight of each column
+        if self.extra is not None:
+            self.x = np.ascontiguousarray(np.concatenate([self.x, self.extra], axis=1))
+            self.wx = np.append(self.wx, np.full(self.extra_width, w[j]))
         self.p1 = prefix_sums(self.x)
         jsq = self.per_joint_dot(self.x, self.x)
-        self.pj = prefix_sums(jsq)  # per-joint squared norms
+        self.pj = prefix_sums(jsq)  # per-item squared norms
         self.pw = prefix_sums(jsq @ self.w)  # weighted squared norms
         self._p2: np.ndarray | None = None
 
     def per_joint_dot(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Each joint's dot product of ``a`` and ``b``: ``(..., c J) -> (..., J)``."""
+        """Each item's dot product of ``a`` and ``b``: ``(..., D) -> (..., J)``, or ``(..., J + 1)``
+        with the extra feature."""
         shape = (self.comps, self.joints)
-        return np.einsum(
-            "...cj,...cj->...j", a.reshape(a.shape[:-1] + shape), b.reshape(b.shape[:-1] + shape)
+        cols = self.n_joint_cols
+        joints = np.einsum(
+            "...cj,...cj->...j",
+            a[..., :cols].reshape(a.shape[:-1] + shape),
+            b[..., :cols].reshape(b.shape[:-1] + shape),
         )
+        if not self.extra_width:
+            return joints
+        extra = np.einsum("...e,...e->...", a[..., cols:], b[..., cols:])
+        return np.concatenate([joints, extra[..., None]], axis=-1)
 
     @property
     def p2(self) -> np.ndarray:
@@ -131,15 +147,10 @@ def features(motion: AnyMotion, opts: Options) -> Features:
         return Features(q, np.full(q.shape[1], 1.0 / q.shape[1]), unit=False)
     q = motion.rotations
     w = joint_weights(motion, opts.weights)
-    if opts.root_velocity:
+    if opts.root_velocity:  # a feature of its own, weighted as the root joint
         vel = np.gradient(motion.root_translation, axis=0) * motion.fps / max(motion.height(), 1e-12)
-        extra = np.concatenate([vel, np.zeros((len(vel), 1))], axis=1)[:, None, :]
-        q = np.concatenate([q, extra], axis=1)
         w = np.append(w, w[0])
-        w = w / w.sum()
-        return Features(
-            q, w, unit=np.append(np.ones(q.shape[1] - 1, dtype=bool), False)
-        )  # a velocity is no quaternion
+        return Features(q, w / w.sum(), extra=vel)
     return Features(q, w)
 
 
@@ -253,12 +264,14 @@ def _normalised(f: Features, m: np.ndarray) -> np.ndarray:
     the root velocity stay as they are)."""
     if not f.any_unit:
         return m
-    m3 = m.reshape(m.shape[:-1] + (f.comps, f.joints))
+    cols = f.n_joint_cols
+    m3 = m[..., :cols].reshape(m.shape[:-1] + (f.comps, f.joints))
     norm_sq = np.einsum("...cj,...cj->...j", m3, m3)
     norm_sq[norm_sq == 0] = 1.0
-    if not f.all_unit:
-        norm_sq[..., ~f.unit_mask] = 1.0
-    return (m3 / np.sqrt(norm_sq)[..., None, :]).reshape(m.shape)
+    joints = (m3 / np.sqrt(norm_sq)[..., None, :]).reshape(m.shape[:-1] + (cols,))
+    if not f.extra_width:
+        return joints
+    return np.concatenate([joints, m[..., cols:]], axis=-1)
 
 
 def segment_sums(prefix: np.ndarray, starts: np.ndarray) -> np.ndarray:
