@@ -44,6 +44,7 @@ class Result:
     seconds: float
     budget_search: BudgetSearch | None = None
     notes: tuple[str, ...] = ()  # what the user should know (a count that was clamped)
+    tangents: np.ndarray | None = None  # hermite: (keys, channels) fitted tangents (hermite.py)
 
     @property
     def method(self) -> str:
@@ -64,6 +65,7 @@ def smallest_count_within(
     evaluator: Evaluator,
     progress: bool = False,
     start: int | None = None,
+    interpolation: str = "slerp",
 ) -> tuple[Selection, list[tuple[int, float]]]:
     """Fewest key-frames whose mean position error is within ``budget``.
 
@@ -88,7 +90,7 @@ def smallest_count_within(
     def error_at(k: int) -> float:
         if k not in cache:
             sel = select_at(k)
-            cache[k] = (sel, evaluator.mean_error(sel.keyframes))
+            cache[k] = (sel, evaluator.mean_error(sel.keyframes, interpolation))
             tried.append((k, cache[k][1]))
             bar.update()
         return cache[k][1]
@@ -136,6 +138,7 @@ def extract(
     ratio: float | None = None,
     max_error: float | str | None = None,
     options: Mapping[str, Any] | None = None,
+    interpolation: str = "slerp",
     progress: bool = False,
 ) -> Result:
     """Choose key-frames of ``motion``.
@@ -150,6 +153,9 @@ def extract(
             this: file units, ``"N mm"``, ``"N cm"``, ``"N m"`` or ``"N%"`` of body height.
         options: the method's options by name (``keyposer methods NAME`` lists
             them); unknown names and bad values raise.
+        interpolation: how the keys play back, ``slerp`` or ``hermite`` (curves with
+            fitted tangents, returned in ``Result.tangents``); an error budget is
+            measured under it. The methods choose their keys by their own rules.
         progress: show a bar on stderr while an error budget search runs (after 2 s).
 
     Returns:
@@ -157,10 +163,23 @@ def extract(
         the method's ``diagnostics`` and the selection time.
     """
     if isinstance(request, Request):
-        if count is not None or ratio is not None or max_error is not None or options:
+        if (
+            count is not None
+            or ratio is not None
+            or max_error is not None
+            or options
+            or interpolation != "slerp"
+        ):
             raise RequestError("give a Request, or a method name with its settings, not both")
     else:
-        request = Request.create(request, count=count, ratio=ratio, max_error=max_error, options=options)
+        request = Request.create(
+            request,
+            count=count,
+            ratio=ratio,
+            max_error=max_error,
+            options=options,
+            interpolation=interpolation,
+        )
     if motion.n_frames == 0:
         raise MotionFileError(motion.source, "the motion has no frames")
     spec = request.spec
@@ -176,21 +195,29 @@ def extract(
             stand_in = METHODS[spec.budget_stand_in]
             sel, _ = smallest_count_within(
                 lambda c: stand_in.select(motion, c, stand_in.options()),
-                motion.n_frames,
-                budget,
-                evaluator,
-                show,
-            )
+                motion.n_frames, budget, evaluator, show, interpolation=request.interpolation,
+            )  # fmt: skip
             guess = len(sel.keyframes)
         sel, tried = smallest_count_within(
-            lambda c: spec.select(motion, c, request.options), motion.n_frames, budget, evaluator, show, guess
-        )
+            lambda c: spec.select(motion, c, request.options),
+            motion.n_frames, budget, evaluator, show, guess, request.interpolation,
+        )  # fmt: skip
         search = BudgetSearch(request.max_error, budget, tuple(tried))
     else:
         sel = spec.select(motion, k, request.options)
     seconds = time.perf_counter() - start
     keys = np.asarray(sel.keyframes, dtype=np.intp)
-    return Result(request, keys, sel.diagnostics, seconds, search, (note,) if note else ())
+    tangents = None
+    if request.interpolation == "hermite":
+        from .hermite import fit_tangents
+
+        tangents = fit_tangents(motion, keys)
+    return Result(request, keys, sel.diagnostics, seconds, search, (note,) if note else (), tangents)
+
+
+def measure(evaluator: Evaluator, result: Result) -> Metrics:
+    """Every figure of ``result``'s keys, played as its request says (with its tangents)."""
+    return evaluator.evaluate(result.keyframes, result.request.interpolation, result.tangents)
 
 
 @dataclass(frozen=True)
@@ -218,5 +245,5 @@ def compare(
     rows = []
     for name in tqdm(names, desc="methods", disable=not show, leave=False):
         result = extract(motion, request if name == request.method else request.with_method(name))
-        rows.append(Comparison(result, evaluator.evaluate(result.keyframes)))
+        rows.append(Comparison(result, measure(evaluator, result)))
     return rows

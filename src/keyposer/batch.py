@@ -187,7 +187,7 @@ def process_file(task: Task) -> dict[str, Any]:
 
 def _process(task: Task) -> dict[str, Any]:
     try:
-        from .api import Comparison, extract
+        from .api import Comparison, extract, measure
         from .keys_file import keys_document, write_json
         from .metrics import Evaluator
         from .summary import summary_row
@@ -195,7 +195,7 @@ def _process(task: Task) -> dict[str, Any]:
         motion = task.reading.load(task.path)
         result = extract(motion, task.request)
         task.keys_path.parent.mkdir(parents=True, exist_ok=True)  # inside OUTDIR (make_tasks checked)
-        row = summary_row(motion, Comparison(result, Evaluator(motion).evaluate(result.keyframes)))
+        row = summary_row(motion, Comparison(result, measure(Evaluator(motion), result)))
         row["path"] = task.path
         if task.reduce:
             from .motion import MarkerMotion

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from .api import extract
+from .api import extract, measure
 from .errors import MotionFileError
 from .io import Reading
 from .methods import METHODS
@@ -52,7 +52,7 @@ def run_file(
     for request in requests:
         for name in methods:
             res = extract(motion, request.with_method(name))
-            m = evaluator.evaluate(res.keyframes).to_dict()
+            m = measure(evaluator, res).to_dict()
             rows.append(
                 {
                     "file": label,

@@ -28,6 +28,7 @@ from .keys_file import dumps, keys_document, read_keys, to_jsonable
 from .methods import DEFAULT_METHOD, METHODS
 from .metrics import POSITION_FIGURES, Metrics, error_unit, evaluate
 from .motion import AnyMotion, MarkerMotion
+from .reconstruct import INTERPOLATIONS
 from .request import Request, RequestError
 
 STDOUT = "-"
@@ -119,6 +120,7 @@ def request_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     )(fn)
     fn = click.option("--ratio", type=float, help="Keep this fraction of the frames (e.g. 0.05).")(fn)
     fn = click.option("--count", type=int, help="Exactly this many key-frames.")(fn)
+    fn = interpolation_option(fn)
     return click.option(
         "--method",
         default=DEFAULT_METHOD,
@@ -127,14 +129,28 @@ def request_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     )(fn)
 
 
-def build_request(method: str, count, ratio, max_error, settings: tuple[str, ...]) -> Request:
+def interpolation_option(fn: Callable[..., Any]) -> Callable[..., Any]:
+    return click.option(
+        "--interpolation",
+        type=click.Choice(INTERPOLATIONS),
+        default="slerp",
+        show_default=True,
+        help="How the keys play back: slerp (whole poses) or hermite (curves with fitted tangents, glTF's CUBICSPLINE).",
+    )(fn)
+
+
+def build_request(
+    method: str, interpolation: str, count, ratio, max_error, settings: tuple[str, ...]
+) -> Request:
     options: dict[str, str] = {}
     for item in settings:
         name, sep, value = item.partition("=")
         if not sep or not name:
             raise RequestError(f"--set {item!r} is not NAME=VALUE")
         options[name] = value
-    return Request.create(method, count=count, ratio=ratio, max_error=max_error, options=options)
+    return Request.create(
+        method, count=count, ratio=ratio, max_error=max_error, options=options, interpolation=interpolation
+    )
 
 
 def _reading(asf: Path | None, fps: float | None, unit: str | None) -> Reading:
@@ -302,10 +318,10 @@ def methods(name: str | None) -> None:
 @click.option("--explain", is_flag=True, help="Print how the method arrived at its key-frames.")
 @_fail_cleanly
 def extract_cmd(
-    file, asf, fps, unit, method, count, ratio, max_error, settings, as_json, output, explain
+    file, asf, fps, unit, method, interpolation, count, ratio, max_error, settings, as_json, output, explain
 ) -> None:
     """Choose the key-frames of a motion file."""
-    request = build_request(method, count, ratio, max_error, settings)
+    request = build_request(method, interpolation, count, ratio, max_error, settings)
     _outputs([output], [file, asf])
     motion = _reading(asf, fps, unit).load(file)
     result = extract(motion, request, progress=True)
@@ -355,18 +371,32 @@ def _figure(metrics: Metrics, name: str) -> str:
 @main.command("evaluate")
 @motion_options
 @click.argument("keys", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--interpolation",
+    type=click.Choice(INTERPOLATIONS),
+    help="Play the keys this way instead of as the key file says (hermite: tangents fitted anew).",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of text.")
 @_fail_cleanly
-def evaluate_cmd(file, asf, fps, unit, keys, as_json) -> None:
-    """Measure how well key-frames (a KEYS.json from extract) reconstruct the motion."""
+def evaluate_cmd(file, asf, fps, unit, keys, interpolation, as_json) -> None:
+    """Measure how well key-frames (a KEYS.json from extract) reconstruct the motion.
+
+    The keys play back as the key file says (hermite with its own tangents), unless
+    --interpolation asks for another model.
+    """
     motion = _reading(asf, fps, unit).load(file)
     keys_file = read_keys(keys, motion)
     _notes(keys_file.notes)
-    metrics = evaluate(motion, keys_file.keyframes)
+    model = interpolation or keys_file.interpolation
+    tangents = keys_file.tangents if model == keys_file.interpolation else None
+    metrics = evaluate(motion, keys_file.keyframes, model, tangents)
     if as_json:
         click.echo(dumps(metrics.to_dict()), nl=False)
         return
-    click.echo(f"{metrics.key_count} key-frames of {metrics.frames} ({metrics.compression_percent:.2f}%)")
+    click.echo(
+        f"{metrics.key_count} key-frames of {metrics.frames} ({metrics.compression_percent:.2f}%), "
+        f"{metrics.interpolation} playback"
+    )
     for name in POSITION_FIGURES:
         click.echo(_figure(metrics, name))
     click.echo(f"  {'worst_frame':26s} {metrics.worst_frame}")
@@ -378,24 +408,28 @@ def evaluate_cmd(file, asf, fps, unit, keys, as_json) -> None:
 @motion_options
 @click.option("--count", type=int, help="Key-frames per method.")
 @click.option("--ratio", type=float, help="Fraction of frames per method.")
+@interpolation_option
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of a table.")
 @_fail_cleanly
-def compare_cmd(file, asf, fps, unit, count, ratio, as_json) -> None:
+def compare_cmd(file, asf, fps, unit, count, ratio, interpolation, as_json) -> None:
     """Every method at the same key count, side by side.
 
     `optimal` is the exact optimum of the interpolation proxy (squared linear
-    interpolation of positions), not of the slerp error shown here.
+    interpolation of positions), not of the error shown here. Every method keeps its
+    own selection rule; --interpolation says how all the keys are played back.
     """
     if (count is None) == (ratio is None):
         raise RequestError("compare needs exactly one of --count or --ratio")
-    request = Request.create("uniform", count=count, ratio=ratio)
+    request = Request.create("uniform", count=count, ratio=ratio, interpolation=interpolation)
     motion = _reading(asf, fps, unit).load(file)
     rows = compare(motion, request, progress=not as_json)
     if as_json:
         click.echo(dumps([_comparison_json(r) for r in rows]), nl=False)
         return
     unit_ = error_unit(motion)
-    click.echo(f"{motion.source}: {motion.n_frames} frames, errors in {unit_.label}")
+    click.echo(
+        f"{motion.source}: {motion.n_frames} frames, {interpolation} playback, errors in {unit_.label}"
+    )
     click.echo(
         f"{'method':14s} {'keys':>5s} {'mean':>9s} {'worst frame':>12s} {'angle deg':>10s} {'select s':>9s}"
     )
@@ -472,12 +506,12 @@ def bench_cmd(folders, asf, fps, unit, output, csv_out, ratios) -> None:
 )
 @_fail_cleanly
 def reduce_cmd(
-    file, asf, fps, unit, method, count, ratio, max_error, settings, output, reconstructed
+    file, asf, fps, unit, method, interpolation, count, ratio, max_error, settings, output, reconstructed
 ) -> None:
     """Write the key poses as a BVH pose list (and OUT.keys.json with their original frames and times)."""
     from .report import reduce_motion
 
-    request = build_request(method, count, ratio, max_error, settings)
+    request = build_request(method, interpolation, count, ratio, max_error, settings)
     if STDOUT in (str(output), str(reconstructed)):
         raise RequestError("reduce writes several files: give file names, not -")
     _outputs([output, output.with_suffix(".keys.json"), reconstructed], [file, asf])
@@ -513,11 +547,13 @@ def reduce_cmd(
     "--compare", "with_others", is_flag=True, help="Also run every other method at the same key count."
 )
 @_fail_cleanly
-def report_cmd(file, asf, fps, unit, method, count, ratio, max_error, settings, out_dir, with_others) -> None:
+def report_cmd(
+    file, asf, fps, unit, method, interpolation, count, ratio, max_error, settings, out_dir, with_others
+) -> None:
     """Write a self-contained report folder: index.html (viewer, figures), keys.json, summary.csv, PNGs."""
     from .report import write_report
 
-    request = build_request(method, count, ratio, max_error, settings)
+    request = build_request(method, interpolation, count, ratio, max_error, settings)
     check_output(out_dir, [file, asf], folder=True)
     motion = _reading(asf, fps, unit).load(file)
     result = write_report(motion, out_dir, request, with_others=with_others)
@@ -566,6 +602,7 @@ def batch_cmd(
     fps,
     unit,
     method,
+    interpolation,
     count,
     ratio,
     max_error,
@@ -583,7 +620,7 @@ def batch_cmd(
     """
     from .batch import BatchError, run_batch
 
-    request = build_request(method, count, ratio, max_error, settings)
+    request = build_request(method, interpolation, count, ratio, max_error, settings)
     check_output(out_dir, [], folder=True)
     try:
         result = run_batch(

@@ -6,9 +6,12 @@ import csv
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from .io import save_bvh
 from .io.bvh import read_bvh
 from .methods import DEFAULT_METHOD
+from .metrics import Evaluator
 from .report import reduce_motion, write_report
 from .request import Request
 from .synthetic import example_motion
@@ -31,13 +34,17 @@ def run_demo(out_dir: Path, echo: Callable[[str], object] = print) -> None:
     echo(f"{result.method} chose {result.count} key-frames: {' '.join(map(str, result.keyframes))}")
     with (out_dir / "report" / "summary.csv").open(encoding="utf-8") as f:
         rows = list(csv.DictReader(f))
-    echo(f"\nevery method at {result.count} key-frames (position error in mm, slerp playback):")
-    echo(f"  {'method':24s} {'mean':>8s} {'worst frame':>12s} {'select ms':>10s}")
+    evaluator = Evaluator(motion)
+    echo(f"\nevery method at {result.count} key-frames (mean position error in mm):")
+    echo(f"  {'method':24s} {'slerp':>8s} {'worst frame':>12s} {'hermite':>8s} {'select ms':>10s}")
     for r in rows:
+        keys = np.array([int(k) for k in r["keyframes"].split()])
+        hermite = evaluator.evaluate(keys, "hermite").mean_position_error * (motion.mm_per_unit or 1.0)
         echo(
             f"  {LABELS.get(r['method'], r['method']):24s} {float(r['mean_position_error_mm']):8.2f} "
-            f"{float(r['max_frame_position_error_mm']):12.2f} {float(r['selection_seconds']) * 1000:10.1f}"
+            f"{float(r['max_frame_position_error_mm']):12.2f} {hermite:8.2f} {float(r['selection_seconds']) * 1000:10.1f}"
         )
+    echo("  (slerp: whole poses joined by slerp; hermite: the same keys as curves with fitted tangents)")
     echo(
         "  (optimal is optimal for its proxy, squared linear interpolation of positions, not for this error)"
     )

@@ -15,7 +15,7 @@ from .api import Result
 from .errors import MotionFileError
 from .io.atomic import atomic_write_text
 from .motion import AnyMotion, Motion
-from .reconstruct import check_keyframes
+from .reconstruct import INTERPOLATIONS, check_keyframes
 
 
 def keys_document(motion: AnyMotion, result: Result) -> dict[str, Any]:
@@ -35,6 +35,10 @@ def keys_document(motion: AnyMotion, result: Result) -> dict[str, Any]:
         "compression_percent": 100.0 * result.count / motion.n_frames,
         "diagnostics": to_jsonable(result.diagnostics.to_dict()),
         "budget_search": None if result.budget_search is None else result.budget_search.to_dict(),
+        "interpolation": result.request.interpolation,
+        # hermite: per key, the tangent (value per second) of every channel (hermite.py), so that
+        # evaluate plays back exactly what extract measured
+        "tangents": None if result.tangents is None else result.tangents,
         "notes": list(result.notes),
         "seconds": result.seconds,
     }
@@ -70,6 +74,8 @@ class KeysFile:
     keyframes: np.ndarray
     document: dict[str, Any]
     notes: tuple[str, ...] = ()
+    interpolation: str = "slerp"
+    tangents: np.ndarray | None = None
 
 
 def read_keys(path: Path, motion: AnyMotion) -> KeysFile:
@@ -104,4 +110,22 @@ def read_keys(path: Path, motion: AnyMotion) -> KeysFile:
         checked = check_keyframes(keys, motion.n_frames)
     except ValueError as e:
         raise MotionFileError(path, f"{e} (the motion has {motion.n_frames} frames)") from None
-    return KeysFile(checked, doc, tuple(notes))
+    interpolation = doc.get("interpolation") or "slerp"
+    if interpolation not in INTERPOLATIONS:
+        raise MotionFileError(
+            path, f"unknown interpolation {interpolation!r}; keyposer plays {', '.join(INTERPOLATIONS)}"
+        )
+    tangents = None
+    if interpolation == "hermite" and doc.get("tangents") is not None:
+        from .hermite import channels
+
+        expected = (len(checked), channels(motion).shape[1])
+        try:
+            tangents = np.asarray(doc["tangents"], dtype=np.float64)
+        except (TypeError, ValueError):
+            raise MotionFileError(path, "tangents are not a table of numbers") from None
+        if tangents.shape != expected or not np.all(np.isfinite(tangents)):
+            raise MotionFileError(
+                path, f"tangents must be {expected[0]} keys x {expected[1]} finite numbers for this motion"
+            )
+    return KeysFile(checked, doc, tuple(notes), interpolation, tangents)

@@ -58,6 +58,7 @@ class Metrics:
     mm_per_unit: float | None
     height: float
     per_frame: np.ndarray  # (N,) mean point distance per frame (file units); NaN where nothing was measured
+    interpolation: str = "slerp"  # the playback model the keys were measured under
 
     @property
     def compression_percent(self) -> float:
@@ -90,6 +91,7 @@ class Metrics:
             out["angle_absent_because"] = "markers have no rotations"
         out["unit"] = self.unit
         out["height"] = self.height
+        out["interpolation"] = self.interpolation
         return out
 
 
@@ -114,19 +116,30 @@ class Evaluator:
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(counts > 0, (dist * self.mask).sum(axis=1) / counts, np.nan)
 
-    def frame_errors(self, keyframes: np.ndarray | list[int]) -> np.ndarray:
+    def frame_errors(
+        self,
+        keyframes: np.ndarray | list[int],
+        interpolation: str = "slerp",
+        tangents: np.ndarray | None = None,
+    ) -> np.ndarray:
         """``(N,)`` per-frame mean point distance (file units); NaN where nothing was measured."""
-        rec = reconstruct(self.motion, keyframes)
+        rec = reconstruct(self.motion, keyframes, interpolation, tangents)
         return self._per_frame(np.linalg.norm(rec.points() - self.points, axis=-1))
 
-    def mean_error(self, keyframes: np.ndarray | list[int]) -> float:
-        return float(np.nanmean(self.frame_errors(keyframes)))
+    def mean_error(self, keyframes: np.ndarray | list[int], interpolation: str = "slerp") -> float:
+        return float(np.nanmean(self.frame_errors(keyframes, interpolation)))
 
-    def evaluate(self, keyframes: np.ndarray | list[int]) -> Metrics:
-        """Every figure and the per-frame curve, from one reconstruction."""
+    def evaluate(
+        self,
+        keyframes: np.ndarray | list[int],
+        interpolation: str = "slerp",
+        tangents: np.ndarray | None = None,
+    ) -> Metrics:
+        """Every figure and the per-frame curve, from one reconstruction under ``interpolation``
+        (``hermite``: with ``tangents`` when given, else fitted)."""
         m = self.motion
         keys = check_keyframes(keyframes, m.n_frames)
-        rec = reconstruct(m, keys)
+        rec = reconstruct(m, keys, interpolation, tangents)
         dist = np.linalg.norm(rec.points() - self.points, axis=-1)  # (N, P)
         per_frame = self._per_frame(dist)
         measured = dist if self.mask is None else dist[self.mask]
@@ -145,9 +158,15 @@ class Evaluator:
             mm_per_unit=m.mm_per_unit,
             height=self.height,
             per_frame=per_frame,
+            interpolation=interpolation,
         )
 
 
-def evaluate(motion: AnyMotion, keyframes: np.ndarray | list[int]) -> Metrics:
-    """All error figures of ``keyframes`` for ``motion``."""
-    return Evaluator(motion).evaluate(keyframes)
+def evaluate(
+    motion: AnyMotion,
+    keyframes: np.ndarray | list[int],
+    interpolation: str = "slerp",
+    tangents: np.ndarray | None = None,
+) -> Metrics:
+    """All error figures of ``keyframes`` for ``motion``, played by ``interpolation``."""
+    return Evaluator(motion).evaluate(keyframes, interpolation, tangents)

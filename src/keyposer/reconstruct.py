@@ -1,10 +1,11 @@
-"""Rebuild the full motion from its key-frames.
+"""Rebuild the full motion from its key-frames, as a playback model plays them.
 
-A skeleton: each joint's rotation is slerped between the enclosing key-frames
-and the root translation (and any animated joint offsets) is interpolated
-linearly. Markers: each position is interpolated linearly. Frames before the
-first or after the last key-frame hold that key-frame. One vectorised pass
-over all frames and points.
+``slerp`` (the default): a skeleton's joint rotations are slerped between the
+enclosing key-frames and the root translation (and any animated joint
+offsets) is interpolated linearly; markers are interpolated linearly.
+``hermite``: every channel follows a cubic Hermite curve with fitted tangents
+(``hermite.py``). Frames before the first or after the last key-frame hold
+that key-frame. One vectorised pass over all frames and points.
 """
 
 from __future__ import annotations
@@ -43,15 +44,40 @@ def interpolation_weights(keys: np.ndarray, n_frames: int) -> tuple[np.ndarray, 
     return a, b, frac
 
 
-@overload
-def reconstruct(motion: Motion, keyframes: np.ndarray | list[int]) -> Motion: ...
-@overload
-def reconstruct(motion: MarkerMotion, keyframes: np.ndarray | list[int]) -> MarkerMotion: ...
+INTERPOLATIONS = ("slerp", "hermite")
 
 
-def reconstruct(motion: AnyMotion, keyframes: np.ndarray | list[int]) -> AnyMotion:
-    """The full-length motion rebuilt from ``keyframes`` alone."""
+@overload
+def reconstruct(
+    motion: Motion,
+    keyframes: np.ndarray | list[int],
+    interpolation: str = ...,
+    tangents: np.ndarray | None = ...,
+) -> Motion: ...
+@overload
+def reconstruct(
+    motion: MarkerMotion,
+    keyframes: np.ndarray | list[int],
+    interpolation: str = ...,
+    tangents: np.ndarray | None = ...,
+) -> MarkerMotion: ...
+
+
+def reconstruct(
+    motion: AnyMotion,
+    keyframes: np.ndarray | list[int],
+    interpolation: str = "slerp",
+    tangents: np.ndarray | None = None,
+) -> AnyMotion:
+    """The full-length motion rebuilt from ``keyframes`` alone, played by ``interpolation``
+    (``hermite``: with ``tangents`` from a key file, else fitted to ``motion``)."""
     keys = check_keyframes(keyframes, motion.n_frames)
+    if interpolation == "hermite":
+        from .hermite import reconstruct_hermite
+
+        return reconstruct_hermite(motion, keys, tangents)
+    if interpolation != "slerp":
+        raise ValueError(f"unknown interpolation {interpolation!r}; choose from {', '.join(INTERPOLATIONS)}")
     a, b, frac = interpolation_weights(keys, motion.n_frames)
     if isinstance(motion, MarkerMotion):
         w3 = frac[:, None, None]

@@ -18,11 +18,7 @@ from typing import Any
 from .errors import MotionFileError
 from .methods import DEFAULT_METHOD, MethodOptions, MethodSpec, method_spec
 from .motion import AnyMotion
-
-#: How key poses are joined into a motion: whole poses, slerp of local rotations and a
-#: straight line for the root (the only model so far; the request carries it so that
-#: every key file and resume check says which model its numbers are for).
-INTERPOLATIONS = ("slerp",)
+from .reconstruct import INTERPOLATIONS  # slerp (whole poses) or hermite (curves with tangents)
 
 #: Lengths an error budget may be given in, as millimetres per unit.
 BUDGET_UNITS_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0}

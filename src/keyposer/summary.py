@@ -23,6 +23,7 @@ COLUMNS = [
     "unit",
     "skeleton",
     "method",
+    "interpolation",
     "key_count",
     "compression_percent",
     "mean_position_error",

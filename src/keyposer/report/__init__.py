@@ -17,13 +17,13 @@ from typing import Any
 
 import numpy as np
 
-from ..api import Comparison, Result, compare, extract
+from ..api import Comparison, Result, compare, extract, measure
 from ..io.atomic import atomic_write_text
 from ..io.bvh import write_bvh
 from ..keys_file import keys_document, write_json
 from ..methods import METHODS
 from ..methods.isodata import IsodataDiagnostics
-from ..metrics import Evaluator, error_unit
+from ..metrics import Evaluator, Metrics, error_unit
 from ..motion import AnyMotion, MarkerMotion, Motion
 from ..reconstruct import reconstruct
 from ..request import Request
@@ -35,24 +35,28 @@ MAX_VIEWER_FRAMES = 2400  # longer motions are shown every n-th frame in the vie
 
 def reduce_motion(motion: Motion, result: Result, out: Path, reconstructed: Path | None = None) -> None:
     """The key poses as a BVH of their own (``out``), its companion ``.keys.json``,
-    and optionally the full-length motion rebuilt from them (``reconstructed``)."""
+    and optionally the full-length motion rebuilt from them (``reconstructed``), played as
+    the request says (slerp, or hermite with the result's tangents)."""
     write_bvh(motion, out, frames=result.keyframes)
     write_json(out.with_suffix(".keys.json"), keys_document(motion, result))
     if reconstructed is not None:
-        write_bvh(reconstruct(motion, result.keyframes), reconstructed)
+        rebuilt = reconstruct(motion, result.keyframes, result.request.interpolation, result.tangents)
+        write_bvh(rebuilt, reconstructed)
 
 
 def _float32_b64(a: np.ndarray) -> str:
     return base64.b64encode(np.ascontiguousarray(a, dtype="<f4").tobytes()).decode("ascii")
 
 
-def viewer_data(motion: AnyMotion, keyframes: np.ndarray) -> dict[str, Any]:
+def viewer_data(
+    motion: AnyMotion, keyframes: np.ndarray, interpolation: str = "slerp", tangents: np.ndarray | None = None
+) -> dict[str, Any]:
     """What the viewer plays: positions of the original and the rebuilt motion."""
     stride = max(1, int(np.ceil(motion.n_frames / MAX_VIEWER_FRAMES)))
     # every n-th frame of a long motion, and always every key-frame and the last frame
     frames = np.union1d(np.arange(0, motion.n_frames, stride), np.append(keyframes, motion.n_frames - 1))
     original = display_points(motion[frames])
-    rebuilt = display_points(reconstruct(motion, keyframes)[frames])
+    rebuilt = display_points(reconstruct(motion, keyframes, interpolation, tangents)[frames])
     height = motion.height()
     grid = 500.0 / motion.mm_per_unit if motion.mm_per_unit else height / 4
     return {
@@ -95,7 +99,7 @@ def write_report(
     )
     result = extract(motion, request, progress=progress)
     evaluator = Evaluator(motion)
-    rows = [Comparison(result, evaluator.evaluate(result.keyframes))]
+    rows = [Comparison(result, measure(evaluator, result))]
     steps.update()
     same_count = Request(request.method, count=result.count, options=request.options)
     for name in others:  # every other method at the same key count
@@ -105,7 +109,7 @@ def write_report(
     keys = {r.result.method: r.result.keyframes for r in rows}
     _remove_stale_figures(out_dir)
     figures = [("error.png", "Reconstruction error per frame")]
-    error_over_time(motion, curves, keys, out_dir / "error.png", request.method)
+    error_over_time(motion, curves, keys, out_dir / "error.png", request.method, request.interpolation)
     pose_sheet(motion, result.keyframes, out_dir / "poses.png", request.method)
     figures.append(("poses.png", "Key poses"))
     diag = result.diagnostics
@@ -115,13 +119,17 @@ def write_report(
     steps.update()
     write_json(out_dir / "keys.json", keys_document(motion, result))
     atomic_write_text(out_dir / "summary.csv", to_csv([summary_row(motion, r) for r in rows]))
-    data = viewer_data(motion, result.keyframes)
+    data = viewer_data(motion, result.keyframes, request.interpolation, result.tangents)
     atomic_write_text(out_dir / "data.js", "window.KEYPOSER_DATA = " + json.dumps(data) + ";\n")
     atomic_write_text(
         out_dir / "viewer.js", files(__package__).joinpath("viewer.js").read_text(encoding="utf-8")
     )
     steps.update()
-    atomic_write_text(out_dir / "index.html", _page(motion, result, rows, figures, data["grid_label"]))
+    # the other playback model at the same keys, side by side in the table
+    other = "slerp" if request.interpolation == "hermite" else "hermite"
+    alternative = {r.result.method: evaluator.evaluate(r.result.keyframes, other) for r in rows}
+    page = _page(motion, result, rows, figures, data["grid_label"], (other, alternative))
+    atomic_write_text(out_dir / "index.html", page)
     steps.update()
     steps.close()
     return result
@@ -144,7 +152,14 @@ def _fmt(v: Any) -> str:
     return html.escape(str(v))
 
 
-def _page(motion: AnyMotion, result: Result, rows: list[Comparison], figures, grid_label: str) -> str:
+def _page(
+    motion: AnyMotion,
+    result: Result,
+    rows: list[Comparison],
+    figures,
+    grid_label: str,
+    alternative: tuple[str, dict[str, Metrics]],
+) -> str:
     e = html.escape
     unit = error_unit(motion)
     name = Path(motion.source).name if motion.source else "motion"
@@ -157,8 +172,18 @@ def _page(motion: AnyMotion, result: Result, rows: list[Comparison], figures, gr
         ("method", lambda r: r.result.method),
         ("keys", lambda r: r.metrics.key_count),
         ("kept (%)", lambda r: r.metrics.compression_percent),
-        (f"mean error ({unit.label})", lambda r: err(r.metrics, "mean_position_error")),
-        (f"worst frame ({unit.label})", lambda r: err(r.metrics, "max_frame_position_error")),
+        (
+            f"mean error ({unit.label}), {result.request.interpolation}",
+            lambda r: err(r.metrics, "mean_position_error"),
+        ),
+        (
+            f"worst frame ({unit.label}), {result.request.interpolation}",
+            lambda r: err(r.metrics, "max_frame_position_error"),
+        ),
+        (
+            f"mean error ({unit.label}), {alternative[0]}",
+            lambda r: err(alternative[1][r.result.method], "mean_position_error"),
+        ),
         ("angle error (deg)", lambda r: r.metrics.mean_angle_error_deg),
         ("selection (ms)", lambda r: f"{r.result.seconds * 1000:.1f}"),
     ]
@@ -222,7 +247,7 @@ figcaption {{ color: #555; font-size: 0.85rem; }}
 <h2>Summary</h2>
 <table><thead><tr>{head}</tr></thead><tbody>
 {table}</tbody></table>
-<p>Errors: distance between the original and the rebuilt {what} ({e(playback(motion))}), averaged over {what};
+<p>Errors: distance between the original and the rebuilt {what} ({e(playback(motion, result.request.interpolation))}), averaged over {what};
 the chosen method's row is bold. <code>optimal</code> is optimal for its proxy (squared linear interpolation of
 positions), not for this error. Also in <a href="summary.csv">summary.csv</a>. Key-frames: <a href="keys.json">keys.json</a>.</p>
 

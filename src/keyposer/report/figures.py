@@ -38,15 +38,22 @@ def save(fig, path: Path) -> None:
 LINE_STYLES = ["-", "--", "-.", ":", (0, (5, 1, 1, 1)), (0, (3, 1, 1, 1, 1, 1))]
 
 
-def playback(motion: AnyMotion) -> str:
+def playback(motion: AnyMotion, interpolation: str = "slerp") -> str:
     """How key-frames are played back, in words, for captions."""
+    if interpolation == "hermite":
+        return "cubic Hermite curves with fitted tangents between key-frames"
     if isinstance(motion, MarkerMotion):
         return "linear interpolation of marker positions between key-frames"
     return "slerp of joint rotations between key-frames"
 
 
 def error_over_time(
-    motion: AnyMotion, curves: dict[str, np.ndarray], keys: dict[str, np.ndarray], path: Path, chosen: str
+    motion: AnyMotion,
+    curves: dict[str, np.ndarray],
+    keys: dict[str, np.ndarray],
+    path: Path,
+    chosen: str,
+    interpolation: str = "slerp",
 ) -> None:
     """Per-frame reconstruction error, one line per method (``chosen`` drawn thickest), and
     each method's key-frames as a row of ticks under the curves."""
@@ -68,7 +75,7 @@ def error_over_time(
         )[0]
         rug.vlines(keys[name] / motion.fps, row + 0.15, row + 0.85, color=line.get_color(), lw=1.0)
     ax.set_ylabel(f"mean position error ({unit.label})")
-    ax.set_title(f"Reconstruction error per frame ({playback(motion)})")
+    ax.set_title(f"Reconstruction error per frame ({playback(motion, interpolation)})")
     ax.set_xlim(0, max(t[-1], 1e-9))
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)

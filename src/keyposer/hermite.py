@@ -1,0 +1,147 @@
+"""The cubic Hermite playback model: key values with one fitted tangent per key and channel.
+
+Between keys ``k`` and ``k + 1`` at times ``t_k < t_{k+1}`` (seconds), with
+``s = (t - t_k) / dt`` and ``dt = t_{k+1} - t_k``, every channel plays
+
+    p(t) = h00(s) v_k + h10(s) dt m_k + h01(s) v_{k+1} + h11(s) dt m_{k+1}
+
+    h00 = 2s^3 - 3s^2 + 1,  h10 = s^3 - 2s^2 + s,  h01 = -2s^3 + 3s^2,  h11 = s^3 - s^2
+
+with ``v`` the key values and ``m`` the tangents (value per second): exactly
+glTF 2.0's ``CUBICSPLINE`` sampler with the in-tangent equal to the
+out-tangent. A skeleton's channels are the quaternion components of every
+joint (sign-consistent along time, as the motion stores them; renormalised
+after interpolation), the root translation and any animated joint offsets; a
+marker motion's are the marker coordinates. Before the first key and after the
+last, the motion holds that key.
+
+**The tangents** are fitted to the dense motion: for each channel, the ``m``
+that minimise the squared difference between ``p`` and the motion over every
+frame from the first key to the last. ``p`` is linear in ``m`` and each frame
+involves only the two tangents of its segment, so the normal equations are
+tridiagonal: one banded solve for all channels at once, ``O(N C)``. A tiny
+ridge towards the finite-difference (Catmull-Rom) tangents keeps a tangent that
+no frame constrains (two adjacent keys with nothing between them) defined.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import solveh_banded
+
+from .motion import AnyMotion, MarkerMotion
+
+RIDGE = 1e-12  # relative weight of the pull towards the finite-difference tangents
+
+
+def channels(motion: AnyMotion) -> np.ndarray:
+    """``(N, C)`` the channels the model interpolates (module docs)."""
+    n = motion.n_frames
+    if isinstance(motion, MarkerMotion):
+        return motion.positions.reshape(n, -1)
+    parts = [motion.rotations.reshape(n, -1), motion.root_translation]
+    if motion.translations is not None:
+        parts.append(motion.translations.reshape(n, -1))
+    return np.concatenate(parts, axis=1)
+
+
+def with_channels(motion: AnyMotion, values: np.ndarray) -> AnyMotion:
+    """``motion`` with its channels replaced by ``values`` ``(N, C)`` (quaternions renormalised)."""
+    n = len(values)
+    if isinstance(motion, MarkerMotion):
+        return motion.with_positions(values.reshape(n, motion.n_markers, 3))
+    j = motion.n_joints
+    q = values[:, : 4 * j].reshape(n, j, 4)
+    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    q = q / np.where(norm > 0, norm, 1.0)
+    root = values[:, 4 * j : 4 * j + 3]
+    trans = values[:, 4 * j + 3 :].reshape(n, j, 3) if motion.translations is not None else None
+    return motion.with_frames(q, root, trans)
+
+
+def _basis(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    s2, s3 = s * s, s * s * s
+    return 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, -2 * s3 + 3 * s2, s3 - s2
+
+
+def _segments(keys: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """For the frames ``keys[0] .. keys[-1]``: their frame numbers, segment, ``s`` and each segment's ``dt``."""
+    frames = np.arange(keys[0], keys[-1] + 1)
+    seg = np.clip(np.searchsorted(keys, frames, side="right") - 1, 0, len(keys) - 2)
+    span = np.diff(keys).astype(np.float64)
+    s = (frames - keys[seg]) / span[seg]
+    return frames, seg, s, span / fps
+
+
+def finite_difference_tangents(keys: np.ndarray, values: np.ndarray, fps: float) -> np.ndarray:
+    """Catmull-Rom tangents ``(K, C)``: central differences of the key values (one-sided at the ends)."""
+    t = keys / fps
+    if len(keys) < 2:
+        return np.zeros_like(values)
+    return np.gradient(values, t, axis=0, edge_order=1)
+
+
+def fit_tangents(motion: AnyMotion, keyframes: np.ndarray) -> np.ndarray:
+    """Least-squares tangents ``(K, C)`` of every channel at ``keyframes`` (module docs)."""
+    keys = np.asarray(keyframes, dtype=np.intp)
+    y = channels(motion)
+    values = y[keys]
+    k = len(keys)
+    if k < 2:
+        return np.zeros_like(values)
+    frames, seg, s, dt = _segments(keys, motion.fps)
+    h00, h10, h01, h11 = _basis(s)
+    d = dt[seg]
+    a0, a1 = d * h10, d * h11  # the columns of tangents seg and seg + 1
+    target = y[frames] - h00[:, None] * values[seg] - h01[:, None] * values[seg + 1]
+    diag = np.bincount(seg, a0 * a0, minlength=k) + np.bincount(seg + 1, a1 * a1, minlength=k)
+    off = np.bincount(seg, a0 * a1, minlength=k - 1)[: k - 1]
+    rhs = np.zeros((k, y.shape[1]))
+    np.add.at(rhs, seg, a0[:, None] * target)
+    np.add.at(rhs, seg + 1, a1[:, None] * target)
+    ridge = RIDGE * max(float(diag.max()), 1e-300)
+    guess = finite_difference_tangents(keys, values, motion.fps)
+    banded = np.zeros((2, k))  # symmetric tridiagonal, lower form: diagonal, then sub-diagonal
+    banded[0] = diag + ridge
+    banded[1, :-1] = off
+    return solveh_banded(banded, rhs + ridge * guess, lower=True)
+
+
+def play(motion: AnyMotion, keyframes: np.ndarray, tangents: np.ndarray) -> np.ndarray:
+    """``(N, C)`` every channel at every frame, played from the keys' values and ``tangents``."""
+    keys = np.asarray(keyframes, dtype=np.intp)
+    y = channels(motion)
+    values = y[keys]
+    out = np.empty_like(y)
+    out[: keys[0]] = values[0]  # hold before the first key and after the last
+    out[keys[-1] :] = values[-1]
+    if len(keys) < 2:
+        return out
+    frames, seg, s, dt = _segments(keys, motion.fps)
+    h00, h10, h01, h11 = _basis(s)
+    d = dt[seg][:, None]
+    out[frames] = (
+        h00[:, None] * values[seg]
+        + h01[:, None] * values[seg + 1]
+        + d * (h10[:, None] * tangents[seg] + h11[:, None] * tangents[seg + 1])
+    )
+    return out
+
+
+def reconstruct_hermite(
+    motion: AnyMotion, keyframes: np.ndarray, tangents: np.ndarray | None = None
+) -> AnyMotion:
+    """The motion played by the Hermite model (tangents fitted unless given)."""
+    keys = np.asarray(keyframes, dtype=np.intp)
+    if tangents is None:
+        tangents = fit_tangents(motion, keys)
+    tangents = np.asarray(tangents, dtype=np.float64)
+    expected = (len(keys), channels(motion).shape[1])
+    if tangents.shape != expected:
+        raise ValueError(
+            f"tangents must be {expected[0]} keys x {expected[1]} channels, got {tangents.shape}"
+        )
+    return with_channels(motion, play(motion, keys, tangents))
+
+
+__all__ = ["channels", "fit_tangents", "play", "reconstruct_hermite"]

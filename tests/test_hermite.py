@@ -1,0 +1,132 @@
+"""The cubic Hermite playback model (hermite.py): glTF CUBICSPLINE semantics, least-squares tangents."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import keyposer
+from helpers import chain_motion
+from keyposer.cli import main
+from keyposer.hermite import channels, fit_tangents, play
+
+
+def gltf_cubicspline(times, values, tangents, t):
+    """A sampler written from the glTF 2.0 specification (Appendix C), independent of hermite.py:
+    p = (2s^3 - 3s^2 + 1) v_k + (s^3 - 2s^2 + s) td b_k + (-2s^3 + 3s^2) v_k+1 + (s^3 - s^2) td a_k+1."""
+    out = np.empty((len(t), values.shape[1]))
+    for i, ti in enumerate(t):
+        if ti <= times[0]:
+            out[i] = values[0]
+            continue
+        if ti >= times[-1]:
+            out[i] = values[-1]
+            continue
+        k = int(np.searchsorted(times, ti, side="right") - 1)
+        td = times[k + 1] - times[k]
+        s = (ti - times[k]) / td
+        out[i] = (
+            (2 * s**3 - 3 * s**2 + 1) * values[k]
+            + (s**3 - 2 * s**2 + s) * td * tangents[k]
+            + (-2 * s**3 + 3 * s**2) * values[k + 1]
+            + (s**3 - s**2) * td * tangents[k + 1]
+        )
+    return out
+
+
+def cubic_markers(n=200, fps=50.0):
+    t = np.arange(n) / fps
+    coef = np.random.default_rng(0).normal(size=(4, 5, 3))
+    pos = sum(coef[p] * t[:, None, None] ** p for p in range(4))
+    return keyposer.MarkerMotion.from_arrays(pos, fps, unit="m")
+
+
+def test_the_model_is_gltf_cubicspline_with_equal_in_and_out_tangents():
+    m = cubic_markers()
+    keys = np.array([0, 13, 40, 41, 90, 150, 199])
+    tangents = np.random.default_rng(1).normal(size=(len(keys), 15))
+    ours = play(m, keys, tangents)
+    theirs = gltf_cubicspline(keys / m.fps, channels(m)[keys], tangents, np.arange(m.n_frames) / m.fps)
+    assert np.allclose(ours, theirs, atol=1e-12)
+
+
+def test_a_cubic_motion_is_rebuilt_exactly_from_sparse_keys():
+    m = cubic_markers()
+    keys = np.array([0, 70, 199])
+    rebuilt = keyposer.reconstruct(m, keys, "hermite")
+    assert np.allclose(rebuilt.positions, m.positions, atol=1e-8)
+    assert keyposer.evaluate(m, keys, "hermite").mean_position_error < 1e-9 * m.height()
+    assert keyposer.evaluate(m, keys, "slerp").mean_position_error > 1e-3
+
+
+def test_fitted_tangents_are_the_least_squares_optimum():
+    m = chain_motion(n_frames=150, n_joints=4, seed=2)
+    keys = np.array([0, 20, 45, 90, 149])
+    y = channels(m)
+    best = fit_tangents(m, keys)
+
+    def sse(tangents):
+        return float(((play(m, keys, tangents) - y) ** 2).sum())
+
+    base = sse(best)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        assert sse(best + 1e-3 * rng.normal(size=best.shape)) >= base - 1e-12
+
+
+def test_keys_are_hit_exactly_and_every_frame_as_a_key_gives_no_error():
+    m = chain_motion(n_frames=80, n_joints=5, seed=5)
+    keys = np.array([0, 9, 33, 60, 79])
+    rebuilt = keyposer.reconstruct(m, keys, "hermite")
+    assert np.allclose(rebuilt.fk()[keys], m.fk()[keys], atol=1e-12)
+    assert np.allclose(np.linalg.norm(rebuilt.rotations, axis=-1), 1.0)
+    assert keyposer.evaluate(m, np.arange(80), "hermite").mean_position_error < 1e-12
+
+
+def test_a_key_file_carries_the_tangents_so_evaluate_plays_what_extract_measured(data, tmp_path):
+    rel = data / "cmu_bvh__yuki-koyama_bvh11/131_01.bvh"
+    keys = tmp_path / "keys.json"
+    runner = CliRunner()
+    r = runner.invoke(main, ["extract", str(rel), "--method", "optimal", "--ratio", "0.05",
+                             "--interpolation", "hermite", "-o", str(keys)])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    doc = json.loads(keys.read_text())
+    assert doc["interpolation"] == "hermite" and len(doc["tangents"]) == len(doc["keyframes"])
+    m = keyposer.load(rel)
+    result = keyposer.extract(m, "optimal", ratio=0.05, interpolation="hermite")
+    expected = keyposer.api.measure(keyposer.Evaluator(m), result).to_dict()
+    r = runner.invoke(main, ["evaluate", str(rel), str(keys), "--json"])
+    assert r.exit_code == 0, r.output
+    measured = json.loads(r.stdout)
+    assert measured["interpolation"] == "hermite"
+    assert measured["mean_position_error"] == pytest.approx(expected["mean_position_error"], rel=1e-12)
+    doc["tangents"][3][0] += 1.0  # evaluate uses the file's tangents, not a new fit
+    keys.write_text(json.dumps(doc))
+    moved = json.loads(runner.invoke(main, ["evaluate", str(rel), str(keys), "--json"]).stdout)
+    assert moved["mean_position_error"] != pytest.approx(expected["mean_position_error"], rel=1e-9)
+    doc["tangents"] = doc["tangents"][:-1]
+    keys.write_text(json.dumps(doc))
+    bad = runner.invoke(main, ["evaluate", str(rel), str(keys)])
+    assert bad.exit_code == 2 and "tangents must be" in bad.output
+
+
+ISSUE_14_FILES = [
+    "cmu_bvh__facebookresearch_fairmotion/01_01.bvh",
+    "cmu_bvh__assimp_via_keenon_nimblephysics/01_03.bvh",
+    "cmu_bvh__yuki-koyama_bvh11/131_01.bvh",
+    "bandai_namco__BandaiNamcoResearchInc_Bandai-Namco-Research-Motiondataset/dataset-1_dance-short_normal_001.bvh",
+    "cmu_bvh__SheffieldML_GPmat/10_01.bvh",
+]
+
+
+@pytest.mark.parametrize("rel", ISSUE_14_FILES, ids=lambda r: r.split("/")[-1][:20])
+def test_hermite_plays_optimal_keys_closer_than_slerp(data, rel):
+    """The five files of issue 14 at optimal's 5% keys: fitted tangents beat slerp at the same keys."""
+    m = keyposer.load(data / rel)
+    keys = keyposer.extract(m, "optimal", ratio=0.05).keyframes
+    ev = keyposer.Evaluator(m)
+    slerp, hermite = ev.evaluate(keys, "slerp"), ev.evaluate(keys, "hermite")
+    assert hermite.mean_position_error < 0.6 * slerp.mean_position_error
