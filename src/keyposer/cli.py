@@ -497,39 +497,51 @@ def bench_cmd(folders, asf, fps, unit, output, csv_out, ratios) -> None:
     "--output",
     type=click.Path(dir_okay=False, path_type=Path),
     required=True,
-    help="BVH of the key poses only, one after another (a pose list; the times are in OUT.keys.json).",
+    help="The keys: OUT.glb or OUT.gltf, an animation with the keys at their own times; "
+    "or OUT.bvh, the key poses one after another (a pose list). Beside it, OUT.keys.json.",
 )
 @click.option(
     "--reconstructed",
     type=click.Path(dir_okay=False, path_type=Path),
-    help="Also write the full-length motion rebuilt from the keys (slerp), at the original rate.",
+    help="Also write the full-length motion rebuilt from the keys (as --interpolation plays them) as BVH.",
 )
 @_fail_cleanly
 def reduce_cmd(
     file, asf, fps, unit, method, interpolation, count, ratio, max_error, settings, output, reconstructed
 ) -> None:
-    """Write the key poses as a BVH pose list (and OUT.keys.json with their original frames and times)."""
-    from .report import reduce_motion
+    """Write the keys as glTF (an animation at the keys' own times) or as a BVH pose list, with OUT.keys.json."""
+    from .report import GLTF_SUFFIXES, reduce_motion
 
     request = build_request(method, interpolation, count, ratio, max_error, settings)
     if STDOUT in (str(output), str(reconstructed)):
         raise RequestError("reduce writes several files: give file names, not -")
+    if output.suffix.lower() not in (*GLTF_SUFFIXES, ".bvh"):
+        raise RequestError(f"-o {output}: write .glb, .gltf or .bvh")
     _outputs([output, output.with_suffix(".keys.json"), reconstructed], [file, asf])
     motion = _reading(asf, fps, unit).load(file)
-    if isinstance(motion, MarkerMotion):
-        raise MotionFileError(
-            file,
-            "a C3D marker motion has no skeleton to write as BVH: use extract -o KEYS.json, or export --positions",
-        )
+    markers = isinstance(motion, MarkerMotion)
+    if markers and (output.suffix.lower() == ".bvh" or reconstructed is not None):
+        raise MotionFileError(file, "a C3D marker motion has no skeleton to write as BVH: write OUT.glb")
+    if output.suffix.lower() in GLTF_SUFFIXES and not motion.mm_per_unit:
+        raise MotionFileError(file, "glTF is in metres, and this file's length unit is unknown: give --unit")
     result = extract(motion, request, progress=True)
     _notes(result.notes)
     reduce_motion(motion, result, output, reconstructed)
-    click.echo(
-        f"wrote {output} ({result.count} key poses as a pose list: one pose per frame, not an animation) "
-        f"and {output.with_suffix('.keys.json')} (their frames and times)"
-    )
+    keys_json = output.with_suffix(".keys.json")
+    if output.suffix.lower() in GLTF_SUFFIXES:
+        click.echo(
+            f"wrote {output} ({result.count} keys at their own times, {request.interpolation} playback) and {keys_json}"
+        )
+    else:
+        click.echo(
+            f"wrote {output} ({result.count} key poses as a pose list, one pose per frame: not an animation; "
+            f"for the keys at their own times write {output.with_suffix('.glb')}) and {keys_json} (their frames and times)"
+        )
     if reconstructed:
-        click.echo(f"wrote {reconstructed} ({motion.n_frames} frames rebuilt from the key poses)")
+        click.echo(
+            f"wrote {reconstructed} ({motion.n_frames} frames rebuilt from the keys, {request.interpolation}; "
+            f"the keys alone play the same from {output.with_suffix('.glb')})"
+        )
 
 
 @main.command("report")

@@ -18,13 +18,14 @@ from typing import Any
 import numpy as np
 
 from ..api import Comparison, Result, compare, extract, measure
+from ..errors import MotionFileError
 from ..io.atomic import atomic_write_text
 from ..io.bvh import write_bvh
 from ..keys_file import keys_document, write_json
 from ..methods import METHODS
 from ..methods.isodata import IsodataDiagnostics
 from ..metrics import Evaluator, Metrics, error_unit
-from ..motion import AnyMotion, MarkerMotion, Motion
+from ..motion import AnyMotion, MarkerMotion
 from ..reconstruct import reconstruct
 from ..request import Request
 from ..summary import summary_row, to_csv
@@ -33,13 +34,31 @@ from .figures import display_points, error_over_time, isodata_step1, playback, p
 MAX_VIEWER_FRAMES = 2400  # longer motions are shown every n-th frame in the viewer
 
 
-def reduce_motion(motion: Motion, result: Result, out: Path, reconstructed: Path | None = None) -> None:
-    """The key poses as a BVH of their own (``out``), its companion ``.keys.json``,
-    and optionally the full-length motion rebuilt from them (``reconstructed``), played as
-    the request says (slerp, or hermite with the result's tangents)."""
-    write_bvh(motion, out, frames=result.keyframes)
+GLTF_SUFFIXES = (".glb", ".gltf")
+
+
+def reduce_motion(motion: AnyMotion, result: Result, out: Path, reconstructed: Path | None = None) -> None:
+    """The key poses as a file of their own (``out``), its companion ``.keys.json``, and
+    optionally the full-length motion rebuilt from them (``reconstructed``, BVH), played as
+    the request says (slerp, or hermite with the result's tangents).
+
+    ``out`` ending in ``.glb`` or ``.gltf``: an animation with the keys at their own times
+    (``io/gltf.py``); in ``.bvh``: the key poses one after another, a pose list.
+    """
+    if out.suffix.lower() in GLTF_SUFFIXES:
+        from ..io.gltf import write_gltf
+
+        write_gltf(motion, out, result.keyframes, result.request.interpolation, result.tangents)
+    elif isinstance(motion, MarkerMotion):
+        raise MotionFileError(
+            motion.source, "C3D markers have no skeleton to write as BVH: write .glb instead"
+        )
+    else:
+        write_bvh(motion, out, frames=result.keyframes)
     write_json(out.with_suffix(".keys.json"), keys_document(motion, result))
     if reconstructed is not None:
+        if isinstance(motion, MarkerMotion):
+            raise MotionFileError(motion.source, "C3D markers have no skeleton to write as BVH")
         rebuilt = reconstruct(motion, result.keyframes, result.request.interpolation, result.tangents)
         write_bvh(rebuilt, reconstructed)
 
