@@ -25,11 +25,13 @@ class CorpusTables:
     descriptions: dict[str, str] = field(default_factory=dict)
     readings: list[dict[str, Any]] = field(default_factory=list)
     own: list[dict[str, Any]] = field(default_factory=list)
+    smooth: list[dict[str, Any]] = field(default_factory=list)
 
     def add(self, motion: Motion, evaluator: Evaluator, label: str) -> None:
         if motion.n_frames >= 10:
             self.readings += isodata_readings(motion, evaluator, label)
             self.own.append(own_counts(motion, evaluator, label, self.descriptions.get(label, label)))
+            self.smooth += smooth_keys(motion, evaluator, label)
 
 
 # The METHOD.md readings of the ISODATA rules that are published side by side.
@@ -97,6 +99,35 @@ def own_counts(motion, evaluator, label: str, description: str) -> dict[str, Any
         "double_rate_kps_ratio": (near_fast.count / max(fast.duration, 1e-9)) / (near.count / dur),
         "double_rate_within_2_frames": float(np.mean(nearest * motion.fps <= 2 + 1e-9)),
     }
+
+
+SMOOTH_RATIOS = (0.02, 0.05, 0.1)
+
+
+def smooth_keys(motion, evaluator, label: str) -> list[dict[str, Any]]:
+    """Issue 14's measures: near-optimal's keys played by hermite against slerp, at k and 2k keys."""
+    out = []
+    h = evaluator.height
+    for ratio in SMOOTH_RATIOS:
+        keys = extract(motion, "near-optimal", ratio=ratio).keyframes
+        if len(keys) < 3:
+            continue
+        double = extract(motion, "near-optimal", count=min(motion.n_frames, 2 * len(keys))).keyframes
+        slerp, hermite = evaluator.evaluate(keys, "slerp"), evaluator.evaluate(keys, "hermite")
+        slerp2 = evaluator.evaluate(double, "slerp")
+        out.append(
+            {
+                "file": label,
+                "ratio": ratio,
+                "keys": len(keys),
+                "slerp": slerp.mean_position_error / h,
+                "hermite": hermite.mean_position_error / h,
+                "slerp_2k": slerp2.mean_position_error / h,
+                "slerp_worst": slerp.max_frame_position_error / h,
+                "hermite_worst": hermite.max_frame_position_error / h,
+            }
+        )
+    return out
 
 
 def near_optimal_targets(report: BenchReport, name: str = "near-optimal") -> list[dict[str, Any]]:
@@ -224,4 +255,42 @@ def sections(report: BenchReport, tables: CorpusTables) -> str:
             f"\nAt twice the rate: keys/s ratio {min(ratios):.3f} to {max(ratios):.3f}; keys within two frames: "
             f"{np.mean(within):.0%} on average, all of them on {sum(x >= 1 for x in within)} of {len(within)} files.\n"
         )
+    if tables.smooth:
+        w("\n## Smooth keys: the same keys played by hermite (issue 14)\n\n")
+        w(
+            "`near-optimal`'s keys (chosen for slerp) played back by the cubic Hermite model with fitted tangents, "
+            "against slerp at the same keys and at twice the keys (equal stored numbers: a hermite key stores a "
+            "tangent per channel too). Ratios are geometric means over files; shares count files.\n\n"
+        )
+        w(
+            "| keys | files | hermite / slerp | hermite worst frame below slerp's | hermite(k) / slerp(2k) | hermite(k) better than slerp(2k) |\n"
+        )
+        w("|---|---|---|---|---|---|\n")
+        for ratio in SMOOTH_RATIOS:
+            rows = [r for r in tables.smooth if r["ratio"] == ratio and r["slerp"] > 0 and r["slerp_2k"] > 0]
+            if not rows:
+                continue
+            w(
+                f"| {ratio:.0%} | {len(rows)} | {geomean([r['hermite'] / r['slerp'] for r in rows]):.3f} | "
+                f"{np.mean([r['hermite_worst'] < r['slerp_worst'] for r in rows]):.0%} | "
+                f"{geomean([max(r['hermite'], 1e-300) / r['slerp_2k'] for r in rows]):.3f} | "
+                f"{np.mean([r['hermite'] < r['slerp_2k'] for r in rows]):.0%} |\n"
+            )
+        w(
+            "\nThe five files of issue 14 at 5% (mean error / body height; Blender's Decimate column is issue 14's measurement):\n\n"
+        )
+        w("| file | slerp | hermite | Blender Decimate (issue 14) |\n|---|---|---|---|\n")
+        for name, blender in ISSUE_14_BLENDER.items():
+            rows = [r for r in tables.smooth if r["file"] == name and r["ratio"] == 0.05]
+            if rows:
+                w(f"| `{name}` | {rows[0]['slerp']:.2e} | {rows[0]['hermite']:.2e} | {blender:.1e} |\n")
     return out.getvalue()
+
+
+ISSUE_14_BLENDER = {
+    "cmu_bvh__facebookresearch_fairmotion/01_01.bvh": 2.8e-3,
+    "cmu_bvh__assimp_via_keenon_nimblephysics/01_03.bvh": 9.4e-3,
+    "cmu_bvh__yuki-koyama_bvh11/131_01.bvh": 2.5e-3,
+    "bandai_namco__BandaiNamcoResearchInc_Bandai-Namco-Research-Motiondataset/dataset-1_dance-short_normal_001.bvh": 3.9e-2,
+    "cmu_bvh__SheffieldML_GPmat/10_01.bvh": 3.0e-3,
+}

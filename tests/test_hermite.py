@@ -130,3 +130,46 @@ def test_hermite_plays_optimal_keys_closer_than_slerp(data, rel):
     ev = keyposer.Evaluator(m)
     slerp, hermite = ev.evaluate(keys, "slerp"), ev.evaluate(keys, "hermite")
     assert hermite.mean_position_error < 0.6 * slerp.mean_position_error
+
+
+def test_the_hermite_segment_cost_is_the_best_free_tangent_cubic():
+    from keyposer.methods.hermite_segments import HermiteSegmentCosts
+
+    rng = np.random.default_rng(7)
+    costs = HermiteSegmentCosts(np.cumsum(rng.normal(size=(3000, 6)), axis=0))
+    pairs = [(0, 2), (5, 9), (10, 40), (100, 101), (2500, 2620), (2900, 2999)]
+    a, b = np.array(pairs).T
+    fast = costs.cost(a, b)
+    for (lo, hi), value in zip(pairs, fast, strict=True):
+        s = (np.arange(lo + 1, hi) - lo) / (hi - lo)
+        r = (
+            costs.x[lo + 1 : hi]
+            - np.outer(2 * s**3 - 3 * s**2 + 1, costs.x[lo])
+            - np.outer(3 * s**2 - 2 * s**3, costs.x[hi])
+        )
+        basis = np.stack([s**3 - 2 * s**2 + s, s**3 - s**2], axis=1)
+        brute = (
+            0.0
+            if hi - lo <= 3
+            else float(((r - basis @ np.linalg.lstsq(basis, r, rcond=None)[0]) ** 2).sum())
+        )
+        energy = float((costs.x[lo : hi + 1] ** 2).sum())  # prefix sums cancel digits of this size
+        assert value == pytest.approx(brute, rel=1e-6, abs=1e-6 * energy)
+        assert costs.frame_errors(lo, hi).sum() == pytest.approx(brute, rel=1e-9, abs=1e-9)
+    table = costs.table(8)
+    assert table[10, 7] == pytest.approx(costs.cost(10, 18)[0]) and np.isinf(table[2995, 7])
+
+
+def test_keys_chosen_for_hermite_play_at_least_as_well_as_keys_chosen_for_slerp(data):
+    m = keyposer.load(data / "cmu_bvh__SheffieldML_GPmat/10_01.bvh")
+    ev = keyposer.Evaluator(m)
+    for ratio in (0.02, 0.05):
+        for_slerp = keyposer.extract(m, "near-optimal", ratio=ratio)
+        for_hermite = keyposer.extract(m, "near-optimal", ratio=ratio, interpolation="hermite")
+        assert for_hermite.count == for_slerp.count
+        played = ev.mean_error(for_hermite.keyframes, "hermite")
+        assert played <= ev.mean_error(for_slerp.keyframes, "hermite") + 1e-12
+        assert for_hermite.diagnostics.kept is not None
+    opt = keyposer.extract(m, "optimal", count=16, interpolation="hermite")
+    near = keyposer.extract(m, "near-optimal", count=16, interpolation="hermite")
+    assert opt.diagnostics.objective <= near.diagnostics.objective + 1e-9  # the exact optimum of the proxy

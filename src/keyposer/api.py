@@ -194,17 +194,17 @@ def extract(
         if spec.budget_stand_in is not None:  # search with a fast stand-in, then confirm with the method
             stand_in = METHODS[spec.budget_stand_in]
             sel, _ = smallest_count_within(
-                lambda c: stand_in.select(motion, c, stand_in.options()),
+                lambda c: stand_in.select(motion, c, stand_in.options(), request.interpolation),
                 motion.n_frames, budget, evaluator, show, interpolation=request.interpolation,
             )  # fmt: skip
             guess = len(sel.keyframes)
         sel, tried = smallest_count_within(
-            lambda c: spec.select(motion, c, request.options),
+            lambda c: spec.select(motion, c, request.options, request.interpolation),
             motion.n_frames, budget, evaluator, show, guess, request.interpolation,
         )  # fmt: skip
         search = BudgetSearch(request.max_error, budget, tuple(tried))
     else:
-        sel = spec.select(motion, k, request.options)
+        sel = spec.select(motion, k, request.options, request.interpolation)
     seconds = time.perf_counter() - start
     keys = np.asarray(sel.keyframes, dtype=np.intp)
     tangents = None

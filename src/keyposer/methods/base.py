@@ -2,9 +2,11 @@
 
 A method is registered as a :class:`MethodSpec`: its name, its declared
 options (a :class:`~keyposer.methods.options.MethodOptions` subclass) and its
-``select(motion, count, options) -> Selection``. ``count`` is the number of
-key-frames wanted (``None``: the method chooses, for the methods that can);
-``options`` arrive validated. A selection is sorted, unique frame indices and
+``select(motion, count, options, interpolation) -> Selection``. ``count`` is the
+number of key-frames wanted (``None``: the method chooses, for the methods that
+can); ``options`` arrive validated; ``interpolation`` is how the keys will be
+played, which the methods that optimise a playback objective (``plays_for``)
+choose their keys for, and the others ignore. A selection is sorted, unique frame indices and
 the method's typed diagnostics (a dataclass of what it found on the way).
 """
 
@@ -49,8 +51,9 @@ class MethodSpec:
     name: str
     summary: str  # one line: what it does
     options: type[MethodOptions]
-    select: Callable[[AnyMotion, int | None, Any], Selection]
+    select: Callable[[AnyMotion, int | None, Any, str], Selection]
     chooses_count: bool = False  # can run without a count
+    chooses_for_playback: bool = False  # chooses its keys for the request's interpolation
     # a faster method whose count for an error budget is close to this one's: the budget
     # search runs on it first and confirms with this method around its count
     budget_stand_in: str | None = None

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..motion import AnyMotion
 from .base import Diagnostics, MethodSpec, Selection
+from .hermite_segments import HermiteSegmentCosts
 from .options import MethodOptions
 from .segments import SegmentCosts
 
@@ -31,7 +32,9 @@ class CurveDiagnostics(Diagnostics):
     objective: float  # the interpolation proxy of segments.py, summed over segments
 
 
-def insertion_order(costs: SegmentCosts, count: int, stop_below: float | None = None) -> list[int]:
+def insertion_order(
+    costs: SegmentCosts | HermiteSegmentCosts, count: int, stop_below: float | None = None
+) -> list[int]:
     """Frames in the order the greedy adds them (the two ends first).
 
     Stops at ``count`` frames, or as soon as the total cost of all segments is
@@ -59,7 +62,7 @@ def insertion_order(costs: SegmentCosts, count: int, stop_below: float | None = 
     return order
 
 
-def select(motion: AnyMotion, count: int | None, options: Options) -> Selection:
+def select(motion: AnyMotion, count: int | None, options: Options, interpolation: str = "slerp") -> Selection:
     assert count is not None  # the registry says curve needs a count
     costs = SegmentCosts.of_motion(motion)
     keys = np.sort(insertion_order(costs, count)[:count])

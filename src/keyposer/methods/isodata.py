@@ -646,7 +646,7 @@ class IsodataDiagnostics(Diagnostics):
         return explain(self)
 
 
-def select(motion: AnyMotion, count: int | None, options: Options) -> Selection:
+def select(motion: AnyMotion, count: int | None, options: Options, interpolation: str = "slerp") -> Selection:
     opts = options
     n = motion.n_frames
     on = opts.on_frames if opts.on_frames is not None else max(2, round(25 * motion.fps / 120))

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
+    from .hermite_segments import HermiteSegmentCosts
     from .segments import SegmentCosts
 
 
@@ -63,9 +64,11 @@ def prefix_sums(a: np.ndarray) -> np.ndarray:
 # -- the pair costs of near-optimal's windowed programme ---------------------
 
 
-def layer_costs_reference(costs: SegmentCosts, cand: np.ndarray, rows: np.ndarray) -> np.ndarray:
+def layer_costs_reference(
+    costs: SegmentCosts | HermiteSegmentCosts, cand: np.ndarray, rows: np.ndarray
+) -> np.ndarray:
     """Costs of all pairs ``(cand[l, i], cand[l + 1, j])`` for ``l`` in ``rows``: ``(len(rows), W, W)``,
-    ``SegmentCosts.cost`` of each pair; ``inf`` where ``a >= b``."""
+    ``costs.cost`` of each pair (any segment objective); ``inf`` where ``a >= b``."""
     a = cand[rows][:, :, None]
     b = cand[rows + 1][:, None, :]
     a, b = np.broadcast_arrays(a, b)

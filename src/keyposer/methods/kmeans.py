@@ -74,7 +74,7 @@ def kmeans(x: np.ndarray, k: int, seed: int = 0, max_iter: int = 100) -> tuple[n
     return centres, max_iter
 
 
-def select(motion: AnyMotion, count: int | None, options: Options) -> Selection:
+def select(motion: AnyMotion, count: int | None, options: Options, interpolation: str = "slerp") -> Selection:
     assert count is not None  # the registry says kmeans needs a count
     k, n = count, motion.n_frames
     chosen = {0, n - 1}

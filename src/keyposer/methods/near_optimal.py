@@ -46,10 +46,13 @@ import numpy as np
 from ..motion import AnyMotion
 from .base import Diagnostics, MethodSpec, Selection
 from .curve import insertion_order
-from .kernels import layer_costs
-from .optimal import gap_bound, solve
+from .hermite_segments import HermiteSegmentCosts
+from .kernels import layer_costs, layer_costs_reference
+from .optimal import gap_bound, segment_costs, solve
 from .options import MethodOptions, integer, number, option
 from .segments import SegmentCosts
+
+Costs = SegmentCosts | HermiteSegmentCosts
 
 DEFAULT_TOLERANCE = 0.01  # fraction of body height, RMS over points and frames
 PCA_KEEP = 1.0 - 1e-6  # variance kept by the projection
@@ -81,6 +84,11 @@ class NearOptimalDiagnostics(Diagnostics):
     objective: float | None = None  # the interpolation proxy of segments.py, summed over segments
     refine_passes: int | None = None
     keys_per_second: float | None = None
+    # hermite: the played (fitted-tangent) mean error of the Hermite proxy's keys and of the
+    # slerp proxy's at the same count, and which were kept
+    hermite_played_error: float | None = None
+    slerp_keys_played_error: float | None = None
+    kept: str | None = None
 
 
 def reduced_positions(motion: AnyMotion, pts: np.ndarray | None = None) -> tuple[np.ndarray, int, int]:
@@ -117,7 +125,7 @@ class _Windows:
     kept between passes: a transition's costs depend only on its two keys, so a
     pass recomputes only the transitions next to a key that moved."""
 
-    def __init__(self, costs: SegmentCosts, half_width: int, step: int = 1):
+    def __init__(self, costs: Costs, half_width: int, step: int = 1):
         self.costs = costs
         self.offs = step * np.arange(-half_width, half_width + 1)
         self.keys: np.ndarray | None = None
@@ -141,7 +149,10 @@ class _Windows:
             todo = np.flatnonzero(moved[:-1] | moved[1:])
         for lo in range(0, len(todo), LAYER_CHUNK):
             rows = todo[lo : lo + LAYER_CHUNK]
-            pc = layer_costs(self.costs, cand, rows)
+            if isinstance(self.costs, SegmentCosts):  # the hand-expanded kernel of the slerp proxy
+                pc = layer_costs(self.costs, cand, rows)
+            else:  # any other objective: its own O(D) segment costs
+                pc = layer_costs_reference(self.costs, cand, rows)
             pc[~ok[rows]] = np.inf
             pc.transpose(0, 2, 1)[~ok[rows + 1]] = np.inf
             self.pair[rows] = pc
@@ -171,7 +182,7 @@ def windowed_dp(windows: _Windows, keys: np.ndarray) -> tuple[np.ndarray, float]
     return cand[np.arange(k), path], total
 
 
-def _passes(costs: SegmentCosts, keys: np.ndarray, total: float, half_width: int, step: int, max_passes: int):
+def _passes(costs: Costs, keys: np.ndarray, total: float, half_width: int, step: int, max_passes: int):
     """Windowed DP passes with one window shape until the objective stops falling."""
     windows = _Windows(costs, half_width, step)
     passes = 0
@@ -184,7 +195,7 @@ def _passes(costs: SegmentCosts, keys: np.ndarray, total: float, half_width: int
     return keys, total, passes
 
 
-def refine(costs: SegmentCosts, keys: np.ndarray, max_passes: int = 20) -> tuple[np.ndarray, int, float]:
+def refine(costs: Costs, keys: np.ndarray, max_passes: int = 20) -> tuple[np.ndarray, int, float]:
     """Coarse, then fine, windowed DP passes; (keys, passes, objective).
 
     Coarse: every key may move ``+-1.5`` average gaps in steps of a quarter
@@ -206,12 +217,13 @@ def refine(costs: SegmentCosts, keys: np.ndarray, max_passes: int = 20) -> tuple
     return keys, coarse + fine, total
 
 
-def density_seed(costs: SegmentCosts, k: int) -> np.ndarray:
+def density_seed(costs: Costs, k: int) -> np.ndarray:
     """``k`` keys spaced by the asymptotically optimal density of linear interpolation.
 
     A segment of length ``h`` around frame ``t`` costs about ``|x''(t)|^2 h^5``,
     so the total error for a key density ``rho`` is smallest with ``rho``
-    proportional to ``|x''|^(2/5)``. ``|x''(t)|^2`` is read off the cost of the
+    proportional to ``|x''|^(2/5)``. (Under the Hermite proxy a segment costs
+    about ``|x''''|^2 h^9``: ``rho`` is the cost's ninth root instead of its fifth.) ``|x''(t)|^2`` is read off the cost of the
     segment ``t - h .. t + h`` with ``h`` half an average gap (which smooths
     the noise of a second difference at the scale the keys can resolve); the
     keys are then the quantiles of the cumulative density. ``O(N D)``.
@@ -220,7 +232,7 @@ def density_seed(costs: SegmentCosts, k: int) -> np.ndarray:
     h = max(1, round((n - 1) / (k - 1) / 2))
     t = np.arange(n)
     local = costs.cost(np.clip(t - h, 0, n - 1), np.clip(t + h, 0, n - 1))
-    rho = local**0.2
+    rho = local ** (0.2 if isinstance(costs, SegmentCosts) else 1.0 / 9.0)
     rho += 1e-9 * rho.max() + 1e-300  # still stretches still get a few keys, evenly
     cum = np.concatenate([[0.0], np.cumsum(0.5 * (rho[1:] + rho[:-1]))])
     keys = np.searchsorted(cum, cum[-1] * np.arange(k) / (k - 1))
@@ -231,20 +243,20 @@ def density_seed(costs: SegmentCosts, k: int) -> np.ndarray:
     return keys.astype(np.intp)
 
 
-def own_count(costs: SegmentCosts, n_points: int, height: float, tolerance: float) -> tuple[int, list[int]]:
+def own_count(costs: Costs, n_points: int, height: float, tolerance: float) -> tuple[int, list[int]]:
     """Fewest greedy keys whose RMS interpolation error is within ``tolerance * height``."""
     target = (tolerance * height) ** 2 * costs.n * n_points  # a total squared error
     order = insertion_order(costs, costs.n, stop_below=target)
     return len(order), order
 
 
-def select(motion: AnyMotion, count: int | None, options: Options) -> Selection:
+def select(motion: AnyMotion, count: int | None, options: Options, interpolation: str = "slerp") -> Selection:
     n = motion.n_frames
     if n <= 2 or (count is not None and count >= n):
         return Selection(np.arange(n), NearOptimalDiagnostics(reason="every frame is a key-frame"))
     pts = motion.points()
     x, dims, n_points = reduced_positions(motion, pts)
-    costs = SegmentCosts(x)
+    costs = segment_costs(x, interpolation)
     diag = NearOptimalDiagnostics(pca_dims=dims, points=n_points)
     if count is None:
         k, _ = own_count(costs, n_points, motion.height(), options.tolerance)
@@ -257,8 +269,9 @@ def select(motion: AnyMotion, count: int | None, options: Options) -> Selection:
     # positions, optimal's own objective. (4 (N-1)/(k-1) is a lower bound of
     # optimal's gap bound G, which costs a greedy run to know.)
     exact = None
-    if k >= 3 and k * n * 4 * (n - 1) / (k - 1) <= EXACT_BUDGET:
-        full = SegmentCosts(pts.reshape(n, -1))
+    # (the Hermite proxy has no fast table: its exact programme is left to `optimal`)
+    if interpolation == "slerp" and k >= 3 and k * n * 4 * (n - 1) / (k - 1) <= EXACT_BUDGET:
+        full = segment_costs(pts.reshape(n, -1), interpolation)
         gap = gap_bound(full, k)
         exact = (full, gap) if k * n * gap <= EXACT_BUDGET else None
     if exact is not None:
@@ -268,8 +281,29 @@ def select(motion: AnyMotion, count: int | None, options: Options) -> Selection:
         keys, passes, objective = refine(costs, seed, options.max_passes)
         diag.exact = False
     diag.objective, diag.refine_passes = objective, passes
+    if interpolation == "hermite":
+        keys = _better_played(motion, keys, options, diag)
     diag.keys_per_second = len(keys) / motion.duration if motion.duration > 0 else None
     return Selection(keys, diag)
+
+
+def _better_played(
+    motion: AnyMotion, keys: np.ndarray, options: Options, diag: NearOptimalDiagnostics
+) -> np.ndarray:
+    """The Hermite proxy lets each segment choose its own tangents, the played curve shares them:
+    of its keys and the slerp proxy's at the same count, those the played Hermite curve follows better."""
+    from ..metrics import Evaluator
+
+    other = select(motion, len(keys), options, "slerp").keyframes
+    evaluator = Evaluator(motion)
+    mine, theirs = evaluator.mean_error(keys, "hermite"), evaluator.mean_error(other, "hermite")
+    diag.hermite_played_error = mine
+    diag.slerp_keys_played_error = theirs
+    if theirs < mine:
+        diag.kept = "the slerp proxy's keys (the played Hermite curve follows them better)"
+        return other
+    diag.kept = "the Hermite proxy's keys"
+    return keys
 
 
 SPEC = MethodSpec(
@@ -278,4 +312,5 @@ SPEC = MethodSpec(
     Options,
     select,
     chooses_count=True,
+    chooses_for_playback=True,
 )

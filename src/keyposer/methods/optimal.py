@@ -22,6 +22,7 @@ import numpy as np
 from ..motion import AnyMotion
 from .base import Diagnostics, MethodSpec, Selection
 from .curve import insertion_order
+from .hermite_segments import HermiteSegmentCosts
 from .options import MethodOptions, derived, integer, option
 from .segments import SegmentCosts
 
@@ -41,7 +42,7 @@ class OptimalDiagnostics(Diagnostics):
     max_gap: int | None = None  # the bound G used
 
 
-def gap_bound(costs: SegmentCosts, k: int, greedy: np.ndarray | None = None) -> int:
+def gap_bound(costs: SegmentCosts | HermiteSegmentCosts, k: int, greedy: np.ndarray | None = None) -> int:
     """The segment-length bound G (module docs); ``greedy``: `curve`'s k keys, if already known."""
     n = costs.n
     uniform = np.round(np.linspace(0, n - 1, k)).astype(np.intp)
@@ -50,7 +51,7 @@ def gap_bound(costs: SegmentCosts, k: int, greedy: np.ndarray | None = None) -> 
     return int(min(n - 1, max(int(np.ceil(4 * (n - 1) / (k - 1))), longest)))
 
 
-def solve(costs: SegmentCosts, k: int, max_gap: int) -> tuple[np.ndarray, float]:
+def solve(costs: SegmentCosts | HermiteSegmentCosts, k: int, max_gap: int) -> tuple[np.ndarray, float]:
     """The optimal ``k`` key-frames with segments of at most ``max_gap`` frames."""
     n, G = costs.n, int(max_gap)
     table = costs.table(G)  # table[a, L-1] = cost(a, a+L)
@@ -79,12 +80,17 @@ def solve(costs: SegmentCosts, k: int, max_gap: int) -> tuple[np.ndarray, float]
     return np.array(keys[::-1], dtype=np.intp), total
 
 
-def select(motion: AnyMotion, count: int | None, options: Options) -> Selection:
+def segment_costs(x: np.ndarray, interpolation: str) -> SegmentCosts | HermiteSegmentCosts:
+    """The segment objective of a playback model, for ``(N, D)`` positions ``x``."""
+    return HermiteSegmentCosts(x) if interpolation == "hermite" else SegmentCosts(x)
+
+
+def select(motion: AnyMotion, count: int | None, options: Options, interpolation: str = "slerp") -> Selection:
     assert count is not None  # the registry says optimal needs a count
     k, n = count, motion.n_frames
     if k >= n or n <= 2:
         return Selection(np.arange(n)[:k] if k < n else np.arange(n), OptimalDiagnostics(objective=0.0))
-    costs = SegmentCosts.of_motion(motion)
+    costs = segment_costs(motion.points().reshape(n, -1), interpolation)
     G = options.max_gap if options.max_gap is not None else gap_bound(costs, k)
     keys, total = solve(costs, k, min(G, n - 1))
     return Selection(keys, OptimalDiagnostics(objective=total, max_gap=G))
@@ -92,8 +98,10 @@ def select(motion: AnyMotion, count: int | None, options: Options) -> Selection:
 
 SPEC = MethodSpec(
     "optimal",
-    "the exact optimum of the interpolation proxy (squared linear interpolation of positions), by dynamic programming",
+    "the exact optimum of the interpolation proxy (squared linear interpolation of positions; for hermite, "
+    "free-tangent cubic segments), by dynamic programming",
     Options,
     select,
+    chooses_for_playback=True,
     budget_stand_in="near-optimal",  # within 0.1% of optimal's objective: nearly the same count
 )

@@ -21,7 +21,7 @@ class UniformDiagnostics(Diagnostics):
     spacing_frames: float
 
 
-def select(motion: AnyMotion, count: int | None, options: Options) -> Selection:
+def select(motion: AnyMotion, count: int | None, options: Options, interpolation: str = "slerp") -> Selection:
     assert count is not None  # the registry says uniform needs a count
     n = motion.n_frames
     keys = np.round(np.linspace(0, n - 1, count)).astype(np.intp) if count > 1 else np.array([0])
