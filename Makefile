@@ -33,14 +33,14 @@ wheel-check: setup
 
 # The everyday suite: every test but the corpus-wide ones (under 2 minutes with lint and the wheel).
 pytest: setup
-	$(BIN)/python -m pytest -m "not corpus"
+	$(BIN)/python -m pytest -m "not corpus and not fuzz"
 
 test: lint pytest wheel-check
 
 # The corpus-wide tests (golden key-frames of every method on every shared file, batch
-# engines over the corpus, ...): slower; CI runs them after make test.
+# engines over the corpus, ...) and the fuzzers: slower; CI runs them after make test.
 test-corpus: setup
-	$(BIN)/python -m pytest -m corpus
+	$(BIN)/python -m pytest -m "corpus or fuzz"
 
 demo: setup
 	$(BIN)/keyposer demo -o $(DEMO_DIR)

@@ -113,8 +113,10 @@ def smooth_keys(motion, evaluator, label: str) -> list[dict[str, Any]]:
         if len(keys) < 3:
             continue
         double = extract(motion, "near-optimal", count=min(motion.n_frames, 2 * len(keys))).keyframes
+        chosen = extract(motion, "near-optimal", count=len(keys), interpolation="hermite")
         slerp, hermite = evaluator.evaluate(keys, "slerp"), evaluator.evaluate(keys, "hermite")
         slerp2 = evaluator.evaluate(double, "slerp")
+        slerp_time = extract(motion, "near-optimal", count=len(keys)).seconds
         out.append(
             {
                 "file": label,
@@ -125,6 +127,8 @@ def smooth_keys(motion, evaluator, label: str) -> list[dict[str, Any]]:
                 "slerp_2k": slerp2.mean_position_error / h,
                 "slerp_worst": slerp.max_frame_position_error / h,
                 "hermite_worst": hermite.max_frame_position_error / h,
+                "chosen": evaluator.evaluate(chosen.keyframes, "hermite").mean_position_error / h,
+                "chosen_time_ratio": chosen.seconds / max(slerp_time, 1e-9),
             }
         )
     return out
@@ -258,32 +262,45 @@ def sections(report: BenchReport, tables: CorpusTables) -> str:
     if tables.smooth:
         w("\n## Smooth keys: the same keys played by hermite (issue 14)\n\n")
         w(
-            "`near-optimal`'s keys (chosen for slerp) played back by the cubic Hermite model with fitted tangents, "
-            "against slerp at the same keys and at twice the keys (equal stored numbers: a hermite key stores a "
-            "tangent per channel too). Ratios are geometric means over files; shares count files.\n\n"
+            "`near-optimal`'s keys played back by the cubic Hermite model with fitted tangents, against slerp "
+            "`near-optimal` at the same keys and at twice the keys (equal stored numbers: a hermite key stores a "
+            "tangent per channel too). *slerp keys*: chosen for slerp; *hermite keys*: `near-optimal "
+            "--interpolation hermite`, chosen for the curve. Ratios are geometric means over files; shares count "
+            "files. Targets (issue 14): hermite / slerp <= 0.35; worst frame below slerp's on >= 90%; hermite(k) "
+            "no worse than slerp(2k); selection within 3x of slerp near-optimal's time.\n\n"
         )
         w(
-            "| keys | files | hermite / slerp | hermite worst frame below slerp's | hermite(k) / slerp(2k) | hermite(k) better than slerp(2k) |\n"
+            "| keys | files | hermite / slerp (slerp keys) | hermite / slerp (hermite keys) | hermite keys / slerp keys, "
+            "played by hermite | hermite worst frame below slerp's (slerp keys) | hermite(k) / slerp(2k) (hermite keys) | "
+            "hermite(k) better than slerp(2k) | hermite selection time / slerp's (median) |\n"
         )
-        w("|---|---|---|---|---|---|\n")
+        w("|---|---|---|---|---|---|---|---|---|\n")
         for ratio in SMOOTH_RATIOS:
             rows = [r for r in tables.smooth if r["ratio"] == ratio and r["slerp"] > 0 and r["slerp_2k"] > 0]
             if not rows:
                 continue
             w(
                 f"| {ratio:.0%} | {len(rows)} | {geomean([r['hermite'] / r['slerp'] for r in rows]):.3f} | "
+                f"{geomean([max(r['chosen'], 1e-300) / r['slerp'] for r in rows]):.3f} | "
+                f"{geomean([max(r['chosen'], 1e-300) / max(r['hermite'], 1e-300) for r in rows]):.3f} | "
                 f"{np.mean([r['hermite_worst'] < r['slerp_worst'] for r in rows]):.0%} | "
-                f"{geomean([max(r['hermite'], 1e-300) / r['slerp_2k'] for r in rows]):.3f} | "
-                f"{np.mean([r['hermite'] < r['slerp_2k'] for r in rows]):.0%} |\n"
+                f"{geomean([max(r['chosen'], 1e-300) / r['slerp_2k'] for r in rows]):.3f} | "
+                f"{np.mean([r['chosen'] < r['slerp_2k'] for r in rows]):.0%} | "
+                f"{np.median([r['chosen_time_ratio'] for r in rows]):.1f}x |\n"
             )
         w(
             "\nThe five files of issue 14 at 5% (mean error / body height; Blender's Decimate column is issue 14's measurement):\n\n"
         )
-        w("| file | slerp | hermite | Blender Decimate (issue 14) |\n|---|---|---|---|\n")
+        w(
+            "| file | slerp | hermite (slerp keys) | hermite (hermite keys) | Blender Decimate (issue 14) |\n|---|---|---|---|---|\n"
+        )
         for name, blender in ISSUE_14_BLENDER.items():
             rows = [r for r in tables.smooth if r["file"] == name and r["ratio"] == 0.05]
             if rows:
-                w(f"| `{name}` | {rows[0]['slerp']:.2e} | {rows[0]['hermite']:.2e} | {blender:.1e} |\n")
+                r = rows[0]
+                w(
+                    f"| `{name}` | {r['slerp']:.2e} | {r['hermite']:.2e} | {r['chosen']:.2e} | {blender:.1e} |\n"
+                )
     return out.getvalue()
 
 

@@ -21,6 +21,8 @@ import keyposer
 from helpers import head_lines as _head
 from keyposer.errors import MotionFileError
 
+pytestmark = pytest.mark.fuzz  # make test-corpus runs them (and CI)
+
 CASES = 1000
 FUZZ = settings(
     max_examples=CASES,

@@ -21,6 +21,8 @@ from helpers import head_lines as _head
 from keyposer.cli import main
 from test_fuzz import FUZZ, mutate, mutation
 
+pytestmark = pytest.mark.fuzz  # make test-corpus runs them (and CI)
+
 CASES = int(os.environ.get("KEYPOSER_FUZZ_CASES", "300"))
 PIPELINE = FUZZ.__class__(parent=FUZZ, max_examples=CASES)
 METHODS = st.sampled_from(["near-optimal", "isodata", "curve", "kmeans", "uniform", "optimal"])

@@ -469,15 +469,16 @@ def _comparison_json(row: Comparison) -> dict[str, Any]:
     "--csv", "csv_out", type=click.Path(dir_okay=False, path_type=Path), help="Also write every row as CSV."
 )
 @click.option("--ratios", default="0.02,0.05,0.1", show_default=True, help="Key-frame ratios to compare at.")
+@interpolation_option
 @_fail_cleanly
-def bench_cmd(folders, asf, fps, unit, output, csv_out, ratios) -> None:
+def bench_cmd(folders, asf, fps, unit, output, csv_out, ratios, interpolation) -> None:
     """Every method on every motion in FOLDERS at several key ratios (Markdown + CSV)."""
     from .bench import run_corpus, write_reports
     from .io import find_motion_files
 
     try:
         ratio_list = [float(r) for r in ratios.split(",")]
-        requests = [Request.create("uniform", ratio=r) for r in ratio_list]
+        requests = [Request.create("uniform", ratio=r, interpolation=interpolation) for r in ratio_list]
     except ValueError:
         raise RequestError(
             f"--ratios {ratios!r} is not a comma-separated list of fractions in (0, 1]"
