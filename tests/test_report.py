@@ -184,3 +184,13 @@ def test_a_rewritten_report_folder_keeps_no_stale_figure(data, tmp_path):
     assert not (out / "isodata-step1.png").exists()
     page = (out / "index.html").read_text()
     assert str(data) not in page  # no absolute path of the input in the page
+
+
+def test_the_report_offers_the_keys_as_gltf_when_the_unit_is_known(data, tmp_path):
+    out = tmp_path / "r"
+    r = run("report", data / WALK, "-o", out, "--unit", "cm", "--interpolation", "hermite", "--count", "9")
+    assert r.exit_code == 0, r.output
+    page = (out / "index.html").read_text()
+    assert (out / "keys.glb").is_file() and 'href="keys.glb" download' in page and "(hermite)" in page
+    assert run("report", data / WALK, "-o", out, "--count", "9").exit_code == 0  # unit unknown now
+    assert not (out / "keys.glb").exists() and "give the file's unit" in (out / "index.html").read_text()

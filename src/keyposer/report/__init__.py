@@ -137,6 +137,10 @@ def write_report(
         figures.append(("isodata-step1.png", "isodata step 1: adjacent-frame distances and segments"))
     steps.update()
     write_json(out_dir / "keys.json", keys_document(motion, result))
+    if motion.mm_per_unit:  # glTF is in metres: only where the file's unit is known
+        from ..io.gltf import write_gltf
+
+        write_gltf(motion, out_dir / "keys.glb", result.keyframes, request.interpolation, result.tangents)
     atomic_write_text(out_dir / "summary.csv", to_csv([summary_row(motion, r) for r in rows]))
     data = viewer_data(motion, result.keyframes, request.interpolation, result.tangents)
     atomic_write_text(out_dir / "data.js", "window.KEYPOSER_DATA = " + json.dumps(data) + ";\n")
@@ -154,12 +158,12 @@ def write_report(
     return result
 
 
-FIGURES = ("error.png", "poses.png", "isodata-step1.png")  # every figure a report may hold
+OPTIONAL_OUTPUTS = ("error.png", "poses.png", "isodata-step1.png", "keys.glb")  # not in every report
 
 
 def _remove_stale_figures(out_dir: Path) -> None:
-    """A report folder written again holds only this run's figures."""
-    for name in FIGURES:
+    """A report folder written again holds only this run's figures and glTF."""
+    for name in OPTIONAL_OUTPUTS:
         (out_dir / name).unlink(missing_ok=True)
 
 
@@ -219,6 +223,11 @@ def _page(
     )
     mean_error = err(first, "mean_position_error")
     what = "markers" if isinstance(motion, MarkerMotion) else "joints"
+    glb = (
+        f'; as a glTF animation at their own times ({e(result.request.interpolation)}): <a href="keys.glb" download>keys.glb</a>'
+        if motion.mm_per_unit
+        else "; for a glTF animation, give the file's unit (--unit)"
+    )
     return f"""<!DOCTYPE html>
 <html lang="en">
 <head>
@@ -268,7 +277,7 @@ figcaption {{ color: #555; font-size: 0.85rem; }}
 {table}</tbody></table>
 <p>Errors: distance between the original and the rebuilt {what} ({e(playback(motion, result.request.interpolation))}), averaged over {what};
 the chosen method's row is bold. <code>optimal</code> is optimal for its proxy (squared linear interpolation of
-positions), not for this error. Also in <a href="summary.csv">summary.csv</a>. Key-frames: <a href="keys.json">keys.json</a>.</p>
+positions), not for this error. Also in <a href="summary.csv">summary.csv</a>. Key-frames: <a href="keys.json">keys.json</a>{glb}.</p>
 
 <h2>Figures</h2>
 {figs}
