@@ -251,6 +251,54 @@ def bench_wide() -> list[Table]:
     return [t]
 
 
+def bench_gltf_round_trip() -> list[Table]:
+    """Issue 14: every corpus file exported as glTF (both models) and sampled back by the tests'
+    independent sampler; the worst deviation from keyposer's reconstruction, as a share of height."""
+    import tempfile
+
+    from gltf_sampler import accessor, load, node_positions
+    from keyposer.io.gltf import write_gltf
+
+    t = Table(
+        "glTF round trip over the corpus (near-optimal, 5%; BVH files of unknown unit exported as cm)",
+        ["interpolation", "files", "worst deviation / height", "target", "files over 1e-6"],
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        for interpolation in ("slerp", "hermite"):
+            worst, over, files = 0.0, 0, 0
+            for f in motion_files():
+                motion = keyposer.load(f.path, asf=f.asf)
+                if not motion.mm_per_unit:
+                    motion.unit, motion.mm_per_unit = "cm", 10.0
+                if motion.n_frames < 3 or not motion.height() > 0:
+                    continue
+                result = keyposer.extract(motion, "near-optimal", ratio=0.05, interpolation=interpolation)
+                out = Path(tmp) / "keys.glb"
+                write_gltf(motion, out, result.keyframes, interpolation, result.tangents)
+                doc = load(out)
+                stored = accessor(doc, doc.animations[0].samplers[0].input)[:, 0]
+                keys, frames = result.keyframes, np.arange(motion.n_frames)
+                if len(keys) < 2:
+                    continue
+                seg = np.clip(np.searchsorted(keys, frames, side="right") - 1, 0, len(keys) - 2)
+                frac = np.clip((frames - keys[seg]) / (keys[seg + 1] - keys[seg]), 0, 1)
+                sampled = node_positions(doc, stored[seg] + frac * (stored[seg + 1] - stored[seg]))
+                rebuilt = keyposer.reconstruct(motion, keys, interpolation, result.tangents)
+                scale = motion.mm_per_unit / 1000.0
+                if isinstance(motion, keyposer.MarkerMotion):
+                    from keyposer.io.gltf import _to_y_up
+
+                    expected = _to_y_up(rebuilt.positions * scale, motion.up_axis)
+                    names = motion.marker_names
+                else:
+                    expected, names = rebuilt.fk() * scale, motion.joint_names
+                got = np.stack([sampled[n] for n in names], axis=1)
+                share = float(np.abs(got - expected).max()) / (motion.height() * scale)
+                worst, over, files = max(worst, share), over + (share > 1e-6), files + 1
+            t.add(interpolation, files, worst, f"<= 1e-6: {verdict(worst / 1e-6, worst <= 1e-6)}", over)
+    return [t]
+
+
 def bench_budget() -> list[Table]:
     """Issue 13: an error budget costs at most about 2x a fixed count (the count it finds)."""
     m5 = concatenated(5000)
@@ -440,7 +488,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--docs", type=Path, help="write the Markdown report here (docs/benchmarks.md)")
     ap.add_argument(
-        "--only", choices=["readers", "methods", "wide", "budget", "batch", "corpus"], help="run one part"
+        "--only",
+        choices=["readers", "methods", "wide", "budget", "gltf", "batch", "corpus"],
+        help="run one part",
     )
     args = ap.parse_args(argv)
     tables: list[Table] = []
@@ -452,6 +502,8 @@ def main(argv: list[str] | None = None) -> int:
         tables += bench_wide()
     if args.only in (None, "budget"):
         tables += bench_budget()
+    if args.only in (None, "gltf"):
+        tables += bench_gltf_round_trip()
     if args.only in (None, "batch"):
         tables += bench_batch()
     for t in tables:
