@@ -178,3 +178,20 @@ def test_real_budget_needs_fewer_keys_with_curve_and_optimal(mid_motions):
             totals[name] += keyposer.extract(m, name, max_error="1%").count
     assert totals["curve"] < totals["uniform"]
     assert totals["optimal"] < totals["uniform"]
+
+
+def test_per_joint_errors_name_the_worst_joint_and_its_frame():
+    m = chain_motion(n_frames=60, n_joints=5, seed=9)
+    keys = [0, 30, 59]
+    metrics = keyposer.evaluate(m, keys)
+    p = metrics.per_point
+    dist = np.linalg.norm(keyposer.reconstruct(m, keys).fk() - m.fk(), axis=-1)  # (N, J)
+    assert p.names == m.joint_names
+    assert np.allclose(p.mean, dist.mean(axis=0)) and np.allclose(p.max, dist.max(axis=0))
+    j = int(np.argmax(dist.max(axis=0)))
+    assert p.worst == j and p.worst_frame == int(np.argmax(dist[:, j]))
+    assert p.max[p.worst] >= metrics.max_frame_position_error  # a joint's worst beats any frame's mean
+    d = metrics.to_dict()["per_point"]
+    assert d["worst_point"] == m.joint_names[j] and set(d["points"]) == set(m.joint_names)
+    assert set(d["joint_angles_deg"]) == set(m.joint_names)
+    assert np.allclose(p.angle_mean_deg.mean(), metrics.mean_angle_error_deg)

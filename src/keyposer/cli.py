@@ -400,6 +400,13 @@ def evaluate_cmd(file, asf, fps, unit, keys, interpolation, as_json) -> None:
     for name in POSITION_FIGURES:
         click.echo(_figure(metrics, name))
     click.echo(f"  {'worst_frame':26s} {metrics.worst_frame}")
+    if metrics.per_point is not None:
+        p = metrics.per_point
+        worst = metrics.to_dict()["per_point"]
+        line = f"  {'worst_point':26s} {p.names[p.worst]} at frame {p.worst_frame}: {worst['worst_point_error']:.4g} ({metrics.unit or 'file units'})"
+        if worst["worst_point_error_mm"] is not None:
+            line += f" = {worst['worst_point_error_mm']:.2f} mm"
+        click.echo(line)
     if metrics.mean_angle_error_deg is not None:  # markers have no rotations
         click.echo(f"  {'mean_angle_error_deg':26s} {metrics.mean_angle_error_deg:.3f} deg")
 

@@ -44,6 +44,54 @@ def error_unit(motion: AnyMotion) -> ErrorUnit:
 
 
 @dataclass(frozen=True)
+class PointErrors:
+    """Each error point's figures: the joints (or the bone ends of an ASF skeleton) or markers.
+
+    ``mean``/``max`` position errors in file units over the frames where the point was
+    measured; ``worst``: the point with the largest error and its frame. Skeletons also get
+    each joint's rotation error in degrees (mean and max over frames).
+    """
+
+    names: list[str]
+    mean: np.ndarray  # (P,)
+    max: np.ndarray  # (P,)
+    worst: int  # index of the point with the largest error
+    worst_frame: int
+    joint_names: list[str] | None = None  # skeletons: the joints the angles are of
+    angle_mean_deg: np.ndarray | None = None  # (J,)
+    angle_max_deg: np.ndarray | None = None  # (J,)
+
+    def to_dict(self, mm_per_unit: float | None, height: float) -> dict[str, Any]:
+        def lengths(v: float) -> dict[str, float | None]:
+            return {
+                "": v,
+                "_mm": v * mm_per_unit if mm_per_unit else None,
+                "_percent_height": 100.0 * v / height if height > 0 else None,
+            }
+
+        points = {}
+        for i, name in enumerate(self.names):
+            entry: dict[str, Any] = {}
+            for key, value in (("mean_position_error", self.mean[i]), ("max_position_error", self.max[i])):
+                entry.update({key + suffix: x for suffix, x in lengths(float(value)).items()})
+            points[name] = entry
+        out: dict[str, Any] = {"points": points}
+        if (
+            self.joint_names is not None
+            and self.angle_mean_deg is not None
+            and self.angle_max_deg is not None
+        ):
+            out["joint_angles_deg"] = {
+                name: {"mean": float(a), "max": float(b)}
+                for name, a, b in zip(self.joint_names, self.angle_mean_deg, self.angle_max_deg, strict=True)
+            }
+        out["worst_point"] = self.names[self.worst]
+        out["worst_point_frame"] = self.worst_frame
+        out.update({"worst_point_error" + k: v for k, v in lengths(float(self.max[self.worst])).items()})
+        return out
+
+
+@dataclass(frozen=True)
 class Metrics:
     """Every figure of one key-frame set; position errors in file units (see the module docs)."""
 
@@ -59,6 +107,7 @@ class Metrics:
     height: float
     per_frame: np.ndarray  # (N,) mean point distance per frame (file units); NaN where nothing was measured
     interpolation: str = "slerp"  # the playback model the keys were measured under
+    per_point: PointErrors | None = None  # each error point's (joint's or marker's) own figures
 
     @property
     def compression_percent(self) -> float:
@@ -92,6 +141,8 @@ class Metrics:
         out["unit"] = self.unit
         out["height"] = self.height
         out["interpolation"] = self.interpolation
+        if self.per_point is not None:
+            out["per_point"] = self.per_point.to_dict(self.mm_per_unit, self.height)
         return out
 
 
@@ -143,9 +194,11 @@ class Evaluator:
         dist = np.linalg.norm(rec.points() - self.points, axis=-1)  # (N, P)
         per_frame = self._per_frame(dist)
         measured = dist if self.mask is None else dist[self.mask]
-        angle = None
+        angle, angles = None, None
         if not isinstance(m, MarkerMotion) and not isinstance(rec, MarkerMotion):
-            angle = float(np.degrees(quat_angle(rec.rotations, m.rotations)).mean())
+            angles = np.degrees(quat_angle(rec.rotations, m.rotations))  # (N, J)
+            angle = float(angles.mean())
+        per_point = self._per_point(dist, angles)
         return Metrics(
             key_count=len(keys),
             frames=m.n_frames,
@@ -159,6 +212,29 @@ class Evaluator:
             height=self.height,
             per_frame=per_frame,
             interpolation=interpolation,
+            per_point=per_point,
+        )
+
+    def _per_point(self, dist: np.ndarray, angles: np.ndarray | None) -> PointErrors:
+        m = self.motion
+        if self.mask is None:
+            mean, masked = dist.mean(axis=0), dist
+        else:
+            masked = np.where(self.mask, dist, 0.0)
+            counts = self.mask.sum(axis=0)
+            mean = np.where(counts > 0, masked.sum(axis=0) / np.maximum(counts, 1), 0.0)
+        most = masked.max(axis=0)
+        worst = int(np.argmax(most))
+        joints = None if isinstance(m, MarkerMotion) else list(m.joint_names)
+        return PointErrors(
+            names=list(m.point_names),
+            mean=mean,
+            max=most,
+            worst=worst,
+            worst_frame=int(np.argmax(masked[:, worst])),
+            joint_names=joints,
+            angle_mean_deg=None if angles is None else angles.mean(axis=0),
+            angle_max_deg=None if angles is None else angles.max(axis=0),
         )
 
 

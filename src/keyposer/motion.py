@@ -241,9 +241,12 @@ class Motion(MotionFacts):
     @property
     def point_names(self) -> list[str]:
         """A name for each error point (``points()``)."""
-        if self.point_joints is None:
+        if self.point_joints is None or self.point_offsets is None:
             return list(self.joint_names)
-        return [f"{self.joint_names[j]}:end" for j in self.point_joints]
+        return [
+            self.joint_names[j] if not np.any(off) else f"{self.joint_names[j]} end"
+            for j, off in zip(self.point_joints, self.point_offsets, strict=True)
+        ]
 
     def points(self) -> np.ndarray:
         """``(N, P, 3)`` positions of the points position errors are measured at."""

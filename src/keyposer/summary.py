@@ -34,6 +34,10 @@ COLUMNS = [
     "mean_position_error_percent_height",
     "max_frame_position_error_percent_height",
     "worst_frame",
+    "worst_point",
+    "worst_point_frame",
+    "worst_point_error",
+    "worst_point_error_mm",
     "mean_angle_error_deg",
     "selection_seconds",
     "status",
@@ -49,6 +53,7 @@ def summary_row(motion: AnyMotion, row: Comparison) -> dict[str, Any]:
     metrics = row.metrics.to_dict()
     out: dict[str, Any] = dict.fromkeys(COLUMNS, "")
     out.update({c: metrics[c] for c in COLUMNS if c in metrics})
+    out.update({c: v for c, v in metrics.get("per_point", {}).items() if c in COLUMNS})
     out.update(
         path=motion.source or "",
         format=motion.format,
