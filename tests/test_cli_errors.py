@@ -222,3 +222,22 @@ def test_an_error_stays_one_line_whatever_the_file_names_hold():
 
     e = MotionFileError("odd\nname.c3d", "marker L.S\nr is beyond the limit", frame=2)
     assert "\n" not in str(e) and str(e) == "odd\\nname.c3d, frame 2: marker L.S\\nr is beyond the limit"
+
+
+def test_frames_works_on_a_range_and_reports_the_file_s_own_numbers(data, tmp_path):
+    rel = data / "cmu_bvh__yuki-koyama_bvh11/131_01.bvh"
+    r = keyposer("extract", rel, "--frames", "100:400", "--count", "6", "-o", "-")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    assert doc["frames"] == 300 and doc["first_frame"] == 100
+    assert doc["file_frame_numbers"] == [k + 100 for k in doc["keyframes"]]
+    assert doc["keyframes"][0] == 0 and doc["keyframes"][-1] == 299
+    r = keyposer("export", rel, "--frames", "990:", "--positions", "-")
+    assert r.returncode == 0 and [line.split(",")[0] for line in r.stdout.splitlines()[1:]] == [
+        "990",
+        "991",
+        "992",
+        "993",
+    ]
+    for bad in ("100:99999", "abc", "5:6", "-1:10", "10"):
+        one_line_error(keyposer("info", rel, "--frames", bad), "--frames")

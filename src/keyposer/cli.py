@@ -88,6 +88,12 @@ def _fail_cleanly(fn: Callable[..., Any]) -> Callable[..., Any]:
 def reading_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     """How to read motion files: every command that reads one takes these."""
     fn = click.option(
+        "--frames",
+        "frame_range",
+        metavar="START:END",
+        help="Work on frames START to END-1 only (as read, from 0; START: to the end). Key files also give the file's own numbers.",
+    )(fn)
+    fn = click.option(
         "--unit",
         type=click.Choice(["mm", "cm", "m", "inch"]),
         help="Length unit of a BVH file (BVH does not say).",
@@ -153,8 +159,10 @@ def build_request(
     )
 
 
-def _reading(asf: Path | None, fps: float | None, unit: str | None) -> Reading:
-    return Reading(asf=str(asf) if asf is not None else None, fps=fps, unit=unit)
+def _reading(
+    asf: Path | None, fps: float | None, unit: str | None, frame_range: str | None = None
+) -> Reading:
+    return Reading(asf=str(asf) if asf is not None else None, fps=fps, unit=unit, frames=frame_range)
 
 
 def _outputs(paths: list[Path | None], inputs: list[Path | None]) -> None:
@@ -214,9 +222,11 @@ def motion_info(motion: AnyMotion) -> dict[str, Any]:
 @motion_options
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of text.")
 @_fail_cleanly
-def info(file: Path, asf: Path | None, fps: float | None, unit: str | None, as_json: bool) -> None:
+def info(
+    file: Path, asf: Path | None, fps: float | None, unit: str | None, frame_range: str | None, as_json: bool
+) -> None:
     """Show what a motion file holds: frames, rate, joints or markers, height, unit."""
-    facts = motion_info(_reading(asf, fps, unit).load(file))
+    facts = motion_info(_reading(asf, fps, unit, frame_range).load(file))
     if as_json:
         click.echo(dumps(facts), nl=False)
         return
@@ -251,14 +261,21 @@ def info(file: Path, asf: Path | None, fps: float | None, unit: str | None, as_j
     help="CSV of global joint (or marker) positions per frame; - for stdout.",
 )
 @_fail_cleanly
-def export(file: Path, asf: Path | None, fps: float | None, unit: str | None, positions_out: Path) -> None:
+def export(
+    file: Path,
+    asf: Path | None,
+    fps: float | None,
+    unit: str | None,
+    frame_range: str | None,
+    positions_out: Path,
+) -> None:
     """Export global joint positions (file units) as CSV: frame,<joint>_x,<joint>_y,...
 
     Frames are numbered as the file numbers them (a C3D file may start at 833).
     For a C3D file, a sample the file marks as missing is an empty cell.
     """
     _outputs([positions_out], [file, asf])
-    motion = _reading(asf, fps, unit).load(file)
+    motion = _reading(asf, fps, unit, frame_range).load(file)
     markers = isinstance(motion, MarkerMotion)
     pos = motion.points() if isinstance(motion, MarkerMotion) else motion.fk()
     names = motion.marker_names if isinstance(motion, MarkerMotion) else motion.joint_names
@@ -318,12 +335,25 @@ def methods(name: str | None) -> None:
 @click.option("--explain", is_flag=True, help="Print how the method arrived at its key-frames.")
 @_fail_cleanly
 def extract_cmd(
-    file, asf, fps, unit, method, interpolation, count, ratio, max_error, settings, as_json, output, explain
+    file,
+    asf,
+    fps,
+    unit,
+    frame_range,
+    method,
+    interpolation,
+    count,
+    ratio,
+    max_error,
+    settings,
+    as_json,
+    output,
+    explain,
 ) -> None:
     """Choose the key-frames of a motion file."""
     request = build_request(method, interpolation, count, ratio, max_error, settings)
     _outputs([output], [file, asf])
-    motion = _reading(asf, fps, unit).load(file)
+    motion = _reading(asf, fps, unit, frame_range).load(file)
     result = extract(motion, request, progress=True)
     doc = keys_document(motion, result)
     _notes(result.notes)
@@ -378,13 +408,13 @@ def _figure(metrics: Metrics, name: str) -> str:
 )
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of text.")
 @_fail_cleanly
-def evaluate_cmd(file, asf, fps, unit, keys, interpolation, as_json) -> None:
+def evaluate_cmd(file, asf, fps, unit, frame_range, keys, interpolation, as_json) -> None:
     """Measure how well key-frames (a KEYS.json from extract) reconstruct the motion.
 
     The keys play back as the key file says (hermite with its own tangents), unless
     --interpolation asks for another model.
     """
-    motion = _reading(asf, fps, unit).load(file)
+    motion = _reading(asf, fps, unit, frame_range).load(file)
     keys_file = read_keys(keys, motion)
     _notes(keys_file.notes)
     model = interpolation or keys_file.interpolation
@@ -418,7 +448,7 @@ def evaluate_cmd(file, asf, fps, unit, keys, interpolation, as_json) -> None:
 @interpolation_option
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of a table.")
 @_fail_cleanly
-def compare_cmd(file, asf, fps, unit, count, ratio, interpolation, as_json) -> None:
+def compare_cmd(file, asf, fps, unit, frame_range, count, ratio, interpolation, as_json) -> None:
     """Every method at the same key count, side by side.
 
     `optimal` is the exact optimum of the interpolation proxy (squared linear
@@ -428,7 +458,7 @@ def compare_cmd(file, asf, fps, unit, count, ratio, interpolation, as_json) -> N
     if (count is None) == (ratio is None):
         raise RequestError("compare needs exactly one of --count or --ratio")
     request = Request.create("uniform", count=count, ratio=ratio, interpolation=interpolation)
-    motion = _reading(asf, fps, unit).load(file)
+    motion = _reading(asf, fps, unit, frame_range).load(file)
     rows = compare(motion, request, progress=not as_json)
     if as_json:
         click.echo(dumps([_comparison_json(r) for r in rows]), nl=False)
@@ -478,7 +508,7 @@ def _comparison_json(row: Comparison) -> dict[str, Any]:
 @click.option("--ratios", default="0.02,0.05,0.1", show_default=True, help="Key-frame ratios to compare at.")
 @interpolation_option
 @_fail_cleanly
-def bench_cmd(folders, asf, fps, unit, output, csv_out, ratios, interpolation) -> None:
+def bench_cmd(folders, asf, fps, unit, frame_range, output, csv_out, ratios, interpolation) -> None:
     """Every method on every motion in FOLDERS at several key ratios (Markdown + CSV)."""
     from .bench import run_corpus, write_reports
     from .io import find_motion_files
@@ -492,7 +522,7 @@ def bench_cmd(folders, asf, fps, unit, output, csv_out, ratios, interpolation) -
         ) from None
     _outputs([output, csv_out], [])
     files = find_motion_files(folders)
-    report = run_corpus(files, requests, _reading(asf, fps, unit), progress=True)
+    report = run_corpus(files, requests, _reading(asf, fps, unit, frame_range), progress=True)
     write_reports(report, output, csv_out, command="keyposer bench " + " ".join(str(f) for f in folders))
     click.echo(f"wrote {output}" + (f" and {csv_out}" if csv_out else ""))
 
@@ -515,7 +545,19 @@ def bench_cmd(folders, asf, fps, unit, output, csv_out, ratios, interpolation) -
 )
 @_fail_cleanly
 def reduce_cmd(
-    file, asf, fps, unit, method, interpolation, count, ratio, max_error, settings, output, reconstructed
+    file,
+    asf,
+    fps,
+    unit,
+    frame_range,
+    method,
+    interpolation,
+    count,
+    ratio,
+    max_error,
+    settings,
+    output,
+    reconstructed,
 ) -> None:
     """Write the keys as glTF (an animation at the keys' own times) or as a BVH pose list, with OUT.keys.json."""
     from .report import GLTF_SUFFIXES, reduce_motion
@@ -526,7 +568,7 @@ def reduce_cmd(
     if output.suffix.lower() not in (*GLTF_SUFFIXES, ".bvh"):
         raise RequestError(f"-o {output}: write .glb, .gltf or .bvh")
     _outputs([output, output.with_suffix(".keys.json"), reconstructed], [file, asf])
-    motion = _reading(asf, fps, unit).load(file)
+    motion = _reading(asf, fps, unit, frame_range).load(file)
     markers = isinstance(motion, MarkerMotion)
     if markers and (output.suffix.lower() == ".bvh" or reconstructed is not None):
         raise MotionFileError(file, "a C3D marker motion has no skeleton to write as BVH: write OUT.glb")
@@ -568,14 +610,26 @@ def reduce_cmd(
 )
 @_fail_cleanly
 def report_cmd(
-    file, asf, fps, unit, method, interpolation, count, ratio, max_error, settings, out_dir, with_others
+    file,
+    asf,
+    fps,
+    unit,
+    frame_range,
+    method,
+    interpolation,
+    count,
+    ratio,
+    max_error,
+    settings,
+    out_dir,
+    with_others,
 ) -> None:
     """Write a self-contained report folder: index.html (viewer, figures), keys.json, summary.csv, PNGs."""
     from .report import write_report
 
     request = build_request(method, interpolation, count, ratio, max_error, settings)
     check_output(out_dir, [file, asf], folder=True)
-    motion = _reading(asf, fps, unit).load(file)
+    motion = _reading(asf, fps, unit, frame_range).load(file)
     result = write_report(motion, out_dir, request, with_others=with_others)
     _notes(result.notes)
     click.echo(
@@ -621,6 +675,7 @@ def batch_cmd(
     asf,
     fps,
     unit,
+    frame_range,
     method,
     interpolation,
     count,
@@ -644,7 +699,7 @@ def batch_cmd(
     check_output(out_dir, [], folder=True)
     try:
         result = run_batch(
-            inputs, out_dir, request, _reading(asf, fps, unit), workers=workers, dask=dask, resume=resume,
+            inputs, out_dir, request, _reading(asf, fps, unit, frame_range), workers=workers, dask=dask, resume=resume,
             timeout=timeout, reduce=reduce, report=with_report,
         )  # fmt: skip
     except BatchError as e:

@@ -82,17 +82,47 @@ def find_motion_files(folders: Iterable[str | Path]) -> list[Path]:
 @dataclass(frozen=True)
 class Reading:
     """How to read motion files beyond what they say themselves (the CLI's ``--asf``,
-    ``--fps`` and ``--unit``), for one file or a whole batch."""
+    ``--fps``, ``--unit`` and ``--frames``), for one file or a whole batch.
+
+    ``frames`` is ``"START:END"``: only frames ``START`` to ``END - 1`` (as Python slices
+    count; ``START:`` to the end), numbered from 0 as read; the motion's ``first_frame``
+    keeps the file's own number of its frame 0, so key files report both.
+    """
 
     asf: str | None = None
     fps: float | None = None
     unit: str | None = None
+    frames: str | None = None
 
     def load(self, path: str | Path) -> AnyMotion:
-        return load(path, asf=self.asf, fps=self.fps, unit=self.unit)
+        motion = load(path, asf=self.asf, fps=self.fps, unit=self.unit)
+        if self.frames is None:
+            return motion
+        start, end = frame_range(self.frames, motion.n_frames, motion.source)
+        part = motion[start:end]
+        part.first_frame = motion.first_frame + start
+        part.warnings.append(
+            f"read only frames {start} to {end - 1} of {motion.n_frames} (--frames {self.frames})"
+        )
+        return part
 
     def to_dict(self) -> dict[str, Any]:
-        return {"asf": self.asf, "fps": self.fps, "unit": self.unit}
+        return {"asf": self.asf, "fps": self.fps, "unit": self.unit, "frames": self.frames}
+
+
+def frame_range(text: str, n_frames: int, source: object = None) -> tuple[int, int]:
+    """``"START:END"`` (END excluded, either may be left out) as checked bounds within ``n_frames``."""
+    start_text, sep, end_text = str(text).partition(":")
+    try:
+        start = int(start_text) if start_text.strip() else 0
+        end = int(end_text) if end_text.strip() else n_frames
+    except ValueError:
+        raise MotionFileError(source, f"--frames {text!r} is not START:END (whole frame numbers)") from None
+    if not sep or start < 0 or end > n_frames or end - start < 2:
+        raise MotionFileError(
+            source, f"--frames {text!r}: need 0 <= START < END <= {n_frames} with at least 2 frames between"
+        )
+    return start, end
 
 
 def save_bvh(motion: Motion, path: str | Path, frames=None) -> None:
