@@ -145,6 +145,23 @@ def interpolation_option(fn: Callable[..., Any]) -> Callable[..., Any]:
     )(fn)
 
 
+def given_request(given: dict[str, Any]) -> Request:
+    """The request the options of ``request_options`` ask for."""
+    return build_request(
+        given["method"],
+        given["interpolation"],
+        given["count"],
+        given["ratio"],
+        given["max_error"],
+        given["settings"],
+    )
+
+
+def given_reading(given: dict[str, Any]) -> Reading:
+    """The reading the options of ``reading_options`` ask for."""
+    return _reading(given["asf"], given["fps"], given["unit"], given["frame_range"])
+
+
 def build_request(
     method: str, interpolation: str, count, ratio, max_error, settings: tuple[str, ...]
 ) -> Request:
@@ -165,7 +182,7 @@ def _reading(
     return Reading(asf=str(asf) if asf is not None else None, fps=fps, unit=unit, frames=frame_range)
 
 
-def _outputs(paths: list[Path | None], inputs: list[Path | None]) -> None:
+def _outputs(paths: list[Path | None], inputs: list[Path | str | None]) -> None:
     """Every output checked before any work; ``-`` (stdout) needs no check."""
     for p in paths:
         if p is not None and str(p) != STDOUT:
@@ -334,26 +351,11 @@ def methods(name: str | None) -> None:
 )
 @click.option("--explain", is_flag=True, help="Print how the method arrived at its key-frames.")
 @_fail_cleanly
-def extract_cmd(
-    file,
-    asf,
-    fps,
-    unit,
-    frame_range,
-    method,
-    interpolation,
-    count,
-    ratio,
-    max_error,
-    settings,
-    as_json,
-    output,
-    explain,
-) -> None:
+def extract_cmd(file, as_json, output, explain, **given: Any) -> None:
     """Choose the key-frames of a motion file."""
-    request = build_request(method, interpolation, count, ratio, max_error, settings)
-    _outputs([output], [file, asf])
-    motion = _reading(asf, fps, unit, frame_range).load(file)
+    request, reading = given_request(given), given_reading(given)
+    _outputs([output], [file, reading.asf])
+    motion = reading.load(file)
     result = extract(motion, request, progress=True)
     doc = keys_document(motion, result)
     _notes(result.notes)
@@ -544,31 +546,17 @@ def bench_cmd(folders, asf, fps, unit, frame_range, output, csv_out, ratios, int
     help="Also write the full-length motion rebuilt from the keys (as --interpolation plays them) as BVH.",
 )
 @_fail_cleanly
-def reduce_cmd(
-    file,
-    asf,
-    fps,
-    unit,
-    frame_range,
-    method,
-    interpolation,
-    count,
-    ratio,
-    max_error,
-    settings,
-    output,
-    reconstructed,
-) -> None:
+def reduce_cmd(file, output, reconstructed, **given: Any) -> None:
     """Write the keys as glTF (an animation at the keys' own times) or as a BVH pose list, with OUT.keys.json."""
     from .report import GLTF_SUFFIXES, reduce_motion
 
-    request = build_request(method, interpolation, count, ratio, max_error, settings)
+    request, reading = given_request(given), given_reading(given)
     if STDOUT in (str(output), str(reconstructed)):
         raise RequestError("reduce writes several files: give file names, not -")
     if output.suffix.lower() not in (*GLTF_SUFFIXES, ".bvh"):
         raise RequestError(f"-o {output}: write .glb, .gltf or .bvh")
-    _outputs([output, output.with_suffix(".keys.json"), reconstructed], [file, asf])
-    motion = _reading(asf, fps, unit, frame_range).load(file)
+    _outputs([output, output.with_suffix(".keys.json"), reconstructed], [file, reading.asf])
+    motion = reading.load(file)
     markers = isinstance(motion, MarkerMotion)
     if markers and (output.suffix.lower() == ".bvh" or reconstructed is not None):
         raise MotionFileError(file, "a C3D marker motion has no skeleton to write as BVH: write OUT.glb")
@@ -609,27 +597,13 @@ def reduce_cmd(
     "--compare", "with_others", is_flag=True, help="Also run every other method at the same key count."
 )
 @_fail_cleanly
-def report_cmd(
-    file,
-    asf,
-    fps,
-    unit,
-    frame_range,
-    method,
-    interpolation,
-    count,
-    ratio,
-    max_error,
-    settings,
-    out_dir,
-    with_others,
-) -> None:
+def report_cmd(file, out_dir, with_others, **given: Any) -> None:
     """Write a self-contained report folder: index.html (viewer, figures), keys.json, summary.csv, PNGs."""
     from .report import write_report
 
-    request = build_request(method, interpolation, count, ratio, max_error, settings)
-    check_output(out_dir, [file, asf], folder=True)
-    motion = _reading(asf, fps, unit, frame_range).load(file)
+    request, reading = given_request(given), given_reading(given)
+    check_output(out_dir, [file, reading.asf], folder=True)
+    motion = reading.load(file)
     result = write_report(motion, out_dir, request, with_others=with_others)
     _notes(result.notes)
     click.echo(
@@ -669,37 +643,18 @@ def report_cmd(
 @click.option("--reduce", is_flag=True, help="Also write each file's key poses as BVH.")
 @click.option("--report", "with_report", is_flag=True, help="Also write each file's HTML report.")
 @_fail_cleanly
-def batch_cmd(
-    inputs,
-    out_dir,
-    asf,
-    fps,
-    unit,
-    frame_range,
-    method,
-    interpolation,
-    count,
-    ratio,
-    max_error,
-    settings,
-    workers,
-    dask,
-    resume,
-    timeout,
-    reduce,
-    with_report,
-) -> None:
+def batch_cmd(inputs, out_dir, workers, dask, resume, timeout, reduce, with_report, **given: Any) -> None:
     """Key-frames for every motion file in INPUTS (files, folders, globs): one summary.csv.
 
     Exit status: 0 every file succeeded, 1 some failed, 2 bad arguments, 130 interrupted.
     """
     from .batch import BatchError, run_batch
 
-    request = build_request(method, interpolation, count, ratio, max_error, settings)
+    request, reading = given_request(given), given_reading(given)
     check_output(out_dir, [], folder=True)
     try:
         result = run_batch(
-            inputs, out_dir, request, _reading(asf, fps, unit, frame_range), workers=workers, dask=dask, resume=resume,
+            inputs, out_dir, request, reading, workers=workers, dask=dask, resume=resume,
             timeout=timeout, reduce=reduce, report=with_report,
         )  # fmt: skip
     except BatchError as e:
