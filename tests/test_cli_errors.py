@@ -241,3 +241,10 @@ def test_frames_works_on_a_range_and_reports_the_file_s_own_numbers(data, tmp_pa
     ]
     for bad in ("100:99999", "abc", "5:6", "-1:10", "10"):
         one_line_error(keyposer("info", rel, "--frames", bad), "--frames")
+
+
+def test_keep_mistakes_are_one_line(data):
+    one_line_error(keyposer("extract", data / WALK, "--count", "8", "--keep", "3,x"), "--keep")
+    one_line_error(keyposer("extract", data / WALK, "--count", "8", "--keep", "999"), "frames 0 to 100")
+    r = keyposer("extract", data / WALK, "--count", "8", "--keep", "17,42", "-o", "-")
+    assert r.returncode == 0 and {17, 42} <= set(json.loads(r.stdout)["keyframes"])

@@ -12,7 +12,8 @@ from typing import Any
 import numpy as np
 
 from .errors import MotionFileError
-from .methods import METHODS, Diagnostics, Selection
+from .methods import METHODS, Diagnostics, MethodSpec, Selection
+from .methods.pinned import select_pinned
 from .metrics import Evaluator, Metrics
 from .motion import AnyMotion
 from .request import Budget, Request, RequestError
@@ -139,6 +140,7 @@ def extract(
     max_error: float | str | None = None,
     options: Mapping[str, Any] | None = None,
     interpolation: str = "slerp",
+    keep: Iterable[int] = (),
     progress: bool = False,
 ) -> Result:
     """Choose key-frames of ``motion``.
@@ -156,6 +158,7 @@ def extract(
         interpolation: how the keys play back, ``slerp`` or ``hermite`` (curves with
             fitted tangents, returned in ``Result.tangents``); an error budget is
             measured under it. The methods choose their keys by their own rules.
+        keep: frames that must be keys (pinned); the method chooses the others around them.
         progress: show a bar on stderr while an error budget search runs (after 2 s).
 
     Returns:
@@ -169,6 +172,7 @@ def extract(
             or max_error is not None
             or options
             or interpolation != "slerp"
+            or keep
         ):
             raise RequestError("give a Request, or a method name with its settings, not both")
     else:
@@ -179,11 +183,18 @@ def extract(
             max_error=max_error,
             options=options,
             interpolation=interpolation,
+            keep=keep,
         )
     if motion.n_frames == 0:
         raise MotionFileError(motion.source, "the motion has no frames")
     spec = request.spec
     k, note = request.key_count(motion.n_frames)
+
+    def select(method: MethodSpec, count: int | None, options: Any) -> Selection:
+        if request.keep:  # pinned keys: the method chooses around them (methods/pinned.py)
+            return select_pinned(method, motion, count, options, request.interpolation, request.keep)
+        return method.select(motion, count, options, request.interpolation)
+
     start = time.perf_counter()
     search = None
     if request.max_error is not None:
@@ -194,17 +205,17 @@ def extract(
         if spec.budget_stand_in is not None:  # search with a fast stand-in, then confirm with the method
             stand_in = METHODS[spec.budget_stand_in]
             sel, _ = smallest_count_within(
-                lambda c: stand_in.select(motion, c, stand_in.options(), request.interpolation),
+                lambda c: select(stand_in, c, stand_in.options()),
                 motion.n_frames, budget, evaluator, show, interpolation=request.interpolation,
             )  # fmt: skip
             guess = len(sel.keyframes)
         sel, tried = smallest_count_within(
-            lambda c: spec.select(motion, c, request.options, request.interpolation),
+            lambda c: select(spec, c, request.options),
             motion.n_frames, budget, evaluator, show, guess, request.interpolation,
         )  # fmt: skip
         search = BudgetSearch(request.max_error, budget, tuple(tried))
     else:
-        sel = spec.select(motion, k, request.options, request.interpolation)
+        sel = select(spec, k, request.options)
     seconds = time.perf_counter() - start
     keys = np.asarray(sel.keyframes, dtype=np.intp)
     tangents = None

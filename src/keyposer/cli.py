@@ -13,6 +13,7 @@ import os
 import sys
 import warnings
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -127,6 +128,11 @@ def request_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     fn = click.option("--ratio", type=float, help="Keep this fraction of the frames (e.g. 0.05).")(fn)
     fn = click.option("--count", type=int, help="Exactly this many key-frames.")(fn)
     fn = interpolation_option(fn)
+    fn = click.option(
+        "--keep",
+        metavar="FRAMES",
+        help="Frames that must be keys, comma-separated (as read, from 0); the method chooses the rest around them.",
+    )(fn)
     return click.option(
         "--method",
         default=DEFAULT_METHOD,
@@ -147,7 +153,16 @@ def interpolation_option(fn: Callable[..., Any]) -> Callable[..., Any]:
 
 def given_request(given: dict[str, Any]) -> Request:
     """The request the options of ``request_options`` ask for."""
-    return build_request(
+    keep: list[int] = []
+    for item in (given.get("keep") or "").split(","):
+        if item.strip():
+            try:
+                keep.append(int(item))
+            except ValueError:
+                raise RequestError(
+                    f"--keep {given['keep']!r}: give frame numbers separated by commas"
+                ) from None
+    request = build_request(
         given["method"],
         given["interpolation"],
         given["count"],
@@ -155,6 +170,7 @@ def given_request(given: dict[str, Any]) -> Request:
         given["max_error"],
         given["settings"],
     )
+    return replace(request, keep=tuple(keep)) if keep else request
 
 
 def given_reading(given: dict[str, Any]) -> Reading:

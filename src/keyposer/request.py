@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
+
+import numpy as np
 
 from .errors import MotionFileError
 from .methods import DEFAULT_METHOD, MethodOptions, MethodSpec, method_spec
@@ -102,6 +104,7 @@ class Request:
     max_error: Budget | None = None
     interpolation: str = "slerp"
     options: MethodOptions = field(default_factory=MethodOptions)
+    keep: tuple[int, ...] = ()  # frames (as read, from 0) that must be keys
 
     def __post_init__(self) -> None:
         spec = method_spec(self.method)
@@ -122,6 +125,12 @@ class Request:
             raise RequestError(
                 f"unknown interpolation {self.interpolation!r}; choose from {', '.join(INTERPOLATIONS)}"
             )
+        keep = []
+        for f in self.keep:
+            if isinstance(f, bool) or not isinstance(f, int | np.integer) or f < 0:
+                raise RequestError(f"--keep takes frame numbers (whole numbers >= 0), got {f!r}")
+            keep.append(int(f))
+        object.__setattr__(self, "keep", tuple(sorted(set(keep))))
         if type(self.options) is MethodOptions:  # the default: the method's own defaults
             object.__setattr__(self, "options", spec.options())
         elif not isinstance(self.options, spec.options):
@@ -139,6 +148,7 @@ class Request:
         max_error: float | str | Budget | None = None,
         interpolation: str = "slerp",
         options: Mapping[str, Any] | None = None,
+        keep: Iterable[int] = (),
     ) -> Request:
         """A request from loose values: option values may be text (``--set``), the budget a string."""
         try:
@@ -150,7 +160,7 @@ class Request:
             opts = spec.parse_options(dict(options or {}))
         except ValueError as e:
             raise RequestError(str(e)) from None
-        return cls(spec.name, count, ratio, budget, interpolation, opts)
+        return cls(spec.name, count, ratio, budget, interpolation, opts, tuple(keep))
 
     @property
     def spec(self) -> MethodSpec:
@@ -186,6 +196,7 @@ class Request:
             "ratio": self.ratio,
             "max_error": None if self.max_error is None else str(self.max_error),
             "interpolation": self.interpolation,
+            "keep": list(self.keep),
             "options": dict(self.options.to_dict()),
             "keyposer_version": _version(),
         }

@@ -217,6 +217,17 @@ def refine(costs: Costs, keys: np.ndarray, max_passes: int = 20) -> tuple[np.nda
     return keys, coarse + fine, total
 
 
+def cumulative_density(costs: Costs, k: int) -> np.ndarray:
+    """``(N,)`` the cumulative key density of ``density_seed`` for ``k`` keys (trapezoids over frames)."""
+    n = costs.n
+    h = max(1, round((n - 1) / (k - 1) / 2))
+    t = np.arange(n)
+    local = costs.cost(np.clip(t - h, 0, n - 1), np.clip(t + h, 0, n - 1))
+    rho = local ** (0.2 if isinstance(costs, SegmentCosts) else 1.0 / 9.0)
+    rho += 1e-9 * rho.max() + 1e-300  # still stretches still get a few keys, evenly
+    return np.concatenate([[0.0], np.cumsum(0.5 * (rho[1:] + rho[:-1]))])
+
+
 def density_seed(costs: Costs, k: int) -> np.ndarray:
     """``k`` keys spaced by the asymptotically optimal density of linear interpolation.
 
@@ -229,12 +240,7 @@ def density_seed(costs: Costs, k: int) -> np.ndarray:
     keys are then the quantiles of the cumulative density. ``O(N D)``.
     """
     n = costs.n
-    h = max(1, round((n - 1) / (k - 1) / 2))
-    t = np.arange(n)
-    local = costs.cost(np.clip(t - h, 0, n - 1), np.clip(t + h, 0, n - 1))
-    rho = local ** (0.2 if isinstance(costs, SegmentCosts) else 1.0 / 9.0)
-    rho += 1e-9 * rho.max() + 1e-300  # still stretches still get a few keys, evenly
-    cum = np.concatenate([[0.0], np.cumsum(0.5 * (rho[1:] + rho[:-1]))])
+    cum = cumulative_density(costs, k)
     keys = np.searchsorted(cum, cum[-1] * np.arange(k) / (k - 1))
     # strictly increasing, first and last frame included
     i = np.arange(k)
