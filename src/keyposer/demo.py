@@ -51,5 +51,6 @@ def run_demo(out_dir: Path, echo: Callable[[str], object] = print) -> None:
     echo(f"\nopen {out_dir / 'report' / 'index.html'} in a browser (viewer, figures, summary)")
     echo(
         f"also written: {example} (the motion), {out_dir / 'keys.bvh'} (the key poses as a pose list), "
-        f"{out_dir / 'rebuilt.bvh'} (the motion rebuilt from them)"
+        f"{out_dir / 'rebuilt.bvh'} (the motion rebuilt from them), {out_dir / 'report' / 'keys.glb'} "
+        "(the keys as a glTF animation at their own times)"
     )
