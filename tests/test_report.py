@@ -67,6 +67,7 @@ def test_report_folder_has_every_file(report_dir):
         "summary.csv",
         "error.png",
         "poses.png",
+        "joint-errors.png",
         "isodata-step1.png",
         "data.js",
         "viewer.js",

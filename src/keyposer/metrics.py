@@ -60,6 +60,7 @@ class PointErrors:
     joint_names: list[str] | None = None  # skeletons: the joints the angles are of
     angle_mean_deg: np.ndarray | None = None  # (J,)
     angle_max_deg: np.ndarray | None = None  # (J,)
+    per_frame: np.ndarray | None = None  # (N, P) each point's error at each frame (0 where not measured)
 
     def to_dict(self, mm_per_unit: float | None, height: float) -> dict[str, Any]:
         def lengths(v: float) -> dict[str, float | None]:
@@ -235,6 +236,7 @@ class Evaluator:
             joint_names=joints,
             angle_mean_deg=None if angles is None else angles.mean(axis=0),
             angle_max_deg=None if angles is None else angles.max(axis=0),
+            per_frame=masked,
         )
 
 

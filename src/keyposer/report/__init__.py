@@ -29,7 +29,15 @@ from ..motion import AnyMotion, MarkerMotion
 from ..reconstruct import reconstruct
 from ..request import Request
 from ..summary import summary_row, to_csv
-from .figures import display_points, error_over_time, isodata_step1, playback, pose_sheet, skeleton_edges
+from .figures import (
+    display_points,
+    error_over_time,
+    isodata_step1,
+    playback,
+    point_errors,
+    pose_sheet,
+    skeleton_edges,
+)
 
 MAX_VIEWER_FRAMES = 2400  # longer motions are shown every n-th frame in the viewer
 
@@ -131,6 +139,8 @@ def write_report(
     error_over_time(motion, curves, keys, out_dir / "error.png", request.method, request.interpolation)
     pose_sheet(motion, result.keyframes, out_dir / "poses.png", request.method)
     figures.append(("poses.png", "Key poses"))
+    point_errors(motion, rows[0].metrics, result.keyframes, out_dir / "joint-errors.png", request.method)
+    figures.append(("joint-errors.png", "Error of each joint (or marker) over time"))
     diag = result.diagnostics
     if isinstance(diag, IsodataDiagnostics) and diag.adjacent_distances is not None:
         isodata_step1(motion, diag, result.keyframes, out_dir / "isodata-step1.png")
@@ -158,7 +168,13 @@ def write_report(
     return result
 
 
-OPTIONAL_OUTPUTS = ("error.png", "poses.png", "isodata-step1.png", "keys.glb")  # not in every report
+OPTIONAL_OUTPUTS = (
+    "error.png",
+    "poses.png",
+    "joint-errors.png",
+    "isodata-step1.png",
+    "keys.glb",
+)  # not in every report
 
 
 def _remove_stale_figures(out_dir: Path) -> None:

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..methods.isodata import IsodataDiagnostics
-from ..metrics import error_unit
+from ..metrics import Metrics, error_unit
 from ..motion import AnyMotion, MarkerMotion
 
 MAX_POSES = 48  # a pose sheet shows at most this many key poses
@@ -85,6 +85,31 @@ def error_over_time(
     rug.set_xlabel("time (s); ticks: each method's key-frames")
     rug.tick_params(axis="y", length=0)
     fig.align_ylabels([ax, rug])
+    save(fig, path)
+
+
+def point_errors(motion: AnyMotion, metrics: Metrics, keys: np.ndarray, path: Path, method: str) -> None:
+    """A heat strip: each error point's (joint's or marker's) error over time, key-frames marked."""
+    plt = _pyplot()
+    p = metrics.per_point
+    assert p is not None and p.per_frame is not None
+    unit = error_unit(motion)
+    data = p.per_frame.T * unit.scale  # (P, N)
+    rows = len(p.names)
+    fig, ax = plt.subplots(figsize=(10, 1.2 + 0.14 * rows))
+    extent = (0.0, max(motion.n_frames - 1, 1) / motion.fps, rows - 0.5, -0.5)
+    image = ax.imshow(data, aspect="auto", interpolation="nearest", cmap="magma", extent=extent)
+    for k in keys:
+        ax.axvline(k / motion.fps, color="#7fdbff", lw=0.5, alpha=0.6)
+    ax.set_yticks(np.arange(rows), p.names, fontsize=max(4, min(7, 400 // max(rows, 1))))
+    ax.set_xlabel("time (s); cyan lines: key-frames")
+    worst = p.names[p.worst]
+    ax.set_title(
+        f"Error of each {'marker' if isinstance(motion, MarkerMotion) else 'joint'} over time ({method}); "
+        f"worst: {worst} at frame {p.worst_frame}, {p.max[p.worst] * unit.scale:.3g} {unit.label}",
+        fontsize=9,
+    )
+    fig.colorbar(image, ax=ax, label=f"position error ({unit.label})", pad=0.01)
     save(fig, path)
 
 
