@@ -195,3 +195,14 @@ def test_the_report_offers_the_keys_as_gltf_when_the_unit_is_known(data, tmp_pat
     assert (out / "keys.glb").is_file() and 'href="keys.glb" download' in page and "(hermite)" in page
     assert run("report", data / WALK, "-o", out, "--count", "9").exit_code == 0  # unit unknown now
     assert not (out / "keys.glb").exists() and "give the file's unit" in (out / "index.html").read_text()
+
+
+def test_every_compared_method_plays_as_the_report_asks(data, tmp_path):
+    out = tmp_path / "r"
+    r = run("report", data / WALK, "-o", out, "--count", "9", "--interpolation", "hermite", "--compare")
+    assert r.exit_code == 0, r.output
+    rows = (out / "summary.csv").read_text().splitlines()
+    col = rows[0].split(",").index("interpolation")
+    assert {line.split(",")[col] for line in rows[1:]} == {"hermite"} and len(rows) == 1 + len(
+        keyposer.METHODS
+    )

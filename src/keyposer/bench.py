@@ -15,7 +15,7 @@ import platform
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -92,7 +92,7 @@ def run_corpus(
         name = label(path)
         try:
             asf = asf_for(path)
-            motion = (Reading(asf, reading.fps, reading.unit) if asf else reading).load(path)
+            motion = (replace(reading, asf=asf) if asf else reading).load(path)
             evaluator = Evaluator(motion)
             if not evaluator.height > 0:
                 raise MotionFileError(path, "body height 0: errors in % of height cannot be compared")

@@ -13,7 +13,6 @@ import os
 import sys
 import warnings
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -153,43 +152,25 @@ def interpolation_option(fn: Callable[..., Any]) -> Callable[..., Any]:
 
 def given_request(given: dict[str, Any]) -> Request:
     """The request the options of ``request_options`` ask for."""
-    keep: list[int] = []
-    for item in (given.get("keep") or "").split(","):
-        if item.strip():
-            try:
-                keep.append(int(item))
-            except ValueError:
-                raise RequestError(
-                    f"--keep {given['keep']!r}: give frame numbers separated by commas"
-                ) from None
-    request = build_request(
-        given["method"],
-        given["interpolation"],
-        given["count"],
-        given["ratio"],
-        given["max_error"],
-        given["settings"],
-    )
-    return replace(request, keep=tuple(keep)) if keep else request
+    options: dict[str, str] = {}
+    for item in given["settings"]:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise RequestError(f"--set {item!r} is not NAME=VALUE")
+        options[name] = value
+    try:
+        keep = [int(f) for f in (given["keep"] or "").split(",") if f.strip()]
+    except ValueError:
+        raise RequestError(f"--keep {given['keep']!r}: give frame numbers separated by commas") from None
+    return Request.create(
+        given["method"], count=given["count"], ratio=given["ratio"], max_error=given["max_error"],
+        options=options, interpolation=given["interpolation"], keep=keep,
+    )  # fmt: skip
 
 
 def given_reading(given: dict[str, Any]) -> Reading:
     """The reading the options of ``reading_options`` ask for."""
     return _reading(given["asf"], given["fps"], given["unit"], given["frame_range"])
-
-
-def build_request(
-    method: str, interpolation: str, count, ratio, max_error, settings: tuple[str, ...]
-) -> Request:
-    options: dict[str, str] = {}
-    for item in settings:
-        name, sep, value = item.partition("=")
-        if not sep or not name:
-            raise RequestError(f"--set {item!r} is not NAME=VALUE")
-        options[name] = value
-    return Request.create(
-        method, count=count, ratio=ratio, max_error=max_error, options=options, interpolation=interpolation
-    )
 
 
 def _reading(

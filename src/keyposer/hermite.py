@@ -83,13 +83,32 @@ def finite_difference_tangents(keys: np.ndarray, values: np.ndarray, fps: float)
 
 def fit_tangents(motion: AnyMotion, keyframes: np.ndarray) -> np.ndarray:
     """Least-squares tangents ``(K, C)`` of every channel at ``keyframes`` (module docs)."""
+    return _fit(channels(motion), np.asarray(keyframes, dtype=np.intp), motion.fps)
+
+
+def play(motion: AnyMotion, keyframes: np.ndarray, tangents: np.ndarray) -> np.ndarray:
+    """``(N, C)`` every channel at every frame, played from the keys' values and ``tangents``."""
+    return _play(channels(motion), np.asarray(keyframes, dtype=np.intp), tangents, motion.fps)
+
+
+def reconstruct_hermite(
+    motion: AnyMotion, keyframes: np.ndarray, tangents: np.ndarray | None = None
+) -> AnyMotion:
+    """The motion played by the Hermite model (tangents fitted unless given)."""
     keys = np.asarray(keyframes, dtype=np.intp)
-    y = channels(motion)
+    y = channels(motion)  # once: the fit and the playback read the same channels
+    tangents = _fit(y, keys, motion.fps) if tangents is None else np.asarray(tangents, dtype=np.float64)
+    if tangents.shape != (len(keys), y.shape[1]):
+        raise ValueError(f"tangents must be {len(keys)} keys x {y.shape[1]} channels, got {tangents.shape}")
+    return with_channels(motion, _play(y, keys, tangents, motion.fps))
+
+
+def _fit(y: np.ndarray, keys: np.ndarray, fps: float) -> np.ndarray:
     values = y[keys]
     k = len(keys)
     if k < 2:
         return np.zeros_like(values)
-    frames, seg, s, dt = _segments(keys, motion.fps)
+    frames, seg, s, dt = _segments(keys, fps)
     h00, h10, h01, h11 = _basis(s)
     d = dt[seg]
     a0, a1 = d * h10, d * h11  # the columns of tangents seg and seg + 1
@@ -100,24 +119,21 @@ def fit_tangents(motion: AnyMotion, keyframes: np.ndarray) -> np.ndarray:
     np.add.at(rhs, seg, a0[:, None] * target)
     np.add.at(rhs, seg + 1, a1[:, None] * target)
     ridge = RIDGE * max(float(diag.max()), 1e-300)
-    guess = finite_difference_tangents(keys, values, motion.fps)
+    guess = finite_difference_tangents(keys, values, fps)
     banded = np.zeros((2, k))  # symmetric tridiagonal, lower form: diagonal, then sub-diagonal
     banded[0] = diag + ridge
     banded[1, :-1] = off
     return solveh_banded(banded, rhs + ridge * guess, lower=True)
 
 
-def play(motion: AnyMotion, keyframes: np.ndarray, tangents: np.ndarray) -> np.ndarray:
-    """``(N, C)`` every channel at every frame, played from the keys' values and ``tangents``."""
-    keys = np.asarray(keyframes, dtype=np.intp)
-    y = channels(motion)
+def _play(y: np.ndarray, keys: np.ndarray, tangents: np.ndarray, fps: float) -> np.ndarray:
     values = y[keys]
     out = np.empty_like(y)
     out[: keys[0]] = values[0]  # hold before the first key and after the last
     out[keys[-1] :] = values[-1]
     if len(keys) < 2:
         return out
-    frames, seg, s, dt = _segments(keys, motion.fps)
+    frames, seg, s, dt = _segments(keys, fps)
     h00, h10, h01, h11 = _basis(s)
     d = dt[seg][:, None]
     out[frames] = (
@@ -126,22 +142,6 @@ def play(motion: AnyMotion, keyframes: np.ndarray, tangents: np.ndarray) -> np.n
         + d * (h10[:, None] * tangents[seg] + h11[:, None] * tangents[seg + 1])
     )
     return out
-
-
-def reconstruct_hermite(
-    motion: AnyMotion, keyframes: np.ndarray, tangents: np.ndarray | None = None
-) -> AnyMotion:
-    """The motion played by the Hermite model (tangents fitted unless given)."""
-    keys = np.asarray(keyframes, dtype=np.intp)
-    if tangents is None:
-        tangents = fit_tangents(motion, keys)
-    tangents = np.asarray(tangents, dtype=np.float64)
-    expected = (len(keys), channels(motion).shape[1])
-    if tangents.shape != expected:
-        raise ValueError(
-            f"tangents must be {expected[0]} keys x {expected[1]} channels, got {tangents.shape}"
-        )
-    return with_channels(motion, play(motion, keys, tangents))
 
 
 __all__ = ["channels", "fit_tangents", "play", "reconstruct_hermite"]

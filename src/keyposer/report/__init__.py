@@ -11,6 +11,7 @@ import base64
 import html
 import json
 import sys
+from dataclasses import replace
 from importlib.resources import files
 from pathlib import Path
 from typing import Any
@@ -128,7 +129,7 @@ def write_report(
     evaluator = Evaluator(motion)
     rows = [Comparison(result, measure(evaluator, result))]
     steps.update()
-    same_count = Request(request.method, count=result.count, options=request.options)
+    same_count = replace(request, count=result.count, ratio=None, max_error=None)  # same playback and pins
     for name in others:  # every other method at the same key count
         rows += compare(motion, same_count, methods=[name], evaluator=evaluator)
         steps.update()
