@@ -606,6 +606,9 @@ def run_batch(
                 row = finished_row(tasks[i])
                 if row is not None:
                     rows[i] = row
+        # The workers are gone; one killed mid-write (too busy to heed SIGTERM within a second)
+        # left its temporary file: remove what the unfinished files were writing.
+        _remove_stale_partials([tasks[i] for i in todo if rows[i] is None])
     finally:
         signal.signal(signal.SIGTERM, previous_term)
         progress.close()
