@@ -97,14 +97,14 @@ def test_a_request_and_loose_settings_are_not_mixed():
 def test_budgets_in_every_unit():
     m = chain_motion(n_frames=60)
     m.unit, m.mm_per_unit = "cm", 10.0
-    assert Budget.parse("5mm").in_file_units(m) == pytest.approx(0.5)
-    assert Budget.parse("0.5 cm").in_file_units(m) == pytest.approx(0.5)
-    assert Budget.parse("0.01m").in_file_units(m) == pytest.approx(1.0)
-    assert Budget.parse("10%").in_file_units(m) == pytest.approx(0.1 * m.height())
-    assert Budget.parse(2).in_file_units(m) == 2.0
+    assert Budget.parse("5mm").limits[0].in_measured_units(m) == pytest.approx(0.5)
+    assert Budget.parse("0.5 cm").limits[0].in_measured_units(m) == pytest.approx(0.5)
+    assert Budget.parse("0.01m").limits[0].in_measured_units(m) == pytest.approx(1.0)
+    assert Budget.parse("10%").limits[0].in_measured_units(m) == pytest.approx(0.1 * m.height())
+    assert Budget.parse(2).limits[0].in_measured_units(m) == 2.0
     m.unit, m.mm_per_unit = None, None
     with pytest.raises(keyposer.MotionFileError, match="length unit, which is unknown"):
-        Budget.parse("5mm").in_file_units(m)
+        Budget.parse("5mm").limits[0].in_measured_units(m)
 
 
 def test_a_clamped_count_comes_with_a_note():
@@ -197,3 +197,50 @@ def test_allocation_shares_keys_by_density_within_room():
     give = allocate(np.array([1.0, 3.0, 0.0, 6.0]), np.array([5, 5, 5, 2]), 8)
     assert give.sum() == 8 and give[3] == 2 and give[1] >= give[0]
     assert allocate(np.array([1.0, 1.0]), np.array([1, 1]), 10).sum() == 2
+
+
+def test_budget_kinds_parse_and_combine():
+    b = Budget.parse("joint:20mm, angle:3deg,slide:1cm")
+    assert b.kinds == ("joint", "angle", "slide")
+    assert [(lim.value, lim.unit) for lim in b.limits] == [(20.0, "mm"), (3.0, "deg"), (1.0, "cm")]
+    assert str(Budget.parse("mean:2%")) == "2%" == str(Budget.parse("2%"))  # today's spelling kept
+    assert str(b) == "joint:20mm,angle:3deg,slide:1cm"
+    assert Budget.parse("angle:2").limits[0].unit == "deg"
+    for bad, message in [
+        ("worst:5mm", "unknown kind 'worst'"),
+        ("angle:3mm", "not N deg"),
+        ("joint:5mm,joint:6mm", "joint twice"),
+        ("joint:-1mm", "positive"),
+    ]:
+        with pytest.raises(RequestError, match=message):
+            Budget.parse(bad)
+
+
+@pytest.mark.parametrize("spec", ["joint:1.5", "angle:4deg", "mean:0.3,joint:1.5"])
+def test_every_budget_kind_is_met_and_the_count_below_is_not(spec):
+    m = chain_motion(n_frames=240)
+    budget = Budget.parse(spec)
+    for method in ("near-optimal", "uniform"):
+        r = keyposer.extract(m, method, max_error=spec)
+        assert r.budget_search is not None
+        limits = r.budget_search.limits
+        figures = dict(r.budget_search.tried)
+        ok = [all(f <= b for f, b in zip(figures[c], limits, strict=True)) for c in sorted(figures)]
+        assert all(f <= b for f, b in zip(figures[r.count], limits, strict=True))
+        if r.count - 1 in figures:  # the count below fails some limit
+            assert not all(f <= b for f, b in zip(figures[r.count - 1], limits, strict=True))
+        assert any(ok) and budget.kinds == tuple(r.request.max_error.kinds)
+        # the figures the search saw are those evaluate reports
+        metrics = keyposer.evaluate(m, r.keyframes)
+        d = metrics.to_dict()
+        if "joint" in budget.kinds:
+            assert metrics.per_point.max.max() <= limits[budget.kinds.index("joint")] + 1e-12
+        if "angle" in budget.kinds:
+            assert metrics.per_point.angle_max_deg.max() <= limits[budget.kinds.index("angle")] + 1e-9
+        assert d["foot_slide"] is None and d["foot_slide_absent_because"]
+
+
+def test_an_angle_budget_of_markers_is_refused():
+    markers = MarkerMotion.from_arrays(np.random.default_rng(0).normal(size=(50, 4, 3)), fps=30)
+    with pytest.raises(keyposer.MotionFileError, match="markers have none"):
+        keyposer.extract(markers, "uniform", max_error="angle:3deg")

@@ -15,23 +15,26 @@ from .errors import MotionFileError
 from .methods import METHODS, Diagnostics, MethodSpec, Selection
 from .methods.pinned import select_pinned
 from .metrics import Evaluator, Metrics
-from .motion import AnyMotion
+from .motion import AnyMotion, MarkerMotion
 from .request import Budget, Request, RequestError
 
 
 @dataclass(frozen=True)
 class BudgetSearch:
-    """How an error budget was met: the budget in file units and every count tried."""
+    """How an error budget was met: each limit in measured units (file units, or degrees for
+    ``angle``) and, for every count tried, the figure of each limit's kind."""
 
     budget: Budget
-    budget_file_units: float
-    tried: tuple[tuple[int, float], ...]  # (key count, mean position error in file units)
+    limits: tuple[float, ...]  # per budget.limits, in measured units
+    tried: tuple[tuple[int, tuple[float, ...]], ...]  # (key count, figures in measured units)
 
     def to_dict(self) -> dict[str, Any]:
+        kinds = self.budget.kinds
         return {
             "max_error": str(self.budget),
-            "budget_file_units": self.budget_file_units,
-            "tried": [{"count": c, "mean_position_error": e} for c, e in self.tried],
+            "limits": {str(k): v for k, v in zip(self.budget.limits, self.limits, strict=True)},
+            "units": "file units for lengths, degrees for angle",
+            "tried": [{"count": c, **dict(zip(kinds, figures, strict=True))} for c, figures in self.tried],
         }
 
 
@@ -62,13 +65,15 @@ SLOPE = 1.7  # error ~ k^-SLOPE: the first steps of a budget search, before two 
 def smallest_count_within(
     select_at: Callable[[int], Selection],
     n_frames: int,
-    budget: float,
+    limits: Mapping[str, float],
     evaluator: Evaluator,
     progress: bool = False,
     start: int | None = None,
     interpolation: str = "slerp",
-) -> tuple[Selection, list[tuple[int, float]]]:
-    """Fewest key-frames whose mean position error is within ``budget``.
+) -> tuple[Selection, list[tuple[int, tuple[float, ...]]]]:
+    """Fewest key-frames whose figures are all within ``limits`` (kind -> bound, measured units).
+
+    The search runs on the worst ratio of figure to bound, ``max_i e_i(k) / b_i``, against 1.
 
     A root search on the count, each trial a full selection and evaluation.
     The error of interpolating between ``k`` keys falls roughly as a power of
@@ -84,15 +89,18 @@ def smallest_count_within(
     from tqdm import tqdm
 
     n = n_frames
-    tried: list[tuple[int, float]] = []
+    kinds, bounds = tuple(limits), np.array(list(limits.values()), dtype=float)
+    budget = 1.0  # every figure over its bound: at most 1
+    tried: list[tuple[int, tuple[float, ...]]] = []
     cache: dict[int, tuple[Selection, float]] = {}
     bar = tqdm(desc="error budget: counts tried", unit="count", delay=2.0, leave=False, disable=not progress)
 
     def error_at(k: int) -> float:
         if k not in cache:
             sel = select_at(k)
-            cache[k] = (sel, evaluator.mean_error(sel.keyframes, interpolation))
-            tried.append((k, cache[k][1]))
+            figures = evaluator.bounded(sel.keyframes, kinds, interpolation)
+            cache[k] = (sel, float(np.max(np.asarray(figures) / bounds)))
+            tried.append((k, figures))
             bar.update()
         return cache[k][1]
 
@@ -198,7 +206,9 @@ def extract(
     start = time.perf_counter()
     search = None
     if request.max_error is not None:
-        budget = request.max_error.in_file_units(motion)
+        limits = {lim.kind: lim.in_measured_units(motion) for lim in request.max_error.limits}
+        if "angle" in limits and isinstance(motion, MarkerMotion):
+            raise MotionFileError(motion.source, "an angle budget needs joint rotations; markers have none")
         evaluator = Evaluator(motion)
         show = progress and sys.stderr.isatty()
         guess = None
@@ -206,14 +216,14 @@ def extract(
             stand_in = METHODS[spec.budget_stand_in]
             sel, _ = smallest_count_within(
                 lambda c: select(stand_in, c, stand_in.options()),
-                motion.n_frames, budget, evaluator, show, interpolation=request.interpolation,
+                motion.n_frames, limits, evaluator, show, interpolation=request.interpolation,
             )  # fmt: skip
             guess = len(sel.keyframes)
         sel, tried = smallest_count_within(
             lambda c: select(spec, c, request.options),
-            motion.n_frames, budget, evaluator, show, guess, request.interpolation,
+            motion.n_frames, limits, evaluator, show, guess, request.interpolation,
         )  # fmt: skip
-        search = BudgetSearch(request.max_error, budget, tuple(tried))
+        search = BudgetSearch(request.max_error, tuple(limits.values()), tuple(tried))
     else:
         sel = select(spec, k, request.options)
     seconds = time.perf_counter() - start

@@ -122,7 +122,10 @@ def request_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     )(fn)
     fn = click.option(
         "--max-error",
-        help="Fewest key-frames with mean position error at most this: file units, or N mm, N cm, N m, N%.",
+        metavar="[KIND:]LIMIT,...",
+        help="Fewest key-frames within every limit: mean:5mm (mean position error; the kind when none "
+        "is given), joint:20mm (no point at any frame beyond it), angle:3deg (no joint rotation beyond "
+        "it), slide:10mm (no foot contact slides further); lengths in file units, mm, cm, m or % of height.",
     )(fn)
     fn = click.option("--ratio", type=float, help="Keep this fraction of the frames (e.g. 0.05).")(fn)
     fn = click.option("--count", type=int, help="Exactly this many key-frames.")(fn)
@@ -382,8 +385,10 @@ def explain_text(result: Result) -> str:
     if not text.startswith(result.method):
         text = f"{result.method}:\n{text}"
     if result.budget_search is not None:
-        tried = ", ".join(f"{c}: {e:.4g}" for c, e in result.budget_search.tried)
-        text += f"\n  budget {result.budget_search.budget}: counts tried (mean error, file units): {tried}"
+        search = result.budget_search
+        tried = ", ".join(f"{c}: " + "/".join(f"{e:.4g}" for e in figures) for c, figures in search.tried)
+        kinds = "/".join(search.budget.kinds)
+        text += f"\n  budget {search.budget}: counts tried ({kinds}; file units, angles in degrees): {tried}"
     return text
 
 
@@ -438,6 +443,22 @@ def evaluate_cmd(file, asf, fps, unit, frame_range, keys, interpolation, as_json
         click.echo(line)
     if metrics.mean_angle_error_deg is not None:  # markers have no rotations
         click.echo(f"  {'mean_angle_error_deg':26s} {metrics.mean_angle_error_deg:.3f} deg")
+    click.echo(f"  {'foot_slide':26s} {_slide_text(metrics)}")
+
+
+def _slide_text(metrics: Metrics) -> str:
+    """The foot-slide figures in a line: the worst contact's travel and the contact speeds."""
+    s = metrics.slide
+    if s is None:
+        return f"- ({metrics.slide_absent_because})"
+    if metrics.mm_per_unit:
+        k, length, speed = metrics.mm_per_unit, "mm", "mm/s"
+    else:
+        k, length, speed = 1.0, metrics.unit or "file units", f"{metrics.unit or 'file units'}/s"
+    return (
+        f"{s.contacts} contacts: worst travel {s.travel_max * k:.3g} {length} (original {s.original_travel_max * k:.3g}), "
+        f"speed p95 {s.speed_p95 * k:.3g} {speed} (original {s.original_speed_p95 * k:.3g})"
+    )
 
 
 @main.command("compare")
@@ -467,15 +488,23 @@ def compare_cmd(file, asf, fps, unit, frame_range, count, ratio, interpolation, 
         f"{motion.source}: {motion.n_frames} frames, {interpolation} playback, errors in {unit_.label}"
     )
     click.echo(
-        f"{'method':14s} {'keys':>5s} {'mean':>9s} {'worst frame':>12s} {'angle deg':>10s} {'select s':>9s}"
+        f"{'method':14s} {'keys':>5s} {'mean':>9s} {'worst frame':>12s} {'worst point':>12s} "
+        f"{'angle deg':>10s} {'slide p95':>10s} {'select s':>9s}"
     )
+    slide_unit = "mm/s" if motion.mm_per_unit else "file units/s"
     for r in rows:
         m = r.metrics
         angle = "-" if m.mean_angle_error_deg is None else f"{m.mean_angle_error_deg:.3f}"
+        slide = "-" if m.slide is None else f"{m.slide.speed_p95 * (motion.mm_per_unit or 1.0):.1f}"
+        worst = "-" if m.per_point is None else f"{m.per_point.max[m.per_point.worst] * unit_.scale:.3f}"
         click.echo(
             f"{r.result.method:14s} {m.key_count:5d} {m.in_unit('mean_position_error', unit_):9.3f} "
-            f"{m.in_unit('max_frame_position_error', unit_):12.3f} {angle:>10s} {r.result.seconds:9.4f}"
+            f"{m.in_unit('max_frame_position_error', unit_):12.3f} {worst:>12s} {angle:>10s} {slide:>10s} "
+            f"{r.result.seconds:9.4f}"
         )
+    if rows and rows[0].metrics.slide is not None:
+        own = rows[0].metrics.slide.original_speed_p95 * (motion.mm_per_unit or 1.0)
+        click.echo(f"slide p95: contact speed, 95th percentile ({slide_unit}); the original's own: {own:.1f}")
 
 
 def _comparison_json(row: Comparison) -> dict[str, Any]:

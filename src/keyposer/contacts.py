@@ -26,10 +26,14 @@ against the force plates and gait events of ``JA1Gait35.c3d``
 **How much a reconstruction slides.** For each contact interval ``[a, b]`` of
 point ``p`` in the original, the reconstruction's point ``r_p(t)`` slides by
 
-    travel = max_{a <= t <= b} |h(r_p(t) - r_p(a))|
+    travel = max_{t in P} |h(r_p(t) - r_p(t0))|,   t0 = min P,
 
 where ``h`` drops the vertical component: how far the foot got, horizontally,
-from where it landed. Its horizontal speed ``|h(dr_p/dt)|`` over every contact
+from where it landed; ``P`` is the contact's *planted* frames, those where
+the original point is still (horizontal speed at most
+:attr:`ContactRule.planted_speed` ``* H`` per second: a running foot lands at
+metres per second, and those landing frames are contact but not a foot that
+should stand still). Its horizontal speed ``|h(dr_p/dt)|`` over every planted
 frame gives the mean and the 95th percentile. The same figures of the original
 itself (mocap feet are never perfectly still) stand beside them.
 """
@@ -57,6 +61,7 @@ class ContactRule:
     speed_on: float = 0.5  # body heights per second
     speed_off: float = 0.8
     min_seconds: float = 0.05
+    planted_speed: float = 0.05  # body heights per second: a contact frame this slow counts as planted
 
     def __post_init__(self) -> None:
         if not self.points or not all(isinstance(p, str) and p for p in self.points):
@@ -77,6 +82,9 @@ class Contacts:
     n_frames: int
     up_axis: int
     fps: float
+    planted: (
+        np.ndarray
+    )  # (N, C) contact frames where the original point is still (the slide is measured there)
 
     @property
     def count(self) -> int:
@@ -175,9 +183,11 @@ def detect_contacts(
     chosen = contact_points(motion, rule)
     pts = motion.points() if points is None else points
     n, up, height, fps = motion.n_frames, motion.up_axis, motion.height(), motion.fps
-    intervals = []
+    intervals: list[tuple[tuple[int, int], ...]] = []
+    planted = np.zeros((n, len(chosen)), dtype=bool)
     shortest = max(1, int(np.ceil(rule.min_seconds * fps)))
-    for p in chosen:
+    horizontal = [a for a in range(3) if a != up]
+    for c, p in enumerate(chosen):
         track = pts[:, p, :]
         if n < 2 or not height > 0:
             intervals.append(())
@@ -193,8 +203,14 @@ def detect_contacts(
             shortest,
         )
         intervals.append(_landed(found, above, rule.height_off * height))
+        still = (
+            np.linalg.norm(np.gradient(track[:, horizontal], axis=0), axis=-1) * fps
+            <= rule.planted_speed * height
+        )
+        for a, b in intervals[-1]:
+            planted[a : b + 1, c] = still[a : b + 1]
     names = motion.point_names
-    return Contacts(tuple(chosen), tuple(names[p] for p in chosen), tuple(intervals), n, up, fps)
+    return Contacts(tuple(chosen), tuple(names[p] for p in chosen), tuple(intervals), n, up, fps, planted)
 
 
 @dataclass(frozen=True)
@@ -236,15 +252,18 @@ class FootSlide:
 
 
 def _slide(contacts: Contacts, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per interval travel, and the horizontal speed at every contact frame, of ``points`` (N, P, 3)."""
+    """Per interval travel, and the horizontal speed at every planted frame, of ``points`` (N, P, 3)."""
     horizontal = [a for a in range(3) if a != contacts.up_axis]
     travels, speeds = [], []
     for c, p in enumerate(contacts.point_index):
         track = points[:, p, horizontal]
         velocity = np.gradient(track, axis=0) * contacts.fps if len(track) > 1 else np.zeros_like(track)
         for a, b in contacts.intervals[c]:
-            travels.append(np.linalg.norm(track[a : b + 1] - track[a], axis=-1).max())
-            speeds.append(np.linalg.norm(velocity[a : b + 1], axis=-1))
+            frames = a + np.flatnonzero(contacts.planted[a : b + 1, c])
+            if len(frames) == 0:
+                continue
+            travels.append(np.linalg.norm(track[frames] - track[frames[0]], axis=-1).max())
+            speeds.append(np.linalg.norm(velocity[frames], axis=-1))
     return np.asarray(travels), (np.concatenate(speeds) if speeds else np.zeros(0))
 
 
@@ -260,6 +279,8 @@ def foot_slide(contacts: Contacts, original: np.ndarray, reconstructed: np.ndarr
         return None
     travel, speed = _slide(contacts, reconstructed)
     own_travel, own_speed = _slide(contacts, original)
+    if len(travel) == 0:
+        return None
     return FootSlide(
         contacts=contacts.count,
         travel_max=float(travel.max()),

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from .contacts import ContactRule, Contacts, FootSlide, detect_contacts, foot_slide, slide_travel_max
 from .motion import AnyMotion, MarkerMotion
 from .reconstruct import check_keyframes, reconstruct
 from .rotations import quat_angle
@@ -109,6 +110,8 @@ class Metrics:
     per_frame: np.ndarray  # (N,) mean point distance per frame (file units); NaN where nothing was measured
     interpolation: str = "slerp"  # the playback model the keys were measured under
     per_point: PointErrors | None = None  # each error point's (joint's or marker's) own figures
+    slide: FootSlide | None = None  # how far planted feet slide (contacts.py); None: see slide_absent_because
+    slide_absent_because: str | None = None
 
     @property
     def compression_percent(self) -> float:
@@ -144,6 +147,9 @@ class Metrics:
         out["interpolation"] = self.interpolation
         if self.per_point is not None:
             out["per_point"] = self.per_point.to_dict(self.mm_per_unit, self.height)
+        out["foot_slide"] = None if self.slide is None else self.slide.to_dict(self.mm_per_unit)
+        if self.slide is None:
+            out["foot_slide_absent_because"] = self.slide_absent_because
         return out
 
 
@@ -155,11 +161,59 @@ class Evaluator:
     of the per-frame figures.
     """
 
-    def __init__(self, motion: AnyMotion):
+    def __init__(self, motion: AnyMotion, contact_rule: ContactRule | None = None):
         self.motion = motion
         self.points = motion.points()
         self.height = motion.height()
         self.mask = motion.point_mask
+        self.contact_rule = contact_rule or ContactRule()
+        self._contacts: Contacts | None = None
+
+    @property
+    def contacts(self) -> Contacts:
+        """The original's ground contacts (found once)."""
+        if self._contacts is None:
+            self._contacts = detect_contacts(self.motion, self.contact_rule, self.points)
+        return self._contacts
+
+    def _slide(self, rec_points: np.ndarray) -> tuple[FootSlide | None, str | None]:
+        contacts = self.contacts
+        if not contacts.point_index:
+            return (
+                None,
+                f"no error point matches the contact patterns ({', '.join(self.contact_rule.points)})",
+            )
+        if contacts.count == 0:
+            return None, "no ground contact was found"
+        return foot_slide(contacts, self.points, rec_points), None
+
+    def bounded(
+        self,
+        keyframes: np.ndarray | list[int],
+        kinds: tuple[str, ...],
+        interpolation: str = "slerp",
+    ) -> tuple[float, ...]:
+        """The figures an error budget bounds (``request.BUDGET_KINDS``), from one reconstruction:
+        ``mean`` and ``joint`` (the worst point at any frame) in file units, ``angle`` (the worst
+        joint rotation) in degrees, ``slide`` (the worst contact's travel, 0 without contacts)."""
+        rec = reconstruct(self.motion, keyframes, interpolation)
+        rec_points = rec.points()
+        dist = np.linalg.norm(rec_points - self.points, axis=-1)
+        out = []
+        for kind in kinds:
+            if kind == "mean":
+                out.append(float(np.nanmean(self._per_frame(dist))))
+            elif kind == "joint":
+                out.append(float((dist if self.mask is None else np.where(self.mask, dist, 0.0)).max()))
+            elif kind == "angle":
+                if isinstance(rec, MarkerMotion) or isinstance(self.motion, MarkerMotion):
+                    raise ValueError("an angle budget needs joint rotations; markers have none")
+                out.append(float(np.degrees(quat_angle(rec.rotations, self.motion.rotations)).max()))
+            elif kind == "slide":
+                out.append(slide_travel_max(self.contacts, rec_points))
+            else:
+                raise ValueError(f"unknown budget kind {kind!r}")
+        return tuple(out)
 
     def _per_frame(self, dist: np.ndarray) -> np.ndarray:
         if self.mask is None:
@@ -192,7 +246,8 @@ class Evaluator:
         m = self.motion
         keys = check_keyframes(keyframes, m.n_frames)
         rec = reconstruct(m, keys, interpolation, tangents)
-        dist = np.linalg.norm(rec.points() - self.points, axis=-1)  # (N, P)
+        rec_points = rec.points()
+        dist = np.linalg.norm(rec_points - self.points, axis=-1)  # (N, P)
         per_frame = self._per_frame(dist)
         measured = dist if self.mask is None else dist[self.mask]
         angle, angles = None, None
@@ -200,6 +255,7 @@ class Evaluator:
             angles = np.degrees(quat_angle(rec.rotations, m.rotations))  # (N, J)
             angle = float(angles.mean())
         per_point = self._per_point(dist, angles)
+        slide, slide_absent = self._slide(rec_points)
         return Metrics(
             key_count=len(keys),
             frames=m.n_frames,
@@ -214,6 +270,8 @@ class Evaluator:
             per_frame=per_frame,
             interpolation=interpolation,
             per_point=per_point,
+            slide=slide,
+            slide_absent_because=slide_absent,
         )
 
     def _per_point(self, dist: np.ndarray, angles: np.ndarray | None) -> PointErrors:

@@ -30,41 +30,31 @@ class RequestError(ValueError):
     """A request that cannot be run: the message names the setting and what it allows."""
 
 
-@dataclass(frozen=True)
-class Budget:
-    """An error budget: the fewest key-frames whose mean position error is at most this.
+#: What a budget can bound: the mean error (the default), the worst point, the worst joint
+#: rotation, and the worst foot slide (``contacts.py``).
+BUDGET_KINDS = ("mean", "joint", "angle", "slide")
+_LENGTH = r"([-+0-9.eE]+|inf|nan)\s*(mm|cm|m|%)?"
+_ANGLE = r"([-+0-9.eE]+|inf|nan)\s*(deg)?"
 
-    ``unit`` is ``"file"`` (the file's own length unit), ``"mm"``, ``"cm"``,
-    ``"m"`` or ``"%"`` (percent of body height).
+
+@dataclass(frozen=True)
+class Limit:
+    """One bound of a budget.
+
+    ``kind``: ``mean`` (mean position error over points and frames), ``joint`` (no error point,
+    at any frame, beyond it), ``angle`` (no joint rotation error beyond it, degrees) or ``slide``
+    (no foot contact slides further, ``contacts.py``). ``unit``: ``"file"`` (the file's own
+    length unit), ``"mm"``, ``"cm"``, ``"m"``, ``"%"`` (of body height) or ``"deg"``.
     """
 
+    kind: str
     value: float
-    unit: str = "file"
+    unit: str
 
-    @classmethod
-    def parse(cls, spec: float | str) -> Budget:
-        """``5`` (file units), ``"5mm"``, ``"0.5cm"``, ``"1%"``."""
-        if isinstance(spec, bool):
-            raise RequestError(f"error budget {spec!r} is not a number")
-        if isinstance(spec, int | float):
-            value, unit = float(spec), "file"
-        else:
-            m = re.fullmatch(r"\s*([-+0-9.eE]+|inf|nan)\s*(mm|cm|m|%)?\s*", str(spec), re.IGNORECASE)
-            try:
-                value, unit = (
-                    float(m.group(1)) if m else math.nan,
-                    (m.group(2) or "file").lower() if m else "",
-                )
-            except ValueError:
-                value, unit = math.nan, ""
-            if not unit:
-                raise RequestError(f"error budget {spec!r} is not N (file units), N mm, N cm, N m or N%")
-        if not (math.isfinite(value) and value > 0):
-            raise RequestError(f"error budget must be a positive finite number, got {spec!r}")
-        return cls(value, unit)
-
-    def in_file_units(self, motion: AnyMotion) -> float:
-        """The budget as a length in ``motion``'s file units."""
+    def in_measured_units(self, motion: AnyMotion) -> float:
+        """The bound in what the measurement gives: file units for lengths, degrees for angles."""
+        if self.unit == "deg":
+            return self.value
         if self.unit == "file":
             return self.value
         if self.unit == "%":
@@ -82,7 +72,64 @@ class Budget:
         return self.value * BUDGET_UNITS_MM[self.unit] / motion.mm_per_unit
 
     def __str__(self) -> str:
-        return f"{self.value:g}" + ("" if self.unit == "file" else self.unit)
+        return f"{self.kind}:{self.value:g}" + ("" if self.unit == "file" else self.unit)
+
+
+@dataclass(frozen=True)
+class Budget:
+    """An error budget: the fewest key-frames whose figures are all within their limits."""
+
+    limits: tuple[Limit, ...]
+
+    @classmethod
+    def parse(cls, spec: float | str) -> Budget:
+        """``5`` (file units), ``"5mm"``, ``"1%"`` (the mean), or kinds: ``"joint:20mm,angle:3deg"``."""
+        if isinstance(spec, bool):
+            raise RequestError(f"error budget {spec!r} is not a number")
+        if isinstance(spec, int | float):
+            return cls((_limit("mean", f"{spec!r}", spec),))
+        parts = [p.strip() for p in str(spec).split(",")]
+        limits: list[Limit] = []
+        for part in parts:
+            kind, _, text = part.rpartition(":")
+            kind = kind.strip().lower() or "mean"
+            if kind not in BUDGET_KINDS:
+                raise RequestError(
+                    f"error budget {part!r}: unknown kind {kind!r} (kinds: {', '.join(BUDGET_KINDS)})"
+                )
+            if any(limit.kind == kind for limit in limits):
+                raise RequestError(f"error budget {spec!r} gives {kind} twice")
+            limits.append(_limit(kind, part, text))
+        return cls(tuple(limits))
+
+    @property
+    def kinds(self) -> tuple[str, ...]:
+        return tuple(limit.kind for limit in self.limits)
+
+    def __str__(self) -> str:
+        if len(self.limits) == 1 and self.limits[0].kind == "mean":  # today's spelling, unchanged
+            return str(self.limits[0]).removeprefix("mean:")
+        return ",".join(str(limit) for limit in self.limits)
+
+
+def _limit(kind: str, part: str, text: Any) -> Limit:
+    """One limit from its text (or number)."""
+    if isinstance(text, int | float) and not isinstance(text, bool):
+        value, unit = float(text), "deg" if kind == "angle" else "file"
+    else:
+        pattern = _ANGLE if kind == "angle" else _LENGTH
+        m = re.fullmatch(r"\s*" + pattern + r"\s*", str(text), re.IGNORECASE)
+        try:
+            value = float(m.group(1)) if m else math.nan
+        except ValueError:
+            m, value = None, math.nan
+        if m is None:
+            allowed = "N deg" if kind == "angle" else "N (file units), N mm, N cm, N m or N%"
+            raise RequestError(f"error budget {part!r} is not {allowed}")
+        unit = (m.group(2) or ("deg" if kind == "angle" else "file")).lower()
+    if not (math.isfinite(value) and value > 0):
+        raise RequestError(f"error budget must be a positive finite number, got {part!r}")
+    return Limit(kind, value, unit)
 
 
 def _whole(name: str, value: Any, low: int) -> int:

@@ -39,6 +39,12 @@ COLUMNS = [
     "worst_point_error",
     "worst_point_error_mm",
     "mean_angle_error_deg",
+    "max_angle_error_deg",
+    "contacts",
+    "slide_travel_max",
+    "slide_travel_max_mm",
+    "slide_speed_p95_mm_per_s",
+    "original_slide_speed_p95_mm_per_s",
     "selection_seconds",
     "status",
     "error",
@@ -54,6 +60,18 @@ def summary_row(motion: AnyMotion, row: Comparison) -> dict[str, Any]:
     out: dict[str, Any] = dict.fromkeys(COLUMNS, "")
     out.update({c: metrics[c] for c in COLUMNS if c in metrics})
     out.update({c: v for c, v in metrics.get("per_point", {}).items() if c in COLUMNS})
+    points = row.metrics.per_point
+    if points is not None and points.angle_max_deg is not None and len(points.angle_max_deg):
+        out["max_angle_error_deg"] = float(points.angle_max_deg.max())
+    slide = metrics.get("foot_slide")
+    if slide is not None:  # empty cells without contacts: the key file says why
+        out.update(
+            contacts=slide["contacts"],
+            slide_travel_max=slide["travel_max"],
+            slide_travel_max_mm=slide["travel_max_mm"],
+            slide_speed_p95_mm_per_s=slide["speed_p95_mm_per_s"],
+            original_slide_speed_p95_mm_per_s=slide["original_speed_p95_mm_per_s"],
+        )
     out.update(
         path=motion.source or "",
         format=motion.format,

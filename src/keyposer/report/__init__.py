@@ -137,7 +137,9 @@ def write_report(
     keys = {r.result.method: r.result.keyframes for r in rows}
     _remove_stale_figures(out_dir)
     figures = [("error.png", "Reconstruction error per frame")]
-    error_over_time(motion, curves, keys, out_dir / "error.png", request.method, request.interpolation)
+    error_over_time(
+        motion, curves, keys, out_dir / "error.png", request.method, request.interpolation, evaluator.contacts
+    )
     pose_sheet(motion, result.keyframes, out_dir / "poses.png", request.method)
     figures.append(("poses.png", "Key poses"))
     point_errors(motion, rows[0].metrics, result.keyframes, out_dir / "joint-errors.png", request.method)

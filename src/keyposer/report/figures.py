@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..contacts import Contacts
 from ..methods.isodata import IsodataDiagnostics
 from ..metrics import Metrics, error_unit
 from ..motion import AnyMotion, MarkerMotion
@@ -54,16 +55,21 @@ def error_over_time(
     path: Path,
     chosen: str,
     interpolation: str = "slerp",
+    contacts: Contacts | None = None,
 ) -> None:
-    """Per-frame reconstruction error, one line per method (``chosen`` drawn thickest), and
-    each method's key-frames as a row of ticks under the curves."""
+    """Per-frame reconstruction error, one line per method (``chosen`` drawn thickest),
+    each method's key-frames as a row of ticks under the curves and, when the motion has
+    ground contacts, a contact timeline under those (one row per contact point)."""
     plt = _pyplot()
     unit = error_unit(motion)
     t = np.arange(motion.n_frames) / motion.fps
-    fig, (ax, rug) = plt.subplots(
-        2, 1, figsize=(10, 3.2 + 0.22 * len(curves)), sharex=True,
-        gridspec_kw={"height_ratios": [4, 0.35 * len(curves)], "hspace": 0.06},
+    lanes = list(contacts.point_names) if contacts is not None and contacts.count else []
+    ratios = [4, 0.35 * len(curves)] + ([0.3 * len(lanes)] if lanes else [])
+    fig, axes = plt.subplots(
+        len(ratios), 1, figsize=(10, 3.2 + 0.22 * (len(curves) + len(lanes))), sharex=True,
+        gridspec_kw={"height_ratios": ratios, "hspace": 0.06},
     )  # fmt: skip
+    ax, rug = axes[0], axes[1]
     order = [chosen] + [name for name in curves if name != chosen]
     for row, name in enumerate(order):
         curve = curves[name]
@@ -82,9 +88,19 @@ def error_over_time(
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0)
     rug.set_yticks(np.arange(len(order)) + 0.5, order, fontsize=7)
     rug.set_ylim(len(order), 0)
-    rug.set_xlabel("time (s); ticks: each method's key-frames")
     rug.tick_params(axis="y", length=0)
-    fig.align_ylabels([ax, rug])
+    if lanes and contacts is not None:
+        lane = axes[2]
+        for row, intervals in enumerate(contacts.intervals):
+            spans = [(a / motion.fps, (b + 1 - a) / motion.fps) for a, b in intervals]
+            lane.broken_barh(spans, (row + 0.2, 0.6), color="0.35")
+        lane.set_yticks(np.arange(len(lanes)) + 0.5, lanes, fontsize=7)
+        lane.set_ylim(len(lanes), 0)
+        lane.tick_params(axis="y", length=0)
+        lane.set_xlabel("time (s); ticks: each method's key-frames; bars: ground contacts of the original")
+    else:
+        rug.set_xlabel("time (s); ticks: each method's key-frames")
+    fig.align_ylabels(list(axes))
     save(fig, path)
 
 
