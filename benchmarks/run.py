@@ -7,7 +7,7 @@ several runs on this machine; they are indicative, never asserted in tests.
 
     python benchmarks/run.py                  # everything, tables to stdout
     python benchmarks/run.py --docs docs/benchmarks.md
-    python benchmarks/run.py --only readers   # readers | methods | corpus
+    python benchmarks/run.py --only readers   # readers | methods | wide | budget | constraints | gltf | batch | corpus
 """
 
 from __future__ import annotations
@@ -324,6 +324,111 @@ def bench_budget() -> list[Table]:
     return [t]
 
 
+def _load(f) -> keyposer.AnyMotion:
+    return keyposer.load(f.path, asf=f.asf)
+
+
+def _gait_files():
+    """The shared walking, running and gait files (by their SOURCES.md description or name)."""
+    words = ("walk", "run", "gait")
+    return [
+        f
+        for f in motion_files(data_dir())
+        if any(w in (describe(f.notes, f.path) + " " + f.path.name).lower() for w in words)
+    ]
+
+
+def bench_constraints() -> list[Table]:
+    """Issue 15: foot slide with --contacts keep, joint/angle budgets, pinned keys."""
+    from keyposer.metrics import Evaluator
+
+    slide = Table(
+        "Foot contacts: near-optimal's own count against --contacts keep (walking, running and gait files)",
+        ["file", "keys", "keep: keys", "keys ratio", "mean error ratio",
+         "orig p95 mm/s", "unconstrained p95", "keep p95", "keep / orig", "<= 1.5x"],
+    )  # fmt: skip
+    met = total = 0
+    ratios = []
+    for f in _gait_files():
+        m = _load(f)
+        ev = Evaluator(m)
+        base = keyposer.extract(m, "near-optimal")
+        kept = keyposer.extract(m, "near-optimal", contacts="keep")
+        mb, mk = ev.evaluate(base.keyframes), ev.evaluate(kept.keyframes)
+        if mb.slide is None or mk.slide is None:
+            slide.add(
+                f.relative, base.count, kept.count, "-", "-", "-", "-", "-", "-", mb.slide_absent_because
+            )
+            continue
+        scale = m.mm_per_unit or 1.0
+        own = mb.slide.original_speed_p95
+        ok = mk.slide.speed_p95 <= 1.5 * own
+        met, total = met + ok, total + 1
+        ratios.append(kept.count / base.count)
+        slide.add(
+            f.relative, base.count, kept.count, kept.count / base.count,
+            mk.mean_position_error / mb.mean_position_error,
+            own * scale, mb.slide.speed_p95 * scale, mk.slide.speed_p95 * scale,
+            mk.slide.speed_p95 / own, "yes" if ok else "no",
+        )  # fmt: skip
+    slide.add(
+        f"**{met} of {total} files within 1.5x (target >= 90%)**", "", "",
+        f"median {np.median(ratios):.2f} (target <= 1.1)", "", "", "", "", "", "",
+    )  # fmt: skip
+
+    budgets = Table(
+        "--max-error joint:E and angle:D (E, D: near-optimal's worst point and worst angle at 5% keys), "
+        "near-optimal: the count found against the smallest count that meets it (a scan from 2 keys up)",
+        ["file", "budget", "worst found", "keys", "smallest count", "keys / smallest", "<= 1.3x"],
+    )
+    for f in _gait_files()[:8]:
+        m = _load(f)
+        if not isinstance(m, Motion):
+            continue
+        ev = Evaluator(m)
+        at5 = ev.evaluate(keyposer.extract(m, "near-optimal", ratio=0.05).keyframes)
+        assert at5.per_point is not None and at5.per_point.angle_max_deg is not None
+        scale = m.mm_per_unit or 1.0
+        for kind, value, unit in (
+            ("joint", float(at5.per_point.max.max()) * scale, "mm" if m.mm_per_unit else ""),
+            ("angle", float(at5.per_point.angle_max_deg.max()), "deg"),
+        ):
+            spec = f"{kind}:{value:.4g}{unit}"
+            found = keyposer.extract(m, "near-optimal", max_error=spec)
+            limit = found.budget_search.limits[0] if found.budget_search else float("nan")
+            worst = ev.bounded(found.keyframes, (kind,))[0]
+            smallest = next(
+                k for k in range(2, m.n_frames + 1)
+                if ev.bounded(keyposer.extract(m, "near-optimal", count=k).keyframes, (kind,))[0] <= limit
+            )  # fmt: skip
+            r = found.count / smallest
+            budgets.add(
+                f.relative, spec, f"{worst * (scale if kind == 'joint' else 1):.4g} (<= budget: {worst <= limit})",
+                found.count, smallest, r, "yes" if r <= 1.3 else "no",
+            )  # fmt: skip
+
+    pins = Table(
+        "Pinned keys: near-optimal at 5% keys with 5 random frames pinned against optimal's unconstrained "
+        "optimum at the same count (mean position error ratio)",
+        ["file", "keys", "ratio (5 draws)", "geometric mean", "<= 1.05"],
+    )
+    rng = np.random.default_rng(15)
+    for f in _gait_files()[:8]:
+        m = _load(f)
+        ev = Evaluator(m)
+        k = max(8, round(0.05 * m.n_frames))
+        best = ev.mean_error(keyposer.extract(m, "optimal", count=k).keyframes)
+        draws = []
+        for _ in range(5):
+            keep = sorted(int(x) for x in rng.choice(np.arange(1, m.n_frames - 1), 5, replace=False))
+            draws.append(
+                ev.mean_error(keyposer.extract(m, "near-optimal", count=k, keep=keep).keyframes) / best
+            )
+        g = float(np.exp(np.mean(np.log(draws))))
+        pins.add(f.relative, k, " ".join(f"{d:.3f}" for d in draws), g, "yes" if g <= 1.05 else "no")
+    return [slide, budgets, pins]
+
+
 def bench_methods() -> list[Table]:
     m5 = concatenated(5000)
     m50 = concatenated(50000)
@@ -489,7 +594,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--docs", type=Path, help="write the Markdown report here (docs/benchmarks.md)")
     ap.add_argument(
         "--only",
-        choices=["readers", "methods", "wide", "budget", "gltf", "batch", "corpus"],
+        choices=["readers", "methods", "wide", "budget", "constraints", "gltf", "batch", "corpus"],
         help="run one part",
     )
     args = ap.parse_args(argv)
@@ -502,6 +607,8 @@ def main(argv: list[str] | None = None) -> int:
         tables += bench_wide()
     if args.only in (None, "budget"):
         tables += bench_budget()
+    if args.only in (None, "constraints"):
+        tables += bench_constraints()
     if args.only in (None, "gltf"):
         tables += bench_gltf_round_trip()
     if args.only in (None, "batch"):

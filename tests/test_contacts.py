@@ -95,8 +95,12 @@ def test_a_perfect_reconstruction_slides_as_the_original(gait):
     slid = foot_slide(contacts, pts, drift)
     assert slid is not None
     assert slid.speed_mean == pytest.approx(500.0) and slid.speed_p95 == pytest.approx(500.0)
-    longest = max(b - a for ivs in contacts.intervals for a, b in ivs)
-    assert slid.travel_max == pytest.approx(2.0 * longest)
+    spans = []  # each contact's planted frames, first to last: the travel is measured over those
+    for c, ivs in enumerate(contacts.intervals):
+        for a, b in ivs:
+            frames = np.flatnonzero(contacts.planted[a : b + 1, c])
+            spans += [frames[-1] - frames[0]] if len(frames) else []
+    assert slid.travel_max == pytest.approx(2.0 * max(spans))
 
 
 def test_rule_rejects_nonsense():
@@ -104,3 +108,50 @@ def test_rule_rejects_nonsense():
         ContactRule(height_on=0.05, height_off=0.01)
     with pytest.raises(ValueError):
         ContactRule(points=())
+
+
+WALK = "cmu_asfamc__Visdoom_mocapPlayer/07_01-walk.amc"
+
+
+@pytest.fixture(scope="module")
+def walk(data):
+    return keyposer.load(data / WALK)
+
+
+def test_contacts_keep_keeps_planted_feet_as_still_as_the_original(walk):
+    ev = keyposer.Evaluator(walk)
+    free = keyposer.extract(walk, "near-optimal")
+    kept = keyposer.extract(walk, "near-optimal", contacts="keep")
+    assert set(free.keyframes) <= set(kept.keyframes) and kept.count > free.count
+    assert any("--contacts keep added" in n for n in kept.notes)
+    before, after = ev.evaluate(free.keyframes).slide, ev.evaluate(kept.keyframes).slide
+    assert before is not None and after is not None
+    assert before.speed_p95 > 1.5 * before.original_speed_p95  # the problem is real here
+    assert after.speed_p95 <= 1.5 * after.original_speed_p95
+    assert kept.request.to_dict()["contacts"] == "keep"
+
+
+def test_a_slide_budget_is_met_and_the_count_below_is_not(walk):
+    ev = keyposer.Evaluator(walk)
+    own = ev.evaluate(np.arange(walk.n_frames)).slide
+    assert own is not None
+    limit_mm = 1.5 * own.original_travel_max * walk.mm_per_unit
+    r = keyposer.extract(walk, "near-optimal", max_error=f"slide:{limit_mm:.3f}mm")
+    limit = r.budget_search.limits[0]
+    assert ev.bounded(r.keyframes, ("slide",))[0] <= limit
+    tried = dict(r.budget_search.tried)
+    assert tried[r.count - 1][0] > limit
+
+
+def test_the_cli_reports_foot_slide_and_takes_contacts_keep(data, tmp_path):
+    from click.testing import CliRunner
+
+    from keyposer.cli import main
+
+    keys = tmp_path / "k.json"
+    run = CliRunner().invoke(main, ["extract", str(data / WALK), "--contacts", "keep", "-o", str(keys)])
+    assert run.exit_code == 0, run.output
+    run = CliRunner().invoke(main, ["evaluate", str(data / WALK), str(keys)])
+    assert run.exit_code == 0 and "foot_slide" in run.output and "contacts: worst travel" in run.output
+    run = CliRunner().invoke(main, ["extract", str(data / WALK), "--max-error", "joint:1cm,bogus:3"])
+    assert run.exit_code == 2 and "unknown kind 'bogus'" in run.output

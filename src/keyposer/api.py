@@ -13,6 +13,7 @@ import numpy as np
 
 from .errors import MotionFileError
 from .methods import METHODS, Diagnostics, MethodSpec, Selection
+from .methods.contact_keys import keep_contacts
 from .methods.pinned import select_pinned
 from .metrics import Evaluator, Metrics
 from .motion import AnyMotion, MarkerMotion
@@ -149,6 +150,7 @@ def extract(
     options: Mapping[str, Any] | None = None,
     interpolation: str = "slerp",
     keep: Iterable[int] = (),
+    contacts: str = "ignore",
     progress: bool = False,
 ) -> Result:
     """Choose key-frames of ``motion``.
@@ -167,6 +169,7 @@ def extract(
             fitted tangents, returned in ``Result.tangents``); an error budget is
             measured under it. The methods choose their keys by their own rules.
         keep: frames that must be keys (pinned); the method chooses the others around them.
+        contacts: ``"keep"`` adds keys where planted feet slide (``methods/contact_keys.py``).
         progress: show a bar on stderr while an error budget search runs (after 2 s).
 
     Returns:
@@ -181,6 +184,7 @@ def extract(
             or options
             or interpolation != "slerp"
             or keep
+            or contacts != "ignore"
         ):
             raise RequestError("give a Request, or a method name with its settings, not both")
     else:
@@ -192,16 +196,30 @@ def extract(
             options=options,
             interpolation=interpolation,
             keep=keep,
+            contacts=contacts,
         )
     if motion.n_frames == 0:
         raise MotionFileError(motion.source, "the motion has no frames")
     spec = request.spec
     k, note = request.key_count(motion.n_frames)
 
+    contact_evaluator = Evaluator(motion) if request.contacts == "keep" else None
+
     def select(method: MethodSpec, count: int | None, options: Any) -> Selection:
         if request.keep:  # pinned keys: the method chooses around them (methods/pinned.py)
-            return select_pinned(method, motion, count, options, request.interpolation, request.keep)
-        return method.select(motion, count, options, request.interpolation)
+            sel = select_pinned(method, motion, count, options, request.interpolation, request.keep)
+        else:
+            sel = method.select(motion, count, options, request.interpolation)
+        if contact_evaluator is not None:  # more keys where feet slide (methods/contact_keys.py)
+            keys, added = keep_contacts(
+                motion, sel.keyframes, contact_evaluator.contacts, contact_evaluator.points,
+                request.interpolation,
+            )  # fmt: skip
+            sel = Selection(keys, sel.diagnostics)
+            contact_notes.append(f"--contacts keep added {added} key-frames where planted feet slid")
+        return sel
+
+    contact_notes: list[str] = []
 
     start = time.perf_counter()
     search = None
@@ -233,7 +251,8 @@ def extract(
         from .hermite import fit_tangents
 
         tangents = fit_tangents(motion, keys)
-    return Result(request, keys, sel.diagnostics, seconds, search, (note,) if note else (), tangents)
+    notes = ((note,) if note else ()) + tuple(contact_notes[-1:])
+    return Result(request, keys, sel.diagnostics, seconds, search, notes, tangents)
 
 
 def measure(evaluator: Evaluator, result: Result) -> Metrics:

@@ -29,7 +29,7 @@ from .methods import DEFAULT_METHOD, METHODS
 from .metrics import POSITION_FIGURES, Metrics, error_unit, evaluate
 from .motion import AnyMotion, MarkerMotion
 from .reconstruct import INTERPOLATIONS
-from .request import Request, RequestError
+from .request import CONTACT_MODES, Request, RequestError
 
 STDOUT = "-"
 
@@ -135,6 +135,13 @@ def request_options(fn: Callable[..., Any]) -> Callable[..., Any]:
         metavar="FRAMES",
         help="Frames that must be keys, comma-separated (as read, from 0); the method chooses the rest around them.",
     )(fn)
+    fn = click.option(
+        "--contacts",
+        type=click.Choice(CONTACT_MODES),
+        default="ignore",
+        show_default=True,
+        help="keep: add key-frames where planted feet slide, until they slide at most 1.5x the original.",
+    )(fn)
     return click.option(
         "--method",
         default=DEFAULT_METHOD,
@@ -167,7 +174,7 @@ def given_request(given: dict[str, Any]) -> Request:
         raise RequestError(f"--keep {given['keep']!r}: give frame numbers separated by commas") from None
     return Request.create(
         given["method"], count=given["count"], ratio=given["ratio"], max_error=given["max_error"],
-        options=options, interpolation=given["interpolation"], keep=keep,
+        options=options, interpolation=given["interpolation"], keep=keep, contacts=given["contacts"],
     )  # fmt: skip
 
 

@@ -22,6 +22,9 @@ from .methods import DEFAULT_METHOD, MethodOptions, MethodSpec, method_spec
 from .motion import AnyMotion
 from .reconstruct import INTERPOLATIONS  # slerp (whole poses) or hermite (curves with tangents)
 
+#: What a request does with ground contacts: nothing, or keep planted feet planted.
+CONTACT_MODES = ("ignore", "keep")
+
 #: Lengths an error budget may be given in, as millimetres per unit.
 BUDGET_UNITS_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
 
@@ -152,6 +155,7 @@ class Request:
     interpolation: str = "slerp"
     options: MethodOptions = field(default_factory=MethodOptions)
     keep: tuple[int, ...] = ()  # frames (as read, from 0) that must be keys
+    contacts: str = "ignore"  # "keep": more keys where planted feet slide (methods/contact_keys.py)
 
     def __post_init__(self) -> None:
         spec = method_spec(self.method)
@@ -172,6 +176,8 @@ class Request:
             raise RequestError(
                 f"unknown interpolation {self.interpolation!r}; choose from {', '.join(INTERPOLATIONS)}"
             )
+        if self.contacts not in CONTACT_MODES:
+            raise RequestError(f"contacts must be one of {', '.join(CONTACT_MODES)}, got {self.contacts!r}")
         keep = []
         for f in self.keep:
             if isinstance(f, bool) or not isinstance(f, int | np.integer) or f < 0:
@@ -196,6 +202,7 @@ class Request:
         interpolation: str = "slerp",
         options: Mapping[str, Any] | None = None,
         keep: Iterable[int] = (),
+        contacts: str = "ignore",
     ) -> Request:
         """A request from loose values: option values may be text (``--set``), the budget a string."""
         try:
@@ -207,7 +214,7 @@ class Request:
             opts = spec.parse_options(dict(options or {}))
         except ValueError as e:
             raise RequestError(str(e)) from None
-        return cls(spec.name, count, ratio, budget, interpolation, opts, tuple(keep))
+        return cls(spec.name, count, ratio, budget, interpolation, opts, tuple(keep), contacts)
 
     @property
     def spec(self) -> MethodSpec:
@@ -244,6 +251,7 @@ class Request:
             "max_error": None if self.max_error is None else str(self.max_error),
             "interpolation": self.interpolation,
             "keep": list(self.keep),
+            "contacts": self.contacts,
             "options": dict(self.options.to_dict()),
             "keyposer_version": _version(),
         }
