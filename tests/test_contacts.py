@@ -155,3 +155,16 @@ def test_the_cli_reports_foot_slide_and_takes_contacts_keep(data, tmp_path):
     assert run.exit_code == 0 and "foot_slide" in run.output and "contacts: worst travel" in run.output
     run = CliRunner().invoke(main, ["extract", str(data / WALK), "--max-error", "joint:1cm,bogus:3"])
     assert run.exit_code == 2 and "unknown kind 'bogus'" in run.output
+
+
+def test_the_report_and_summary_carry_the_contacts(walk, tmp_path):
+    import csv
+
+    from keyposer.report import write_report
+
+    write_report(walk, tmp_path, keyposer.Request("near-optimal"), with_others=False)
+    assert (tmp_path / "error.png").stat().st_size > 0
+    row = next(csv.DictReader((tmp_path / "summary.csv").open()))
+    assert int(row["contacts"]) > 0
+    assert float(row["slide_speed_p95_mm_per_s"]) > float(row["original_slide_speed_p95_mm_per_s"]) > 0
+    assert float(row["max_angle_error_deg"]) > 0
