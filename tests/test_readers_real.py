@@ -133,3 +133,31 @@ def test_write_read_round_trip(data, tmp_path, rel):
     sub = keyposer.load(out)
     assert sub.n_frames == 3
     assert np.abs(sub.fk() - m.fk()[frames]).max() < tol
+
+
+def test_bandai_heights_are_plausible_and_the_body_starts_below_the_dummy_root(data):
+    """Bandai's rest pose lies sideways and its head End Site has zero length: the height comes from
+    the motion (the body standing up) with the head top restored, and the static joint_Root is no body."""
+    from keyposer.report.figures import display_centre, display_points, skeleton_edges
+
+    files = sorted(
+        (data / "bandai_namco__BandaiNamcoResearchInc_Bandai-Namco-Research-Motiondataset").glob("*.bvh")
+    )
+    assert len(files) >= 8
+    heights = []
+    for path in files:
+        m = keyposer.load(path)
+        assert m.joint_names[m.body_root] == "Hips"
+        edges = skeleton_edges(m)
+        assert all(p != 0 for p, _ in edges)  # no bone from joint_Root (at the origin) to the hips
+        pts = display_points(m[:3])
+        assert np.allclose(display_centre(m, pts), pts[:, m.body_root])
+        heights.append(m.height())
+    # Bandai's files are in centimetres: every height within 5% of an adult stature (150-190 cm)
+    assert all(0.95 * 150 <= h <= 1.05 * 190 for h in heights), heights
+    assert max(heights) / min(heights) < 1.1  # the same kind of actor, whatever the take
+
+
+def test_skeletons_without_a_dummy_root_start_at_their_root(data):
+    m = keyposer.load(data / "cmu_bvh__SheffieldML_GPmat/10_01.bvh")
+    assert m.body_root == 0

@@ -267,14 +267,43 @@ class Motion(MotionFacts):
         )
         return rest.fk(end_sites=True)[0]
 
+    @property
+    def body_root(self) -> int:
+        """The first joint that moves: the root, or below a *dummy root* chain.
+
+        Some skeletons (Bandai Namco's ``joint_Root``) hang the body under a root that
+        stays at the origin; the body starts at the first joint, going down from the
+        root through joints with one child each, whose local rotation and offset
+        never change but whose child's do (or that has more than one child). Height,
+        floor, viewer and pose sheet follow this joint; no bone is drawn above it.
+        """
+        j = 0
+        while True:
+            kids = np.flatnonzero(self.parents == j)
+            static = np.ptp(self.rotations[:, j], axis=0).max(initial=0.0) == 0.0
+            if j == 0:
+                static = static and np.ptp(self.root_translation, axis=0).max(initial=0.0) == 0.0
+            elif self.translations is not None:
+                static = static and np.ptp(self.translations[:, j], axis=0).max(initial=0.0) == 0.0
+            if len(kids) != 1 or not static or self.n_frames < 2:
+                return j
+            j = int(kids[0])
+
     def height(self) -> float:
         """Skeleton height in file units, along ``up_axis`` (Y for BVH and ASF).
 
         The vertical extent of the rest pose including End Sites. When the rest
         pose is not standing (its vertical extent is under 0.75 of its widest
         horizontal extent: a skeleton lying down, or one whose spine OFFSETs
-        point sideways as in the Bandai Namco files), the vertical extent of
-        frame 0 instead. A T-pose (arm span about equal to height) counts as
+        point sideways as in the Bandai Namco files), the motion's own upright
+        height instead: the 95th percentile over frames of the vertical distance
+        from the lowest point of the body (below :attr:`body_root`) to the top of
+        its head (the joints named ``head`` and their End Sites; every point when
+        none is), the frames where the body stands up. A head that ends at its
+        joint (End Sites of zero length: the file has no head top) stops at the top
+        of the neck, which stands at 0.87 of stature (Winter, *Biomechanics and
+        Motor Control of Human Movement*, segment proportions): the figure is
+        divided by 0.87. A T-pose (arm span about equal to height) counts as
         standing.
         """
         rest = self.rest_points()
@@ -285,9 +314,27 @@ class Motion(MotionFacts):
             return float(extent[up])
         if self.n_frames == 0:
             return float(extent.max())
-        first = self[0:1].fk(end_sites=True)[0]
-        h = float(np.ptp(first[:, up]))
+        h, head_top_missing = self._upright_height()
+        if head_top_missing:
+            h /= 0.87
         return h if h > 0 else float(extent.max())
+
+    def _upright_height(self) -> tuple[float, bool]:
+        """The 95th percentile of the body's lowest-point-to-head-top height over (up to 400) frames,
+        and whether the head ends at its joint (see :meth:`height`)."""
+        frames = np.unique(np.linspace(0, self.n_frames - 1, min(self.n_frames, 400)).astype(np.intp))
+        heights = self[frames].fk(end_sites=True)[:, :, self.up_axis]  # (F, J + E)
+        body = np.ones(heights.shape[1], dtype=bool)
+        j = self.body_root
+        while self.parents[j] >= 0:  # the dummy root chain is not the body
+            j = int(self.parents[j])
+            body[j] = False
+        heads = [k for k, name in enumerate(self.joint_names) if "head" in name.lower()]
+        ends = [self.n_joints + e for e, k in enumerate(self.end_sites) if k in heads]
+        top = heights[:, heads + ends].max(axis=1) if heads else heights[:, body].max(axis=1)
+        lowest = heights[:, body].min(axis=1)
+        missing = bool(heads) and not any(np.any(self.end_offsets[e - self.n_joints]) for e in ends)
+        return float(np.percentile(top - lowest, 95)), missing
 
     def subtree_sizes(self) -> np.ndarray:
         """Number of joints in each joint's subtree, itself included."""

@@ -99,6 +99,7 @@ def viewer_data(
         "keys": [int(k) for k in keyframes],
         "height": height,
         "floor": float(original[..., 1].min()),
+        "centre_point": 0 if isinstance(motion, MarkerMotion) else motion.body_root,
         "grid": grid,
         "grid_label": "0.5 m" if motion.mm_per_unit else "a quarter of the body height",
         "original": _float32_b64(original),

@@ -149,15 +149,21 @@ def display_points(motion: AnyMotion) -> np.ndarray:
 
 
 def display_centre(motion: AnyMotion, pts: np.ndarray) -> np.ndarray:
-    """``(N, 3)`` the point each drawing centres on: the root, or a marker cloud's centroid."""
-    return pts.mean(axis=1) if isinstance(motion, MarkerMotion) else pts[:, 0]
+    """``(N, 3)`` the point each drawing centres on: the body's root (below a dummy root), or a
+    marker cloud's centroid."""
+    return pts.mean(axis=1) if isinstance(motion, MarkerMotion) else pts[:, motion.body_root]
 
 
 def skeleton_edges(motion: AnyMotion) -> list[tuple[int, int]]:
     """Bones as pairs of indices into ``display_points``; none for a marker cloud."""
     if isinstance(motion, MarkerMotion):
         return []
-    edges = [(int(p), k) for k, p in enumerate(motion.parents) if p >= 0]
+    above = set()  # a dummy root chain: no bone from the origin to the body
+    j = motion.body_root
+    while motion.parents[j] >= 0:
+        j = int(motion.parents[j])
+        above.add(j)
+    edges = [(int(p), k) for k, p in enumerate(motion.parents) if p >= 0 and p not in above]
     edges += [(int(j), motion.n_joints + e) for e, j in enumerate(motion.end_sites)]
     return edges
 

@@ -53,8 +53,8 @@
     }
   }
 
-  function centreOf(f) {  // the root, or a marker cloud's centroid
-    if (!D.dots) { return point(original, f, 0); }
+  function centreOf(f) {  // the body's root (below a dummy root), or a marker cloud's centroid
+    if (!D.dots) { return point(original, f, D.centre_point); }
     var c = [0, 0, 0];
     for (var p = 0; p < P; p++) { var v = point(original, f, p); c[0] += v[0]; c[1] += v[1]; c[2] += v[2]; }
     return [c[0] / P, c[1] / P, c[2] / P];
