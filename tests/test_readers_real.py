@@ -161,3 +161,41 @@ def test_bandai_heights_are_plausible_and_the_body_starts_below_the_dummy_root(d
 def test_skeletons_without_a_dummy_root_start_at_their_root(data):
     m = keyposer.load(data / "cmu_bvh__SheffieldML_GPmat/10_01.bvh")
     assert m.body_root == 0
+
+
+def test_skip_rest_pose_drops_the_t_pose_and_the_jump_out_of_it(data, tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from keyposer.cli import main
+    from keyposer.io import Reading
+    from keyposer.rest_pose import rest_pose_lead_in
+
+    cases = {  # CMU BVH conversions: a T-pose frame, then a jump (01_03) or a 4-frame blend (10_01)
+        "cmu_bvh__assimp_via_keenon_nimblephysics/01_03.bvh": 1,
+        "cmu_bvh__SheffieldML_GPmat/10_01.bvh": 5,
+    }
+    for rel, lead in cases.items():
+        m = keyposer.load(data / rel)
+        assert rest_pose_lead_in(m) == lead
+        part = Reading(skip_rest_pose=True).load(data / rel)
+        assert part.n_frames == m.n_frames - lead and part.first_frame == lead
+        assert f"frames 0 to {lead - 1}" in part.warnings[-1]
+    for rel in ("cmu_bvh__yuki-koyama_bvh11/131_01.bvh", "cmu_asfamc__Visdoom_mocapPlayer/07_01-walk.amc"):
+        assert rest_pose_lead_in(keyposer.load(data / rel)) == 0  # no T-pose: nothing dropped
+    keys = tmp_path / "k.json"
+    run = CliRunner().invoke(
+        main,
+        [
+            "extract",
+            str(data / "cmu_bvh__assimp_via_keenon_nimblephysics/01_03.bvh"),
+            "--skip-rest-pose",
+            "-o",
+            str(keys),
+        ],
+    )
+    assert run.exit_code == 0 and "dropped a rest-pose lead-in: frames 0 to 0" in run.output
+    doc = json.loads(keys.read_text())
+    assert doc["first_frame"] == 1 and doc["file_frame_numbers"][0] == 1
+    assert any("rest-pose" in w for w in doc["warnings"])

@@ -88,6 +88,11 @@ def _fail_cleanly(fn: Callable[..., Any]) -> Callable[..., Any]:
 def reading_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     """How to read motion files: every command that reads one takes these."""
     fn = click.option(
+        "--skip-rest-pose",
+        is_flag=True,
+        help="Drop a leading rest pose (T-pose) and the jump out of it; a warning says which frames.",
+    )(fn)
+    fn = click.option(
         "--frames",
         "frame_range",
         metavar="START:END",
@@ -180,13 +185,23 @@ def given_request(given: dict[str, Any]) -> Request:
 
 def given_reading(given: dict[str, Any]) -> Reading:
     """The reading the options of ``reading_options`` ask for."""
-    return _reading(given["asf"], given["fps"], given["unit"], given["frame_range"])
+    return _reading(given["asf"], given["fps"], given["unit"], given["frame_range"], given["skip_rest_pose"])
 
 
 def _reading(
-    asf: Path | None, fps: float | None, unit: str | None, frame_range: str | None = None
+    asf: Path | None,
+    fps: float | None,
+    unit: str | None,
+    frame_range: str | None = None,
+    skip_rest_pose: bool = False,
 ) -> Reading:
-    return Reading(asf=str(asf) if asf is not None else None, fps=fps, unit=unit, frames=frame_range)
+    return Reading(
+        asf=str(asf) if asf is not None else None,
+        fps=fps,
+        unit=unit,
+        frames=frame_range,
+        skip_rest_pose=skip_rest_pose,
+    )
 
 
 def _outputs(paths: list[Path | None], inputs: list[Path | str | None]) -> None:
@@ -194,6 +209,15 @@ def _outputs(paths: list[Path | None], inputs: list[Path | str | None]) -> None:
     for p in paths:
         if p is not None and str(p) != STDOUT:
             check_output(p, inputs)
+
+
+def _load(reading: Reading, file: Path) -> AnyMotion:
+    """``file`` read as ``reading`` says, with a note for each range it dropped (--frames, --skip-rest-pose)."""
+    motion = reading.load(file)
+    _notes(
+        [w for w in motion.warnings if w.endswith(")") and ("(--frames" in w or "(--skip-rest-pose)" in w)]
+    )
+    return motion
 
 
 def _notes(notes: tuple[str, ...] | list[str]) -> None:
@@ -247,10 +271,16 @@ def motion_info(motion: AnyMotion) -> dict[str, Any]:
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of text.")
 @_fail_cleanly
 def info(
-    file: Path, asf: Path | None, fps: float | None, unit: str | None, frame_range: str | None, as_json: bool
+    file: Path,
+    asf: Path | None,
+    fps: float | None,
+    unit: str | None,
+    frame_range: str | None,
+    skip_rest_pose: bool,
+    as_json: bool,
 ) -> None:
     """Show what a motion file holds: frames, rate, joints or markers, height, unit."""
-    facts = motion_info(_reading(asf, fps, unit, frame_range).load(file))
+    facts = motion_info(_load(_reading(asf, fps, unit, frame_range, skip_rest_pose), file))
     if as_json:
         click.echo(dumps(facts), nl=False)
         return
@@ -291,6 +321,7 @@ def export(
     fps: float | None,
     unit: str | None,
     frame_range: str | None,
+    skip_rest_pose: bool,
     positions_out: Path,
 ) -> None:
     """Export global joint positions (file units) as CSV: frame,<joint>_x,<joint>_y,...
@@ -299,7 +330,7 @@ def export(
     For a C3D file, a sample the file marks as missing is an empty cell.
     """
     _outputs([positions_out], [file, asf])
-    motion = _reading(asf, fps, unit, frame_range).load(file)
+    motion = _load(_reading(asf, fps, unit, frame_range, skip_rest_pose), file)
     markers = isinstance(motion, MarkerMotion)
     pos = motion.points() if isinstance(motion, MarkerMotion) else motion.fk()
     names = motion.marker_names if isinstance(motion, MarkerMotion) else motion.joint_names
@@ -362,7 +393,7 @@ def extract_cmd(file, as_json, output, explain, **given: Any) -> None:
     """Choose the key-frames of a motion file."""
     request, reading = given_request(given), given_reading(given)
     _outputs([output], [file, reading.asf])
-    motion = reading.load(file)
+    motion = _load(reading, file)
     result = extract(motion, request, progress=True)
     doc = keys_document(motion, result)
     _notes(result.notes)
@@ -419,13 +450,13 @@ def _figure(metrics: Metrics, name: str) -> str:
 )
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of text.")
 @_fail_cleanly
-def evaluate_cmd(file, asf, fps, unit, frame_range, keys, interpolation, as_json) -> None:
+def evaluate_cmd(file, asf, fps, unit, frame_range, skip_rest_pose, keys, interpolation, as_json) -> None:
     """Measure how well key-frames (a KEYS.json from extract) reconstruct the motion.
 
     The keys play back as the key file says (hermite with its own tangents), unless
     --interpolation asks for another model.
     """
-    motion = _reading(asf, fps, unit, frame_range).load(file)
+    motion = _load(_reading(asf, fps, unit, frame_range, skip_rest_pose), file)
     keys_file = read_keys(keys, motion)
     _notes(keys_file.notes)
     model = interpolation or keys_file.interpolation
@@ -475,7 +506,9 @@ def _slide_text(metrics: Metrics) -> str:
 @interpolation_option
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of a table.")
 @_fail_cleanly
-def compare_cmd(file, asf, fps, unit, frame_range, count, ratio, interpolation, as_json) -> None:
+def compare_cmd(
+    file, asf, fps, unit, frame_range, skip_rest_pose, count, ratio, interpolation, as_json
+) -> None:
     """Every method at the same key count, side by side.
 
     `optimal` is the exact optimum of the interpolation proxy (squared linear
@@ -485,7 +518,7 @@ def compare_cmd(file, asf, fps, unit, frame_range, count, ratio, interpolation, 
     if (count is None) == (ratio is None):
         raise RequestError("compare needs exactly one of --count or --ratio")
     request = Request.create("uniform", count=count, ratio=ratio, interpolation=interpolation)
-    motion = _reading(asf, fps, unit, frame_range).load(file)
+    motion = _load(_reading(asf, fps, unit, frame_range, skip_rest_pose), file)
     rows = compare(motion, request, progress=not as_json)
     if as_json:
         click.echo(dumps([_comparison_json(r) for r in rows]), nl=False)
@@ -543,7 +576,9 @@ def _comparison_json(row: Comparison) -> dict[str, Any]:
 @click.option("--ratios", default="0.02,0.05,0.1", show_default=True, help="Key-frame ratios to compare at.")
 @interpolation_option
 @_fail_cleanly
-def bench_cmd(folders, asf, fps, unit, frame_range, output, csv_out, ratios, interpolation) -> None:
+def bench_cmd(
+    folders, asf, fps, unit, frame_range, skip_rest_pose, output, csv_out, ratios, interpolation
+) -> None:
     """Every method on every motion in FOLDERS at several key ratios (Markdown + CSV)."""
     from .bench import run_corpus, write_reports
     from .io import find_motion_files
@@ -557,7 +592,7 @@ def bench_cmd(folders, asf, fps, unit, frame_range, output, csv_out, ratios, int
         ) from None
     _outputs([output, csv_out], [])
     files = find_motion_files(folders)
-    report = run_corpus(files, requests, _reading(asf, fps, unit, frame_range), progress=True)
+    report = run_corpus(files, requests, _reading(asf, fps, unit, frame_range, skip_rest_pose), progress=True)
     write_reports(report, output, csv_out, command="keyposer bench " + " ".join(str(f) for f in folders))
     click.echo(f"wrote {output}" + (f" and {csv_out}" if csv_out else ""))
 
@@ -589,7 +624,7 @@ def reduce_cmd(file, output, reconstructed, **given: Any) -> None:
     if output.suffix.lower() not in (*GLTF_SUFFIXES, ".bvh"):
         raise RequestError(f"-o {output}: write .glb, .gltf or .bvh")
     _outputs([output, output.with_suffix(".keys.json"), reconstructed], [file, reading.asf])
-    motion = reading.load(file)
+    motion = _load(reading, file)
     markers = isinstance(motion, MarkerMotion)
     if markers and (output.suffix.lower() == ".bvh" or reconstructed is not None):
         raise MotionFileError(file, "a C3D marker motion has no skeleton to write as BVH: write OUT.glb")
@@ -636,7 +671,7 @@ def report_cmd(file, out_dir, with_others, **given: Any) -> None:
 
     request, reading = given_request(given), given_reading(given)
     check_output(out_dir, [file, reading.asf], folder=True)
-    motion = reading.load(file)
+    motion = _load(reading, file)
     result = write_report(motion, out_dir, request, with_others=with_others)
     _notes(result.notes)
     click.echo(

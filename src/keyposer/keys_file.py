@@ -40,6 +40,7 @@ def keys_document(motion: AnyMotion, result: Result) -> dict[str, Any]:
         # evaluate plays back exactly what extract measured
         "tangents": None if result.tangents is None else result.tangents,
         "notes": list(result.notes),
+        "warnings": list(motion.warnings),  # what the reader forgave, and the frames it dropped
         "seconds": result.seconds,
     }
 

@@ -87,27 +87,54 @@ class Reading:
     ``frames`` is ``"START:END"``: only frames ``START`` to ``END - 1`` (as Python slices
     count; ``START:`` to the end), numbered from 0 as read; the motion's ``first_frame``
     keeps the file's own number of its frame 0, so key files report both.
+    ``skip_rest_pose`` then drops a leading rest-pose lead-in (``rest_pose.py``),
+    with a warning that says which frames.
     """
 
     asf: str | None = None
     fps: float | None = None
     unit: str | None = None
     frames: str | None = None
+    skip_rest_pose: bool = False
 
     def load(self, path: str | Path) -> AnyMotion:
         motion = load(path, asf=self.asf, fps=self.fps, unit=self.unit)
-        if self.frames is None:
-            return motion
-        start, end = frame_range(self.frames, motion.n_frames, motion.source)
-        part = motion[start:end]
-        part.first_frame = motion.first_frame + start
-        part.warnings.append(
-            f"read only frames {start} to {end - 1} of {motion.n_frames} (--frames {self.frames})"
-        )
-        return part
+        if self.frames is not None:
+            start, end = frame_range(self.frames, motion.n_frames, motion.source)
+            motion = _part(
+                motion,
+                start,
+                end,
+                f"read only frames {start} to {end - 1} of {motion.n_frames} (--frames {self.frames})",
+            )
+        if self.skip_rest_pose:
+            from ..rest_pose import rest_pose_lead_in
+
+            lead = rest_pose_lead_in(motion)
+            if lead:
+                first = motion.first_frame
+                motion = _part(
+                    motion, lead, motion.n_frames,
+                    f"dropped a rest-pose lead-in: frames {first} to {first + lead - 1} of the file (--skip-rest-pose)",
+                )  # fmt: skip
+        return motion
 
     def to_dict(self) -> dict[str, Any]:
-        return {"asf": self.asf, "fps": self.fps, "unit": self.unit, "frames": self.frames}
+        return {
+            "asf": self.asf,
+            "fps": self.fps,
+            "unit": self.unit,
+            "frames": self.frames,
+            "skip_rest_pose": self.skip_rest_pose,
+        }
+
+
+def _part(motion: AnyMotion, start: int, end: int, why: str) -> AnyMotion:
+    """Frames ``start`` to ``end - 1`` of ``motion``, numbered as the file numbers them, with ``why``."""
+    part = motion[start:end]
+    part.first_frame = motion.first_frame + start
+    part.warnings.append(why)
+    return part
 
 
 def frame_range(text: str, n_frames: int, source: object = None) -> tuple[int, int]:
