@@ -199,3 +199,30 @@ def test_skip_rest_pose_drops_the_t_pose_and_the_jump_out_of_it(data, tmp_path):
     doc = json.loads(keys.read_text())
     assert doc["first_frame"] == 1 and doc["file_frame_numbers"][0] == 1
     assert any("rest-pose" in w for w in doc["warnings"])
+
+
+def test_joints_and_ignore_joints_choose_the_error_points(data):
+    from keyposer.io import Reading
+
+    path = data / "cmu_asfamc__Visdoom_mocapPlayer/07_01-walk.amc"
+    full = keyposer.load(path)
+    legs = Reading(joints="*femur*,*tibia*,*foot*,*toes*").load(path)
+    assert 0 < len(legs.point_names) < len(full.point_names)
+    assert all(any(k in n for k in ("femur", "tibia", "foot", "toes")) for n in legs.point_names)
+    assert legs.n_joints == full.n_joints  # the skeleton is whole: only what is measured changes
+    no_toes = Reading(ignore_joints="*toes*").load(path)
+    assert [n for n in full.point_names if "toes" not in n] == no_toes.point_names
+    assert np.allclose(
+        no_toes.points(), full.points()[:, [i for i, n in enumerate(full.point_names) if "toes" not in n]]
+    )
+    # the keys are chosen for the points that matter, and only they are measured
+    k = 20
+    legs_keys = keyposer.extract(legs, "near-optimal", count=k).keyframes
+    all_keys = keyposer.extract(full, "near-optimal", count=k).keyframes
+    assert list(legs_keys) != list(all_keys)
+    measured = keyposer.evaluate(legs, legs_keys)
+    assert measured.per_point is not None and measured.per_point.names == legs.point_names
+    with pytest.raises(MotionFileError, match="matches no error point"):
+        Reading(joints="*tail*").load(path)
+    with pytest.raises(MotionFileError, match="leave no error point"):
+        Reading(ignore_joints="*").load(path)

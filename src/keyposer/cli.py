@@ -86,29 +86,60 @@ def _fail_cleanly(fn: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def reading_options(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """How to read motion files: every command that reads one takes these."""
-    fn = click.option(
-        "--skip-rest-pose",
-        is_flag=True,
-        help="Drop a leading rest pose (T-pose) and the jump out of it; a warning says which frames.",
-    )(fn)
-    fn = click.option(
-        "--frames",
-        "frame_range",
-        metavar="START:END",
-        help="Work on frames START to END-1 only (as read, from 0; START: to the end). Key files also give the file's own numbers.",
-    )(fn)
-    fn = click.option(
-        "--unit",
-        type=click.Choice(["mm", "cm", "m", "inch"]),
-        help="Length unit of a BVH file (BVH does not say).",
-    )(fn)
-    fn = click.option("--fps", type=float, help="Frame rate (AMC files carry none; default 120 Hz).")(fn)
-    return click.option(
-        "--asf",
-        type=click.Path(dir_okay=False, path_type=Path),
-        help="ASF skeleton for .amc files (default: found beside each).",
-    )(fn)
+    """How to read motion files: every command that reads one takes these, as one ``reading``."""
+
+    @functools.wraps(fn)
+    def with_reading(*args: Any, **kwargs: Any) -> Any:
+        asf = kwargs.pop("asf")
+        kwargs["reading"] = Reading(
+            asf=str(asf) if asf is not None else None,
+            fps=kwargs.pop("fps"),
+            unit=kwargs.pop("unit"),
+            frames=kwargs.pop("frame_range"),
+            skip_rest_pose=kwargs.pop("skip_rest_pose"),
+            joints=kwargs.pop("joints"),
+            ignore_joints=kwargs.pop("ignore_joints"),
+        )
+        return fn(*args, **kwargs)
+
+    options = [
+        click.option(
+            "--asf",
+            type=click.Path(dir_okay=False, path_type=Path),
+            help="ASF skeleton for .amc files (default: found beside each).",
+        ),
+        click.option("--fps", type=float, help="Frame rate (AMC files carry none; default 120 Hz)."),
+        click.option(
+            "--unit",
+            type=click.Choice(["mm", "cm", "m", "inch"]),
+            help="Length unit of a BVH file (BVH does not say).",
+        ),
+        click.option(
+            "--frames",
+            "frame_range",
+            metavar="START:END",
+            help="Work on frames START to END-1 only (as read, from 0; START: to the end). Key files also give the file's own numbers.",
+        ),
+        click.option(
+            "--skip-rest-pose",
+            is_flag=True,
+            help="Drop a leading rest pose (T-pose) and the jump out of it; a note says which frames.",
+        ),
+        click.option(
+            "--joints",
+            metavar="PATTERNS",
+            help="Measure errors (and choose keys) only at the error points matching these name patterns, comma-separated (e.g. '*Leg*,*Foot*').",
+        ),
+        click.option(
+            "--ignore-joints",
+            metavar="PATTERNS",
+            help="Leave out the error points matching these name patterns (e.g. '*finger*,*thumb*,*toe*').",
+        ),
+    ]
+    wrapped: Callable[..., Any] = with_reading
+    for option in reversed(options):
+        wrapped = option(wrapped)
+    return wrapped
 
 
 def motion_options(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -183,27 +214,6 @@ def given_request(given: dict[str, Any]) -> Request:
     )  # fmt: skip
 
 
-def given_reading(given: dict[str, Any]) -> Reading:
-    """The reading the options of ``reading_options`` ask for."""
-    return _reading(given["asf"], given["fps"], given["unit"], given["frame_range"], given["skip_rest_pose"])
-
-
-def _reading(
-    asf: Path | None,
-    fps: float | None,
-    unit: str | None,
-    frame_range: str | None = None,
-    skip_rest_pose: bool = False,
-) -> Reading:
-    return Reading(
-        asf=str(asf) if asf is not None else None,
-        fps=fps,
-        unit=unit,
-        frames=frame_range,
-        skip_rest_pose=skip_rest_pose,
-    )
-
-
 def _outputs(paths: list[Path | None], inputs: list[Path | str | None]) -> None:
     """Every output checked before any work; ``-`` (stdout) needs no check."""
     for p in paths:
@@ -214,9 +224,7 @@ def _outputs(paths: list[Path | None], inputs: list[Path | str | None]) -> None:
 def _load(reading: Reading, file: Path) -> AnyMotion:
     """``file`` read as ``reading`` says, with a note for each range it dropped (--frames, --skip-rest-pose)."""
     motion = reading.load(file)
-    _notes(
-        [w for w in motion.warnings if w.endswith(")") and ("(--frames" in w or "(--skip-rest-pose)" in w)]
-    )
+    _notes([w for w in motion.warnings if w.endswith(")") and "(--" in w])  # what the options dropped
     return motion
 
 
@@ -270,17 +278,9 @@ def motion_info(motion: AnyMotion) -> dict[str, Any]:
 @motion_options
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of text.")
 @_fail_cleanly
-def info(
-    file: Path,
-    asf: Path | None,
-    fps: float | None,
-    unit: str | None,
-    frame_range: str | None,
-    skip_rest_pose: bool,
-    as_json: bool,
-) -> None:
+def info(file: Path, reading: Reading, as_json: bool) -> None:
     """Show what a motion file holds: frames, rate, joints or markers, height, unit."""
-    facts = motion_info(_load(_reading(asf, fps, unit, frame_range, skip_rest_pose), file))
+    facts = motion_info(_load(reading, file))
     if as_json:
         click.echo(dumps(facts), nl=False)
         return
@@ -315,22 +315,14 @@ def info(
     help="CSV of global joint (or marker) positions per frame; - for stdout.",
 )
 @_fail_cleanly
-def export(
-    file: Path,
-    asf: Path | None,
-    fps: float | None,
-    unit: str | None,
-    frame_range: str | None,
-    skip_rest_pose: bool,
-    positions_out: Path,
-) -> None:
+def export(file: Path, reading: Reading, positions_out: Path) -> None:
     """Export global joint positions (file units) as CSV: frame,<joint>_x,<joint>_y,...
 
     Frames are numbered as the file numbers them (a C3D file may start at 833).
     For a C3D file, a sample the file marks as missing is an empty cell.
     """
-    _outputs([positions_out], [file, asf])
-    motion = _load(_reading(asf, fps, unit, frame_range, skip_rest_pose), file)
+    _outputs([positions_out], [file, reading.asf])
+    motion = _load(reading, file)
     markers = isinstance(motion, MarkerMotion)
     pos = motion.points() if isinstance(motion, MarkerMotion) else motion.fk()
     names = motion.marker_names if isinstance(motion, MarkerMotion) else motion.joint_names
@@ -391,7 +383,7 @@ def methods(name: str | None) -> None:
 @_fail_cleanly
 def extract_cmd(file, as_json, output, explain, **given: Any) -> None:
     """Choose the key-frames of a motion file."""
-    request, reading = given_request(given), given_reading(given)
+    request, reading = given_request(given), given["reading"]
     _outputs([output], [file, reading.asf])
     motion = _load(reading, file)
     result = extract(motion, request, progress=True)
@@ -450,13 +442,13 @@ def _figure(metrics: Metrics, name: str) -> str:
 )
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of text.")
 @_fail_cleanly
-def evaluate_cmd(file, asf, fps, unit, frame_range, skip_rest_pose, keys, interpolation, as_json) -> None:
+def evaluate_cmd(file, reading, keys, interpolation, as_json) -> None:
     """Measure how well key-frames (a KEYS.json from extract) reconstruct the motion.
 
     The keys play back as the key file says (hermite with its own tangents), unless
     --interpolation asks for another model.
     """
-    motion = _load(_reading(asf, fps, unit, frame_range, skip_rest_pose), file)
+    motion = _load(reading, file)
     keys_file = read_keys(keys, motion)
     _notes(keys_file.notes)
     model = interpolation or keys_file.interpolation
@@ -506,9 +498,7 @@ def _slide_text(metrics: Metrics) -> str:
 @interpolation_option
 @click.option("--json", "as_json", is_flag=True, help="Print JSON instead of a table.")
 @_fail_cleanly
-def compare_cmd(
-    file, asf, fps, unit, frame_range, skip_rest_pose, count, ratio, interpolation, as_json
-) -> None:
+def compare_cmd(file, reading, count, ratio, interpolation, as_json) -> None:
     """Every method at the same key count, side by side.
 
     `optimal` is the exact optimum of the interpolation proxy (squared linear
@@ -518,7 +508,7 @@ def compare_cmd(
     if (count is None) == (ratio is None):
         raise RequestError("compare needs exactly one of --count or --ratio")
     request = Request.create("uniform", count=count, ratio=ratio, interpolation=interpolation)
-    motion = _load(_reading(asf, fps, unit, frame_range, skip_rest_pose), file)
+    motion = _load(reading, file)
     rows = compare(motion, request, progress=not as_json)
     if as_json:
         click.echo(dumps([_comparison_json(r) for r in rows]), nl=False)
@@ -576,9 +566,7 @@ def _comparison_json(row: Comparison) -> dict[str, Any]:
 @click.option("--ratios", default="0.02,0.05,0.1", show_default=True, help="Key-frame ratios to compare at.")
 @interpolation_option
 @_fail_cleanly
-def bench_cmd(
-    folders, asf, fps, unit, frame_range, skip_rest_pose, output, csv_out, ratios, interpolation
-) -> None:
+def bench_cmd(folders, reading, output, csv_out, ratios, interpolation) -> None:
     """Every method on every motion in FOLDERS at several key ratios (Markdown + CSV)."""
     from .bench import run_corpus, write_reports
     from .io import find_motion_files
@@ -592,7 +580,7 @@ def bench_cmd(
         ) from None
     _outputs([output, csv_out], [])
     files = find_motion_files(folders)
-    report = run_corpus(files, requests, _reading(asf, fps, unit, frame_range, skip_rest_pose), progress=True)
+    report = run_corpus(files, requests, reading, progress=True)
     write_reports(report, output, csv_out, command="keyposer bench " + " ".join(str(f) for f in folders))
     click.echo(f"wrote {output}" + (f" and {csv_out}" if csv_out else ""))
 
@@ -618,7 +606,7 @@ def reduce_cmd(file, output, reconstructed, **given: Any) -> None:
     """Write the keys as glTF (an animation at the keys' own times) or as a BVH pose list, with OUT.keys.json."""
     from .report import GLTF_SUFFIXES, reduce_motion
 
-    request, reading = given_request(given), given_reading(given)
+    request, reading = given_request(given), given["reading"]
     if STDOUT in (str(output), str(reconstructed)):
         raise RequestError("reduce writes several files: give file names, not -")
     if output.suffix.lower() not in (*GLTF_SUFFIXES, ".bvh"):
@@ -669,7 +657,7 @@ def report_cmd(file, out_dir, with_others, **given: Any) -> None:
     """Write a self-contained report folder: index.html (viewer, figures), keys.json, summary.csv, PNGs."""
     from .report import write_report
 
-    request, reading = given_request(given), given_reading(given)
+    request, reading = given_request(given), given["reading"]
     check_output(out_dir, [file, reading.asf], folder=True)
     motion = _load(reading, file)
     result = write_report(motion, out_dir, request, with_others=with_others)
@@ -718,7 +706,7 @@ def batch_cmd(inputs, out_dir, workers, dask, resume, timeout, reduce, with_repo
     """
     from .batch import BatchError, run_batch
 
-    request, reading = given_request(given), given_reading(given)
+    request, reading = given_request(given), given["reading"]
     check_output(out_dir, [], folder=True)
     try:
         result = run_batch(

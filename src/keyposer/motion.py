@@ -356,6 +356,15 @@ class Motion(MotionFacts):
             warnings=list(self.warnings),
         )
 
+    def with_error_points(self, keep: np.ndarray) -> Motion:
+        """The same motion measured only at the error points ``keep`` (indices into ``point_names``)."""
+        joints = np.arange(self.n_joints) if self.point_joints is None else self.point_joints
+        offsets = np.zeros((self.n_joints, 3)) if self.point_offsets is None else self.point_offsets
+        keep = np.asarray(keep, dtype=np.intp)
+        return replace(
+            self, point_joints=joints[keep], point_offsets=offsets[keep], warnings=list(self.warnings)
+        )
+
     def with_frames(
         self,
         rotations: np.ndarray,
@@ -458,6 +467,17 @@ class MarkerMotion(MotionFacts):
             self,
             positions=self.positions[idx],
             point_mask=None if self.point_mask is None else self.point_mask[idx],
+            warnings=list(self.warnings),
+        )
+
+    def with_error_points(self, keep: np.ndarray) -> MarkerMotion:
+        """Only the markers ``keep`` (a marker cloud has no other points to measure at)."""
+        keep = np.asarray(keep, dtype=np.intp)
+        return replace(
+            self,
+            marker_names=[self.marker_names[k] for k in keep],
+            positions=self.positions[:, keep],
+            point_mask=None if self.point_mask is None else self.point_mask[:, keep],
             warnings=list(self.warnings),
         )
 

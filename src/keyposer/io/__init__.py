@@ -7,6 +7,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..errors import MotionFileError
 from ..motion import AnyMotion, Motion
 from .asfamc import find_asf, read_asf, read_asfamc
@@ -88,7 +90,11 @@ class Reading:
     count; ``START:`` to the end), numbered from 0 as read; the motion's ``first_frame``
     keeps the file's own number of its frame 0, so key files report both.
     ``skip_rest_pose`` then drops a leading rest-pose lead-in (``rest_pose.py``),
-    with a warning that says which frames.
+    with a warning that says which frames. ``joints`` and ``ignore_joints`` are
+    comma-separated name patterns (shell style, any case) of the error points to
+    measure at, or to leave out (fingers, toes, a prop): every method that selects
+    on positions, and every error figure, then see only those; a skeleton keeps all
+    its joints, a C3D file drops the markers left out.
     """
 
     asf: str | None = None
@@ -96,6 +102,8 @@ class Reading:
     unit: str | None = None
     frames: str | None = None
     skip_rest_pose: bool = False
+    joints: str | None = None
+    ignore_joints: str | None = None
 
     def load(self, path: str | Path) -> AnyMotion:
         motion = load(path, asf=self.asf, fps=self.fps, unit=self.unit)
@@ -117,6 +125,8 @@ class Reading:
                     motion, lead, motion.n_frames,
                     f"dropped a rest-pose lead-in: frames {first} to {first + lead - 1} of the file (--skip-rest-pose)",
                 )  # fmt: skip
+        if self.joints is not None or self.ignore_joints is not None:
+            motion = _error_points(motion, self.joints, self.ignore_joints)
         return motion
 
     def to_dict(self) -> dict[str, Any]:
@@ -126,7 +136,44 @@ class Reading:
             "unit": self.unit,
             "frames": self.frames,
             "skip_rest_pose": self.skip_rest_pose,
+            "joints": self.joints,
+            "ignore_joints": self.ignore_joints,
         }
+
+
+def _patterns(text: str, option: str, source: object) -> list[str]:
+    patterns = [p.strip() for p in text.split(",") if p.strip()]
+    if not patterns:
+        raise MotionFileError(source, f"{option} {text!r}: give one or more name patterns, comma-separated")
+    return patterns
+
+
+def _error_points(motion: AnyMotion, joints: str | None, ignore: str | None) -> AnyMotion:
+    """``motion`` measured only at the error points ``joints`` matches and ``ignore`` does not."""
+    import fnmatch
+
+    names = [n.lower() for n in motion.point_names]
+
+    def matching(text: str, option: str) -> set[int]:
+        found: set[int] = set()
+        for pattern in _patterns(text, option, motion.source):
+            hits = {i for i, n in enumerate(names) if fnmatch.fnmatch(n, pattern.lower())}
+            if not hits:
+                raise MotionFileError(
+                    motion.source,
+                    f"{option} {pattern!r} matches no error point (the points: {', '.join(motion.point_names[:8])}, ...)",
+                )
+            found |= hits
+        return found
+
+    keep = matching(joints, "--joints") if joints is not None else set(range(len(names)))
+    if ignore is not None:
+        keep -= matching(ignore, "--ignore-joints")
+    if not keep:
+        raise MotionFileError(motion.source, "--joints/--ignore-joints leave no error point to measure at")
+    part = motion.with_error_points(np.array(sorted(keep)))
+    part.warnings.append(f"measured at {len(keep)} of {len(names)} error points (--joints/--ignore-joints)")
+    return part
 
 
 def _part(motion: AnyMotion, start: int, end: int, why: str) -> AnyMotion:
