@@ -339,7 +339,7 @@ def _gait_files():
 
 
 def bench_constraints() -> list[Table]:
-    """Issue 15: foot slide with --contacts keep, joint/angle budgets, pinned keys."""
+    """Issue 15: foot slide with --contacts keep, joint/angle budgets, pinned keys, holds."""
     from keyposer.metrics import Evaluator
 
     slide = Table(
@@ -426,7 +426,40 @@ def bench_constraints() -> list[Table]:
             )
         g = float(np.exp(np.mean(np.log(draws))))
         pins.add(f.relative, k, " ".join(f"{d:.3f}" for d in draws), g, "yes" if g <= 1.05 else "no")
-    return [slide, budgets, pins]
+    holds = Table(
+        "Holds: near-optimal at 2% keys, without and with --holds keep (files with a still stretch); "
+        "mean position error in file units",
+        [
+            "file",
+            "holds",
+            "keys",
+            "keep: keys",
+            "error in holds",
+            "keep: error in holds",
+            "error",
+            "keep: error",
+        ],
+    )
+    from keyposer.holds import find_holds
+
+    for f in motion_files(data_dir()):
+        m = _load(f)
+        found = find_holds(m)
+        if not found:
+            continue
+        ev = Evaluator(m)
+        inside = np.zeros(m.n_frames, dtype=bool)
+        for a, b in found:
+            inside[a : b + 1] = True
+        free = keyposer.extract(m, "near-optimal", ratio=0.02)
+        kept = keyposer.extract(m, "near-optimal", ratio=0.02, holds="keep")
+        ef, ek = ev.evaluate(free.keyframes), ev.evaluate(kept.keyframes)
+        holds.add(
+            f.relative, len(found), free.count, kept.count,
+            float(np.nanmean(ef.per_frame[inside])), float(np.nanmean(ek.per_frame[inside])),
+            ef.mean_position_error, ek.mean_position_error,
+        )  # fmt: skip
+    return [slide, budgets, pins, holds]
 
 
 def bench_methods() -> list[Table]:

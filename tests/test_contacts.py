@@ -168,3 +168,21 @@ def test_the_report_and_summary_carry_the_contacts(walk, tmp_path):
     assert int(row["contacts"]) > 0
     assert float(row["slide_speed_p95_mm_per_s"]) > float(row["original_slide_speed_p95_mm_per_s"]) > 0
     assert float(row["max_angle_error_deg"]) > 0
+
+
+def test_holds_keep_a_key_at_each_end_of_a_still_stretch(data):
+    from keyposer.holds import find_holds
+
+    motion = keyposer.load(data / "other_asfamc__nabirdinani_Motion-Capture/Forrest.Running.AMC")
+    holds = find_holds(motion)
+    assert holds and holds[-1][1] == motion.n_frames - 1  # the runner stops and stands
+    (a, b) = holds[-1]
+    ev = keyposer.Evaluator(motion)
+    free = keyposer.extract(motion, "near-optimal", ratio=0.02)
+    kept = keyposer.extract(motion, "near-optimal", ratio=0.02, holds="keep")
+    assert {a, b} <= set(kept.keyframes.tolist()) and not {a, b} <= set(free.keyframes.tolist())
+    assert any("--holds keep" in n for n in kept.notes) and kept.request.to_dict()["holds"] == "keep"
+    still = slice(a, b + 1)
+    assert np.nanmean(ev.evaluate(kept.keyframes).per_frame[still]) < 0.1 * np.nanmean(
+        ev.evaluate(free.keyframes).per_frame[still]
+    )

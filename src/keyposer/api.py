@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from .errors import MotionFileError
+from .holds import find_holds
 from .methods import METHODS, Diagnostics, MethodSpec, Selection
 from .methods.contact_keys import keep_contacts
 from .methods.pinned import select_pinned
@@ -151,6 +152,7 @@ def extract(
     interpolation: str = "slerp",
     keep: Iterable[int] = (),
     contacts: str = "ignore",
+    holds: str = "ignore",
     progress: bool = False,
 ) -> Result:
     """Choose key-frames of ``motion``.
@@ -170,6 +172,7 @@ def extract(
             measured under it. The methods choose their keys by their own rules.
         keep: frames that must be keys (pinned); the method chooses the others around them.
         contacts: ``"keep"`` adds keys where planted feet slide (``methods/contact_keys.py``).
+        holds: ``"keep"`` pins both ends of every still stretch (``holds.py``).
         progress: show a bar on stderr while an error budget search runs (after 2 s).
 
     Returns:
@@ -185,6 +188,7 @@ def extract(
             or interpolation != "slerp"
             or keep
             or contacts != "ignore"
+            or holds != "ignore"
         ):
             raise RequestError("give a Request, or a method name with its settings, not both")
     else:
@@ -197,6 +201,7 @@ def extract(
             interpolation=interpolation,
             keep=keep,
             contacts=contacts,
+            holds=holds,
         )
     if motion.n_frames == 0:
         raise MotionFileError(motion.source, "the motion has no frames")
@@ -204,10 +209,11 @@ def extract(
     k, note = request.key_count(motion.n_frames)
 
     contact_evaluator = Evaluator(motion) if request.contacts == "keep" else None
+    pins, pin_notes = _pins(motion, request)
 
     def select(method: MethodSpec, count: int | None, options: Any) -> Selection:
-        if request.keep:  # pinned keys: the method chooses around them (methods/pinned.py)
-            sel = select_pinned(method, motion, count, options, request.interpolation, request.keep)
+        if pins:  # pinned keys: the method chooses around them (methods/pinned.py)
+            sel = select_pinned(method, motion, count, options, request.interpolation, pins)
         else:
             sel = method.select(motion, count, options, request.interpolation)
         if contact_evaluator is not None:  # more keys where feet slide (methods/contact_keys.py)
@@ -251,8 +257,18 @@ def extract(
         from .hermite import fit_tangents
 
         tangents = fit_tangents(motion, keys)
-    notes = ((note,) if note else ()) + tuple(contact_notes[-1:])
+    notes = ((note,) if note else ()) + pin_notes + tuple(contact_notes[-1:])
     return Result(request, keys, sel.diagnostics, seconds, search, notes, tangents)
+
+
+def _pins(motion: AnyMotion, request: Request) -> tuple[tuple[int, ...], tuple[str, ...]]:
+    """The frames that must be keys: the request's own, and with ``holds="keep"`` each hold's ends."""
+    if request.holds != "keep":
+        return request.keep, ()
+    holds = find_holds(motion)
+    ends = {f for a, b in holds for f in (a, b)}
+    note = f"--holds keep: {len(holds)} still stretch{'es' if len(holds) != 1 else ''} found, their {len(ends)} end frames pinned"
+    return tuple(sorted(set(request.keep) | ends)), (note,)
 
 
 def measure(evaluator: Evaluator, result: Result) -> Metrics:

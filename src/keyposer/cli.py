@@ -178,6 +178,13 @@ def request_options(fn: Callable[..., Any]) -> Callable[..., Any]:
         show_default=True,
         help="keep: add key-frames where planted feet slide, until they slide at most 1.5x the original.",
     )(fn)
+    fn = click.option(
+        "--holds",
+        type=click.Choice(CONTACT_MODES),
+        default="ignore",
+        show_default=True,
+        help="keep: a key at each end of every still stretch (0.3 s or more), so holds play back still.",
+    )(fn)
     return click.option(
         "--method",
         default=DEFAULT_METHOD,
@@ -210,7 +217,7 @@ def given_request(given: dict[str, Any]) -> Request:
         raise RequestError(f"--keep {given['keep']!r}: give frame numbers separated by commas") from None
     return Request.create(
         given["method"], count=given["count"], ratio=given["ratio"], max_error=given["max_error"],
-        options=options, interpolation=given["interpolation"], keep=keep, contacts=given["contacts"],
+        options=options, interpolation=given["interpolation"], keep=keep, contacts=given["contacts"], holds=given["holds"],
     )  # fmt: skip
 
 

@@ -22,7 +22,7 @@ from .methods import DEFAULT_METHOD, MethodOptions, MethodSpec, method_spec
 from .motion import AnyMotion
 from .reconstruct import INTERPOLATIONS  # slerp (whole poses) or hermite (curves with tangents)
 
-#: What a request does with ground contacts: nothing, or keep planted feet planted.
+#: What a request does with ground contacts and holds: nothing, or keep them.
 CONTACT_MODES = ("ignore", "keep")
 
 #: Lengths an error budget may be given in, as millimetres per unit.
@@ -156,6 +156,7 @@ class Request:
     options: MethodOptions = field(default_factory=MethodOptions)
     keep: tuple[int, ...] = ()  # frames (as read, from 0) that must be keys
     contacts: str = "ignore"  # "keep": more keys where planted feet slide (methods/contact_keys.py)
+    holds: str = "ignore"  # "keep": a key at each end of every still stretch (holds.py)
 
     def __post_init__(self) -> None:
         spec = method_spec(self.method)
@@ -178,6 +179,8 @@ class Request:
             )
         if self.contacts not in CONTACT_MODES:
             raise RequestError(f"contacts must be one of {', '.join(CONTACT_MODES)}, got {self.contacts!r}")
+        if self.holds not in CONTACT_MODES:
+            raise RequestError(f"holds must be one of {', '.join(CONTACT_MODES)}, got {self.holds!r}")
         keep = []
         for f in self.keep:
             if isinstance(f, bool) or not isinstance(f, int | np.integer) or f < 0:
@@ -203,6 +206,7 @@ class Request:
         options: Mapping[str, Any] | None = None,
         keep: Iterable[int] = (),
         contacts: str = "ignore",
+        holds: str = "ignore",
     ) -> Request:
         """A request from loose values: option values may be text (``--set``), the budget a string."""
         try:
@@ -214,7 +218,7 @@ class Request:
             opts = spec.parse_options(dict(options or {}))
         except ValueError as e:
             raise RequestError(str(e)) from None
-        return cls(spec.name, count, ratio, budget, interpolation, opts, tuple(keep), contacts)
+        return cls(spec.name, count, ratio, budget, interpolation, opts, tuple(keep), contacts, holds)
 
     @property
     def spec(self) -> MethodSpec:
@@ -252,6 +256,7 @@ class Request:
             "interpolation": self.interpolation,
             "keep": list(self.keep),
             "contacts": self.contacts,
+            "holds": self.holds,
             "options": dict(self.options.to_dict()),
             "keyposer_version": _version(),
         }
