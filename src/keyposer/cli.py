@@ -171,20 +171,16 @@ def request_options(fn: Callable[..., Any]) -> Callable[..., Any]:
         metavar="FRAMES",
         help="Frames that must be keys, comma-separated (as read, from 0); the method chooses the rest around them.",
     )(fn)
-    fn = click.option(
-        "--contacts",
-        type=click.Choice(CONTACT_MODES),
-        default="ignore",
-        show_default=True,
-        help="keep: add key-frames where planted feet slide, until they slide at most 1.5x the original.",
-    )(fn)
-    fn = click.option(
-        "--holds",
-        type=click.Choice(CONTACT_MODES),
-        default="ignore",
-        show_default=True,
-        help="keep: a key at each end of every still stretch (0.3 s or more), so holds play back still.",
-    )(fn)
+    for name, what in (
+        (
+            "--contacts",
+            "add key-frames where planted feet slide, until they slide at most 1.5x the original.",
+        ),
+        ("--holds", "a key at each end of every still stretch (0.3 s or more), so holds play back still."),
+    ):
+        fn = click.option(
+            name, type=click.Choice(CONTACT_MODES), default="ignore", show_default=True, help=f"keep: {what}"
+        )(fn)
     return click.option(
         "--method",
         default=DEFAULT_METHOD,
