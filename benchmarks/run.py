@@ -408,24 +408,27 @@ def bench_constraints() -> list[Table]:
             )  # fmt: skip
 
     pins = Table(
-        "Pinned keys: near-optimal at 5% keys with 5 random frames pinned against optimal's unconstrained "
-        "optimum at the same count (mean position error ratio)",
-        ["file", "keys", "ratio (5 draws)", "geometric mean", "<= 1.05"],
-    )
+        "Pinned keys: 5 random frames pinned at 5% keys; mean position error against optimal's "
+        "unconstrained optimum at the same count (geometric mean of 5 draws)",
+        ["file", "keys", "near-optimal pinned", "optimal pinned (exact optimum with the pins)",
+         "near-optimal / optimal pinned", "<= 1.05"],
+    )  # fmt: skip
     rng = np.random.default_rng(15)
     for f in _gait_files()[:8]:
         m = _load(f)
         ev = Evaluator(m)
         k = max(8, round(0.05 * m.n_frames))
         best = ev.mean_error(keyposer.extract(m, "optimal", count=k).keyframes)
-        draws = []
+        near, exact = [], []
         for _ in range(5):
             keep = sorted(int(x) for x in rng.choice(np.arange(1, m.n_frames - 1), 5, replace=False))
-            draws.append(
+            near.append(
                 ev.mean_error(keyposer.extract(m, "near-optimal", count=k, keep=keep).keyframes) / best
             )
-        g = float(np.exp(np.mean(np.log(draws))))
-        pins.add(f.relative, k, " ".join(f"{d:.3f}" for d in draws), g, "yes" if g <= 1.05 else "no")
+            exact.append(ev.mean_error(keyposer.extract(m, "optimal", count=k, keep=keep).keyframes) / best)
+        g_near, g_exact = (float(np.exp(np.mean(np.log(r)))) for r in (near, exact))
+        pins.add(f.relative, k, g_near, g_exact, g_near / g_exact, "yes" if g_near <= 1.05 else "no")
+
     holds = Table(
         "Holds: near-optimal at 2% keys, without and with --holds keep (files with a still stretch); "
         "mean position error in file units",

@@ -171,7 +171,8 @@ def test_pinned_keys_are_keys_and_the_count_is_kept(data, name):
         r = keyposer.extract(m, name, count=30, keep=pins)
         assert r.count == 30
     assert set(pins) <= set(r.keyframes.tolist()) and r.request.keep == tuple(pins)
-    assert r.diagnostics.stretches[0][0] == 0 and r.diagnostics.stretches[-1][1] == m.n_frames - 1
+    if not METHODS[name].takes_pins:  # split at the pins, chosen on each stretch
+        assert r.diagnostics.stretches[0][0] == 0 and r.diagnostics.stretches[-1][1] == m.n_frames - 1
 
 
 def test_pinned_near_optimal_stays_near_the_unconstrained_optimum(data):
@@ -244,3 +245,26 @@ def test_an_angle_budget_of_markers_is_refused():
     markers = MarkerMotion.from_arrays(np.random.default_rng(0).normal(size=(50, 4, 3)), fps=30)
     with pytest.raises(keyposer.MotionFileError, match="markers have none"):
         keyposer.extract(markers, "uniform", max_error="angle:3deg")
+
+
+def test_optimal_with_pins_is_the_exact_optimum_holding_them():
+    import itertools
+
+    from keyposer.methods.segments import SegmentCosts
+
+    m = chain_motion(n_frames=36)
+    pins, k = (9, 22), 6
+    costs = SegmentCosts(m.points().reshape(m.n_frames, -1))
+    r = keyposer.extract(m, "optimal", count=k, keep=pins)
+    assert set(pins) <= set(r.keyframes.tolist()) and r.count == k
+
+    def objective(keys):
+        keys = np.asarray(sorted(keys))
+        return float(costs.cost(keys[:-1], keys[1:]).sum())
+
+    free = [f for f in range(1, m.n_frames - 1) if f not in pins]
+    best = min(objective([0, *pins, *pair, m.n_frames - 1]) for pair in itertools.combinations(free, 2))
+    assert objective(r.keyframes) == pytest.approx(best)
+    near = keyposer.extract(m, "near-optimal", count=k, keep=pins)
+    assert set(pins) <= set(near.keyframes.tolist())
+    assert objective(near.keyframes) <= 1.001 * best

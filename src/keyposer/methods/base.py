@@ -57,6 +57,9 @@ class MethodSpec:
     # a faster method whose count for an error budget is close to this one's: the budget
     # search runs on it first and confirms with this method around its count
     budget_stand_in: str | None = None
+    # selects with pinned frames itself: ``select(motion, count, options, interpolation, pins)``
+    # (else ``pinned.py`` splits the motion at the pins and runs the method on each stretch)
+    takes_pins: bool = False
 
     def parse_options(self, values: dict[str, Any] | None = None) -> MethodOptions:
         return self.options.from_mapping(values)

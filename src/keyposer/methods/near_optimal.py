@@ -125,17 +125,19 @@ class _Windows:
     kept between passes: a transition's costs depend only on its two keys, so a
     pass recomputes only the transitions next to a key that moved."""
 
-    def __init__(self, costs: Costs, half_width: int, step: int = 1):
+    def __init__(self, costs: Costs, half_width: int, step: int = 1, pins: tuple[int, ...] = ()):
         self.costs = costs
         self.offs = step * np.arange(-half_width, half_width + 1)
         self.keys: np.ndarray | None = None
         self.pair = np.empty((0, len(self.offs), len(self.offs)))
+        self.pins = np.asarray(pins, dtype=np.intp)
 
     def candidates(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = self.costs.n
         cand = keys[:, None] + self.offs[None, :]
         ok = (cand >= 1) & (cand <= n - 2)
         ok[0] = ok[-1] = self.offs == 0  # the end frames stay
+        ok[np.isin(keys, self.pins)] = self.offs == 0  # and so do pinned keys
         return np.clip(cand, 0, n - 1), ok
 
     def pair_costs(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -182,9 +184,17 @@ def windowed_dp(windows: _Windows, keys: np.ndarray) -> tuple[np.ndarray, float]
     return cand[np.arange(k), path], total
 
 
-def _passes(costs: Costs, keys: np.ndarray, total: float, half_width: int, step: int, max_passes: int):
+def _passes(
+    costs: Costs,
+    keys: np.ndarray,
+    total: float,
+    half_width: int,
+    step: int,
+    max_passes: int,
+    pins: tuple[int, ...] = (),
+):
     """Windowed DP passes with one window shape until the objective stops falling."""
-    windows = _Windows(costs, half_width, step)
+    windows = _Windows(costs, half_width, step, pins)
     passes = 0
     for _ in range(max_passes):
         passes += 1
@@ -195,8 +205,10 @@ def _passes(costs: Costs, keys: np.ndarray, total: float, half_width: int, step:
     return keys, total, passes
 
 
-def refine(costs: Costs, keys: np.ndarray, max_passes: int = 20) -> tuple[np.ndarray, int, float]:
-    """Coarse, then fine, windowed DP passes; (keys, passes, objective).
+def refine(
+    costs: Costs, keys: np.ndarray, max_passes: int = 20, pins: tuple[int, ...] = ()
+) -> tuple[np.ndarray, int, float]:
+    """Coarse, then fine, windowed DP passes; (keys, passes, objective); ``pins`` (among ``keys``) stay.
 
     Coarse: every key may move ``+-1.5`` average gaps in steps of a quarter
     gap (about 13 candidates per key), which lets keys migrate to where the
@@ -210,10 +222,11 @@ def refine(costs: Costs, keys: np.ndarray, max_passes: int = 20) -> tuple[np.nda
         return keys, 0, total
     gap = max(2, math.ceil((costs.n - 1) / (k - 1)))
     step = max(1, gap // 4)
-    keys, total, coarse = _passes(costs, keys, total, math.ceil(COARSE_REACH * gap / step), step, max_passes)
+    reach = math.ceil(COARSE_REACH * gap / step)
+    keys, total, coarse = _passes(costs, keys, total, reach, step, max_passes, pins)
     fine = 0
     if step > 1:
-        keys, total, fine = _passes(costs, keys, total, step, 1, max_passes)
+        keys, total, fine = _passes(costs, keys, total, step, 1, max_passes, pins)
     return keys, coarse + fine, total
 
 
@@ -256,8 +269,36 @@ def own_count(costs: Costs, n_points: int, height: float, tolerance: float) -> t
     return len(order), order
 
 
-def select(motion: AnyMotion, count: int | None, options: Options, interpolation: str = "slerp") -> Selection:
+def pinned_seed(costs: Costs, k: int, pins: tuple[int, ...]) -> np.ndarray:
+    """``k`` keys holding ``pins``: the pins and the ends, the rest spread by the key density."""
+    from .pinned import allocate
+
+    n = costs.n
+    bounds = np.unique(np.concatenate([[0, n - 1], np.asarray(pins, dtype=np.intp)]))
+    k = max(k, len(bounds))
+    cum = cumulative_density(costs, k)
+    give = allocate(cum[bounds[1:]] - cum[bounds[:-1]], np.diff(bounds) - 1, k - len(bounds))
+    keys = [bounds]
+    for a, b, c in zip(bounds[:-1], bounds[1:], give, strict=True):
+        if c:  # c keys at the density's quantiles inside (a, b)
+            inner = np.searchsorted(cum, cum[a] + (cum[b] - cum[a]) * np.arange(1, c + 1) / (c + 1))
+            inner = np.clip(inner, a + 1, b - 1)
+            inner = np.minimum(np.maximum.accumulate(inner - np.arange(c)), b - c) + np.arange(c)
+            keys.append(inner)
+    return np.unique(np.concatenate(keys)).astype(np.intp)
+
+
+def select(
+    motion: AnyMotion,
+    count: int | None,
+    options: Options,
+    interpolation: str = "slerp",
+    pins: tuple[int, ...] = (),
+) -> Selection:
+    """Near-optimal keys; with ``pins``, the pins are keys and the rest are chosen around them
+    (seeded by the density within each stretch, then refined with the pins held)."""
     n = motion.n_frames
+    pins = tuple(p for p in pins if 0 < p < n - 1)
     if n <= 2 or (count is not None and count >= n):
         return Selection(np.arange(n), NearOptimalDiagnostics(reason="every frame is a key-frame"))
     pts = motion.points()
@@ -269,7 +310,9 @@ def select(motion: AnyMotion, count: int | None, options: Options, interpolation
         diag.rule = f"fewest keys with RMS interpolation error <= {options.tolerance:g} x height"
     else:
         k = max(2, count)
-    seed = density_seed(costs, k)
+    if pins:
+        k = max(k, len(pins) + 2)
+    seed = pinned_seed(costs, k, pins) if pins else density_seed(costs, k)
     diag.seed_objective = float(costs.cost(seed[:-1], seed[1:]).sum())
     # A short motion: the exact programme is the cheaper one, and runs on the full
     # positions, optimal's own objective. (4 (N-1)/(k-1) is a lower bound of
@@ -281,26 +324,30 @@ def select(motion: AnyMotion, count: int | None, options: Options, interpolation
         gap = gap_bound(full, k)
         exact = (full, gap) if k * n * gap <= EXACT_BUDGET else None
     if exact is not None:
-        keys, objective = solve(exact[0], k, exact[1])
+        keys, objective = solve(exact[0], k, max(exact[1], int(np.diff(seed).max())), pins)
         passes, diag.exact = 0, True
     else:
-        keys, passes, objective = refine(costs, seed, options.max_passes)
+        keys, passes, objective = refine(costs, seed, options.max_passes, pins)
         diag.exact = False
     diag.objective, diag.refine_passes = objective, passes
     if interpolation == "hermite":
-        keys = _better_played(motion, keys, options, diag)
+        keys = _better_played(motion, keys, options, diag, pins)
     diag.keys_per_second = len(keys) / motion.duration if motion.duration > 0 else None
     return Selection(keys, diag)
 
 
 def _better_played(
-    motion: AnyMotion, keys: np.ndarray, options: Options, diag: NearOptimalDiagnostics
+    motion: AnyMotion,
+    keys: np.ndarray,
+    options: Options,
+    diag: NearOptimalDiagnostics,
+    pins: tuple[int, ...] = (),
 ) -> np.ndarray:
     """The Hermite proxy lets each segment choose its own tangents, the played curve shares them:
     of its keys and the slerp proxy's at the same count, those the played Hermite curve follows better."""
     from ..metrics import Evaluator
 
-    other = select(motion, len(keys), options, "slerp").keyframes
+    other = select(motion, len(keys), options, "slerp", pins).keyframes
     evaluator = Evaluator(motion)
     mine, theirs = evaluator.mean_error(keys, "hermite"), evaluator.mean_error(other, "hermite")
     diag.hermite_played_error = mine
@@ -319,4 +366,5 @@ SPEC = MethodSpec(
     select,
     chooses_count=True,
     chooses_for_playback=True,
+    takes_pins=True,
 )

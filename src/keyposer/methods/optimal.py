@@ -51,8 +51,12 @@ def gap_bound(costs: SegmentCosts | HermiteSegmentCosts, k: int, greedy: np.ndar
     return int(min(n - 1, max(int(np.ceil(4 * (n - 1) / (k - 1))), longest)))
 
 
-def solve(costs: SegmentCosts | HermiteSegmentCosts, k: int, max_gap: int) -> tuple[np.ndarray, float]:
-    """The optimal ``k`` key-frames with segments of at most ``max_gap`` frames."""
+def solve(
+    costs: SegmentCosts | HermiteSegmentCosts, k: int, max_gap: int, pins: tuple[int, ...] = ()
+) -> tuple[np.ndarray, float]:
+    """The optimal ``k`` key-frames with segments of at most ``max_gap`` frames; with ``pins``,
+    the optimum among the selections holding them (no segment may pass over a pin: segment
+    ``(a, b)`` is allowed only when ``a >= `` the last pin before ``b``)."""
     n, G = costs.n, int(max_gap)
     table = costs.table(G)  # table[a, L-1] = cost(a, a+L)
     # shifted[b, L-1] = cost(b-L, b): the segments that end at b
@@ -60,6 +64,12 @@ def solve(costs: SegmentCosts | HermiteSegmentCosts, k: int, max_gap: int) -> tu
     L = np.arange(1, G + 1)[None, :]
     a = b - L
     shifted = np.where(a >= 0, table[np.clip(a, 0, None), L - 1], np.inf)
+    if pins:
+        pinned = np.zeros(n, dtype=bool)
+        pinned[list(pins)] = True
+        last = np.maximum.accumulate(np.where(pinned, np.arange(n), -1))  # last pin at or before each frame
+        before = np.concatenate([[-1], last[:-1]])  # the last pin strictly before b
+        shifted = np.where(a < before[:, None], np.inf, shifted)
     a_idx = np.clip(a, 0, None)
     layers = np.empty((k, n))
     layers[0] = np.inf
@@ -85,14 +95,23 @@ def segment_costs(x: np.ndarray, interpolation: str) -> SegmentCosts | HermiteSe
     return HermiteSegmentCosts(x) if interpolation == "hermite" else SegmentCosts(x)
 
 
-def select(motion: AnyMotion, count: int | None, options: Options, interpolation: str = "slerp") -> Selection:
+def select(
+    motion: AnyMotion,
+    count: int | None,
+    options: Options,
+    interpolation: str = "slerp",
+    pins: tuple[int, ...] = (),
+) -> Selection:
+    """The optimum of ``count`` keys; with ``pins`` (frames that must be keys), the optimum holding them."""
     assert count is not None  # the registry says optimal needs a count
     k, n = count, motion.n_frames
     if k >= n or n <= 2:
         return Selection(np.arange(n)[:k] if k < n else np.arange(n), OptimalDiagnostics(objective=0.0))
     costs = segment_costs(motion.points().reshape(n, -1), interpolation)
     G = options.max_gap if options.max_gap is not None else gap_bound(costs, k)
-    keys, total = solve(costs, k, min(G, n - 1))
+    if pins:  # every pin must be reachable: no gap between pins longer than G allows
+        G = max(G, int(np.ceil(n / max(1, k - len(pins) - 1))))
+    keys, total = solve(costs, k, min(G, n - 1), tuple(p for p in pins if 0 < p < n - 1))
     return Selection(keys, OptimalDiagnostics(objective=total, max_gap=G))
 
 
@@ -104,4 +123,5 @@ SPEC = MethodSpec(
     select,
     chooses_for_playback=True,
     budget_stand_in="near-optimal",  # within 0.1% of optimal's objective: nearly the same count
+    takes_pins=True,  # the exact optimum with the pins held
 )

@@ -1,14 +1,16 @@
 """Pinned keys: frames that must be keys, the rest chosen around them by any method.
 
-The pins and the two end frames split the motion into stretches. The keys left
+Methods that hold pins themselves (``MethodSpec.takes_pins``: `optimal`, whose
+programme then forbids segments that pass over a pin, so its answer is the exact
+optimum with the pins held, and `near-optimal`, which seeds as below and refines
+with the pins fixed) get them directly. For the others, the pins and the two end
+frames split the motion into stretches. The keys left
 to choose are shared among the stretches in proportion to each one's share of
 the key density of ``near_optimal.density_seed`` (``|x''|^(2/5)``, where the
 motion needs keys), by largest remainders and never more than a stretch holds;
 then the method chooses each stretch's keys on that stretch alone, its two
 bounding pins included, so every method keeps its own rule inside the stretch.
-For `near-optimal` and `optimal` this is close to, not exactly, the optimum with
-the pins fixed (the share of each stretch is estimated, not optimised):
-``make bench`` measures the gap.
+``make bench`` measures what pins cost.
 """
 
 from __future__ import annotations
@@ -67,6 +69,12 @@ def select_pinned(
     if beyond:
         raise MotionFileError(motion.source, f"--keep {beyond[0]}: the motion has frames 0 to {n - 1}")
     bounds = np.unique(np.concatenate([[0, n - 1], np.asarray(pins, dtype=np.intp)]))
+    if spec.takes_pins:  # the method holds the pins itself (near-optimal, optimal)
+        if count is None:  # its own count, plus the pins it did not choose itself
+            own = spec.select(motion, None, options, interpolation).keyframes
+            count = len(own) + int(np.count_nonzero(~np.isin(bounds, own)))
+        pinned = tuple(int(p) for p in bounds)
+        return spec.select(motion, max(int(count), len(bounds)), options, interpolation, pinned)  # type: ignore[call-arg]
     diag = PinnedDiagnostics(pinned=[int(p) for p in pins])
     if count is None:  # the method's own count, plus the pins it did not choose itself
         own = spec.select(motion, None, options, interpolation).keyframes
