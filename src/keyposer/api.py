@@ -61,6 +61,7 @@ class Result:
         return len(self.keyframes)
 
 
+PROBES_BELOW = (0.85, 0.7, 0.55)  # worst-case budgets: counts tried below the answer (fractions of it)
 SLOPE = 1.7  # error ~ k^-SLOPE: the first steps of a budget search, before two trials measure it
 
 
@@ -85,8 +86,11 @@ def smallest_count_within(
     handful of trials from a first guess (``start``, else 2% of the frames)
     instead of the dozen of doubling and bisecting. The answer ``k`` meets the budget and
     ``k - 1`` (when tried, as it is unless ``k`` is 1 or 2) does not. Where a
-    method is not monotone in ``k`` the count still meets the budget but may
-    not be the smallest.
+    figure is not monotone in ``k`` the count still meets the budget but may
+    not be the smallest; worst-case figures (``joint``, ``angle``, ``slide``) are
+    the least monotone, so for them three counts below the answer
+    (:data:`PROBES_BELOW`) are tried too, and the search settles again below the
+    smallest that meets the budget.
     """
     from tqdm import tqdm
 
@@ -122,21 +126,34 @@ def smallest_count_within(
             low = k
         else:
             high = k
-    same_end, last = 0, ""
-    while high - low > 1:  # regula falsi in log-log, bisection when one end sticks
-        e_low, e_high = error_at(low), error_at(high)
-        guess = (low + high) / 2
-        if same_end < 2 and e_low > budget >= e_high > 0:
-            slope = math.log(e_high / e_low) / math.log(high / low)
-            if slope < 0:
-                guess = math.exp(math.log(low) + math.log(budget / e_low) / slope)
-        k = min(high - 1, max(low + 1, math.ceil(guess)))
-        end = "high" if error_at(k) <= budget else "low"
-        same_end, last = (same_end + 1 if end == last else 0), end
-        if end == "high":
-            high = k
-        else:
-            low = k
+
+    def settle(low: int, high: int) -> int:
+        same_end, last = 0, ""
+        while high - low > 1:  # regula falsi in log-log, bisection when one end sticks
+            e_low, e_high = error_at(low), error_at(high)
+            guess = (low + high) / 2
+            if same_end < 2 and e_low > budget >= e_high > 0:
+                slope = math.log(e_high / e_low) / math.log(high / low)
+                if slope < 0:
+                    guess = math.exp(math.log(low) + math.log(budget / e_low) / slope)
+            k = min(high - 1, max(low + 1, math.ceil(guess)))
+            end = "high" if error_at(k) <= budget else "low"
+            same_end, last = (same_end + 1 if end == last else 0), end
+            if end == "high":
+                high = k
+            else:
+                low = k
+        return high
+
+    high = settle(low, high)
+    if any(kind != "mean" for kind in kinds):
+        # a worst-case figure (a joint, an angle, a slide) is not monotone in the count: a few
+        # counts below the answer may meet the budget too; the smallest that does is settled again
+        for factor in PROBES_BELOW:
+            k = max(fewest, math.floor(high * factor))
+            if k < high and error_at(k) <= budget:
+                below = max((c for c, (_, e) in cache.items() if c < k and e > budget), default=fewest - 1)
+                high = settle(below, k)
     bar.close()
     return cache[high][0], tried
 
