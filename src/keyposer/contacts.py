@@ -48,7 +48,7 @@ import numpy as np
 
 from .motion import AnyMotion
 
-FOOT_PATTERNS = ("*foot*", "*toe*", "*heel*", "*ankle*")
+FOOT_PATTERNS = ("*foot*", "*toe*", "*heel*", "*hee", "*ankle*", "*ank")  # *hee, *ank: C3D LHEE, RANK
 
 
 @dataclass(frozen=True)
