@@ -53,6 +53,7 @@ def run_file(
         for name in methods:
             res = extract(motion, request.with_method(name))
             m = measure(evaluator, res).to_dict()
+            slide = m["foot_slide"]
             rows.append(
                 {
                     "file": label,
@@ -65,6 +66,11 @@ def run_file(
                     "max_frame_error_pct": m["max_frame_position_error_percent_height"],
                     "mean_error_mm": m["mean_position_error_mm"],
                     "angle_deg": m["mean_angle_error_deg"],
+                    "worst_point_error_pct": m["per_point"]["worst_point_error_percent_height"],
+                    # planted feet: the reconstruction's contact speed (p95) over the original's own
+                    "slide_p95_vs_original": None
+                    if slide is None or not slide["original_speed_p95"] > 0
+                    else slide["speed_p95"] / slide["original_speed_p95"],
                     "seconds": res.seconds,
                     "keys_per_second": m["key_count"] / max(motion.duration, 1e-9),
                 }
@@ -137,6 +143,12 @@ def summary(report: BenchReport, reference: str = "optimal") -> list[dict[str, A
                     "files": len(rows),
                     "mean_error_pct": float(np.mean([r["mean_error_pct"] for r in rows.values()])),
                     "max_frame_error_pct": float(np.mean([r["max_frame_error_pct"] for r in rows.values()])),
+                    "worst_point_error_pct": float(
+                        np.mean([r["worst_point_error_pct"] for r in rows.values()])
+                    ),
+                    "slide_vs_original": geomean(
+                        r["slide_p95_vs_original"] for r in rows.values() if r["slide_p95_vs_original"]
+                    ),
                     "error_vs_ref": geomean(err_ratios),
                     "worst_error_vs_ref": max(err_ratios) if err_ratios else float("nan"),
                     "seconds": float(np.sum([r["seconds"] for r in rows.values()])),
@@ -144,6 +156,10 @@ def summary(report: BenchReport, reference: str = "optimal") -> list[dict[str, A
                 }
             )
     return out
+
+
+def _finite(value: float) -> str:
+    return f"{value:.2f}" if np.isfinite(value) else "- (no contacts)"
 
 
 def markdown(report: BenchReport, command: str, sections: str = "") -> str:
@@ -155,6 +171,8 @@ def markdown(report: BenchReport, command: str, sections: str = "") -> str:
     w(f"Produced by `{command}` on {platform.machine()} (Python {platform.python_version()}), ")
     w(f"{n_files} motion files, {report.seconds:.0f} s in all.\n\n")
     w("Errors are mean per-point position errors of the slerp reconstruction, in **% of body height**; ")
+    w("`worst point` is the largest error of any point at any frame; `foot slide` is the 95th percentile ")
+    w("of planted contact points' horizontal speed over the original's own (files with contacts); ")
     w(
         "`worst frame` is the mean over files of each file's worst frame. Ratios to `optimal` (the exact optimum "
     )
@@ -164,13 +182,15 @@ def markdown(report: BenchReport, command: str, sections: str = "") -> str:
     w("geometric means over files; time is key-frame selection only (after parsing), summed over files.\n\n")
     w("## Summary\n\n")
     w(
-        "| keys | method | mean error (% height) | worst frame (% height) | error / optimal (geo-mean) "
+        "| keys | method | mean error (% height) | worst frame (% height) | worst point (% height) "
+        "| foot slide p95 / original (geo-mean) | error / optimal (geo-mean) "
         "| worst file / optimal | selection s | time / optimal |\n"
     )
-    w("|---|---|---|---|---|---|---|---|\n")
+    w("|---|---|---|---|---|---|---|---|---|---|\n")
     for s in summary(report):
         w(
             f"| {s['ratio']:.0%} | {s['method']} | {s['mean_error_pct']:.3f} | {s['max_frame_error_pct']:.3f} | "
+            f"{s['worst_point_error_pct']:.3f} | {_finite(s['slide_vs_original'])} | "
             f"{s['error_vs_ref']:.3f} | {s['worst_error_vs_ref']:.3f} | {s['seconds']:.2f} | {s['time_vs_ref']:.3f} |\n"
         )
     w(sections)
@@ -179,17 +199,18 @@ def markdown(report: BenchReport, command: str, sections: str = "") -> str:
         rows = [r for r in report.rows if r["file"] == f]
         w(f"### `{f}`\n\n{rows[0]['frames']} frames at {rows[0]['fps']:g} fps\n\n")
         w(
-            "| keys | method | count | mean error (% h) | worst frame (% h) | mean error (mm) | angle (deg) "
-            "| keys/s | select ms |\n"
+            "| keys | method | count | mean error (% h) | worst frame (% h) | worst point (% h) "
+            "| mean error (mm) | angle (deg) | slide p95 / original | keys/s | select ms |\n"
         )
-        w("|---|---|---|---|---|---|---|---|---|\n")
+        w("|---|---|---|---|---|---|---|---|---|---|---|\n")
         for r in rows:
             mm = f"{r['mean_error_mm']:.2f}" if r["mean_error_mm"] is not None else "-"
             angle = "-" if r["angle_deg"] is None else format(r["angle_deg"], ".2f")
+            slide = "-" if r["slide_p95_vs_original"] is None else format(r["slide_p95_vs_original"], ".2f")
             w(
                 f"| {r['ratio']:.0%} | {r['method']} | {r['key_count']} | {r['mean_error_pct']:.3f} | "
-                f"{r['max_frame_error_pct']:.3f} | {mm} | {angle} | {r['keys_per_second']:.2f} | "
-                f"{r['seconds'] * 1000:.1f} |\n"
+                f"{r['max_frame_error_pct']:.3f} | {r['worst_point_error_pct']:.3f} | {mm} | {angle} | {slide} | "
+                f"{r['keys_per_second']:.2f} | {r['seconds'] * 1000:.1f} |\n"
             )
         w("\n")
     if report.skipped:
