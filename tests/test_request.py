@@ -268,3 +268,11 @@ def test_optimal_with_pins_is_the_exact_optimum_holding_them():
     near = keyposer.extract(m, "near-optimal", count=k, keep=pins)
     assert set(pins) <= set(near.keyframes.tolist())
     assert objective(near.keyframes) <= 1.001 * best
+
+
+def test_budget_kinds_hold_under_hermite_playback_too():
+    m = chain_motion(n_frames=240)
+    r = keyposer.extract(m, "near-optimal", max_error="joint:1.0,angle:3deg", interpolation="hermite")
+    assert r.budget_search is not None and r.tangents is not None
+    played = keyposer.evaluate(m, r.keyframes, "hermite", r.tangents)
+    assert played.per_point.max.max() <= 1.0 and played.per_point.angle_max_deg.max() <= 3.0
