@@ -226,3 +226,24 @@ def test_joints_and_ignore_joints_choose_the_error_points(data):
         Reading(joints="*tail*").load(path)
     with pytest.raises(MotionFileError, match="leave no error point"):
         Reading(ignore_joints="*").load(path)
+
+
+def test_weighted_error_points_count_by_their_weight(data):
+    from keyposer.io import Reading
+
+    path = data / "cmu_asfamc__Visdoom_mocapPlayer/07_01-walk.amc"
+    full = keyposer.load(path)
+    light = Reading(joints="*,*toes*=0.25").load(path)  # every point, the toes at a quarter
+    assert light.point_names == full.point_names
+    w = light.point_weights
+    assert w is not None and set(w[[i for i, n in enumerate(full.point_names) if "toes" in n]]) == {0.25}
+    keys = keyposer.extract(full, "uniform", count=12).keyframes
+    dist = np.linalg.norm(keyposer.reconstruct(full, keys).points() - full.points(), axis=-1)
+    weighted = keyposer.evaluate(light, keys)
+    assert weighted.mean_position_error == pytest.approx(float(((dist * w).sum(axis=1) / w.sum()).mean()))
+    assert weighted.per_point.mean == pytest.approx(dist.mean(axis=0))  # each point's own figure unweighted
+    assert list(keyposer.extract(light, "near-optimal", count=12).keyframes) != list(
+        keyposer.extract(full, "near-optimal", count=12).keyframes
+    )
+    with pytest.raises(MotionFileError, match="a weight is a number"):
+        Reading(joints="*toes*=-1").load(path)

@@ -128,7 +128,7 @@ def reading_options(fn: Callable[..., Any]) -> Callable[..., Any]:
         click.option(
             "--joints",
             metavar="PATTERNS",
-            help="Measure errors (and choose keys) only at the error points matching these name patterns, comma-separated (e.g. '*Leg*,*Foot*').",
+            help="Measure errors (and choose keys) only at the error points matching these name patterns, comma-separated, each optionally with a weight (e.g. '*,*finger*=0.2').",
         ),
         click.option(
             "--ignore-joints",

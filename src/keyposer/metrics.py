@@ -166,6 +166,7 @@ class Evaluator:
         self.points = motion.points()
         self.height = motion.height()
         self.mask = motion.point_mask
+        self.weights = motion.point_weights
         self.contact_rule = contact_rule or ContactRule()
         self._contacts: Contacts | None = None
 
@@ -216,11 +217,18 @@ class Evaluator:
         return tuple(out)
 
     def _per_frame(self, dist: np.ndarray) -> np.ndarray:
-        if self.mask is None:
+        """Each frame's (weighted) mean over its measured points."""
+        if self.mask is None and self.weights is None:
             return dist.mean(axis=1)
-        counts = self.mask.sum(axis=1)
+        w = self._sample_weights(dist.shape)
+        counts = w.sum(axis=1)
         with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(counts > 0, (dist * self.mask).sum(axis=1) / counts, np.nan)
+            return np.where(counts > 0, (dist * w).sum(axis=1) / counts, np.nan)
+
+    def _sample_weights(self, shape: tuple[int, ...]) -> np.ndarray:
+        """``(N, P)`` how much each sample counts: its point's weight, 0 where not measured."""
+        w = np.ones(shape) if self.weights is None else np.broadcast_to(self.weights, shape).copy()
+        return w if self.mask is None else w * self.mask
 
     def frame_errors(
         self,
@@ -249,7 +257,7 @@ class Evaluator:
         rec_points = rec.points()
         dist = np.linalg.norm(rec_points - self.points, axis=-1)  # (N, P)
         per_frame = self._per_frame(dist)
-        measured = dist if self.mask is None else dist[self.mask]
+        w = self._sample_weights(dist.shape)
         angle, angles = None, None
         if not isinstance(m, MarkerMotion) and not isinstance(rec, MarkerMotion):
             angles = np.degrees(quat_angle(rec.rotations, m.rotations))  # (N, J)
@@ -261,7 +269,7 @@ class Evaluator:
             frames=m.n_frames,
             mean_position_error=float(np.nanmean(per_frame)),
             max_frame_position_error=float(np.nanmax(per_frame)),
-            rms_position_error=float(np.sqrt(np.mean(measured**2))),
+            rms_position_error=float(np.sqrt((w * dist**2).sum() / w.sum())),
             worst_frame=int(np.nanargmax(per_frame)),
             mean_angle_error_deg=angle,
             unit=m.unit,

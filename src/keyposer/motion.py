@@ -39,6 +39,9 @@ class MotionFacts:
         format: ``"bvh"``, ``"asf/amc"``, ``"c3d"``, ``"arrays"`` or ``"synthetic"``.
         warnings: what the reader had to forgive (a dropped truncated frame...).
         first_frame: the file's number for frame 0 (C3D files may start at 833).
+        point_weights: ``(P,)`` how much each error point counts (``--joints NAME=W``), or
+            ``None`` when all count the same: error averages are weighted by it, and the
+            methods that select on positions see each point scaled by its square root.
     """
 
     fps: float
@@ -48,12 +51,21 @@ class MotionFacts:
     format: str = "synthetic"
     warnings: list[str] = field(default_factory=list)
     first_frame: int = 0
+    point_weights: np.ndarray | None = None
 
     @property
     def duration(self) -> float:
         """Seconds from the first to the last frame."""
         n = self.n_frames  # type: ignore[attr-defined]
         return (n - 1) / self.fps if n else 0.0
+
+    def selection_points(self) -> np.ndarray:
+        """``points()`` as the methods that select on positions see them: each point scaled by the
+        square root of its weight, so squared errors count by weight."""
+        pts = self.points()  # type: ignore[attr-defined]
+        if self.point_weights is None:
+            return pts
+        return pts * np.sqrt(self.point_weights)[None, :, None]
 
 
 def _names(names: list[str] | None, prefix: str, count: int) -> list[str]:
@@ -356,13 +368,18 @@ class Motion(MotionFacts):
             warnings=list(self.warnings),
         )
 
-    def with_error_points(self, keep: np.ndarray) -> Motion:
-        """The same motion measured only at the error points ``keep`` (indices into ``point_names``)."""
+    def with_error_points(self, keep: np.ndarray, weights: np.ndarray | None = None) -> Motion:
+        """The same motion measured only at the error points ``keep`` (indices into ``point_names``),
+        each counting by ``weights`` when given."""
         joints = np.arange(self.n_joints) if self.point_joints is None else self.point_joints
         offsets = np.zeros((self.n_joints, 3)) if self.point_offsets is None else self.point_offsets
         keep = np.asarray(keep, dtype=np.intp)
         return replace(
-            self, point_joints=joints[keep], point_offsets=offsets[keep], warnings=list(self.warnings)
+            self,
+            point_joints=joints[keep],
+            point_offsets=offsets[keep],
+            point_weights=None if weights is None else np.asarray(weights, dtype=np.float64),
+            warnings=list(self.warnings),
         )
 
     def with_frames(
@@ -470,14 +487,16 @@ class MarkerMotion(MotionFacts):
             warnings=list(self.warnings),
         )
 
-    def with_error_points(self, keep: np.ndarray) -> MarkerMotion:
-        """Only the markers ``keep`` (a marker cloud has no other points to measure at)."""
+    def with_error_points(self, keep: np.ndarray, weights: np.ndarray | None = None) -> MarkerMotion:
+        """Only the markers ``keep`` (a marker cloud has no other points to measure at), each
+        counting by ``weights`` when given."""
         keep = np.asarray(keep, dtype=np.intp)
         return replace(
             self,
             marker_names=[self.marker_names[k] for k in keep],
             positions=self.positions[:, keep],
             point_mask=None if self.point_mask is None else self.point_mask[:, keep],
+            point_weights=None if weights is None else np.asarray(weights, dtype=np.float64),
             warnings=list(self.warnings),
         )
 

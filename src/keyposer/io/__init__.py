@@ -149,30 +149,44 @@ def _patterns(text: str, option: str, source: object) -> list[str]:
 
 
 def _error_points(motion: AnyMotion, joints: str | None, ignore: str | None) -> AnyMotion:
-    """``motion`` measured only at the error points ``joints`` matches and ``ignore`` does not."""
+    """``motion`` measured only at the error points ``joints`` matches (``PATTERN=W`` gives them
+    weight ``W``; a point several patterns match takes the last one's) and ``ignore`` does not."""
     import fnmatch
 
     names = [n.lower() for n in motion.point_names]
 
-    def matching(text: str, option: str) -> set[int]:
-        found: set[int] = set()
-        for pattern in _patterns(text, option, motion.source):
-            hits = {i for i, n in enumerate(names) if fnmatch.fnmatch(n, pattern.lower())}
-            if not hits:
-                raise MotionFileError(
-                    motion.source,
-                    f"{option} {pattern!r} matches no error point (the points: {', '.join(motion.point_names[:8])}, ...)",
-                )
-            found |= hits
-        return found
+    def matching(pattern: str, option: str) -> set[int]:
+        hits = {i for i, n in enumerate(names) if fnmatch.fnmatch(n, pattern.lower())}
+        if not hits:
+            raise MotionFileError(
+                motion.source,
+                f"{option} {pattern!r} matches no error point (the points: {', '.join(motion.point_names[:8])}, ...)",
+            )
+        return hits
 
-    keep = matching(joints, "--joints") if joints is not None else set(range(len(names)))
+    weight = np.ones(len(names)) if joints is None else np.zeros(len(names))
+    for item in _patterns(joints, "--joints", motion.source) if joints is not None else []:
+        pattern, sep, value = item.partition("=")
+        try:
+            w = float(value) if sep else 1.0
+        except ValueError:
+            w = float("nan")
+        if not (np.isfinite(w) and w >= 0):
+            raise MotionFileError(motion.source, f"--joints {item!r}: a weight is a number >= 0")
+        weight[list(matching(pattern.strip(), "--joints"))] = w
     if ignore is not None:
-        keep -= matching(ignore, "--ignore-joints")
-    if not keep:
+        for pattern in _patterns(ignore, "--ignore-joints", motion.source):
+            weight[list(matching(pattern, "--ignore-joints"))] = 0.0
+    keep = np.flatnonzero(weight > 0)
+    if not len(keep):
         raise MotionFileError(motion.source, "--joints/--ignore-joints leave no error point to measure at")
-    part = motion.with_error_points(np.array(sorted(keep)))
-    part.warnings.append(f"measured at {len(keep)} of {len(names)} error points (--joints/--ignore-joints)")
+    weights = None if np.all(weight[keep] == 1.0) else weight[keep]
+    part = motion.with_error_points(keep, weights)
+    part.warnings.append(
+        f"measured at {len(keep)} of {len(names)} error points"
+        + ("" if weights is None else ", weighted")
+        + " (--joints/--ignore-joints)"
+    )
     return part
 
 

@@ -77,7 +77,7 @@ def rotation_features(motion: Motion, weights: WeightSpec = "subtree") -> np.nda
 
 def marker_features(motion: MarkerMotion, global_positions: bool = False) -> np.ndarray:
     """``(N, M, 3)`` marker positions, relative to each frame's centroid unless ``global_positions``."""
-    pts = motion.points()
+    pts = motion.selection_points()
     return pts if global_positions else pts - pts.mean(axis=1, keepdims=True)
 
 

@@ -92,9 +92,9 @@ class NearOptimalDiagnostics(Diagnostics):
 
 
 def reduced_positions(motion: AnyMotion, pts: np.ndarray | None = None) -> tuple[np.ndarray, int, int]:
-    """Positions of the error points (``motion.points()``, unless given) on their
+    """Positions of the error points (``motion.selection_points()``, unless given) on their
     principal components; (x, dims, points)."""
-    pts = motion.points() if pts is None else pts
+    pts = motion.selection_points() if pts is None else pts
     x = pts.reshape(motion.n_frames, -1)
     x = x - x.mean(axis=0)
     n, width = x.shape
@@ -301,7 +301,7 @@ def select(
     pins = tuple(p for p in pins if 0 < p < n - 1)
     if n <= 2 or (count is not None and count >= n):
         return Selection(np.arange(n), NearOptimalDiagnostics(reason="every frame is a key-frame"))
-    pts = motion.points()
+    pts = motion.selection_points()
     x, dims, n_points = reduced_positions(motion, pts)
     costs = segment_costs(x, interpolation)
     diag = NearOptimalDiagnostics(pca_dims=dims, points=n_points)

@@ -107,7 +107,7 @@ def select(
     k, n = count, motion.n_frames
     if k >= n or n <= 2:
         return Selection(np.arange(n)[:k] if k < n else np.arange(n), OptimalDiagnostics(objective=0.0))
-    costs = segment_costs(motion.points().reshape(n, -1), interpolation)
+    costs = segment_costs(motion.selection_points().reshape(n, -1), interpolation)
     G = options.max_gap if options.max_gap is not None else gap_bound(costs, k)
     if pins:  # every pin must be reachable: no gap between pins longer than G allows
         G = max(G, int(np.ceil(n / max(1, k - len(pins) - 1))))

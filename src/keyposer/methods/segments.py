@@ -70,7 +70,7 @@ class SegmentCosts:
 
     @classmethod
     def of_motion(cls, motion: AnyMotion) -> SegmentCosts:
-        return cls(motion.points().reshape(motion.n_frames, -1))
+        return cls(motion.selection_points().reshape(motion.n_frames, -1))
 
     # -- a few segments ----------------------------------------------------
     def cost(self, a: np.ndarray | int, b: np.ndarray | int) -> np.ndarray:
