@@ -80,30 +80,34 @@ class HermiteSegmentCosts:
         self.prefix_pow = [prefix_sums(x * (u**p)[:, None]) for p in range(4)]
 
     def _moments(self, a: np.ndarray, b: np.ndarray, lengths: np.ndarray) -> list[np.ndarray]:
-        """``sum_{a<u<b} s_u^p X_u`` for ``p = 0..3``, each ``(len(a), D)``."""
-        lo = np.minimum(a + 1, b)
-        raw = [self.prefix_pow[q][b] - self.prefix_pow[q][lo] for q in range(4)]  # sum (u - c)^q X_u
-        shift = (a - self.centre)[:, None]  # u - a = (u - c) - (a - c)
-        L = np.maximum(lengths, 1).astype(np.float64)[:, None]
+        """``sum_{a<u<b} s_u^p X_u`` for ``p = 0..3``, each of shape ``a.shape + (D,)`` (or broadcast)."""
+        raw = [self.prefix_pow[q][b] - self.prefix_pow[q][a + 1] for q in range(4)]  # sum (u - c)^q X_u
+        shift = (a - self.centre)[..., None]  # u - a = (u - c) - (a - c)
+        L = np.maximum(lengths, 1).astype(np.float64)[..., None]
         out = []
         binom = [[1], [1, 1], [1, 2, 1], [1, 3, 3, 1]]
         for p in range(4):
-            acc = np.zeros_like(raw[0])
-            for q in range(p + 1):
+            acc = raw[p].copy()
+            for q in range(p):
                 acc += binom[p][q] * (-shift) ** (p - q) * raw[q]
             out.append(acc / L**p)
         return out
 
     def cost(self, a: np.ndarray | int, b: np.ndarray | int) -> np.ndarray:
-        """Cost of each segment ``(a[i], b[i])`` (``a < b``), ``O(D)`` each from prefix sums."""
+        """Cost of each segment ``(a, b)`` (``a < b``; broadcast, so that ``a`` of shape ``(R, W, 1)``
+        and ``b`` of shape ``(R, 1, W)`` give every pair of two windows while each key's rows are
+        gathered once), ``O(D)`` each from prefix sums."""
         a = np.atleast_1d(np.asarray(a, dtype=np.intp))
         b = np.atleast_1d(np.asarray(b, dtype=np.intp))
         lengths = b - a
-        sums = _power_sums(lengths)
+        sums = _power_sums(np.maximum(lengths, 0).reshape(-1)).reshape(*lengths.shape, _DEG)
         m = self._moments(a, b, lengths)
 
         def weighted(poly: np.ndarray) -> np.ndarray:  # sum_u poly(s_u) X_u
             return sum(c * m[p] for p, c in enumerate(poly) if c)
+
+        def dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+            return np.einsum("...d,...d->...", u, v)
 
         xa, xb = self.x[a], self.x[b]
         s00, s01, s11 = (
@@ -112,26 +116,19 @@ class HermiteSegmentCosts:
             _product_sum(_H01, _H01, sums),
         )
         w00, w01 = weighted(_H00), weighted(_H01)
-        interior = self.prefix_sq[b] - self.prefix_sq[np.minimum(a + 1, b)]
-        sq_a, sq_b, ab = self.sq[a], self.sq[b], np.einsum("nd,nd->n", xa, xb)
-        residual = (
-            interior
-            - 2 * np.einsum("nd,nd->n", w00, xa)
-            - 2 * np.einsum("nd,nd->n", w01, xb)
-            + s00 * sq_a
-            + 2 * s01 * ab
-            + s11 * sq_b
-        )
+        interior = self.prefix_sq[b] - self.prefix_sq[a + 1]
+        sq_a, sq_b, ab = self.sq[a], self.sq[b], dot(xa, xb)
+        residual = interior - 2 * dot(w00, xa) - 2 * dot(w01, xb) + s00 * sq_a + 2 * s01 * ab + s11 * sq_b
         # g_i = sum h1i r_u = sum h1i X_u - X_a sum h1i h00 - X_b sum h1i h01
         g1 = (
             weighted(_H10)
-            - _product_sum(_H10, _H00, sums)[:, None] * xa
-            - _product_sum(_H10, _H01, sums)[:, None] * xb
+            - _product_sum(_H10, _H00, sums)[..., None] * xa
+            - _product_sum(_H10, _H01, sums)[..., None] * xb
         )
         g2 = (
             weighted(_H11)
-            - _product_sum(_H11, _H00, sums)[:, None] * xa
-            - _product_sum(_H11, _H01, sums)[:, None] * xb
+            - _product_sum(_H11, _H00, sums)[..., None] * xa
+            - _product_sum(_H11, _H01, sums)[..., None] * xb
         )
         G11, G12, G22 = (
             _product_sum(_H10, _H10, sums),
@@ -141,11 +138,7 @@ class HermiteSegmentCosts:
         det = G11 * G22 - G12 * G12
         fits = lengths > 3  # up to two frames between the keys: the free tangents fit them exactly
         safe = np.where(fits & (det > 0), det, 1.0)
-        explained = (
-            G22 * np.einsum("nd,nd->n", g1, g1)
-            - 2 * G12 * np.einsum("nd,nd->n", g1, g2)
-            + G11 * np.einsum("nd,nd->n", g2, g2)
-        ) / safe
+        explained = (G22 * dot(g1, g1) - 2 * G12 * dot(g1, g2) + G11 * dot(g2, g2)) / safe
         return np.where(fits, np.maximum(residual - explained, 0.0), 0.0)
 
     def frame_errors(self, a: int, b: int) -> np.ndarray:

@@ -47,7 +47,7 @@ from ..motion import AnyMotion
 from .base import Diagnostics, MethodSpec, Selection
 from .curve import insertion_order
 from .hermite_segments import HermiteSegmentCosts
-from .kernels import layer_costs, layer_costs_reference
+from .kernels import layer_costs
 from .optimal import gap_bound, segment_costs, solve
 from .options import MethodOptions, integer, number, option
 from .segments import SegmentCosts
@@ -57,6 +57,7 @@ Costs = SegmentCosts | HermiteSegmentCosts
 DEFAULT_TOLERANCE = 0.01  # fraction of body height, RMS over points and frames
 PCA_KEEP = 1.0 - 1e-6  # variance kept by the projection
 LAYER_CHUNK = 512  # layers whose pair costs are held in memory at once
+HERMITE_LAYER_CHUNK = 32  # the Hermite costs hold a few (layers, W, W, D) arrays at once
 COARSE_REACH = 1.5  # average gaps a key may move in the coarse passes
 EXACT_BUDGET = 2e7  # below this many k x N x G table entries the exact programme is the cheaper one
 
@@ -149,12 +150,16 @@ class _Windows:
         else:
             moved = keys != self.keys
             todo = np.flatnonzero(moved[:-1] | moved[1:])
-        for lo in range(0, len(todo), LAYER_CHUNK):
-            rows = todo[lo : lo + LAYER_CHUNK]
+        slerp = isinstance(self.costs, SegmentCosts)
+        chunk = LAYER_CHUNK if slerp else HERMITE_LAYER_CHUNK
+        for lo in range(0, len(todo), chunk):
+            rows = todo[lo : lo + chunk]
             if isinstance(self.costs, SegmentCosts):  # the hand-expanded kernel of the slerp proxy
                 pc = layer_costs(self.costs, cand, rows)
-            else:  # any other objective: its own O(D) segment costs
-                pc = layer_costs_reference(self.costs, cand, rows)
+            else:  # the Hermite costs, broadcast over the two windows (each key's rows gathered once)
+                a, b = cand[rows][:, :, None], cand[rows + 1][:, None, :]
+                pc = self.costs.cost(a, np.maximum(b, a))
+                pc[np.broadcast_to(b <= a, pc.shape)] = np.inf
             pc[~ok[rows]] = np.inf
             pc.transpose(0, 2, 1)[~ok[rows + 1]] = np.inf
             self.pair[rows] = pc
