@@ -59,6 +59,9 @@ PCA_KEEP = 1.0 - 1e-6  # variance kept by the projection
 LAYER_CHUNK = 512  # layers whose pair costs are held in memory at once
 HERMITE_LAYER_CHUNK = 32  # the Hermite costs hold a few (layers, W, W, D) arrays at once
 COARSE_REACH = 1.5  # average gaps a key may move in the coarse passes
+# Under hermite the refinement starts from the slerp proxy's keys (near where the curve wants
+# them: measured, the same played error as a density seed with 1.5-gap windows, in half the time)
+HERMITE_REACH = 0.25
 EXACT_BUDGET = 2e7  # below this many k x N x G table entries the exact programme is the cheaper one
 
 
@@ -211,7 +214,11 @@ def _passes(
 
 
 def refine(
-    costs: Costs, keys: np.ndarray, max_passes: int = 20, pins: tuple[int, ...] = ()
+    costs: Costs,
+    keys: np.ndarray,
+    max_passes: int = 20,
+    pins: tuple[int, ...] = (),
+    coarse_reach: float = 1.5,
 ) -> tuple[np.ndarray, int, float]:
     """Coarse, then fine, windowed DP passes; (keys, passes, objective); ``pins`` (among ``keys``) stay.
 
@@ -227,7 +234,7 @@ def refine(
         return keys, 0, total
     gap = max(2, math.ceil((costs.n - 1) / (k - 1)))
     step = max(1, gap // 4)
-    reach = math.ceil(COARSE_REACH * gap / step)
+    reach = math.ceil(coarse_reach * gap / step)
     keys, total, coarse = _passes(costs, keys, total, reach, step, max_passes, pins)
     fine = 0
     if step > 1:
@@ -317,7 +324,13 @@ def select(
         k = max(2, count)
     if pins:
         k = max(k, len(pins) + 2)
-    seed = pinned_seed(costs, k, pins) if pins else density_seed(costs, k)
+    slerp_keys = None
+    if interpolation == "hermite":
+        # the slerp proxy's keys: the seed of the Hermite refinement, and the safeguard's other choice
+        slerp_keys = select(motion, k, options, "slerp", pins).keyframes
+        seed = slerp_keys
+    else:
+        seed = pinned_seed(costs, k, pins) if pins else density_seed(costs, k)
     diag.seed_objective = float(costs.cost(seed[:-1], seed[1:]).sum())
     # A short motion: the exact programme is the cheaper one, and runs on the full
     # positions, optimal's own objective. (4 (N-1)/(k-1) is a lower bound of
@@ -332,11 +345,12 @@ def select(
         keys, objective = solve(exact[0], k, max(exact[1], int(np.diff(seed).max())), pins)
         passes, diag.exact = 0, True
     else:
-        keys, passes, objective = refine(costs, seed, options.max_passes, pins)
+        reach = HERMITE_REACH if slerp_keys is not None else COARSE_REACH
+        keys, passes, objective = refine(costs, seed, options.max_passes, pins, reach)
         diag.exact = False
     diag.objective, diag.refine_passes = objective, passes
     if interpolation == "hermite":
-        keys = _better_played(motion, keys, options, diag, pins)
+        keys = _better_played(motion, keys, options, diag, pins, slerp_keys)
     diag.keys_per_second = len(keys) / motion.duration if motion.duration > 0 else None
     return Selection(keys, diag)
 
@@ -347,12 +361,14 @@ def _better_played(
     options: Options,
     diag: NearOptimalDiagnostics,
     pins: tuple[int, ...] = (),
+    other: np.ndarray | None = None,
 ) -> np.ndarray:
     """The Hermite proxy lets each segment choose its own tangents, the played curve shares them:
     of its keys and the slerp proxy's at the same count, those the played Hermite curve follows better."""
     from ..metrics import Evaluator
 
-    other = select(motion, len(keys), options, "slerp", pins).keyframes
+    if other is None:
+        other = select(motion, len(keys), options, "slerp", pins).keyframes
     evaluator = Evaluator(motion)
     mine, theirs = evaluator.mean_error(keys, "hermite"), evaluator.mean_error(other, "hermite")
     diag.hermite_played_error = mine
