@@ -161,9 +161,11 @@ class Evaluator:
     of the per-frame figures.
     """
 
-    def __init__(self, motion: AnyMotion, contact_rule: ContactRule | None = None):
+    def __init__(
+        self, motion: AnyMotion, contact_rule: ContactRule | None = None, points: np.ndarray | None = None
+    ):
         self.motion = motion
-        self.points = motion.points()
+        self.points = motion.points() if points is None else points  # (its points(), if known)
         self.height = motion.height()
         self.mask = motion.point_mask
         self.weights = motion.point_weights

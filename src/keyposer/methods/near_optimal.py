@@ -62,6 +62,7 @@ COARSE_REACH = 1.5  # average gaps a key may move in the coarse passes
 # Under hermite the refinement starts from the slerp proxy's keys (near where the curve wants
 # them: measured, the same played error as a density seed with 1.5-gap windows, in half the time)
 HERMITE_REACH = 0.25
+HERMITE_STEPS = 8  # steps per average gap of the Hermite refinement (slerp's: 4)
 EXACT_BUDGET = 2e7  # below this many k x N x G table entries the exact programme is the cheaper one
 
 
@@ -219,6 +220,7 @@ def refine(
     max_passes: int = 20,
     pins: tuple[int, ...] = (),
     coarse_reach: float = 1.5,
+    steps_per_gap: int = 4,
 ) -> tuple[np.ndarray, int, float]:
     """Coarse, then fine, windowed DP passes; (keys, passes, objective); ``pins`` (among ``keys``) stay.
 
@@ -233,7 +235,7 @@ def refine(
     if k < 3:
         return keys, 0, total
     gap = max(2, math.ceil((costs.n - 1) / (k - 1)))
-    step = max(1, gap // 4)
+    step = max(1, gap // steps_per_gap)
     reach = math.ceil(coarse_reach * gap / step)
     keys, total, coarse = _passes(costs, keys, total, reach, step, max_passes, pins)
     fine = 0
@@ -310,11 +312,25 @@ def select(
     """Near-optimal keys; with ``pins``, the pins are keys and the rest are chosen around them
     (seeded by the density within each stretch, then refined with the pins held)."""
     n = motion.n_frames
-    pins = tuple(p for p in pins if 0 < p < n - 1)
     if n <= 2 or (count is not None and count >= n):
         return Selection(np.arange(n), NearOptimalDiagnostics(reason="every frame is a key-frame"))
     pts = motion.selection_points()
-    x, dims, n_points = reduced_positions(motion, pts)
+    return _select(motion, count, options, interpolation, pins, pts, reduced_positions(motion, pts))
+
+
+def _select(
+    motion: AnyMotion,
+    count: int | None,
+    options: Options,
+    interpolation: str,
+    pins: tuple[int, ...],
+    pts: np.ndarray,
+    reduced: tuple[np.ndarray, int, int],
+) -> Selection:
+    """:func:`select` on the motion's (selection) points and their principal components, computed once."""
+    n = motion.n_frames
+    pins = tuple(p for p in pins if 0 < p < n - 1)
+    x, dims, n_points = reduced
     costs = segment_costs(x, interpolation)
     diag = NearOptimalDiagnostics(pca_dims=dims, points=n_points)
     if count is None:
@@ -327,7 +343,7 @@ def select(
     slerp_keys = None
     if interpolation == "hermite":
         # the slerp proxy's keys: the seed of the Hermite refinement, and the safeguard's other choice
-        slerp_keys = select(motion, k, options, "slerp", pins).keyframes
+        slerp_keys = _select(motion, k, options, "slerp", pins, pts, reduced).keyframes
         seed = slerp_keys
     else:
         seed = pinned_seed(costs, k, pins) if pins else density_seed(costs, k)
@@ -345,12 +361,16 @@ def select(
         keys, objective = solve(exact[0], k, max(exact[1], int(np.diff(seed).max())), pins)
         passes, diag.exact = 0, True
     else:
-        reach = HERMITE_REACH if slerp_keys is not None else COARSE_REACH
-        keys, passes, objective = refine(costs, seed, options.max_passes, pins, reach)
+        if slerp_keys is not None:  # near their place already: small moves in fine steps
+            keys, passes, objective = refine(
+                costs, seed, options.max_passes, pins, HERMITE_REACH, HERMITE_STEPS
+            )
+        else:
+            keys, passes, objective = refine(costs, seed, options.max_passes, pins)
         diag.exact = False
     diag.objective, diag.refine_passes = objective, passes
     if interpolation == "hermite":
-        keys = _better_played(motion, keys, options, diag, pins, slerp_keys)
+        keys = _better_played(motion, keys, options, diag, pins, slerp_keys, pts)
     diag.keys_per_second = len(keys) / motion.duration if motion.duration > 0 else None
     return Selection(keys, diag)
 
@@ -362,6 +382,7 @@ def _better_played(
     diag: NearOptimalDiagnostics,
     pins: tuple[int, ...] = (),
     other: np.ndarray | None = None,
+    pts: np.ndarray | None = None,
 ) -> np.ndarray:
     """The Hermite proxy lets each segment choose its own tangents, the played curve shares them:
     of its keys and the slerp proxy's at the same count, those the played Hermite curve follows better."""
@@ -369,7 +390,8 @@ def _better_played(
 
     if other is None:
         other = select(motion, len(keys), options, "slerp", pins).keyframes
-    evaluator = Evaluator(motion)
+    # the selection points are the error points when no weights scale them
+    evaluator = Evaluator(motion, points=pts if motion.point_weights is None else None)
     mine, theirs = evaluator.mean_error(keys, "hermite"), evaluator.mean_error(other, "hermite")
     diag.hermite_played_error = mine
     diag.slerp_keys_played_error = theirs
