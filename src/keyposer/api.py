@@ -225,32 +225,30 @@ def extract(
     spec = request.spec
     k, note = request.key_count(motion.n_frames)
 
-    contact_evaluator = Evaluator(motion) if request.contacts == "keep" else None
+    # one FK of the original for whatever measures it: the budget search, --contacts keep
+    evaluator = Evaluator(motion) if request.max_error is not None or request.contacts == "keep" else None
     pins, pin_notes = _pins(motion, request)
+    contact_notes: list[str] = []
 
     def select(method: MethodSpec, count: int | None, options: Any) -> Selection:
         if pins:  # pinned keys: the method chooses around them (methods/pinned.py)
             sel = select_pinned(method, motion, count, options, request.interpolation, pins)
         else:
             sel = method.select(motion, count, options, request.interpolation)
-        if contact_evaluator is not None:  # more keys where feet slide (methods/contact_keys.py)
+        if request.contacts == "keep" and evaluator is not None:  # more keys where feet slide
             keys, added = keep_contacts(
-                motion, sel.keyframes, contact_evaluator.contacts, contact_evaluator.points,
-                request.interpolation,
-            )  # fmt: skip
+                motion, sel.keyframes, evaluator.contacts, evaluator.points, request.interpolation
+            )
             sel = Selection(keys, sel.diagnostics)
             contact_notes.append(f"--contacts keep added {added} key-frames where planted feet slid")
         return sel
 
-    contact_notes: list[str] = []
-
     start = time.perf_counter()
     search = None
-    if request.max_error is not None:
+    if request.max_error is not None and evaluator is not None:
         limits = {lim.kind: lim.in_measured_units(motion) for lim in request.max_error.limits}
         if "angle" in limits and isinstance(motion, MarkerMotion):
             raise MotionFileError(motion.source, "an angle budget needs joint rotations; markers have none")
-        evaluator = Evaluator(motion)
         show = progress and sys.stderr.isatty()
         guess = None
         if spec.budget_stand_in is not None:  # search with a fast stand-in, then confirm with the method

@@ -225,9 +225,9 @@ def _outputs(paths: list[Path | None], inputs: list[Path | str | None]) -> None:
 
 
 def _load(reading: Reading, file: Path) -> AnyMotion:
-    """``file`` read as ``reading`` says, with a note for each range it dropped (--frames, --skip-rest-pose)."""
-    motion = reading.load(file)
-    _notes([w for w in motion.warnings if w.endswith(")") and "(--" in w])  # what the options dropped
+    """``file`` read as ``reading`` says, with a note for what its options dropped or changed."""
+    motion, done = reading.read(file)
+    _notes(done)
     return motion
 
 

@@ -40,7 +40,6 @@ itself (mocap feet are never perfectly still) stand beside them.
 
 from __future__ import annotations
 
-import fnmatch
 from dataclasses import dataclass
 from typing import Any
 
@@ -98,6 +97,10 @@ class Contacts:
                 out[a : b + 1, c] = True
         return out
 
+    def speeds(self, points: np.ndarray) -> np.ndarray:
+        """``(N, C)`` horizontal speed of each contact point in ``points`` (``(N, P, 3)``, file units)."""
+        return horizontal_speed(points[:, list(self.point_index)], self.up_axis, self.fps)
+
     def boundaries(self) -> list[int]:
         """Every contact's first and last frame, sorted (the frames ``--contacts keep`` pins)."""
         return sorted({f for ivs in self.intervals for iv in ivs for f in iv})
@@ -108,10 +111,18 @@ class Contacts:
         }
 
 
+def horizontal_speed(tracks: np.ndarray, up: int, fps: float) -> np.ndarray:
+    """Speed along the floor (the up axis dropped) of ``(N, ..., 3)`` tracks: ``(N, ...)``, file
+    units per second, by central differences (zero for a single frame)."""
+    flat = np.delete(tracks, up, axis=-1)
+    if len(flat) < 2:
+        return np.zeros(flat.shape[:-1])
+    return np.linalg.norm(np.gradient(flat, axis=0), axis=-1) * fps
+
+
 def contact_points(motion: AnyMotion, rule: ContactRule) -> list[int]:
     """Indices of the error points whose names match the rule's patterns."""
-    names = motion.point_names
-    return [i for i, n in enumerate(names) if any(fnmatch.fnmatch(n.lower(), p.lower()) for p in rule.points)]
+    return sorted({i for pattern in rule.points for i in motion.points_matching(pattern)})
 
 
 def _ground(track: np.ndarray, up: int, slow: np.ndarray, near: float) -> np.ndarray:
@@ -186,7 +197,6 @@ def detect_contacts(
     intervals: list[tuple[tuple[int, int], ...]] = []
     planted = np.zeros((n, len(chosen)), dtype=bool)
     shortest = max(1, int(np.ceil(rule.min_seconds * fps)))
-    horizontal = [a for a in range(3) if a != up]
     for c, p in enumerate(chosen):
         track = pts[:, p, :]
         if n < 2 or not height > 0:
@@ -203,10 +213,7 @@ def detect_contacts(
             shortest,
         )
         intervals.append(_landed(found, above, rule.height_off * height))
-        still = (
-            np.linalg.norm(np.gradient(track[:, horizontal], axis=0), axis=-1) * fps
-            <= rule.planted_speed * height
-        )
+        still = horizontal_speed(track, up, fps) <= rule.planted_speed * height
         for a, b in intervals[-1]:
             planted[a : b + 1, c] = still[a : b + 1]
     names = motion.point_names
@@ -254,16 +261,16 @@ class FootSlide:
 def _slide(contacts: Contacts, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per interval travel, and the horizontal speed at every planted frame, of ``points`` (N, P, 3)."""
     horizontal = [a for a in range(3) if a != contacts.up_axis]
+    speed = contacts.speeds(points)
     travels, speeds = [], []
     for c, p in enumerate(contacts.point_index):
         track = points[:, p, horizontal]
-        velocity = np.gradient(track, axis=0) * contacts.fps if len(track) > 1 else np.zeros_like(track)
         for a, b in contacts.intervals[c]:
             frames = a + np.flatnonzero(contacts.planted[a : b + 1, c])
             if len(frames) == 0:
                 continue
             travels.append(np.linalg.norm(track[frames] - track[frames[0]], axis=-1).max())
-            speeds.append(np.linalg.norm(velocity[frames], axis=-1))
+            speeds.append(speed[frames, c])
     return np.asarray(travels), (np.concatenate(speeds) if speeds else np.zeros(0))
 
 

@@ -59,6 +59,13 @@ class MotionFacts:
         n = self.n_frames  # type: ignore[attr-defined]
         return (n - 1) / self.fps if n else 0.0
 
+    def points_matching(self, pattern: str) -> list[int]:
+        """Indices of the error points whose names match a shell pattern (``*toe*``), in any case."""
+        import fnmatch
+
+        names = self.point_names  # type: ignore[attr-defined]
+        return [i for i, name in enumerate(names) if fnmatch.fnmatch(name.lower(), pattern.lower())]
+
     def selection_points(self) -> np.ndarray:
         """``points()`` as the methods that select on positions see them: each point scaled by the
         square root of its weight, so squared errors count by weight."""
@@ -301,6 +308,15 @@ class Motion(MotionFacts):
                 return j
             j = int(kids[0])
 
+    @property
+    def dummy_chain(self) -> list[int]:
+        """The joints above :attr:`body_root` (a dummy root chain; none for most skeletons)."""
+        chain, j = [], self.body_root
+        while self.parents[j] >= 0:
+            j = int(self.parents[j])
+            chain.append(j)
+        return chain
+
     def height(self) -> float:
         """Skeleton height in file units, along ``up_axis`` (Y for BVH and ASF).
 
@@ -337,10 +353,7 @@ class Motion(MotionFacts):
         frames = np.unique(np.linspace(0, self.n_frames - 1, min(self.n_frames, 400)).astype(np.intp))
         heights = self[frames].fk(end_sites=True)[:, :, self.up_axis]  # (F, J + E)
         body = np.ones(heights.shape[1], dtype=bool)
-        j = self.body_root
-        while self.parents[j] >= 0:  # the dummy root chain is not the body
-            j = int(self.parents[j])
-            body[j] = False
+        body[self.dummy_chain] = False  # the dummy root chain is not the body
         heads = [k for k, name in enumerate(self.joint_names) if "head" in name.lower()]
         ends = [self.n_joints + e for e, k in enumerate(self.end_sites) if k in heads]
         top = heights[:, heads + ends].max(axis=1) if heads else heights[:, body].max(axis=1)

@@ -56,9 +56,7 @@ class Limit:
 
     def in_measured_units(self, motion: AnyMotion) -> float:
         """The bound in what the measurement gives: file units for lengths, degrees for angles."""
-        if self.unit == "deg":
-            return self.value
-        if self.unit == "file":
+        if self.unit in ("deg", "file"):  # already what is measured
             return self.value
         if self.unit == "%":
             height = motion.height()

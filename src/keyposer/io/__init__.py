@@ -106,28 +106,33 @@ class Reading:
     ignore_joints: str | None = None
 
     def load(self, path: str | Path) -> AnyMotion:
+        return self.read(path)[0]
+
+    def read(self, path: str | Path) -> tuple[AnyMotion, list[str]]:
+        """The motion, and what these options dropped or changed (also among its warnings)."""
         motion = load(path, asf=self.asf, fps=self.fps, unit=self.unit)
+        done: list[str] = []
         if self.frames is not None:
             start, end = frame_range(self.frames, motion.n_frames, motion.source)
-            motion = _part(
-                motion,
-                start,
-                end,
-                f"read only frames {start} to {end - 1} of {motion.n_frames} (--frames {self.frames})",
+            done.append(
+                f"read only frames {start} to {end - 1} of {motion.n_frames} (--frames {self.frames})"
             )
+            motion = _part(motion, start, end)
         if self.skip_rest_pose:
             from ..rest_pose import rest_pose_lead_in
 
             lead = rest_pose_lead_in(motion)
             if lead:
                 first = motion.first_frame
-                motion = _part(
-                    motion, lead, motion.n_frames,
-                    f"dropped a rest-pose lead-in: frames {first} to {first + lead - 1} of the file (--skip-rest-pose)",
-                )  # fmt: skip
+                done.append(
+                    f"dropped a rest-pose lead-in: frames {first} to {first + lead - 1} of the file (--skip-rest-pose)"
+                )
+                motion = _part(motion, lead, motion.n_frames)
         if self.joints is not None or self.ignore_joints is not None:
-            motion = _error_points(motion, self.joints, self.ignore_joints)
-        return motion
+            motion, what = _error_points(motion, self.joints, self.ignore_joints)
+            done.append(what)
+        motion.warnings.extend(done)
+        return motion, done
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -148,15 +153,13 @@ def _patterns(text: str, option: str, source: object) -> list[str]:
     return patterns
 
 
-def _error_points(motion: AnyMotion, joints: str | None, ignore: str | None) -> AnyMotion:
+def _error_points(motion: AnyMotion, joints: str | None, ignore: str | None) -> tuple[AnyMotion, str]:
     """``motion`` measured only at the error points ``joints`` matches (``PATTERN=W`` gives them
     weight ``W``; a point several patterns match takes the last one's) and ``ignore`` does not."""
-    import fnmatch
+    names = motion.point_names
 
-    names = [n.lower() for n in motion.point_names]
-
-    def matching(pattern: str, option: str) -> set[int]:
-        hits = {i for i, n in enumerate(names) if fnmatch.fnmatch(n, pattern.lower())}
+    def matching(pattern: str, option: str) -> list[int]:
+        hits = motion.points_matching(pattern)
         if not hits:
             raise MotionFileError(
                 motion.source,
@@ -173,28 +176,26 @@ def _error_points(motion: AnyMotion, joints: str | None, ignore: str | None) -> 
             w = float("nan")
         if not (np.isfinite(w) and w >= 0):
             raise MotionFileError(motion.source, f"--joints {item!r}: a weight is a number >= 0")
-        weight[list(matching(pattern.strip(), "--joints"))] = w
+        weight[matching(pattern.strip(), "--joints")] = w
     if ignore is not None:
         for pattern in _patterns(ignore, "--ignore-joints", motion.source):
-            weight[list(matching(pattern, "--ignore-joints"))] = 0.0
+            weight[matching(pattern, "--ignore-joints")] = 0.0
     keep = np.flatnonzero(weight > 0)
     if not len(keep):
         raise MotionFileError(motion.source, "--joints/--ignore-joints leave no error point to measure at")
     weights = None if np.all(weight[keep] == 1.0) else weight[keep]
-    part = motion.with_error_points(keep, weights)
-    part.warnings.append(
+    what = (
         f"measured at {len(keep)} of {len(names)} error points"
         + ("" if weights is None else ", weighted")
         + " (--joints/--ignore-joints)"
     )
-    return part
+    return motion.with_error_points(keep, weights), what
 
 
-def _part(motion: AnyMotion, start: int, end: int, why: str) -> AnyMotion:
-    """Frames ``start`` to ``end - 1`` of ``motion``, numbered as the file numbers them, with ``why``."""
+def _part(motion: AnyMotion, start: int, end: int) -> AnyMotion:
+    """Frames ``start`` to ``end - 1`` of ``motion``, numbered as the file numbers them."""
     part = motion[start:end]
     part.first_frame = motion.first_frame + start
-    part.warnings.append(why)
     return part
 
 

@@ -26,15 +26,6 @@ from ..motion import AnyMotion
 SLIDE_RATIO = 1.5  # the reconstruction's planted-foot speed (p95) may be this much above the original's
 
 
-def _speeds(contacts: Contacts, points: np.ndarray) -> np.ndarray:
-    """``(N, C)`` horizontal speed of each contact point (file units per second)."""
-    horizontal = [a for a in range(3) if a != contacts.up_axis]
-    track = points[:, list(contacts.point_index)][..., horizontal]
-    if len(track) < 2:
-        return np.zeros(track.shape[:2])
-    return np.linalg.norm(np.gradient(track, axis=0), axis=-1) * contacts.fps
-
-
 def keep_contacts(
     motion: AnyMotion,
     keyframes: np.ndarray,
@@ -50,11 +41,11 @@ def keep_contacts(
     planted = contacts.planted
     if not planted.any():
         return keys, 0
-    own = _speeds(contacts, original_points)
+    own = contacts.speeds(original_points)
     limit = SLIDE_RATIO * np.percentile(own[planted], 95)
     added = 0
     while len(keys) < motion.n_frames:
-        speed = _speeds(contacts, reconstruct(motion, keys, interpolation).points())
+        speed = contacts.speeds(reconstruct(motion, keys, interpolation).points())
         if np.percentile(speed[planted], 95) <= limit:
             break
         excess = np.where(planted, speed - own, -np.inf).max(axis=1)  # (N,) worst contact point per frame

@@ -154,8 +154,7 @@ class _Windows:
         else:
             moved = keys != self.keys
             todo = np.flatnonzero(moved[:-1] | moved[1:])
-        slerp = isinstance(self.costs, SegmentCosts)
-        chunk = LAYER_CHUNK if slerp else HERMITE_LAYER_CHUNK
+        chunk = LAYER_CHUNK if isinstance(self.costs, SegmentCosts) else HERMITE_LAYER_CHUNK
         for lo in range(0, len(todo), chunk):
             rows = todo[lo : lo + chunk]
             if isinstance(self.costs, SegmentCosts):  # the hand-expanded kernel of the slerp proxy
@@ -219,14 +218,15 @@ def refine(
     keys: np.ndarray,
     max_passes: int = 20,
     pins: tuple[int, ...] = (),
-    coarse_reach: float = 1.5,
+    coarse_reach: float = COARSE_REACH,
     steps_per_gap: int = 4,
 ) -> tuple[np.ndarray, int, float]:
     """Coarse, then fine, windowed DP passes; (keys, passes, objective); ``pins`` (among ``keys``) stay.
 
-    Coarse: every key may move ``+-1.5`` average gaps in steps of a quarter
-    gap (about 13 candidates per key), which lets keys migrate to where the
-    motion needs them. Fine: ``+-`` one step in single frames. Each stage runs
+    Coarse: every key may move ``+-coarse_reach`` average gaps (1.5) in steps of
+    ``1/steps_per_gap`` of a gap (a quarter: about 13 candidates per key), which
+    lets keys migrate to where the motion needs them. Fine: ``+-`` one step in
+    single frames. Each stage runs
     until no key moves; each pass is never worse than the one before.
     """
     keys = np.asarray(keys, dtype=np.intp)
@@ -361,36 +361,25 @@ def _select(
         keys, objective = solve(exact[0], k, max(exact[1], int(np.diff(seed).max())), pins)
         passes, diag.exact = 0, True
     else:
-        if slerp_keys is not None:  # near their place already: small moves in fine steps
-            keys, passes, objective = refine(
-                costs, seed, options.max_passes, pins, HERMITE_REACH, HERMITE_STEPS
-            )
-        else:
-            keys, passes, objective = refine(costs, seed, options.max_passes, pins)
+        # from the slerp keys (near their place already): small moves in fine steps
+        reach, steps = (COARSE_REACH, 4) if slerp_keys is None else (HERMITE_REACH, HERMITE_STEPS)
+        keys, passes, objective = refine(costs, seed, options.max_passes, pins, reach, steps)
         diag.exact = False
     diag.objective, diag.refine_passes = objective, passes
-    if interpolation == "hermite":
-        keys = _better_played(motion, keys, options, diag, pins, slerp_keys, pts)
+    if slerp_keys is not None:
+        keys = _better_played(motion, keys, slerp_keys, diag, pts)
     diag.keys_per_second = len(keys) / motion.duration if motion.duration > 0 else None
     return Selection(keys, diag)
 
 
 def _better_played(
-    motion: AnyMotion,
-    keys: np.ndarray,
-    options: Options,
-    diag: NearOptimalDiagnostics,
-    pins: tuple[int, ...] = (),
-    other: np.ndarray | None = None,
-    pts: np.ndarray | None = None,
+    motion: AnyMotion, keys: np.ndarray, other: np.ndarray, diag: NearOptimalDiagnostics, pts: np.ndarray
 ) -> np.ndarray:
     """The Hermite proxy lets each segment choose its own tangents, the played curve shares them:
-    of its keys and the slerp proxy's at the same count, those the played Hermite curve follows better."""
+    of its keys and the slerp proxy's (``other``) at the same count, those the played Hermite curve
+    follows better. ``pts``: the selection points, the error points too when no weights scale them."""
     from ..metrics import Evaluator
 
-    if other is None:
-        other = select(motion, len(keys), options, "slerp", pins).keyframes
-    # the selection points are the error points when no weights scale them
     evaluator = Evaluator(motion, points=pts if motion.point_weights is None else None)
     mine, theirs = evaluator.mean_error(keys, "hermite"), evaluator.mean_error(other, "hermite")
     diag.hermite_played_error = mine

@@ -69,17 +69,14 @@ def select_pinned(
     if beyond:
         raise MotionFileError(motion.source, f"--keep {beyond[0]}: the motion has frames 0 to {n - 1}")
     bounds = np.unique(np.concatenate([[0, n - 1], np.asarray(pins, dtype=np.intp)]))
-    if spec.takes_pins:  # the method holds the pins itself (near-optimal, optimal)
-        if count is None:  # its own count, plus the pins it did not choose itself
-            own = spec.select(motion, None, options, interpolation).keyframes
-            count = len(own) + int(np.count_nonzero(~np.isin(bounds, own)))
-        pinned = tuple(int(p) for p in bounds)
-        return spec.select(motion, max(int(count), len(bounds)), options, interpolation, pinned)  # type: ignore[call-arg]
-    diag = PinnedDiagnostics(pinned=[int(p) for p in pins])
     if count is None:  # the method's own count, plus the pins it did not choose itself
         own = spec.select(motion, None, options, interpolation).keyframes
         count = len(own) + int(np.count_nonzero(~np.isin(bounds, own)))
     k = max(int(count), len(bounds))
+    if spec.takes_pins:  # the method holds the pins itself (near-optimal, optimal)
+        pinned = tuple(int(p) for p in bounds)
+        return spec.select(motion, k, options, interpolation, pinned)  # type: ignore[call-arg]
+    diag = PinnedDiagnostics(pinned=[int(p) for p in pins])
     if k > len(bounds):
         x, _, _ = reduced_positions(motion)
         cum = cumulative_density(SegmentCosts(x), k)

@@ -158,11 +158,7 @@ def skeleton_edges(motion: AnyMotion) -> list[tuple[int, int]]:
     """Bones as pairs of indices into ``display_points``; none for a marker cloud."""
     if isinstance(motion, MarkerMotion):
         return []
-    above = set()  # a dummy root chain: no bone from the origin to the body
-    j = motion.body_root
-    while motion.parents[j] >= 0:
-        j = int(motion.parents[j])
-        above.add(j)
+    above = set(motion.dummy_chain)  # no bone from a dummy root at the origin to the body
     edges = [(int(p), k) for k, p in enumerate(motion.parents) if p >= 0 and p not in above]
     edges += [(int(j), motion.n_joints + e) for e, j in enumerate(motion.end_sites)]
     return edges
