@@ -166,3 +166,28 @@ def test_reduce_writes_glb_with_its_key_file_and_says_what_bvh_is(data, tmp_path
     assert r.exit_code == 0 and "pose list" in r.output and "k.glb" in r.output
     r = run(main, ["reduce", str(rel), "--count", "9", "-o", str(tmp_path / "x.glb")])
     assert r.exit_code == 2 and "give --unit" in r.output and not (tmp_path / "x.glb").exists()
+
+
+def test_cubic_tangents_follow_the_stored_key_times(tmp_path):
+    """A player scales a CUBICSPLINE tangent by the interval between the float32 key times; the
+    writer compensates (io/gltf.py), so a fast channel keyed at short intervals late in a take plays
+    keyposer's curve (uncompensated, this marker's played curve is off by 6e-6 m, 3e-6 of height).
+    """
+    fps, n = 250.0, 3200
+    t = np.arange(n) / fps
+    fast = np.stack([1000 * np.cos(2 * np.pi * 4 * t), 900 + 0 * t, 1000 * np.sin(2 * np.pi * 4 * t)], -1)
+    feet, head = np.zeros((n, 3)), np.tile([0.0, 1800.0, 0.0], (n, 1))
+    motion = keyposer.MarkerMotion.from_arrays(np.stack([fast, feet, head], 1), fps, unit="mm")
+    keys = np.array([0, 1600, 3150, 3157, 3163, 3170, 3176, 3199])
+    out = tmp_path / "fast.glb"
+    write_gltf(motion, out, keys, "hermite")
+    doc = load(out)
+    frames = np.arange(keys[0], keys[-1] + 1)
+    seg = np.clip(np.searchsorted(keys, frames, side="right") - 1, 0, len(keys) - 2)
+    frac = (frames - keys[seg]) / (keys[seg + 1] - keys[seg])
+    from gltf_sampler import accessor
+
+    stored = accessor(doc, doc.animations[0].samplers[0].input)[:, 0].astype(np.float64)
+    sampled = node_positions(doc, stored[seg] + frac * (stored[seg + 1] - stored[seg]))
+    expected = keyposer.reconstruct(motion, keys, "hermite").positions[frames, 0] / 1000.0
+    assert np.abs(sampled["marker0"] - expected).max() <= 1e-6 * 1.8

@@ -2,8 +2,8 @@
 
 One animation whose samplers hold only the key times (seconds, at the keys'
 original times) and the key values: ``LINEAR`` for ``slerp`` playback (glTF's
-LINEAR on a rotation is slerp), ``CUBICSPLINE`` for ``hermite`` (in-tangent =
-out-tangent = the fitted tangent, ``hermite.py``). A skeleton is a node
+LINEAR on a rotation is slerp), ``CUBICSPLINE`` for ``hermite`` (the fitted
+tangents of ``hermite.py``, see below). A skeleton is a node
 hierarchy (rest offsets as translations) skinned to a stick mesh, a thin box
 per bone, so that viewers show the figure; a C3D marker motion is one animated
 node per marker, each with a small cube. Units are metres and +Y is up, as
@@ -12,7 +12,17 @@ known) and a Z-up or X-up marker cloud is turned to Y-up.
 
 Consecutive LINEAR rotation keys are sign-aligned (``q_k . q_k+1 >= 0``), so
 that slerp without a shortest-path rule, and slerp with one, play the same
-curve. The container is pygltflib's (a well-kept library for the format); the
+curve.
+
+A player scales a CUBICSPLINE tangent by the interval between the *stored*
+key times, which are single precision: late in a take a short interval is off
+by up to 1e-5 of itself, and on a fast channel that moves the curve by more
+than single precision (4e-5 m on a gait trial's toe). So each key's in-tangent
+is its tangent times ``dt / dt_stored`` of the interval before it, and its
+out-tangent the same for the interval after it (``dt`` the true interval,
+``dt_stored`` the one the stored times give): every player then plays
+keyposer's curve to single precision, and in- and out-tangents differ by that
+ratio only. The container is pygltflib's (a well-kept library for the format); the
 rest is the arrays this module lays out.
 """
 
@@ -100,11 +110,20 @@ def _aligned(q: np.ndarray) -> np.ndarray:
     return q * signs[:, None]
 
 
-def _sampler_output(values: np.ndarray, tangents: np.ndarray | None) -> np.ndarray:
-    """LINEAR: the values; CUBICSPLINE: in-tangent, value, out-tangent per key."""
+def _stored_time_ratios(keys: np.ndarray, fps: float) -> np.ndarray:
+    """``(K - 1,)`` each key interval over the one a player computes from the float32 key times."""
+    stored = (keys / fps).astype(np.float32).astype(np.float64)
+    return (np.diff(keys) / fps) / np.diff(stored)
+
+
+def _sampler_output(values: np.ndarray, tangents: np.ndarray | None, ratios: np.ndarray) -> np.ndarray:
+    """LINEAR: the values; CUBICSPLINE: in-tangent, value, out-tangent per key (module docs)."""
     if tangents is None:
         return values
-    return np.stack([tangents, values, tangents], axis=1).reshape(-1, values.shape[1])
+    ones = np.ones(1)
+    in_tangents = tangents * np.concatenate([ones, ratios])[:, None]
+    out_tangents = tangents * np.concatenate([ratios, ones])[:, None]
+    return np.stack([in_tangents, values, out_tangents], axis=1).reshape(-1, values.shape[1])
 
 
 def gltf_document(
@@ -129,10 +148,11 @@ def gltf_document(
     blob = _Blob(gltf)
     times = blob.add((keys / motion.fps).astype(np.float32), "SCALAR", minmax=True)
     mode = "CUBICSPLINE" if interpolation == "hermite" else "LINEAR"
+    ratios = _stored_time_ratios(keys, motion.fps)
     animation = g.Animation(name="keys", samplers=[], channels=[])
 
     def animate(node: int, path: str, values: np.ndarray, value_tangents: np.ndarray | None) -> None:
-        out = _sampler_output(values, value_tangents).astype(np.float32)
+        out = _sampler_output(values, value_tangents, ratios).astype(np.float32)
         animation.samplers.append(
             g.AnimationSampler(
                 input=times,
