@@ -84,6 +84,21 @@ def test_gaps_are_filled_for_computing_and_left_out_of_errors(data):
     assert ev["mean_angle_error_deg"] is None and ev["mean_position_error_mm"] > 0
 
 
+def test_a_sample_at_the_origin_is_missing_whatever_its_residual(data, tmp_path):
+    """JA1Gait35's RTOE sits at (0, 0, 0) on its last frame with a valid residual: a dropout."""
+    m = keyposer.load(data / "c3d_gait__keenon_nimblephysics/JA1Gait35.c3d")
+    toe = m.marker_names.index("RTOE")
+    assert not m.point_mask[-1, toe] and m.point_mask[:-1, toe].all()
+    assert np.abs(m.positions[-1, toe] - m.positions[-2, toe]).max() < 20  # held, not a 6.5 m jump
+    frames = [np.array([[100.0, 200.0, 300.0, 0.0, 0.0], [1.0, 2.0, 3.0, 0.0, 0.0]]) for _ in range(4)]
+    frames[2] = np.array([[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 2.0, 3.0, 0.0, 0.0]])
+    path = tmp_path / "origin.c3d"
+    _write_c3d(path, frames)
+    m = keyposer.load(path)
+    assert m.point_mask[:, 0].tolist() == [True, True, False, True] and m.point_mask[:, 1].all()
+    assert m.positions[2, 0].tolist() == pytest.approx([100.0, 200.0, 300.0])
+
+
 @pytest.mark.parametrize("method", sorted(keyposer.METHODS))
 def test_every_method_works_on_markers(data, method):
     m = keyposer.load(data / (HDM + ".c3d"))

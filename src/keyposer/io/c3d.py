@@ -1,8 +1,10 @@
 """C3D marker files (biomechanics labs), on the ``c3d`` package (extra ``[c3d]``).
 
 A C3D file holds marker positions, often with no skeleton. keyposer reads it
-into a :class:`~keyposer.motion.MarkerMotion`. Missing samples (residual < 0)
-are filled by linear interpolation along time, for computing only:
+into a :class:`~keyposer.motion.MarkerMotion`. Missing samples (residual < 0,
+or exactly at the origin: writers put missing samples at (0, 0, 0), as every
+missing sample in the shared files is, and one gait trial has such a sample
+with a valid residual, a 6.5 m jump of its toe marker on the last frame) are filled by linear interpolation along time, for computing only:
 ``MarkerMotion.point_mask`` keeps them out of error averages. Analog channels (force
 plates, EMG) are ignored, with a note.
 """
@@ -103,9 +105,10 @@ def read_c3d(path: str | Path, fps: float | None = None) -> MarkerMotion:
         )
     data = np.stack([p for _, p in frames])  # (N, M, 4): x, y, z, residual
     positions, residual = data[..., :3], data[..., 3]
-    valid = (residual >= 0) & np.isfinite(positions).all(axis=-1)
+    finite = np.isfinite(positions).all(axis=-1)
+    valid = (residual >= 0) & finite & (positions != 0).any(axis=-1)
     if not valid.any():
-        raise MotionFileError(path, "every marker sample is missing (residual < 0)")
+        raise MotionFileError(path, "every marker sample is missing (residual < 0 or at the origin)")
     labels = _labels(reader, n_markers)
     keep = valid.any(axis=0)
     if not keep.all():
