@@ -115,9 +115,11 @@ def _fit(y: np.ndarray, keys: np.ndarray, fps: float) -> np.ndarray:
     target = y[frames] - h00[:, None] * values[seg] - h01[:, None] * values[seg + 1]
     diag = np.bincount(seg, a0 * a0, minlength=k) + np.bincount(seg + 1, a1 * a1, minlength=k)
     off = np.bincount(seg, a0 * a1, minlength=k - 1)[: k - 1]
+    # frames come in segment order, each segment a non-empty run: sums over runs, not scattered adds
+    starts = np.searchsorted(seg, np.arange(k - 1))
     rhs = np.zeros((k, y.shape[1]))
-    np.add.at(rhs, seg, a0[:, None] * target)
-    np.add.at(rhs, seg + 1, a1[:, None] * target)
+    rhs[:-1] = np.add.reduceat(a0[:, None] * target, starts, axis=0)
+    rhs[1:] += np.add.reduceat(a1[:, None] * target, starts, axis=0)
     ridge = RIDGE * max(float(diag.max()), 1e-300)
     guess = finite_difference_tangents(keys, values, fps)
     banded = np.zeros((2, k))  # symmetric tridiagonal, lower form: diagonal, then sub-diagonal
