@@ -6,6 +6,7 @@ themselves (with a frame-rate check). Used by ``benchmarks/run.py`` for ``docs/b
 from __future__ import annotations
 
 import io
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -102,6 +103,7 @@ def own_counts(motion, evaluator, label: str, description: str) -> dict[str, Any
 
 
 SMOOTH_RATIOS = (0.02, 0.05, 0.1)
+TIMING_REPEATS = 3  # runs of each selection timed for the hermite / slerp time ratio
 
 
 def smooth_keys(motion, evaluator, label: str) -> list[dict[str, Any]]:
@@ -113,10 +115,13 @@ def smooth_keys(motion, evaluator, label: str) -> list[dict[str, Any]]:
         if len(keys) < 3:
             continue
         double = extract(motion, "near-optimal", count=min(motion.n_frames, 2 * len(keys))).keyframes
-        chosen = extract(motion, "near-optimal", count=len(keys), interpolation="hermite")
+        slerp_time = hermite_time = math.inf
+        for _ in range(TIMING_REPEATS):  # interleaved, best of each: this machine is shared
+            slerp_time = min(slerp_time, extract(motion, "near-optimal", count=len(keys)).seconds)
+            chosen = extract(motion, "near-optimal", count=len(keys), interpolation="hermite")
+            hermite_time = min(hermite_time, chosen.seconds)
         slerp, hermite = evaluator.evaluate(keys, "slerp"), evaluator.evaluate(keys, "hermite")
         slerp2 = evaluator.evaluate(double, "slerp")
-        slerp_time = extract(motion, "near-optimal", count=len(keys)).seconds
         out.append(
             {
                 "file": label,
@@ -128,7 +133,7 @@ def smooth_keys(motion, evaluator, label: str) -> list[dict[str, Any]]:
                 "slerp_worst": slerp.max_frame_position_error / h,
                 "hermite_worst": hermite.max_frame_position_error / h,
                 "chosen": evaluator.evaluate(chosen.keyframes, "hermite").mean_position_error / h,
-                "chosen_time_ratio": chosen.seconds / max(slerp_time, 1e-9),
+                "chosen_time_ratio": hermite_time / max(slerp_time, 1e-9),
             }
         )
     return out
@@ -267,7 +272,8 @@ def sections(report: BenchReport, tables: CorpusTables) -> str:
             "tangent per channel too). *slerp keys*: chosen for slerp; *hermite keys*: `near-optimal "
             "--interpolation hermite`, chosen for the curve. Ratios are geometric means over files; shares count "
             "files. Targets (issue 14): hermite / slerp <= 0.35; worst frame below slerp's on >= 90%; hermite(k) "
-            "no worse than slerp(2k); selection within 3x of slerp near-optimal's time.\n\n"
+            "no worse than slerp(2k); selection within 3x of slerp near-optimal's time (each timed 3 times, "
+            "interleaved, best of each; the median over files of the ratio).\n\n"
         )
         w(
             "| keys | files | hermite / slerp (slerp keys) | hermite / slerp (hermite keys) | hermite keys / slerp keys, "
