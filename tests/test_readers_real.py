@@ -247,3 +247,30 @@ def test_weighted_error_points_count_by_their_weight(data):
     )
     with pytest.raises(MotionFileError, match="a weight is a number"):
         Reading(joints="*toes*=-1").load(path)
+
+
+def test_isodata_and_kmeans_weigh_joints_by_the_error_points_kept(data):
+    """``weights=subtree`` counts the error points in each joint's subtree: by default one per
+    joint (the subtree size, the paper's weights), with --joints the points kept, by weight."""
+    from keyposer.io import Reading
+    from keyposer.methods.features import joint_weights
+
+    path = data / "cmu_asfamc__Visdoom_mocapPlayer/07_01-walk.amc"
+    full = keyposer.load(path)
+    assert np.array_equal(full.subtree_point_weights(), full.subtree_sizes())
+    light = Reading(joints="*,*toes*=0.25").load(path)
+    toes = [j for j, n in enumerate(full.joint_names) if "toes" in n]
+    feet = [full.parents[j] for j in toes]
+    # a toe joint carries only its own point, at a quarter; each foot its own and its toe's
+    counted = light.subtree_point_weights()
+    assert counted[toes] == pytest.approx([0.25, 0.25]) and counted[feet] == pytest.approx([1.25, 1.25])
+    assert counted[0] == pytest.approx(full.n_joints - 2 * 0.75)
+    assert joint_weights(light) == pytest.approx(counted / counted.sum())
+    no_legs = Reading(ignore_joints="*femur*,*tibia*,*foot*,*toes*").load(path)
+    legs = [
+        j for j, n in enumerate(full.joint_names) if any(k in n for k in ("femur", "tibia", "foot", "toes"))
+    ]
+    assert np.all(joint_weights(no_legs)[legs] == 0)
+    for method in ("isodata", "kmeans"):
+        kept = keyposer.extract(no_legs, method, count=12).keyframes
+        assert list(kept) != list(keyposer.extract(full, method, count=12).keyframes), method

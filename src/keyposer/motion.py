@@ -363,11 +363,23 @@ class Motion(MotionFacts):
 
     def subtree_sizes(self) -> np.ndarray:
         """Number of joints in each joint's subtree, itself included."""
-        sizes = np.ones(self.n_joints, dtype=np.intp)
+        return self._subtree_sums(np.ones(self.n_joints, dtype=np.intp))
+
+    def subtree_point_weights(self) -> np.ndarray:
+        """``(J,)`` the total weight of the error points attached in each joint's subtree, itself
+        included. By default every joint carries one point of weight 1, so this is
+        :meth:`subtree_sizes`; ``--joints``/``--ignore-joints`` leave out and weigh points."""
+        joints = np.arange(self.n_joints) if self.point_joints is None else self.point_joints
+        weights = np.ones(len(joints)) if self.point_weights is None else self.point_weights
+        return self._subtree_sums(np.bincount(joints, weights=weights, minlength=self.n_joints))
+
+    def _subtree_sums(self, own: np.ndarray) -> np.ndarray:
+        """``own`` (per joint) summed over each joint's subtree (parents come before children)."""
+        out = own.copy()
         for k in range(self.n_joints - 1, 0, -1):
             if self.parents[k] >= 0:
-                sizes[self.parents[k]] += sizes[k]
-        return sizes
+                out[self.parents[k]] += out[k]
+        return out
 
     # -- frames ------------------------------------------------------------
     def __getitem__(self, frames: slice | np.ndarray | list[int]) -> Motion:

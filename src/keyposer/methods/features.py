@@ -43,14 +43,17 @@ WEIGHTS_RULE = Rule(
 def joint_weights(motion: Motion, weights: WeightSpec = "subtree") -> np.ndarray:
     """Joint weights summing to 1.
 
-    ``"subtree"`` (default): proportional to the number of joints in the joint's
-    subtree, itself included (a rotation near the root moves more of the body);
+    ``"subtree"`` (default): proportional to the weight of the error points in the
+    joint's subtree, itself included (a rotation near the root moves more of the
+    body): by default one point per joint, so the number of joints in the subtree;
+    with ``--joints``/``--ignore-joints``, the points kept, by their weights, so a
+    joint that moves only ignored points weighs 0 (:meth:`Motion.subtree_point_weights`);
     ``"uniform"``: equal; or a mapping from joint name to weight (joints not named
     get 0).
     """
     if isinstance(weights, str):
         if weights == "subtree":
-            w = motion.subtree_sizes().astype(np.float64)
+            w = motion.subtree_point_weights().astype(np.float64)
         elif weights == "uniform":
             w = np.ones(motion.n_joints)
         else:
