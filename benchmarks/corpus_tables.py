@@ -104,6 +104,7 @@ def own_counts(motion, evaluator, label: str, description: str) -> dict[str, Any
 
 SMOOTH_RATIOS = (0.02, 0.05, 0.1)
 TIMING_REPEATS = 3  # runs of each selection timed for the hermite / slerp time ratio
+POLISH = {"polish": 1}  # near-optimal's played-error polish, measured against none
 
 
 def smooth_keys(motion, evaluator, label: str) -> list[dict[str, Any]]:
@@ -122,6 +123,10 @@ def smooth_keys(motion, evaluator, label: str) -> list[dict[str, Any]]:
             hermite_time = min(hermite_time, chosen.seconds)
         slerp, hermite = evaluator.evaluate(keys, "slerp"), evaluator.evaluate(keys, "hermite")
         slerp2 = evaluator.evaluate(double, "slerp")
+        polished = {
+            model: extract(motion, "near-optimal", count=len(keys), interpolation=model, options=POLISH)
+            for model in ("slerp", "hermite")
+        }
         out.append(
             {
                 "file": label,
@@ -134,6 +139,10 @@ def smooth_keys(motion, evaluator, label: str) -> list[dict[str, Any]]:
                 "hermite_worst": hermite.max_frame_position_error / h,
                 "chosen": evaluator.evaluate(chosen.keyframes, "hermite").mean_position_error / h,
                 "chosen_time_ratio": hermite_time / max(slerp_time, 1e-9),
+                "slerp_polished": evaluator.mean_error(polished["slerp"].keyframes) / h,
+                "slerp_polished_time_ratio": polished["slerp"].seconds / max(slerp_time, 1e-9),
+                "hermite_polished": evaluator.mean_error(polished["hermite"].keyframes, "hermite") / h,
+                "hermite_polished_time_ratio": polished["hermite"].seconds / max(slerp_time, 1e-9),
             }
         )
     return out
@@ -294,6 +303,23 @@ def sections(report: BenchReport, tables: CorpusTables) -> str:
                 f"{np.mean([r['chosen'] < r['slerp_2k'] for r in rows]):.0%} | "
                 f"{np.median([r['chosen_time_ratio'] for r in rows]):.1f}x |\n"
             )
+        w(
+            "\n`near-optimal --set polish=1` (one sweep of key moves judged by the played error, "
+            "`methods/played_polish.py`) against no polish at the same count; time against unpolished slerp "
+            "near-optimal's (one run each, median over files):\n\n"
+            "| keys | files | slerp: polished / not | slerp polished: time | hermite (hermite keys): polished / not "
+            "| hermite polished / slerp near-optimal | hermite polished: time |\n|---|---|---|---|---|---|---|\n"
+        )
+        for ratio in SMOOTH_RATIOS:
+            rows = [r for r in tables.smooth if r["ratio"] == ratio and r["slerp"] > 0 and r["chosen"] > 0]
+            if rows:
+                w(
+                    f"| {ratio:.0%} | {len(rows)} | {geomean([r['slerp_polished'] / r['slerp'] for r in rows]):.3f} | "
+                    f"{np.median([r['slerp_polished_time_ratio'] for r in rows]):.1f}x | "
+                    f"{geomean([max(r['hermite_polished'], 1e-300) / r['chosen'] for r in rows]):.3f} | "
+                    f"{geomean([max(r['hermite_polished'], 1e-300) / r['slerp'] for r in rows]):.3f} | "
+                    f"{np.median([r['hermite_polished_time_ratio'] for r in rows]):.1f}x |\n"
+                )
         w(
             "\nThe five files of issue 14 at 5% (mean error / body height; Blender's Decimate column is issue 14's measurement):\n\n"
         )

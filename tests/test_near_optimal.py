@@ -144,3 +144,41 @@ def test_wide_skeletons_project_through_the_frame_gram_matrix():
     assert small.cost(a, b) == pytest.approx(full.cost(a, b), rel=1e-5)
     r = keyposer.extract(m, "near-optimal", count=6)
     assert np.array_equal(r.keyframes, keyposer.extract(m, "optimal", count=6).keyframes)
+
+
+@pytest.mark.parametrize("interpolation", ["slerp", "hermite"])
+def test_polish_lowers_the_played_error_and_holds_ends_and_pins(interpolation):
+    from keyposer.metrics import Evaluator
+
+    m = chain_motion(n_frames=300, n_joints=6, seed=3)
+    ev = Evaluator(m)
+    plain = keyposer.extract(m, "near-optimal", count=14, interpolation=interpolation)
+    polished = keyposer.extract(
+        m, "near-optimal", count=14, interpolation=interpolation, options={"polish": 4}
+    )
+    assert len(polished.keyframes) == 14 and polished.diagnostics.polish_playbacks > 1
+    assert ev.mean_error(polished.keyframes, interpolation) < ev.mean_error(plain.keyframes, interpolation)
+    pinned = keyposer.extract(
+        m, "near-optimal", count=14, interpolation=interpolation, keep=[50, 201], options={"polish": 4}
+    )
+    assert {0, 50, 201, 299} <= set(pinned.keyframes.tolist())
+
+
+def test_polish_under_slerp_ends_where_no_single_frame_move_helps():
+    """Slerp is local: once the single-frame sweeps stop, moving any one key by a frame either
+    way (the others held) cannot lower the played error."""
+    from keyposer.methods.played_polish import polish
+    from keyposer.metrics import Evaluator
+
+    m = chain_motion(n_frames=200, n_joints=5, seed=11)
+    ev = Evaluator(m)
+    start = keyposer.extract(m, "uniform", count=9).keyframes
+    keys, _ = polish(ev, start, "slerp", sweeps=200)
+    best = ev.mean_error(keys)
+    assert best < ev.mean_error(start)
+    for i in range(1, len(keys) - 1):
+        for d in (-1, 1):
+            trial = keys.copy()
+            trial[i] += d
+            if keys[i - 1] < trial[i] < keys[i + 1]:
+                assert ev.mean_error(trial) >= best - 1e-12 * best, (i, d)

@@ -29,6 +29,9 @@ cheaper than the windows and is run instead, on the full positions: there
 the result *is* `optimal`'s. The result is never worse than its seed on the objective (the
 seed lies inside every window).
 
+With ``polish`` (off by default) the keys then move on the played error itself,
+the one keyposer reports (``played_polish.py``).
+
 **Its own count** (no ``count``): the fewest keys at which the RMS position
 error of the interpolation, over all points and frames, is at most
 ``tolerance`` (1% of body height) along the greedy insertion of `curve`. An
@@ -43,6 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..metrics import Evaluator
 from ..motion import AnyMotion
 from .base import Diagnostics, MethodSpec, Selection
 from .curve import insertion_order
@@ -50,6 +54,7 @@ from .hermite_segments import HermiteSegmentCosts
 from .kernels import layer_costs
 from .optimal import gap_bound, segment_costs, solve
 from .options import MethodOptions, integer, number, option
+from .played_polish import polish
 from .segments import SegmentCosts
 
 Costs = SegmentCosts | HermiteSegmentCosts
@@ -76,6 +81,12 @@ class Options(MethodOptions):
         number(0, 1, low_open=True),
     )
     max_passes: int = option(20, "windowed passes per stage, at most", integer(1))
+    polish: int = option(
+        0,
+        "sweeps of key moves judged by the played (reported) error after the proxy's refinement "
+        "(methods/played_polish.py): each plays the motion about 5 times; 0 = none",
+        integer(0),
+    )
 
 
 @dataclass
@@ -94,6 +105,7 @@ class NearOptimalDiagnostics(Diagnostics):
     hermite_played_error: float | None = None
     slerp_keys_played_error: float | None = None
     kept: str | None = None
+    polish_playbacks: int | None = None  # playbacks of the motion the played-error polish ran
 
 
 def reduced_positions(motion: AnyMotion, pts: np.ndarray | None = None) -> tuple[np.ndarray, int, int]:
@@ -366,21 +378,24 @@ def _select(
         keys, passes, objective = refine(costs, seed, options.max_passes, pins, reach, steps)
         diag.exact = False
     diag.objective, diag.refine_passes = objective, passes
-    if slerp_keys is not None:
-        keys = _better_played(motion, keys, slerp_keys, diag, pts)
+    evaluator = None
+    if slerp_keys is not None or options.polish:
+        # the error points are the selection points unless weights scale those
+        evaluator = Evaluator(motion, points=pts if motion.point_weights is None else None)
+    if slerp_keys is not None and evaluator is not None:
+        keys = _better_played(evaluator, keys, slerp_keys, diag)
+    if options.polish and evaluator is not None:
+        keys, diag.polish_playbacks = polish(evaluator, keys, interpolation, options.polish, pins)
     diag.keys_per_second = len(keys) / motion.duration if motion.duration > 0 else None
     return Selection(keys, diag)
 
 
 def _better_played(
-    motion: AnyMotion, keys: np.ndarray, other: np.ndarray, diag: NearOptimalDiagnostics, pts: np.ndarray
+    evaluator: Evaluator, keys: np.ndarray, other: np.ndarray, diag: NearOptimalDiagnostics
 ) -> np.ndarray:
     """The Hermite proxy lets each segment choose its own tangents, the played curve shares them:
     of its keys and the slerp proxy's (``other``) at the same count, those the played Hermite curve
-    follows better. ``pts``: the selection points, the error points too when no weights scale them."""
-    from ..metrics import Evaluator
-
-    evaluator = Evaluator(motion, points=pts if motion.point_weights is None else None)
+    follows better."""
     mine, theirs = evaluator.mean_error(keys, "hermite"), evaluator.mean_error(other, "hermite")
     diag.hermite_played_error = mine
     diag.slerp_keys_played_error = theirs
