@@ -1,13 +1,17 @@
 """Run inside Blender (``blender -b --factory-startup --python-exit-code 1 --python THIS -- ARGS``):
 import a glTF file with Blender's own importer and report what Blender plays.
 
-ARGS: FILE.glb FPS OUT.json FRAME... Prints nothing; writes OUT.json with the key frames of
-every F-curve of the imported action(s), their interpolation modes, and the world position of
+ARGS: FILE.glb FPS OUT.json IMPORT FRAME... Prints nothing; writes OUT.json with the key frames
+of every F-curve of the imported action(s), their interpolation modes, and the world position of
 every bone's head (or every animated object, for markers) at each FRAME (scene frames, at FPS).
+IMPORT is ``plain`` (Blender's importer alone) or the path of keyposer's Blender script
+(``keyposer blender-script`` prints it), loaded by path as a user runs it.
 """
 
+import importlib.util
 import json
 import sys
+from pathlib import Path
 
 import bpy
 import numpy
@@ -18,14 +22,20 @@ if not hasattr(numpy, "bool"):
     numpy.bool = numpy.bool_
 
 args = sys.argv[sys.argv.index("--") + 1 :]
-path, fps, out = args[0], float(args[1]), args[2]
-frames = [float(f) for f in args[3:]]
+path, fps, out, mode = args[0], float(args[1]), args[2], args[3]
+frames = [float(f) for f in args[4:]]
 
 bpy.ops.wm.read_factory_settings(use_empty=True)
 scene = bpy.context.scene
 scene.render.fps = max(1, round(fps))
 scene.render.fps_base = scene.render.fps / fps  # scene rate = render.fps / fps_base = FPS
-bpy.ops.import_scene.gltf(filepath=path)
+if mode != "plain":
+    spec = importlib.util.spec_from_file_location("blender_tangents", Path(mode))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    module.import_with_tangents(path)
+else:
+    bpy.ops.import_scene.gltf(filepath=path)
 
 keys, modes = set(), set()
 for action in bpy.data.actions:

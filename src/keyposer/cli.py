@@ -352,6 +352,18 @@ def export(file: Path, reading: Reading, positions_out: Path) -> None:
     click.echo(f"wrote {positions_out} ({motion.n_frames} frames x {len(names)} {what})")
 
 
+@main.command("blender-script")
+def blender_script() -> None:
+    """Print the path of a Blender script that imports a keyposer .glb with its hermite tangents.
+
+    Blender's glTF importer drops CUBICSPLINE tangents; run the script with Blender's own Python:
+    blender --python "$(keyposer blender-script)" -- keys.glb
+    """
+    from .io import blender_tangents
+
+    click.echo(blender_tangents.__file__)
+
+
 @main.command()
 @click.argument("name", required=False)
 def methods(name: str | None) -> None:
@@ -629,6 +641,11 @@ def reduce_cmd(file, output, reconstructed, **given: Any) -> None:
         click.echo(
             f"wrote {output} ({result.count} keys at their own times, {request.interpolation} playback) and {keys_json}"
         )
+        if request.interpolation == "hermite":
+            click.echo(
+                "Blender's glTF importer drops the tangents: import with "
+                f'blender --python "$(keyposer blender-script)" -- {output}'
+            )
     else:
         click.echo(
             f"wrote {output} ({result.count} key poses as a pose list, one pose per frame: not an animation; "
