@@ -226,11 +226,16 @@ def test_every_budget_kind_is_met_and_the_count_below_is_not(spec):
         assert r.budget_search is not None
         limits = r.budget_search.limits
         figures = dict(r.budget_search.tried)
-        ok = [all(f <= b for f, b in zip(figures[c], limits, strict=True)) for c in sorted(figures)]
-        assert all(f <= b for f, b in zip(figures[r.count], limits, strict=True))
-        if r.count - 1 in figures:  # the count below fails some limit
-            assert not all(f <= b for f, b in zip(figures[r.count - 1], limits, strict=True))
-        assert any(ok) and budget.kinds == tuple(r.request.max_error.kinds)
+        ok = {c for c in figures if all(f <= b for f, b in zip(figures[c], limits, strict=True))}
+        assert ok and budget.kinds == tuple(r.request.max_error.kinds)
+        if (
+            r.budget_search.added_at_worst_frames
+        ):  # keys added to a smaller selection: fewer than any count met
+            assert r.count < min(ok)
+        else:
+            assert r.count in ok
+            if r.count - 1 in figures:  # the count below fails some limit
+                assert r.count - 1 not in ok
         # the figures the search saw are those evaluate reports
         metrics = keyposer.evaluate(m, r.keyframes)
         d = metrics.to_dict()
@@ -276,3 +281,23 @@ def test_budget_kinds_hold_under_hermite_playback_too():
     assert r.budget_search is not None and r.tangents is not None
     played = keyposer.evaluate(m, r.keyframes, "hermite", r.tangents)
     assert played.per_point.max.max() <= 1.0 and played.per_point.angle_max_deg.max() <= 3.0
+
+
+def test_a_worst_case_budget_gets_near_the_smallest_count_that_meets_it(data):
+    """The worst joint rotation is not monotone in the count: near-optimal on this walk meets
+    20.67 degrees at 18 keys, fails at 19 to 34 and meets again at 35, where the count search
+    alone settled. A key added at the worst frame of a smaller selection gets within 1.3x."""
+    from keyposer.metrics import Evaluator
+
+    m = keyposer.load(data / "cmu_asfamc__Visdoom_mocapPlayer/07_01-walk.amc")
+    ev = Evaluator(m)
+
+    def meets(keys):
+        return ev.bounded(keys, ("angle",))[0] <= 20.67
+
+    smallest = next(
+        k for k in range(2, m.n_frames) if meets(keyposer.extract(m, "near-optimal", count=k).keyframes)
+    )
+    r = keyposer.extract(m, "near-optimal", max_error="angle:20.67deg")
+    assert meets(r.keyframes) and r.count <= 1.3 * smallest
+    assert r.budget_search is not None and r.budget_search.added_at_worst_frames >= 1

@@ -29,6 +29,8 @@ class BudgetSearch:
     budget: Budget
     limits: tuple[float, ...]  # per budget.limits, in measured units
     tried: tuple[tuple[int, tuple[float, ...]], ...]  # (key count, figures in measured units)
+    # keys the search added to the method's selection where a worst-case figure peaked
+    added_at_worst_frames: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         kinds = self.budget.kinds
@@ -37,6 +39,7 @@ class BudgetSearch:
             "limits": {str(k): v for k, v in zip(self.budget.limits, self.limits, strict=True)},
             "units": "file units for lengths, degrees for angle",
             "tried": [{"count": c, **dict(zip(kinds, figures, strict=True))} for c, figures in self.tried],
+            "added_at_worst_frames": self.added_at_worst_frames,
         }
 
 
@@ -73,8 +76,9 @@ def smallest_count_within(
     progress: bool = False,
     start: int | None = None,
     interpolation: str = "slerp",
-) -> tuple[Selection, list[tuple[int, tuple[float, ...]]]]:
-    """Fewest key-frames whose figures are all within ``limits`` (kind -> bound, measured units).
+) -> tuple[Selection, list[tuple[int, tuple[float, ...]]], int]:
+    """Fewest key-frames whose figures are all within ``limits`` (kind -> bound, measured units);
+    (the selection, each count tried with its figures, keys added at worst frames).
 
     The search runs on the worst ratio of figure to bound, ``max_i e_i(k) / b_i``, against 1.
 
@@ -90,7 +94,10 @@ def smallest_count_within(
     not be the smallest; worst-case figures (``joint``, ``angle``, ``slide``) are
     the least monotone, so for them three counts below the answer
     (:data:`PROBES_BELOW`) are tried too, and the search settles again below the
-    smallest that meets the budget.
+    smallest that meets the budget. Often one bad frame is what fails a count, so
+    finally the selection at the lowest probe gets keys added, one at a time, where
+    the figure furthest over its bound peaks (``joint``, ``angle``, ``mean``: one frame
+    each); if that meets the budget with fewer keys, it is the answer.
     """
     from tqdm import tqdm
 
@@ -146,6 +153,7 @@ def smallest_count_within(
         return high
 
     high = settle(low, high)
+    answer, added = None, 0
     if any(kind != "mean" for kind in kinds):
         # a worst-case figure (a joint, an angle, a slide) is not monotone in the count: a few
         # counts below the answer may meet the budget too; the smallest that does is settled again
@@ -154,8 +162,42 @@ def smallest_count_within(
             if k < high and error_at(k) <= budget:
                 below = max((c for c, (_, e) in cache.items() if c < k and e > budget), default=fewest - 1)
                 high = settle(below, k)
+        # and a key at the worst frame often fixes a count that fails by one bad frame
+        start_at = max(fewest, math.floor(high * PROBES_BELOW[-1]))
+        if start_at < high - 1:
+            answer = _keys_added_at_worst_frames(
+                cache[start_at][0] if start_at in cache else select_at(start_at),
+                high - 1, kinds, bounds, evaluator, interpolation,
+            )  # fmt: skip
+            if answer is not None:
+                added = len(answer.keyframes) - start_at
     bar.close()
-    return cache[high][0], tried
+    return (answer or cache[high][0]), tried, added
+
+
+def _keys_added_at_worst_frames(
+    sel: Selection,
+    most: int,
+    kinds: tuple[str, ...],
+    bounds: np.ndarray,
+    evaluator: Evaluator,
+    interpolation: str,
+) -> Selection | None:
+    """``sel`` with keys added one at a time where the figure furthest over its bound peaks, until
+    every figure is within its bound (the selection), or ``most`` keys or a ``slide`` bound (no
+    single worst frame) stop it (None)."""
+    keys = np.asarray(sel.keyframes, dtype=np.intp)
+    while True:
+        ratios = np.asarray(evaluator.bounded(keys, kinds, interpolation)) / bounds
+        if ratios.max() <= 1.0:
+            return Selection(keys, sel.diagnostics)
+        kind = kinds[int(np.argmax(ratios))]
+        if kind == "slide" or len(keys) >= most:
+            return None
+        frame = evaluator.worst_frame(keys, kind, interpolation)
+        if frame in keys:
+            return None
+        keys = np.sort(np.append(keys, frame))
 
 
 def extract(
@@ -253,16 +295,16 @@ def extract(
         guess = None
         if spec.budget_stand_in is not None:  # search with a fast stand-in, then confirm with the method
             stand_in = METHODS[spec.budget_stand_in]
-            sel, _ = smallest_count_within(
+            sel, _, _ = smallest_count_within(
                 lambda c: select(stand_in, c, stand_in.options()),
                 motion.n_frames, limits, evaluator, show, interpolation=request.interpolation,
             )  # fmt: skip
             guess = len(sel.keyframes)
-        sel, tried = smallest_count_within(
+        sel, tried, added = smallest_count_within(
             lambda c: select(spec, c, request.options),
             motion.n_frames, limits, evaluator, show, guess, request.interpolation,
         )  # fmt: skip
-        search = BudgetSearch(request.max_error, tuple(limits.values()), tuple(tried))
+        search = BudgetSearch(request.max_error, tuple(limits.values()), tuple(tried), added)
     else:
         sel = select(spec, k, request.options)
     seconds = time.perf_counter() - start

@@ -434,6 +434,8 @@ def explain_text(result: Result) -> str:
         tried = ", ".join(f"{c}: " + "/".join(f"{e:.4g}" for e in figures) for c, figures in search.tried)
         kinds = "/".join(search.budget.kinds)
         text += f"\n  budget {search.budget}: counts tried ({kinds}; file units, angles in degrees): {tried}"
+        if search.added_at_worst_frames:
+            text += f"; then {search.added_at_worst_frames} key(s) added where the worst figure peaked"
     return text
 
 

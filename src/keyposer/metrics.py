@@ -218,6 +218,24 @@ class Evaluator:
                 raise ValueError(f"unknown budget kind {kind!r}")
         return tuple(out)
 
+    def worst_frame(self, keyframes: np.ndarray | list[int], kind: str, interpolation: str = "slerp") -> int:
+        """The frame where a budget figure peaks: the worst point (``joint``), the worst joint
+        rotation (``angle``) or the worst frame mean (``mean``); ``slide`` has no single frame."""
+        rec = reconstruct(self.motion, keyframes, interpolation)
+        if kind == "angle":
+            if isinstance(rec, MarkerMotion) or isinstance(self.motion, MarkerMotion):
+                raise ValueError("an angle budget needs joint rotations; markers have none")
+            per_frame = quat_angle(rec.rotations, self.motion.rotations).max(axis=1)
+        else:
+            dist = np.linalg.norm(rec.points() - self.points, axis=-1)
+            if kind == "joint":
+                per_frame = (dist if self.mask is None else np.where(self.mask, dist, 0.0)).max(axis=1)
+            elif kind == "mean":
+                per_frame = np.nan_to_num(self._per_frame(dist))
+            else:
+                raise ValueError(f"budget kind {kind!r} has no single worst frame")
+        return int(np.argmax(per_frame))
+
     def _per_frame(self, dist: np.ndarray) -> np.ndarray:
         """Each frame's (weighted) mean over its measured points."""
         if self.mask is None and self.weights is None:
