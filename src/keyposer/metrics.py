@@ -13,6 +13,7 @@ pose is flat).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -166,11 +167,15 @@ class Evaluator:
     ):
         self.motion = motion
         self.points = motion.points() if points is None else points  # (its points(), if known)
-        self.height = motion.height()
         self.mask = motion.point_mask
         self.weights = motion.point_weights
         self.contact_rule = contact_rule or ContactRule()
         self._contacts: Contacts | None = None
+
+    @cached_property
+    def height(self) -> float:
+        """The motion's body height (found once, when a figure needs it)."""
+        return self.motion.height()
 
     @property
     def contacts(self) -> Contacts:
