@@ -42,7 +42,7 @@ more going on needs more keys to stay within it.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -355,7 +355,9 @@ def _select(
     slerp_keys = None
     if interpolation == "hermite":
         # the slerp proxy's keys: the seed of the Hermite refinement, and the safeguard's other choice
-        slerp_keys = _select(motion, k, options, "slerp", pins, pts, reduced).keyframes
+        # (unpolished: a polish judges keys by the played error of the model that plays them)
+        unpolished = replace(options, polish=0)
+        slerp_keys = _select(motion, k, unpolished, "slerp", pins, pts, reduced).keyframes
         seed = slerp_keys
     else:
         seed = pinned_seed(costs, k, pins) if pins else density_seed(costs, k)
