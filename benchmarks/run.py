@@ -508,6 +508,24 @@ def bench_methods() -> list[Table]:
     )
     t_near_own = best_of(sel(m5, "near-optimal"), repeat=3)
     t.add("near-optimal, own count", t_near_own, "-", "-")
+    # issue 14: choosing keys for hermite, within 3x of slerp's and linear in the length
+    t_herm = best_of(sel(m5, "near-optimal", count=k5, interpolation="hermite"), repeat=3)
+    t.add(
+        "near-optimal --interpolation hermite, k = 5%",
+        t_herm,
+        "<= 3x near-optimal (slerp)",
+        verdict(t_herm / t_near / 3, t_herm <= 3 * t_near),
+    )
+    t_herm50 = best_of(
+        sel(m50, "near-optimal", count=round(0.05 * m50.n_frames), interpolation="hermite"), repeat=1
+    )
+    herm_scale = (t_herm50 / m50.n_frames) / (t_herm / m5.n_frames)
+    t.add(
+        f"near-optimal --interpolation hermite, k = 5%, {m50.n_frames} frames",
+        t_herm50,
+        "time/frame within 2x of 5,000",
+        verdict(herm_scale, herm_scale <= 2),
+    )
     t.add("metrics (evaluate)", t_metrics, "<= 0.1 s", verdict(t_metrics / 0.1, t_metrics <= 0.1))
     t.add("isodata, parameter-free", t_iso, "<= 50 ms", verdict(t_iso / 0.05, t_iso <= 0.05))
     t.add(

@@ -52,7 +52,7 @@ def with_channels(motion: AnyMotion, values: np.ndarray) -> AnyMotion:
         return motion.with_positions(values.reshape(n, motion.n_markers, 3))
     j = motion.n_joints
     q = values[:, : 4 * j].reshape(n, j, 4)
-    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    norm = np.sqrt(np.einsum("...i,...i->...", q, q))[..., None]  # (a third of linalg.norm's time)
     q = q / np.where(norm > 0, norm, 1.0)
     root = values[:, 4 * j : 4 * j + 3]
     trans = values[:, 4 * j + 3 :].reshape(n, j, 3) if motion.translations is not None else None
