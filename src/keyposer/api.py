@@ -165,12 +165,12 @@ def smallest_count_within(
         # and a key at the worst frame often fixes a count that fails by one bad frame
         start_at = max(fewest, math.floor(high * PROBES_BELOW[-1]))
         if start_at < high - 1:
-            answer = _keys_added_at_worst_frames(
-                cache[start_at][0] if start_at in cache else select_at(start_at),
-                high - 1, kinds, bounds, evaluator, interpolation,
-            )  # fmt: skip
+            # (a selection may hold more keys than its count: pins, --contacts keep)
+            base = cache[start_at][0] if start_at in cache else select_at(start_at)
+            fewer = len(cache[high][0].keyframes) - 1
+            answer = _keys_added_at_worst_frames(base, fewer, kinds, bounds, evaluator, interpolation)
             if answer is not None:
-                added = len(answer.keyframes) - start_at
+                added = len(answer.keyframes) - len(base.keyframes)
     bar.close()
     return (answer or cache[high][0]), tried, added
 
