@@ -84,7 +84,7 @@ class Options(MethodOptions):
     polish: int = option(
         0,
         "sweeps of key moves judged by the played (reported) error after the proxy's refinement "
-        "(methods/played_polish.py): each plays the motion about 5 times; 0 = none",
+        "(methods/played_polish.py): each plays the motion about 6 times; 0 = none",
         integer(0),
     )
 

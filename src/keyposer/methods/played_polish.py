@@ -3,20 +3,23 @@
 `near-optimal` and `optimal` optimise a segment proxy (``segments.py``,
 ``hermite_segments.py``); what users are shown is the mean position error of
 the motion *played* from the keys (``metrics.py``). This polish moves keys to
-lower the played error itself, in sweeps of single-frame moves:
+lower the played error itself, in sweeps:
 
 With keys ``k_0 < ... < k_K`` (ends and pins held) and ``e_u(K)`` the played
 error of frame ``u`` (the mean over error points of the distance to the
 original), a half-sweep takes every other interior key (``i`` odd, then even)
-and, for each offset ``d`` in ``-r..r``, plays the motion with all those keys
+and, for each offset ``d`` in ``{-s, +s}``, plays the motion with all those keys
 moved by ``d`` at once. Under slerp a frame between ``k_{i-1}`` and ``k_{i+1}``
 depends on those three keys only, and the moved keys' windows
-``(k_{i-1}, k_{i+1})`` are disjoint, so each key takes the offset that lowers
+``(k_{i-1}, k_{i+1})`` are disjoint, so each key takes the offset (or none) that
+lowers
 
     E_i(d) = sum_{k_{i-1} < u < k_{i+1}} e_u
 
 most, independently of the others, and the total falls with every half-sweep.
-One half-sweep costs ``2r + 1`` playbacks of the whole motion (``2r`` new).
+The step ``s`` starts at an eighth of the average gap between keys and halves
+whenever a sweep moves no key, down to single frames. A sweep costs about 6
+playbacks of the whole motion (two trials and one to confirm per half-sweep).
 Under hermite the fitted tangents couple neighbouring windows a little, so the
 total is measured after each half-sweep and a half-sweep that raised it is
 undone: the result is never worse than its start under either model.
