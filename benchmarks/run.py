@@ -498,14 +498,19 @@ def bench_methods() -> list[Table]:
         ">= 20x faster than optimal",
         verdict(t_opt / t_near, t_opt / t_near >= 20),
     )
-    t_near50 = best_of(sel(m50, "near-optimal", count=round(0.05 * m50.n_frames)), repeat=1)
-    near_scale = (t_near50 / m50.n_frames) / (t_near / m5.n_frames)
-    t.add(
-        f"near-optimal, k = 5%, {m50.n_frames} frames",
-        t_near50,
-        "time/frame within 2x of 5,000",
-        verdict(near_scale, near_scale <= 2),
-    )
+
+    def per_frame_row(label: str, t_short: float, t_long: float) -> None:
+        """Linear in the length: the time per frame at 50,000 frames against 5,000's."""
+        scale = (t_long / m50.n_frames) / (t_short / m5.n_frames)
+        t.add(
+            f"{label}, {m50.n_frames} frames",
+            t_long,
+            "time/frame within 2x of 5,000",
+            verdict(scale, scale <= 2),
+        )
+
+    k50 = round(0.05 * m50.n_frames)
+    per_frame_row("near-optimal, k = 5%", t_near, best_of(sel(m50, "near-optimal", count=k50), repeat=1))
     t_near_own = best_of(sel(m5, "near-optimal"), repeat=3)
     t.add("near-optimal, own count", t_near_own, "-", "-")
     # issue 14: choosing keys for hermite, within 3x of slerp's and linear in the length
@@ -516,15 +521,10 @@ def bench_methods() -> list[Table]:
         "<= 3x near-optimal (slerp)",
         verdict(t_herm / t_near / 3, t_herm <= 3 * t_near),
     )
-    t_herm50 = best_of(
-        sel(m50, "near-optimal", count=round(0.05 * m50.n_frames), interpolation="hermite"), repeat=1
-    )
-    herm_scale = (t_herm50 / m50.n_frames) / (t_herm / m5.n_frames)
-    t.add(
-        f"near-optimal --interpolation hermite, k = 5%, {m50.n_frames} frames",
-        t_herm50,
-        "time/frame within 2x of 5,000",
-        verdict(herm_scale, herm_scale <= 2),
+    per_frame_row(
+        "near-optimal --interpolation hermite, k = 5%",
+        t_herm,
+        best_of(sel(m50, "near-optimal", count=k50, interpolation="hermite"), repeat=1),
     )
     t.add("metrics (evaluate)", t_metrics, "<= 0.1 s", verdict(t_metrics / 0.1, t_metrics <= 0.1))
     t.add("isodata, parameter-free", t_iso, "<= 50 ms", verdict(t_iso / 0.05, t_iso <= 0.05))
@@ -540,14 +540,7 @@ def bench_methods() -> list[Table]:
         ">= 20x faster than optimal",
         verdict(t_opt_own / t_iso, t_opt_own / t_iso >= 20),
     )
-    per5 = t_iso / m5.n_frames
-    per50 = t_iso50 / m50.n_frames
-    t.add(
-        f"isodata, parameter-free, {m50.n_frames} frames",
-        t_iso50,
-        "time/frame within 2x of 5,000",
-        verdict(per50 / per5, per50 / per5 <= 2),
-    )
+    per_frame_row("isodata, parameter-free", t_iso, t_iso50)
     return [t]
 
 

@@ -172,7 +172,7 @@ def smallest_count_within(
             if answer is not None:
                 added = len(answer.keyframes) - len(base.keyframes)
     bar.close()
-    return (answer or cache[high][0]), tried, added
+    return (answer if answer is not None else cache[high][0]), tried, added
 
 
 def _keys_added_at_worst_frames(
@@ -188,14 +188,12 @@ def _keys_added_at_worst_frames(
     single worst frame) stop it (None)."""
     keys = np.asarray(sel.keyframes, dtype=np.intp)
     while True:
-        ratios = np.asarray(evaluator.bounded(keys, kinds, interpolation)) / bounds
+        figures, peaks = evaluator.bounded_at(keys, kinds, interpolation)
+        ratios = np.asarray(figures) / bounds
         if ratios.max() <= 1.0:
             return Selection(keys, sel.diagnostics)
-        kind = kinds[int(np.argmax(ratios))]
-        if kind == "slide" or len(keys) >= most:
-            return None
-        frame = evaluator.worst_frame(keys, kind, interpolation)
-        if frame in keys:
+        frame = peaks[int(np.argmax(ratios))]
+        if frame is None or len(keys) >= most or frame in keys:
             return None
         keys = np.sort(np.append(keys, frame))
 

@@ -10,8 +10,9 @@ Between keys ``k`` and ``k + 1`` at times ``t_k < t_{k+1}`` (seconds), with
 with ``v`` the key values and ``m`` the tangents (value per second): exactly
 glTF 2.0's ``CUBICSPLINE`` sampler with the in-tangent equal to the
 out-tangent (``io/gltf.py`` scales both by the true key interval over the one
-its single-precision key times give, so that players play this curve). A skeleton's channels are the quaternion components of every
-joint (sign-consistent along time, as the motion stores them; renormalised
+its single-precision key times give, so that players play this curve). A
+skeleton's channels are the quaternion components of every joint
+(sign-consistent along time, as the motion stores them; renormalised
 after interpolation), the root translation and any animated joint offsets; a
 marker motion's are the marker coordinates. Before the first key and after the
 last, the motion holds that key.

@@ -204,42 +204,41 @@ class Evaluator:
         """The figures an error budget bounds (``request.BUDGET_KINDS``), from one reconstruction:
         ``mean`` and ``joint`` (the worst point at any frame) in file units, ``angle`` (the worst
         joint rotation) in degrees, ``slide`` (the worst contact's travel, 0 without contacts)."""
+        return self.bounded_at(keyframes, kinds, interpolation)[0]
+
+    def bounded_at(
+        self,
+        keyframes: np.ndarray | list[int],
+        kinds: tuple[str, ...],
+        interpolation: str = "slerp",
+    ) -> tuple[tuple[float, ...], tuple[int | None, ...]]:
+        """:meth:`bounded`'s figures, and the frame where each peaks: the worst frame mean, the
+        worst point's or the worst rotation's frame (``None`` for ``slide``: no single frame)."""
         rec = reconstruct(self.motion, keyframes, interpolation)
         rec_points = rec.points()
         dist = np.linalg.norm(rec_points - self.points, axis=-1)
-        out = []
+        figures: list[float] = []
+        frames: list[int | None] = []
         for kind in kinds:
+            if kind == "slide":
+                figures.append(slide_travel_max(self.contacts, rec_points))
+                frames.append(None)
+                continue
             if kind == "mean":
-                out.append(float(np.nanmean(self._per_frame(dist))))
+                curve = self._per_frame(dist)
+                figures.append(float(np.nanmean(curve)))
             elif kind == "joint":
-                out.append(float((dist if self.mask is None else np.where(self.mask, dist, 0.0)).max()))
+                curve = (dist if self.mask is None else np.where(self.mask, dist, 0.0)).max(axis=1)
+                figures.append(float(curve.max()))
             elif kind == "angle":
                 if isinstance(rec, MarkerMotion) or isinstance(self.motion, MarkerMotion):
                     raise ValueError("an angle budget needs joint rotations; markers have none")
-                out.append(float(np.degrees(quat_angle(rec.rotations, self.motion.rotations)).max()))
-            elif kind == "slide":
-                out.append(slide_travel_max(self.contacts, rec_points))
+                curve = np.degrees(quat_angle(rec.rotations, self.motion.rotations)).max(axis=1)
+                figures.append(float(curve.max()))
             else:
                 raise ValueError(f"unknown budget kind {kind!r}")
-        return tuple(out)
-
-    def worst_frame(self, keyframes: np.ndarray | list[int], kind: str, interpolation: str = "slerp") -> int:
-        """The frame where a budget figure peaks: the worst point (``joint``), the worst joint
-        rotation (``angle``) or the worst frame mean (``mean``); ``slide`` has no single frame."""
-        rec = reconstruct(self.motion, keyframes, interpolation)
-        if kind == "angle":
-            if isinstance(rec, MarkerMotion) or isinstance(self.motion, MarkerMotion):
-                raise ValueError("an angle budget needs joint rotations; markers have none")
-            per_frame = quat_angle(rec.rotations, self.motion.rotations).max(axis=1)
-        else:
-            dist = np.linalg.norm(rec.points() - self.points, axis=-1)
-            if kind == "joint":
-                per_frame = (dist if self.mask is None else np.where(self.mask, dist, 0.0)).max(axis=1)
-            elif kind == "mean":
-                per_frame = np.nan_to_num(self._per_frame(dist))
-            else:
-                raise ValueError(f"budget kind {kind!r} has no single worst frame")
-        return int(np.argmax(per_frame))
+            frames.append(int(np.argmax(np.nan_to_num(curve))))
+        return tuple(figures), tuple(frames)
 
     def _per_frame(self, dist: np.ndarray) -> np.ndarray:
         """Each frame's (weighted) mean over its measured points."""

@@ -4,7 +4,8 @@ A C3D file holds marker positions, often with no skeleton. keyposer reads it
 into a :class:`~keyposer.motion.MarkerMotion`. Missing samples (residual < 0,
 or exactly at the origin: writers put missing samples at (0, 0, 0), as every
 missing sample in the shared files is, and one gait trial has such a sample
-with a valid residual, a 6.5 m jump of its toe marker on the last frame) are filled by linear interpolation along time, for computing only:
+with a valid residual, a 6.5 m jump of its toe marker on the last frame) are
+filled by linear interpolation along time, for computing only:
 ``MarkerMotion.point_mask`` keeps them out of error averages. Analog channels (force
 plates, EMG) are ignored, with a note.
 """

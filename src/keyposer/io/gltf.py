@@ -22,8 +22,10 @@ is its tangent times ``dt / dt_stored`` of the interval before it, and its
 out-tangent the same for the interval after it (``dt`` the true interval,
 ``dt_stored`` the one the stored times give): every player then plays
 keyposer's curve to single precision, and in- and out-tangents differ by that
-ratio only. The container is pygltflib's (a well-kept library for the format); the
-rest is the arrays this module lays out.
+ratio only.
+
+The container is pygltflib's (a well-kept library for the format); the rest is
+the arrays this module lays out.
 """
 
 from __future__ import annotations

@@ -380,14 +380,13 @@ def _select(
         keys, passes, objective = refine(costs, seed, options.max_passes, pins, reach, steps)
         diag.exact = False
     diag.objective, diag.refine_passes = objective, passes
-    evaluator = None
-    if slerp_keys is not None or options.polish:
+    if slerp_keys is not None or options.polish:  # judged by the played error
         # the error points are the selection points unless weights scale those
         evaluator = Evaluator(motion, points=pts if motion.point_weights is None else None)
-    if slerp_keys is not None and evaluator is not None:
-        keys = _better_played(evaluator, keys, slerp_keys, diag)
-    if options.polish and evaluator is not None:
-        keys, diag.polish_playbacks = polish(evaluator, keys, interpolation, options.polish, pins)
+        if slerp_keys is not None:
+            keys = _better_played(evaluator, keys, slerp_keys, diag)
+        if options.polish:
+            keys, diag.polish_playbacks = polish(evaluator, keys, interpolation, options.polish, pins)
     diag.keys_per_second = len(keys) / motion.duration if motion.duration > 0 else None
     return Selection(keys, diag)
 
