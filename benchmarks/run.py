@@ -343,37 +343,47 @@ def bench_constraints() -> list[Table]:
     from keyposer.metrics import Evaluator
 
     slide = Table(
-        "Foot contacts: near-optimal's own count against --contacts keep (walking, running and gait files)",
+        "Foot contacts: near-optimal's own count against --contacts keep (walking, running and gait "
+        "files; times best of 2, interleaved)",
         ["file", "keys", "keep: keys", "keys ratio", "mean error ratio",
-         "orig p95 mm/s", "unconstrained p95", "keep p95", "keep / orig", "<= 1.5x"],
+         "orig p95 mm/s", "unconstrained p95", "keep p95", "keep / orig", "<= 1.5x", "time ratio"],
     )  # fmt: skip
-    met = total = 0
-    ratios = []
+    met = total = within = 0
+    ratios, times = [], []
     for f in _gait_files():
         m = _load(f)
         ev = Evaluator(m)
-        base = keyposer.extract(m, "near-optimal")
-        kept = keyposer.extract(m, "near-optimal", contacts="keep")
+        seconds = {"ignore": float("inf"), "keep": float("inf")}
+        results = {}
+        for _ in range(2):
+            for mode in seconds:
+                results[mode] = keyposer.extract(m, "near-optimal", contacts=mode)
+                seconds[mode] = min(seconds[mode], results[mode].seconds)
+        base, kept = results["ignore"], results["keep"]
         mb, mk = ev.evaluate(base.keyframes), ev.evaluate(kept.keyframes)
         if mb.slide is None or mk.slide is None:
             slide.add(
-                f.relative, base.count, kept.count, "-", "-", "-", "-", "-", "-", mb.slide_absent_because
+                f.relative, base.count, kept.count, "-", "-", "-", "-", "-", "-", mb.slide_absent_because, "-"
             )
             continue
         scale = m.mm_per_unit or 1.0
         own = mb.slide.original_speed_p95
         ok = mk.slide.speed_p95 <= 1.5 * own
+        error_ratio = mk.mean_position_error / mb.mean_position_error
         met, total = met + ok, total + 1
+        within += ok and kept.count <= 1.1 * base.count and error_ratio <= 1.05
         ratios.append(kept.count / base.count)
+        times.append(seconds["keep"] / seconds["ignore"])
         slide.add(
-            f.relative, base.count, kept.count, kept.count / base.count,
-            mk.mean_position_error / mb.mean_position_error,
+            f.relative, base.count, kept.count, kept.count / base.count, error_ratio,
             own * scale, mb.slide.speed_p95 * scale, mk.slide.speed_p95 * scale,
-            mk.slide.speed_p95 / own, "yes" if ok else "no",
+            mk.slide.speed_p95 / own, "yes" if ok else "no", times[-1],
         )  # fmt: skip
     slide.add(
-        f"**{met} of {total} files within 1.5x (target >= 90%)**", "", "",
-        f"median {np.median(ratios):.2f} (target <= 1.1)", "", "", "", "", "", "",
+        f"**{met} of {total} files within 1.5x (target >= 90%); {within} of {total} also within 1.1x "
+        "the keys and 1.05x the mean error**", "", "",
+        f"median {np.median(ratios):.3f} (target <= 1.1)", "", "", "", "", "", "",
+        f"median {np.median(times):.0f}",
     )  # fmt: skip
 
     budgets = Table(

@@ -122,13 +122,59 @@ def test_contacts_keep_keeps_planted_feet_as_still_as_the_original(walk):
     ev = keyposer.Evaluator(walk)
     free = keyposer.extract(walk, "near-optimal")
     kept = keyposer.extract(walk, "near-optimal", contacts="keep")
-    assert set(free.keyframes) <= set(kept.keyframes) and kept.count > free.count
-    assert any("--contacts keep added" in n for n in kept.notes)
+    assert any("the slide in the objective" in n for n in kept.notes)
     before, after = ev.evaluate(free.keyframes).slide, ev.evaluate(kept.keyframes).slide
     assert before is not None and after is not None
     assert before.speed_p95 > 1.5 * before.original_speed_p95  # the problem is real here
     assert after.speed_p95 <= 1.5 * after.original_speed_p95
+    # the slide is paid for by where the keys go, not by many more of them (module docs: the
+    # fewest keys from the own count up with the mean error within 5% of the unconstrained)
+    assert free.count <= kept.count <= 1.1 * free.count
+    assert ev.mean_error(kept.keyframes) <= 1.05 * ev.mean_error(free.keyframes)
     assert kept.request.to_dict()["contacts"] == "keep"
+
+
+def test_contacts_keep_at_an_asked_count_keeps_the_count(walk):
+    ev = keyposer.Evaluator(walk)
+    kept = keyposer.extract(walk, "near-optimal", count=21, contacts="keep")
+    assert kept.count == 21
+    after = ev.evaluate(kept.keyframes).slide
+    assert after is not None and after.speed_p95 <= 1.5 * after.original_speed_p95
+
+
+def test_contacts_keep_adds_keys_to_methods_that_keep_their_own_rule(walk):
+    ev = keyposer.Evaluator(walk)
+    free = keyposer.extract(walk, "uniform", count=21)
+    kept = keyposer.extract(walk, "uniform", count=21, contacts="keep")
+    assert set(free.keyframes) < set(kept.keyframes)  # uniform's keys, and more
+    assert any("added" in n and "where planted feet slid" in n for n in kept.notes)
+    after = ev.evaluate(kept.keyframes).slide
+    assert after is not None and after.speed_p95 <= 1.5 * after.original_speed_p95
+
+
+def test_slide_costs_count_the_planted_samples_over_the_limit(walk):
+    from keyposer.contacts import horizontal_speed
+    from keyposer.methods.slide_costs import SlideCosts
+
+    ev = keyposer.Evaluator(walk)
+    contacts = ev.contacts
+    limit = 2.0 * np.percentile(contacts.speeds(ev.points)[contacts.planted], 95)
+    costs = SlideCosts(walk, contacts, limit)
+    rng = np.random.default_rng(3)
+    a = rng.integers(0, walk.n_frames - 40, 25)
+    b = a + rng.integers(2, 40, 25)
+    got = costs.cost(a, b)
+    for x, y, value in zip(a, b, got, strict=True):
+        # independently: the whole-motion reconstruction from the keys x and y, its contact points
+        # on frames x..y (np.gradient: central inside, one-sided at the two keys)
+        points = keyposer.reconstruct(walk, [x, y]).points()[x : y + 1, list(contacts.point_index)]
+        speed = horizontal_speed(points, contacts.up_axis, contacts.fps)
+        over = (speed > limit) & contacts.planted[x : y + 1]
+        weight = np.ones(y - x + 1)
+        weight[[0, -1]] = 0.5
+        assert value == pytest.approx(float((over.sum(axis=1) * weight).sum()))
+    assert got.max() > 0  # some segments do slide past the limit
+    assert np.array_equal(costs.cost(a, b), got)  # and the remembered costs are the same
 
 
 def test_a_slide_budget_is_met_and_the_count_below_is_not(walk):

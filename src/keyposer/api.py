@@ -228,7 +228,8 @@ def extract(
             fitted tangents, returned in ``Result.tangents``); an error budget is
             measured under it. The methods choose their keys by their own rules.
         keep: frames that must be keys (pinned); the method chooses the others around them.
-        contacts: ``"keep"`` adds keys where planted feet slide (``methods/contact_keys.py``).
+        contacts: ``"keep"``: keys that keep planted feet planted, the slide in near-optimal's
+            objective under slerp, else keys added where feet slide (``methods/contact_keys.py``).
         holds: ``"keep"`` pins both ends of every still stretch (``holds.py``).
         progress: show a bar on stderr while an error budget search runs (after 2 s).
 
@@ -270,17 +271,21 @@ def extract(
     pins, pin_notes = _pins(motion, request)
     contact_notes: list[str] = []
 
-    def select(method: MethodSpec, count: int | None, options: Any) -> Selection:
+    def chosen(method: MethodSpec, count: int | None, options: Any) -> Selection:
         if pins:  # pinned keys: the method chooses around them (methods/pinned.py)
-            sel = select_pinned(method, motion, count, options, request.interpolation, pins)
-        else:
-            sel = method.select(motion, count, options, request.interpolation)
-        if request.contacts == "keep" and evaluator is not None:  # more keys where feet slide
-            keys, added = keep_contacts(
-                motion, sel.keyframes, evaluator.contacts, evaluator.points, request.interpolation
-            )
+            return select_pinned(method, motion, count, options, request.interpolation, pins)
+        return method.select(motion, count, options, request.interpolation)
+
+    def select(method: MethodSpec, count: int | None, options: Any) -> Selection:
+        sel = chosen(method, count, options)
+        if request.contacts == "keep" and evaluator is not None:  # keys that keep feet planted
+            keys, note = keep_contacts(
+                motion, sel.keyframes, evaluator, request.interpolation,
+                method.refiner(motion, options, pins) if method.refiner is not None else None,
+                (lambda k: chosen(method, k, options).keyframes) if count is None else None,
+            )  # fmt: skip
             sel = Selection(keys, sel.diagnostics)
-            contact_notes.append(f"--contacts keep added {added} key-frames where planted feet slid")
+            contact_notes.append(note)
         return sel
 
     start = time.perf_counter()

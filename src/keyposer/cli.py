@@ -174,7 +174,9 @@ def request_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     for name, what in (
         (
             "--contacts",
-            "add key-frames where planted feet slide, until they slide at most 1.5x the original.",
+            "keys that keep planted feet planted (at most 1.5x the original's slide speed): near-optimal "
+            "puts the slide in its objective (own count: up to the fewest keys within 5% of its error), "
+            "other methods and hermite get keys added where feet slide.",
         ),
         ("--holds", "a key at each end of every still stretch (0.3 s or more), so holds play back still."),
     ):

@@ -274,6 +274,36 @@ class Motion(MotionFacts):
         pts = _attached(*self.fk_global(), self.point_joints, self.point_offsets)
         return np.ascontiguousarray(pts.transpose(2, 1, 0))
 
+    def chains_of(self, index: list[int]) -> Motion:
+        """The motion of only the joints that carry the error points ``index`` and their ancestors,
+        measured at those points alone (its ``points()`` is ``points()[:, index]``, for less FK)."""
+        joints = np.arange(self.n_joints) if self.point_joints is None else self.point_joints
+        offsets = np.zeros((self.n_joints, 3)) if self.point_offsets is None else self.point_offsets
+        chain: set[int] = set()
+        for k in joints[index]:
+            while k >= 0 and k not in chain:
+                chain.add(int(k))
+                k = self.parents[k]
+        keep = np.array(sorted(chain), dtype=np.intp)  # parents still come first
+        new_index = np.full(self.n_joints, -1, dtype=np.intp)
+        new_index[keep] = np.arange(len(keep))
+        parents = self.parents[keep]
+        return replace(
+            self,
+            joint_names=[self.joint_names[k] for k in keep],
+            parents=np.where(parents >= 0, new_index[np.maximum(parents, 0)], -1),
+            offsets=self.offsets[keep],
+            rotations=self.rotations[:, keep],
+            translations=None if self.translations is None else self.translations[:, keep],
+            end_sites=np.zeros(0, dtype=np.intp),
+            end_offsets=np.zeros((0, 3)),
+            channels=None,
+            point_joints=new_index[joints[index]],
+            point_offsets=offsets[index],
+            point_weights=None,
+            warnings=list(self.warnings),
+        )
+
     # -- derived facts -----------------------------------------------------
     def rest_points(self) -> np.ndarray:
         """Joint and End Site positions of the rest pose (identity rotations), ``(J+E, 3)``."""

@@ -153,7 +153,7 @@ class Request:
     interpolation: str = "slerp"
     options: MethodOptions = field(default_factory=MethodOptions)
     keep: tuple[int, ...] = ()  # frames (as read, from 0) that must be keys
-    contacts: str = "ignore"  # "keep": more keys where planted feet slide (methods/contact_keys.py)
+    contacts: str = "ignore"  # "keep": keys that keep planted feet planted (methods/contact_keys.py)
     holds: str = "ignore"  # "keep": a key at each end of every still stretch (holds.py)
 
     def __post_init__(self) -> None:

@@ -60,6 +60,10 @@ class MethodSpec:
     # selects with pinned frames itself: ``select(motion, count, options, interpolation, pins)``
     # (else ``pinned.py`` splits the motion at the pins and runs the method on each stretch)
     takes_pins: bool = False
+    # re-chooses its keys with an extra segment cost in its objective (``--contacts keep``'s
+    # slide, ``contact_keys.py``): ``refiner(motion, options, pins)`` has ``objective(keys)``
+    # and ``refine(keys, term)``
+    refiner: Callable[..., Any] | None = None
 
     def parse_options(self, values: dict[str, Any] | None = None) -> MethodOptions:
         return self.options.from_mapping(values)

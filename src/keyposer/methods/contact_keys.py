@@ -1,58 +1,217 @@
-"""``--contacts keep``: more keys where planted feet slide, until they slide no more than the original.
+"""``--contacts keep``: keys that keep planted feet planted, with the slide in the objective where
+the method allows it, and more keys where feet still slide.
 
 Interpolating joint rotations between keys (slerp or Hermite) moves a planted
 foot: the foot is at the end of a chain of rotations, and a straight path in
-rotation space is a curved path for the foot. No choice of the same number of
-keys removes that (``make bench``, "Foot contacts", measures it). So this
-constraint adds keys: starting from the method's own keys, each round plays the
-keys back, finds in every contact whose planted frames move faster than the
-original's by the largest margin
+rotation space is a curved path for the foot. The goal: the 95th percentile of
+the reconstruction's planted speed (``contacts.py``) at most :data:`SLIDE_RATIO`
+times the original's own, ``s``.
+
+**The slide in the objective** (methods with a ``refiner``: `near-optimal`,
+under slerp). The keys are re-chosen by near-optimal's windowed refinement on
+
+    sum over segments of  cost(a, b) + lambda slide(a, b),
+
+its own proxy plus the planted samples over ``s`` (``slide_costs.py``). The
+weight ``lambda`` runs over powers of 4 times the proxy per planted sample
+(from where the last count succeeded); the smallest that meets the goal is
+kept, as it costs the rest of the motion least. With a count asked for, that is
+all, at that count. With the method's own count ``k0``, the answer is the fewest
+keys from ``k0`` up that meet the goal *and* keep the mean position error within
+:data:`ERROR_ALLOWANCE` (5%) of the unconstrained ``k0`` keys' (tried at ``k0``,
+then at :data:`COUNT_STEPS` times it, and bisected below the first that meets
+both; if none does, the fewest that meet the goal).
+
+**More keys** (every other method and interpolation, and wherever the above
+falls short): each round plays the keys back, finds in every contact whose
+planted frames move faster than the original's by the largest margin
 
     e(t) = max_p ( |h(dr_p/dt)| - |h(dx_p/dt)| )   over the contact's planted frames,
 
 and adds a key at the frame of the largest ``e``, in every offending contact at
-once; it stops when the 95th percentile of the reconstruction's planted speed is
-at most :data:`SLIDE_RATIO` times the original's own (the contacts of
-``contacts.py``), or when every frame is a key.
+once, until the goal is met or every frame is a key.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 
-from ..contacts import Contacts
+from ..metrics import Evaluator
 from ..motion import AnyMotion
+from .slide_costs import SlideCosts
 
 SLIDE_RATIO = 1.5  # the reconstruction's planted-foot speed (p95) may be this much above the original's
+WEIGHTS = 4.0 ** np.arange(-3, 9)  # lambda, in units of the proxy per planted sample
+FIRST_WEIGHT = 5  # index into WEIGHTS of the first tried (4^2: where most walks succeed)
+COUNT_STEPS = (1.1, 1.25, 1.5, 2.0)  # own count: key counts tried above it (fractions of it), then bisected
+ERROR_ALLOWANCE = 1.05  # own count: the mean error may be this much above the unconstrained keys'
+
+
+class _Weighted:
+    def __init__(self, costs: SlideCosts, weight: float):
+        self.costs, self.weight = costs, weight
+
+    def cost(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return self.weight * self.costs.cost(a, b)
+
+
+class _Goal:
+    """The slide goal of one motion, and the played checks against it."""
+
+    def __init__(self, motion: AnyMotion, evaluator: Evaluator):
+        self.motion, self.evaluator = motion, evaluator
+        self.contacts = evaluator.contacts
+        self.planted = self.contacts.planted
+        own = self.contacts.speeds(evaluator.points)
+        self.own = own
+        self.limit = SLIDE_RATIO * float(np.percentile(own[self.planted], 95)) if self.planted.any() else 0.0
+
+    def speeds(self, keys: np.ndarray, interpolation: str) -> np.ndarray:
+        from ..reconstruct import reconstruct
+
+        return self.contacts.speeds(reconstruct(self.motion, keys, interpolation).points())
+
+    def p95(self, keys: np.ndarray, interpolation: str) -> float:
+        return float(np.percentile(self.speeds(keys, interpolation)[self.planted], 95))
 
 
 def keep_contacts(
     motion: AnyMotion,
     keyframes: np.ndarray,
-    contacts: Contacts,
-    original_points: np.ndarray,
+    evaluator: Evaluator,
     interpolation: str,
-) -> tuple[np.ndarray, int]:
-    """``keyframes`` with keys added until planted feet slide as little as the module docs say;
-    returns the keys and how many were added."""
-    from ..reconstruct import reconstruct
+    refiner: Any = None,
+    select_at: Callable[[int], np.ndarray] | None = None,
+) -> tuple[np.ndarray, str]:
+    """``keyframes`` re-chosen or added to as the module docs say; (keys, what was done).
 
+    ``refiner``: the method's (``MethodSpec.refiner``, built for this motion), or None;
+    ``select_at(k)``: the method's own keys at ``k`` (given only when it chose the count itself).
+    """
     keys = np.unique(np.asarray(keyframes, dtype=np.intp))
-    planted = contacts.planted
-    if not planted.any():
-        return keys, 0
-    own = contacts.speeds(original_points)
-    limit = SLIDE_RATIO * np.percentile(own[planted], 95)
-    added = 0
-    while len(keys) < motion.n_frames:
-        speed = contacts.speeds(reconstruct(motion, keys, interpolation).points())
-        if np.percentile(speed[planted], 95) <= limit:
+    goal = _Goal(motion, evaluator)
+    if not goal.planted.any():
+        return keys, "--contacts keep: no planted foot to keep"
+    if goal.p95(keys, interpolation) <= goal.limit:
+        return keys, "--contacts keep: planted feet already stay within the limit"
+    note = ""
+    if refiner is not None and interpolation == "slerp":
+        keys, met, note = _slide_in_objective(goal, keys, refiner, select_at)
+        if met:
+            return keys, note
+    keys, added = _add_keys(goal, keys, interpolation)
+    return keys, (
+        note + "; then " if note else "--contacts keep: "
+    ) + f"added {added} key-frames where planted feet slid"
+
+
+def _slide_in_objective(
+    goal: _Goal, keys0: np.ndarray, refiner: Any, select_at: Callable[[int], np.ndarray] | None
+) -> tuple[np.ndarray, bool, str]:
+    """The module docs' first part: (keys, goal met, what was done)."""
+    slide = SlideCosts(goal.motion, goal.contacts, goal.limit)
+    scale = refiner.objective(keys0) / slide.samples or 1.0
+    k0 = len(keys0)
+    start = [FIRST_WEIGHT]
+    tried: dict[int, tuple[np.ndarray, bool, float]] = {}  # count -> (keys, goal met, mean error)
+
+    def at(k: int) -> tuple[np.ndarray, bool, float]:
+        if k not in tried:
+            seed = keys0 if k == k0 or select_at is None else select_at(k)
+            found, i = _lightest_weight(goal, slide, refiner, seed, scale, start[0])
+            if i is not None:
+                start[0] = i
+            tried[k] = (found, i is not None, goal.evaluator.mean_error(found))
+        return tried[k]
+
+    keys, met, _ = at(k0)
+    if select_at is None:  # a count was asked for: that count or nothing
+        return keys, met, f"--contacts keep: the slide in the objective at {len(keys)} key-frames"
+    limit = ERROR_ALLOWANCE * goal.evaluator.mean_error(keys0)
+
+    def good(k: int) -> bool:
+        _, ok, error = at(k)
+        return ok and error <= limit
+
+    low, high = k0, k0 if good(k0) else None
+    for factor in COUNT_STEPS if high is None else ():
+        k = min(goal.motion.n_frames, math.ceil(factor * k0))
+        if good(k):
+            high = k
             break
-        excess = np.where(planted, speed - own, -np.inf).max(axis=1)  # (N,) worst contact point per frame
-        is_key = np.zeros(motion.n_frames, dtype=bool)
+        low = k
+    if high is None:  # no count met both: the fewest keys that keep the feet planted, if any did
+        met_at = [c for c, (_, ok, _) in tried.items() if ok]
+        k = min(met_at) if met_at else max(tried)
+        return (
+            tried[k][0],
+            bool(met_at),
+            (
+                f"--contacts keep: the slide in the objective at {k} key-frames (the mean error of the "
+                f"method's own {k0} keys not reached up to {max(tried)})"
+            ),
+        )
+    while high - low > 1:
+        mid = (low + high) // 2
+        low, high = (low, mid) if good(mid) else (mid, high)
+    return (
+        tried[high][0],
+        True,
+        (
+            f"--contacts keep: the slide in the objective at {high} key-frames "
+            f"({high - k0:+d} on the method's own {k0}, the mean error within {ERROR_ALLOWANCE:g}x of theirs)"
+        ),
+    )
+
+
+def _lightest_weight(
+    goal: _Goal, slide: SlideCosts, refiner: Any, seed: np.ndarray, scale: float, first: int
+) -> tuple[np.ndarray, int | None]:
+    """The keys refined from ``seed`` with the smallest weight of :data:`WEIGHTS` (searched from
+    index ``first``) that meets the goal, and that index; else the keys that slid least, and None."""
+    results: dict[int, tuple[np.ndarray, float]] = {}
+
+    def run(i: int) -> bool:
+        if i not in results:
+            keys = refiner.refine(seed, _Weighted(slide, WEIGHTS[i] * scale))
+            results[i] = (keys, goal.p95(keys, "slerp"))
+        return results[i][1] <= goal.limit
+
+    i = first
+    if run(i):
+        while i > 0 and run(i - 1):
+            i -= 1
+        return results[i][0], i
+    while i + 1 < len(WEIGHTS):
+        i += 1
+        if run(i):
+            return results[i][0], i
+        if np.array_equal(results[i][0], results[i - 1][0]):  # heavier weights move nothing more
+            break
+    least = min(results.values(), key=lambda r: r[1])
+    return least[0], None
+
+
+def _add_keys(goal: _Goal, keys: np.ndarray, interpolation: str) -> tuple[np.ndarray, int]:
+    """The module docs' second part: (keys, how many were added)."""
+    n = goal.motion.n_frames
+    planted = goal.planted
+    added = 0
+    while len(keys) < n:
+        speed = goal.speeds(keys, interpolation)
+        if np.percentile(speed[planted], 95) <= goal.limit:
+            break
+        excess = np.where(planted, speed - goal.own, -np.inf).max(
+            axis=1
+        )  # (N,) worst contact point per frame
+        is_key = np.zeros(n, dtype=bool)
         is_key[keys] = True
         new: set[int] = set()
-        for c, intervals in enumerate(contacts.intervals):
+        for c, intervals in enumerate(goal.contacts.intervals):
             for a, b in intervals:
                 if not planted[a : b + 1, c].any():
                     continue
@@ -60,7 +219,7 @@ def keep_contacts(
                 if not (np.isfinite(excess[t]) and excess[t] > 0):
                     continue
                 # a key's own speed comes from its neighbours (central differences): key those
-                new.update(f for f in ((t,) if not is_key[t] else (t - 1, t + 1)) if 0 <= f < motion.n_frames)
+                new.update(f for f in ((t,) if not is_key[t] else (t - 1, t + 1)) if 0 <= f < n)
         new -= set(keys.tolist())
         if not new:  # nothing left to gain where the feet are planted
             break

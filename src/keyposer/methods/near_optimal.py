@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import Protocol
 
 import numpy as np
 
@@ -137,13 +138,27 @@ def _kept(w: np.ndarray, most: int) -> int:
     return max(1, min(d, most))
 
 
+class PairTerm(Protocol):
+    """An extra segment cost added to the objective (``--contacts keep``: the weighted slide)."""
+
+    def cost(self, a: np.ndarray, b: np.ndarray) -> np.ndarray: ...
+
+
 class _Windows:
     """Candidate frames (``+-half_width`` steps of ``step`` frames around each key) and their pair costs,
     kept between passes: a transition's costs depend only on its two keys, so a
     pass recomputes only the transitions next to a key that moved."""
 
-    def __init__(self, costs: Costs, half_width: int, step: int = 1, pins: tuple[int, ...] = ()):
+    def __init__(
+        self,
+        costs: Costs,
+        half_width: int,
+        step: int = 1,
+        pins: tuple[int, ...] = (),
+        term: PairTerm | None = None,
+    ):
         self.costs = costs
+        self.term = term
         self.offs = step * np.arange(-half_width, half_width + 1)
         self.keys: np.ndarray | None = None
         self.pair = np.empty((0, len(self.offs), len(self.offs)))
@@ -177,6 +192,10 @@ class _Windows:
                 pc[np.broadcast_to(b <= a, pc.shape)] = np.inf
             pc[~ok[rows]] = np.inf
             pc.transpose(0, 2, 1)[~ok[rows + 1]] = np.inf
+            if self.term is not None:
+                a, b = np.broadcast_arrays(cand[rows][:, :, None], cand[rows + 1][:, None, :])
+                finite = np.isfinite(pc)
+                pc[finite] += self.term.cost(a[finite], b[finite])
             self.pair[rows] = pc
         self.keys = keys.copy()
         return cand, self.pair
@@ -212,9 +231,10 @@ def _passes(
     step: int,
     max_passes: int,
     pins: tuple[int, ...] = (),
+    term: PairTerm | None = None,
 ):
     """Windowed DP passes with one window shape until the objective stops falling."""
-    windows = _Windows(costs, half_width, step, pins)
+    windows = _Windows(costs, half_width, step, pins, term)
     passes = 0
     for _ in range(max_passes):
         passes += 1
@@ -232,8 +252,10 @@ def refine(
     pins: tuple[int, ...] = (),
     coarse_reach: float = COARSE_REACH,
     steps_per_gap: int = 4,
+    term: PairTerm | None = None,
 ) -> tuple[np.ndarray, int, float]:
-    """Coarse, then fine, windowed DP passes; (keys, passes, objective); ``pins`` (among ``keys``) stay.
+    """Coarse, then fine, windowed DP passes; (keys, passes, objective); ``pins`` (among ``keys``) stay;
+    ``term`` adds its cost to every segment's.
 
     Coarse: every key may move ``+-coarse_reach`` average gaps (1.5) in steps of
     ``1/steps_per_gap`` of a gap (a quarter: about 13 candidates per key), which
@@ -244,16 +266,37 @@ def refine(
     keys = np.asarray(keys, dtype=np.intp)
     k = len(keys)
     total = float(costs.cost(keys[:-1], keys[1:]).sum()) if k > 1 else 0.0
+    if term is not None and k > 1:
+        total += float(term.cost(keys[:-1], keys[1:]).sum())
     if k < 3:
         return keys, 0, total
     gap = max(2, math.ceil((costs.n - 1) / (k - 1)))
     step = max(1, gap // steps_per_gap)
     reach = math.ceil(coarse_reach * gap / step)
-    keys, total, coarse = _passes(costs, keys, total, reach, step, max_passes, pins)
+    keys, total, coarse = _passes(costs, keys, total, reach, step, max_passes, pins, term)
     fine = 0
     if step > 1:
-        keys, total, fine = _passes(costs, keys, total, step, 1, max_passes, pins)
+        keys, total, fine = _passes(costs, keys, total, step, 1, max_passes, pins, term)
     return keys, coarse + fine, total
+
+
+class Refiner:
+    """near-optimal's slerp objective, and its windowed refinement with an extra segment cost in
+    it: how ``--contacts keep`` re-chooses near-optimal's keys with the slide in the objective
+    (``contact_keys.py``). ``pins`` stay where they are."""
+
+    def __init__(self, motion: AnyMotion, options: Options, pins: tuple[int, ...] = ()):
+        self.costs = SegmentCosts(reduced_positions(motion)[0])
+        self.max_passes = options.max_passes
+        self.pins = pins
+
+    def objective(self, keys: np.ndarray) -> float:
+        """The proxy of ``segments.py`` summed over the segments of ``keys``."""
+        return float(self.costs.cost(keys[:-1], keys[1:]).sum()) if len(keys) > 1 else 0.0
+
+    def refine(self, keys: np.ndarray, term: PairTerm) -> np.ndarray:
+        """``keys`` moved (coarse, then fine windows) to lower the objective plus ``term``."""
+        return refine(self.costs, keys, self.max_passes, self.pins, term=term)[0]
 
 
 def cumulative_density(costs: Costs, k: int) -> np.ndarray:
@@ -415,4 +458,5 @@ SPEC = MethodSpec(
     chooses_count=True,
     chooses_for_playback=True,
     takes_pins=True,
+    refiner=Refiner,
 )

@@ -1,0 +1,136 @@
+"""How much planted feet slide between two slerp keys: a segment cost for ``--contacts keep``.
+
+Between key-frames ``a < b`` the slerp reconstruction ``r(t)``, ``a <= t <= b``,
+depends on those two keys alone (``reconstruct.py``), and so does the
+horizontal speed of each contact point ``c`` along it,
+
+    v_c(t) = |h(r_c(t + 1) - r_c(t - 1))| fps / 2        for a < t < b,
+
+with one-sided differences at ``t = a`` and ``t = b`` (``h`` drops the up
+axis). The cost of the segment is the number of planted samples (``Contacts.planted``:
+contact frames where the original point stands still) that move faster than a
+limit ``s``,
+
+    slide(a, b) = sum_{t=a..b} w_t sum_c planted[t, c] [v_c(t) > s],   w_a = w_b = 1/2, else 1,
+
+each key's own sample shared between its two segments (the one-sided
+difference stands in for the central one across the key). Summed over the
+segments of a key set it counts the planted samples over the limit, so "the
+95th percentile of the planted speed is at most ``s``" is "the sum is at most
+5% of the planted samples". Segments that hold no planted sample cost 0 and
+are never played; the others are played once each (FK of the contact points'
+chains only) and remembered, so a search that revisits a pair pays nothing.
+
+Only slerp has this form: a Hermite segment's curve also depends on the
+tangents it shares with its neighbours.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from ..contacts import Contacts
+from ..motion import AnyMotion, MarkerMotion
+from ..rotations import slerp_between_keys
+
+FRAMES_PER_BATCH = 100_000  # frames played at once (memory: a few arrays of this many poses)
+
+
+class SlideCosts:
+    """:func:`cost` of segments for one motion, its contacts and a speed limit (file units per second)."""
+
+    def __init__(self, motion: AnyMotion, contacts: Contacts, limit: float):
+        self.motion = motion
+        # a skeleton is played on the contact points' chains only (a foot needs its leg, not its hands)
+        self.played = (
+            motion if isinstance(motion, MarkerMotion) else motion.chains_of(list(contacts.point_index))
+        )
+        self.contacts = contacts
+        self.limit = float(limit)
+        self.index = list(contacts.point_index)
+        self.planted = contacts.planted.astype(np.float64)
+        self._planted_before = np.concatenate([[0.0], np.cumsum(self.planted.sum(axis=1))])
+        self._known: dict[int, np.ndarray] = {}  # segment length -> cost by first frame (NaN: not yet)
+        self.frames_played = 0
+
+    @property
+    def samples(self) -> int:
+        """The planted samples, the total that the 5% is of."""
+        return int(self.planted.sum())
+
+    def cost(self, a: np.ndarray | int, b: np.ndarray | int) -> np.ndarray:
+        """``slide(a[i], b[i])`` for each pair (``a < b``), broadcasting."""
+        a, b = np.broadcast_arrays(np.asarray(a, dtype=np.intp), np.asarray(b, dtype=np.intp))
+        shape = a.shape
+        a, b = a.ravel(), b.ravel()
+        out = np.empty(len(a))
+        lengths = b - a
+        for length in np.unique(lengths):
+            at = lengths == length
+            table = self._known.get(int(length))
+            if table is None:
+                table = self._known[int(length)] = np.full(self.motion.n_frames, np.nan)
+            out[at] = table[a[at]]
+        todo = np.isnan(out)
+        if todo.any():
+            pairs = np.unique(np.stack([a[todo], b[todo]], axis=1), axis=0)
+            values = self._compute(pairs[:, 0], pairs[:, 1])
+            for (first, last), value in zip(pairs, values, strict=True):
+                self._known[int(last - first)][first] = value
+            out[todo] = [self._known[int(y - x)][x] for x, y in zip(a[todo], b[todo], strict=True)]
+        return out.reshape(shape)
+
+    def _compute(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        values = np.zeros(len(a))
+        busy = self._planted_before[b + 1] - self._planted_before[a] > 0  # planted samples inside
+        rows = np.flatnonzero(busy)
+        frames = np.cumsum(b[rows] - a[rows] + 1)
+        lo = 0
+        while lo < len(rows):  # batches of about FRAMES_PER_BATCH frames
+            base = frames[lo - 1] if lo else 0
+            hi = max(lo + 1, int(np.searchsorted(frames, base + FRAMES_PER_BATCH, side="right")))
+            part = rows[lo:hi]
+            values[part] = self._over_limit(a[part], b[part])
+            lo = hi
+        return values
+
+    def _over_limit(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """The planted samples over the limit, weighted as the module docs say, for each segment."""
+        lengths = b - a + 1
+        starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+        pair = np.repeat(np.arange(len(a)), lengths)
+        step = np.arange(int(lengths.sum())) - starts[pair]
+        frame = a[pair] + step
+        flat = np.delete(self._played(a, b, pair, step / (b - a)[pair]), self.contacts.up_axis, axis=-1)
+        self.frames_played += len(frame)
+        ends = starts + lengths - 1
+        diff = np.empty_like(flat)
+        diff[1:-1] = 0.5 * (flat[2:] - flat[:-2])
+        diff[starts] = flat[starts + 1] - flat[starts]
+        diff[ends] = flat[ends] - flat[ends - 1]
+        speed = np.linalg.norm(diff, axis=-1) * self.contacts.fps
+        weight = np.ones(len(frame))
+        weight[starts] = weight[ends] = 0.5
+        over = ((speed > self.limit) * self.planted[frame]).sum(axis=1) * weight
+        return np.bincount(pair, over, minlength=len(a))
+
+    def _played(self, a: np.ndarray, b: np.ndarray, pair: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """Contact points ``(F, C, 3)`` of the slerp between frames ``a[pair]`` and ``b[pair]`` at
+        fractions ``s`` (one entry per played frame)."""
+        m = self.played
+        w = s[:, None]
+        first, last = a[pair], b[pair]
+        if isinstance(m, MarkerMotion):
+            pos = m.positions[:, self.index]
+            return (1 - w[..., None]) * pos[first] + w[..., None] * pos[last]
+        # each pair a segment of slerp_between_keys (keys a0, b0, a1, b1, ...): its angle and
+        # flip once per pair, two sines per frame
+        ends = np.stack([a, b], axis=1).ravel()
+        rot = slerp_between_keys(m.rotations[ends], 2 * pair, s)
+        root = (1 - w) * m.root_translation[first] + w * m.root_translation[last]
+        trans = None
+        if m.translations is not None:
+            trans = (1 - w[..., None]) * m.translations[first] + w[..., None] * m.translations[last]
+        return replace(m, rotations=rot, root_translation=root, translations=trans).points()
