@@ -142,6 +142,15 @@ def test_contacts_keep_at_an_asked_count_keeps_the_count(walk):
     assert after is not None and after.speed_p95 <= 1.5 * after.original_speed_p95
 
 
+def test_contacts_keep_holds_under_an_error_budget(walk):
+    ev = keyposer.Evaluator(walk)
+    r = keyposer.extract(walk, "near-optimal", max_error="joint:30mm", contacts="keep")
+    assert ev.bounded(r.keyframes, ("joint",))[0] <= r.budget_search.limits[0]
+    after = ev.evaluate(r.keyframes).slide
+    assert after is not None and after.speed_p95 <= 1.5 * after.original_speed_p95
+    assert any(n.startswith("--contacts keep") for n in r.notes)
+
+
 def test_contacts_keep_adds_keys_to_methods_that_keep_their_own_rule(walk):
     ev = keyposer.Evaluator(walk)
     free = keyposer.extract(walk, "uniform", count=21)

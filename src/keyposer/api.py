@@ -14,7 +14,7 @@ import numpy as np
 from .errors import MotionFileError
 from .holds import find_holds
 from .methods import METHODS, Diagnostics, MethodSpec, Selection
-from .methods.contact_keys import keep_contacts
+from .methods.contact_keys import keep_contacts, keeps_feet
 from .methods.pinned import select_pinned
 from .metrics import Evaluator, Metrics
 from .motion import AnyMotion, MarkerMotion
@@ -76,9 +76,11 @@ def smallest_count_within(
     progress: bool = False,
     start: int | None = None,
     interpolation: str = "slerp",
+    keeps: Callable[[np.ndarray], bool] | None = None,
 ) -> tuple[Selection, list[tuple[int, tuple[float, ...]]], int]:
     """Fewest key-frames whose figures are all within ``limits`` (kind -> bound, measured units);
-    (the selection, each count tried with its figures, keys added at worst frames).
+    (the selection, each count tried with its figures, keys added at worst frames). ``keeps``:
+    what else keys with added frames must still do (``--contacts keep``: planted feet planted).
 
     The search runs on the worst ratio of figure to bound, ``max_i e_i(k) / b_i``, against 1.
 
@@ -169,6 +171,8 @@ def smallest_count_within(
             base = cache[start_at][0] if start_at in cache else select_at(start_at)
             fewer = len(cache[high][0].keyframes) - 1
             answer = _keys_added_at_worst_frames(base, fewer, kinds, bounds, evaluator, interpolation)
+            if answer is not None and keeps is not None and not keeps(answer.keyframes):
+                answer = None
             if answer is not None:
                 added = len(answer.keyframes) - len(base.keyframes)
     bar.close()
@@ -269,7 +273,7 @@ def extract(
     # one FK of the original for whatever measures it: the budget search, --contacts keep
     evaluator = Evaluator(motion) if request.max_error is not None or request.contacts == "keep" else None
     pins, pin_notes = _pins(motion, request)
-    contact_notes: list[str] = []
+    contact_notes: dict[tuple[int, ...], str] = {}  # what --contacts keep did, by the keys it gave
 
     def chosen(method: MethodSpec, count: int | None, options: Any) -> Selection:
         if pins:  # pinned keys: the method chooses around them (methods/pinned.py)
@@ -285,8 +289,13 @@ def extract(
                 (lambda k: chosen(method, k, options).keyframes) if count is None else None,
             )  # fmt: skip
             sel = Selection(keys, sel.diagnostics)
-            contact_notes.append(note)
+            contact_notes[tuple(sel.keyframes.tolist())] = note
         return sel
+
+    def feet_kept(keys: np.ndarray) -> bool:
+        return evaluator is None or keeps_feet(motion, keys, evaluator, request.interpolation)
+
+    keeps = feet_kept if request.contacts == "keep" else None
 
     start = time.perf_counter()
     search = None
@@ -300,12 +309,12 @@ def extract(
             stand_in = METHODS[spec.budget_stand_in]
             sel, _, _ = smallest_count_within(
                 lambda c: select(stand_in, c, stand_in.options()),
-                motion.n_frames, limits, evaluator, show, interpolation=request.interpolation,
+                motion.n_frames, limits, evaluator, show, interpolation=request.interpolation, keeps=keeps,
             )  # fmt: skip
             guess = len(sel.keyframes)
         sel, tried, added = smallest_count_within(
             lambda c: select(spec, c, request.options),
-            motion.n_frames, limits, evaluator, show, guess, request.interpolation,
+            motion.n_frames, limits, evaluator, show, guess, request.interpolation, keeps,
         )  # fmt: skip
         search = BudgetSearch(request.max_error, tuple(limits.values()), tuple(tried), added)
     else:
@@ -317,7 +326,12 @@ def extract(
         from .hermite import fit_tangents
 
         tangents = fit_tangents(motion, keys)
-    notes = ((note,) if note else ()) + pin_notes + tuple(contact_notes[-1:])
+    contact_note = contact_notes.get(tuple(keys.tolist()))
+    if contact_note is None and request.contacts == "keep":  # the budget search added keys after it
+        contact_note = (
+            "--contacts keep: planted feet kept planted (checked again after the keys the budget added)"
+        )
+    notes = ((note,) if note else ()) + pin_notes + ((contact_note,) if contact_note else ())
     return Result(request, keys, sel.diagnostics, seconds, search, notes, tangents)
 
 

@@ -79,6 +79,12 @@ class _Goal:
         return float(np.percentile(self.speeds(keys, interpolation)[self.planted], 95))
 
 
+def keeps_feet(motion: AnyMotion, keys: np.ndarray, evaluator: Evaluator, interpolation: str) -> bool:
+    """Whether ``keys`` played by ``interpolation`` meet the goal (the module docs)."""
+    goal = _Goal(motion, evaluator)
+    return not goal.planted.any() or goal.p95(np.asarray(keys), interpolation) <= goal.limit
+
+
 def keep_contacts(
     motion: AnyMotion,
     keyframes: np.ndarray,
