@@ -386,6 +386,23 @@ def bench_constraints() -> list[Table]:
         f"median {np.median(times):.0f}",
     )  # fmt: skip
 
+    slide_h = Table(
+        "Foot contacts under hermite (keys added where feet slide: no slide in the hermite objective)",
+        ["file", "keys", "keep: keys", "keys ratio", "keep p95 / orig", "<= 1.5x"],
+    )
+    for f in _gait_files():
+        m = _load(f)
+        ev = Evaluator(m)
+        base = keyposer.extract(m, "near-optimal", interpolation="hermite")
+        kept = keyposer.extract(m, "near-optimal", interpolation="hermite", contacts="keep")
+        mk = ev.evaluate(kept.keyframes, "hermite")
+        if mk.slide is None:
+            continue
+        r = mk.slide.speed_p95 / mk.slide.original_speed_p95
+        slide_h.add(
+            f.relative, base.count, kept.count, kept.count / base.count, r, "yes" if r <= 1.5 else "no"
+        )
+
     budgets = Table(
         "--max-error joint:E and angle:D (E, D: near-optimal's worst point and worst angle at 5% keys), "
         "near-optimal: the count found against the smallest count that meets it (a scan from 2 keys up)",
@@ -472,7 +489,7 @@ def bench_constraints() -> list[Table]:
             float(np.nanmean(ef.per_frame[inside])), float(np.nanmean(ek.per_frame[inside])),
             ef.mean_position_error, ek.mean_position_error,
         )  # fmt: skip
-    return [slide, budgets, pins, holds]
+    return [slide, slide_h, budgets, pins, holds]
 
 
 def bench_methods() -> list[Table]:

@@ -23,13 +23,11 @@ then at :data:`COUNT_STEPS` times it, and bisected below the first that meets
 both; if none does, the fewest that meet the goal).
 
 **More keys** (every other method and interpolation, and wherever the above
-falls short): each round plays the keys back, finds in every contact whose
-planted frames move faster than the original's by the largest margin
-
-    e(t) = max_p ( |h(dr_p/dt)| - |h(dx_p/dt)| )   over the contact's planted frames,
-
-and adds a key at the frame of the largest ``e``, in every offending contact at
-once, until the goal is met or every frame is a key.
+falls short): each round plays the keys back and counts, in every contact, its
+planted samples over ``s``; of those, all but 5% of the planted samples must
+go. The contacts with the most go first: each gets a key at the frame of its
+fastest sample over ``s``, until the contacts keyed hold as many as must go.
+Rounds repeat until the goal is met or every frame is a key.
 """
 
 from __future__ import annotations
@@ -67,7 +65,6 @@ class _Goal:
         self.contacts = evaluator.contacts
         self.planted = self.contacts.planted
         own = self.contacts.speeds(evaluator.points)
-        self.own = own
         self.limit = SLIDE_RATIO * float(np.percentile(own[self.planted], 95)) if self.planted.any() else 0.0
 
     def speeds(self, keys: np.ndarray, interpolation: str) -> np.ndarray:
@@ -206,27 +203,32 @@ def _add_keys(goal: _Goal, keys: np.ndarray, interpolation: str) -> tuple[np.nda
     """The module docs' second part: (keys, how many were added)."""
     n = goal.motion.n_frames
     planted = goal.planted
+    allowed = int(0.05 * planted.sum())  # planted samples that may be over the limit (the 95th percentile)
     added = 0
     while len(keys) < n:
         speed = goal.speeds(keys, interpolation)
         if np.percentile(speed[planted], 95) <= goal.limit:
             break
-        excess = np.where(planted, speed - goal.own, -np.inf).max(
-            axis=1
-        )  # (N,) worst contact point per frame
+        over = planted & (speed > goal.limit)
+        fastest = np.where(over, speed, -np.inf)
+        worst: list[tuple[int, int]] = []  # (samples over the limit, the frame of the fastest), per contact
+        for c, intervals in enumerate(goal.contacts.intervals):
+            for a, b in intervals:
+                count = int(over[a : b + 1, c].sum())
+                if count:
+                    worst.append((count, a + int(np.argmax(fastest[a : b + 1, c]))))
         is_key = np.zeros(n, dtype=bool)
         is_key[keys] = True
         new: set[int] = set()
-        for c, intervals in enumerate(goal.contacts.intervals):
-            for a, b in intervals:
-                if not planted[a : b + 1, c].any():
-                    continue
-                t = a + int(np.argmax(excess[a : b + 1]))
-                if not (np.isfinite(excess[t]) and excess[t] > 0):
-                    continue
-                # a key's own speed comes from its neighbours (central differences): key those
-                new.update(f for f in ((t,) if not is_key[t] else (t - 1, t + 1)) if 0 <= f < n)
-        new -= set(keys.tolist())
+        covered, needed = 0, max(1, int(over.sum()) - allowed)
+        for count, t in sorted(worst, reverse=True):
+            if covered >= needed:
+                break
+            # a key's own speed comes from its neighbours (central differences): key those
+            frames = [f for f in ((t,) if not is_key[t] else (t - 1, t + 1)) if 0 <= f < n and not is_key[f]]
+            if frames:
+                new.update(frames)
+                covered += count
         if not new:  # nothing left to gain where the feet are planted
             break
         keys = np.union1d(keys, sorted(new))
