@@ -50,6 +50,8 @@ ERROR_ALLOWANCE = 1.05  # own count: the mean error may be this much above the u
 
 
 class _Weighted:
+    """``lambda slide(a, b)``: the term the refinement adds to each segment's cost."""
+
     def __init__(self, costs: SlideCosts, weight: float):
         self.costs, self.weight = costs, weight
 
@@ -154,8 +156,8 @@ def _slide_in_objective(
             tried[k][0],
             bool(met_at),
             (
-                f"--contacts keep: the slide in the objective at {k} key-frames (the mean error of the "
-                f"method's own {k0} keys not reached up to {max(tried)})"
+                f"--contacts keep: the slide in the objective at {k} key-frames (a mean error within "
+                f"{ERROR_ALLOWANCE:g}x of the method's own {k0} keys' not reached up to {max(tried)} keys)"
             ),
         )
     while high - low > 1:
