@@ -47,6 +47,20 @@ def best_of(fn: Callable[[], object], repeat: int = 5, min_time: float = 0.0) ->
     return min(times)
 
 
+def interleaved_best_of(fns: list[Callable[[], object]], repeat: int = 5) -> list[float]:
+    """Best wall time of each of ``fns``, run in turn ``repeat`` times (after one warm-up each), so
+    that a noisy spell on a shared machine falls on all of them alike."""
+    for fn in fns:
+        fn()
+    best = [float("inf")] * len(fns)
+    for _ in range(repeat):
+        for i, fn in enumerate(fns):
+            t = time.perf_counter()
+            fn()
+            best[i] = min(best[i], time.perf_counter() - t)
+    return best
+
+
 class Table:
     def __init__(self, title: str, columns: list[str]):
         self.title, self.columns, self.rows = title, columns, []
@@ -456,6 +470,34 @@ def bench_constraints() -> list[Table]:
         g_near, g_exact = (float(np.exp(np.mean(np.log(r)))) for r in (near, exact))
         pins.add(f.relative, k, g_near, g_exact, g_near / g_exact, "yes" if g_near <= 1.05 else "no")
 
+    pins_all = Table(
+        "Pinned keys over the whole corpus: 5 random frames pinned at 5% keys (at least 8); "
+        "near-optimal's mean position error against optimal's unconstrained optimum at the same count "
+        "(geometric mean of 3 draws)",
+        ["file", "frames", "keys", "near-optimal pinned / optimal", "<= 1.05"],
+    )
+    ratios = []
+    for f in motion_files(data_dir()):
+        m = _load(f)
+        k = max(8, round(0.05 * m.n_frames))
+        if k + 5 >= m.n_frames:
+            continue
+        ev = Evaluator(m)
+        best = ev.mean_error(keyposer.extract(m, "optimal", count=k).keyframes)
+        draws = []
+        for _ in range(3):
+            keep = sorted(int(x) for x in rng.choice(np.arange(1, m.n_frames - 1), 5, replace=False))
+            draws.append(
+                ev.mean_error(keyposer.extract(m, "near-optimal", count=k, keep=keep).keyframes) / best
+            )
+        ratios.append(float(np.exp(np.mean(np.log(draws)))))
+        pins_all.add(f.relative, m.n_frames, k, ratios[-1], "yes" if ratios[-1] <= 1.05 else "no")
+    r = np.array(ratios)
+    pins_all.add(
+        f"**{int((r <= 1.05).sum())} of {len(r)} files within 1.05x**", "", "",
+        f"geometric mean {np.exp(np.log(r).mean()):.3f}", "",
+    )  # fmt: skip
+
     holds = Table(
         "Holds: near-optimal at 2% keys, without and with --holds keep (files with a still stretch); "
         "mean position error in file units",
@@ -489,7 +531,7 @@ def bench_constraints() -> list[Table]:
             float(np.nanmean(ef.per_frame[inside])), float(np.nanmean(ek.per_frame[inside])),
             ef.mean_position_error, ek.mean_position_error,
         )  # fmt: skip
-    return [slide, slide_h, budgets, pins, holds]
+    return [slide, slide_h, budgets, pins, pins_all, holds]
 
 
 def bench_methods() -> list[Table]:
@@ -518,7 +560,10 @@ def bench_methods() -> list[Table]:
     t.add("optimal, k = 5%", t_opt, "<= 1 s", verdict(t_opt / 1.0, t_opt <= 1.0))
     t.add("curve, k = 5%", t_curve, "<= 0.5 s", verdict(t_curve / 0.5, t_curve <= 0.5))
     t.add("kmeans, k = 5%", t_km, "-", "-")
-    t_near = best_of(sel(m5, "near-optimal", count=k5), repeat=3)
+    # slerp and hermite near-optimal in turn: their ratio is a target (issue 14)
+    t_near, t_herm = interleaved_best_of(
+        [sel(m5, "near-optimal", count=k5), sel(m5, "near-optimal", count=k5, interpolation="hermite")]
+    )
     t.add(
         "near-optimal, k = 5%",
         t_near,
@@ -541,7 +586,6 @@ def bench_methods() -> list[Table]:
     t_near_own = best_of(sel(m5, "near-optimal"), repeat=3)
     t.add("near-optimal, own count", t_near_own, "-", "-")
     # issue 14: choosing keys for hermite, within 3x of slerp's and linear in the length
-    t_herm = best_of(sel(m5, "near-optimal", count=k5, interpolation="hermite"), repeat=3)
     t.add(
         "near-optimal --interpolation hermite, k = 5%",
         t_herm,
