@@ -151,6 +151,14 @@ def test_contacts_keep_holds_under_an_error_budget(walk):
     assert any(n.startswith("--contacts keep") for n in r.notes)
 
 
+def test_contacts_keep_moves_optimals_keys_at_its_count(walk):
+    ev = keyposer.Evaluator(walk)
+    kept = keyposer.extract(walk, "optimal", count=21, contacts="keep")
+    assert kept.count == 21
+    after = ev.evaluate(kept.keyframes).slide
+    assert after is not None and after.speed_p95 <= 1.5 * after.original_speed_p95
+
+
 def test_contacts_keep_adds_keys_to_methods_that_keep_their_own_rule(walk):
     ev = keyposer.Evaluator(walk)
     free = keyposer.extract(walk, "uniform", count=21)

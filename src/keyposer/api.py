@@ -233,7 +233,8 @@ def extract(
             measured under it. The methods choose their keys by their own rules.
         keep: frames that must be keys (pinned); the method chooses the others around them.
         contacts: ``"keep"``: keys that keep planted feet planted, the slide in near-optimal's
-            objective under slerp, else keys added where feet slide (``methods/contact_keys.py``).
+            or optimal's objective under slerp, else keys added where feet slide
+            (``methods/contact_keys.py``).
         holds: ``"keep"`` pins both ends of every still stretch (``holds.py``).
         progress: show a bar on stderr while an error budget search runs (after 2 s).
 

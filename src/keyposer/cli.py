@@ -175,9 +175,9 @@ def request_options(fn: Callable[..., Any]) -> Callable[..., Any]:
         (
             "--contacts",
             "keys that keep planted feet planted (at most 1.5x the original's slide speed): near-optimal "
-            "puts the slide in its objective (with its own count: the fewest keys from it up whose error "
-            "stays within 5% of the unconstrained keys'); other methods and hermite get keys added where "
-            "feet slide.",
+            "and optimal put the slide in their objective (near-optimal's own count: the fewest keys from "
+            "it up whose error stays within 5% of the unconstrained keys'); other methods and hermite get "
+            "keys added where feet slide.",
         ),
         ("--holds", "a key at each end of every still stretch (0.3 s or more), so holds play back still."),
     ):

@@ -7,8 +7,9 @@ rotation space is a curved path for the foot. The goal: the 95th percentile of
 the reconstruction's planted speed (``contacts.py``) at most :data:`SLIDE_RATIO`
 times the original's own, ``s``.
 
-**The slide in the objective** (methods with a ``refiner``: `near-optimal`,
-under slerp). The keys are re-chosen by near-optimal's windowed refinement on
+**The slide in the objective** (methods with a ``refiner``: `near-optimal` and
+`optimal`, under slerp). The keys are re-chosen by near-optimal's windowed
+refinement on
 
     sum over segments of  cost(a, b) + lambda slide(a, b),
 

@@ -285,9 +285,9 @@ class Refiner:
     it: how ``--contacts keep`` re-chooses near-optimal's keys with the slide in the objective
     (``contact_keys.py``). ``pins`` stay where they are."""
 
-    def __init__(self, motion: AnyMotion, options: Options, pins: tuple[int, ...] = ()):
+    def __init__(self, motion: AnyMotion, pins: tuple[int, ...] = (), max_passes: int = 20):
         self.costs = SegmentCosts(reduced_positions(motion)[0])
-        self.max_passes = options.max_passes
+        self.max_passes = max_passes
         self.pins = pins
 
     def objective(self, keys: np.ndarray) -> float:
@@ -458,5 +458,5 @@ SPEC = MethodSpec(
     chooses_count=True,
     chooses_for_playback=True,
     takes_pins=True,
-    refiner=Refiner,
+    refiner=lambda motion, options, pins: Refiner(motion, pins, options.max_passes),
 )

@@ -16,6 +16,7 @@ while a segment four times the average length is still allowed anywhere.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -115,6 +116,14 @@ def select(
     return Selection(keys, OptimalDiagnostics(objective=total, max_gap=G))
 
 
+def _refiner(motion: AnyMotion, options: Options, pins: tuple[int, ...]) -> Any:
+    """``--contacts keep``: the exact programme has no room for the slide (its cost for every pair
+    of frames would be a playback each), so near-optimal's windows move these keys with it."""
+    from .near_optimal import Refiner
+
+    return Refiner(motion, pins)
+
+
 SPEC = MethodSpec(
     "optimal",
     "the exact optimum of the interpolation proxy (squared linear interpolation of positions; for hermite, "
@@ -124,4 +133,5 @@ SPEC = MethodSpec(
     chooses_for_playback=True,
     budget_stand_in="near-optimal",  # within 0.1% of optimal's objective: nearly the same count
     takes_pins=True,  # the exact optimum with the pins held
+    refiner=_refiner,
 )
