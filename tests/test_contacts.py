@@ -134,9 +134,11 @@ def test_contacts_keep_keeps_planted_feet_as_still_as_the_original(walk):
     assert kept.request.to_dict()["contacts"] == "keep"
 
 
-def test_contacts_keep_at_an_asked_count_keeps_the_count(walk):
+@pytest.mark.parametrize("method", ["near-optimal", "optimal"])
+def test_contacts_keep_at_an_asked_count_keeps_the_count(walk, method):
+    # optimal's exact programme has no room for the slide: near-optimal's windows move its keys
     ev = keyposer.Evaluator(walk)
-    kept = keyposer.extract(walk, "near-optimal", count=21, contacts="keep")
+    kept = keyposer.extract(walk, method, count=21, contacts="keep")
     assert kept.count == 21
     after = ev.evaluate(kept.keyframes).slide
     assert after is not None and after.speed_p95 <= 1.5 * after.original_speed_p95
@@ -149,14 +151,6 @@ def test_contacts_keep_holds_under_an_error_budget(walk):
     after = ev.evaluate(r.keyframes).slide
     assert after is not None and after.speed_p95 <= 1.5 * after.original_speed_p95
     assert any(n.startswith("--contacts keep") for n in r.notes)
-
-
-def test_contacts_keep_moves_optimals_keys_at_its_count(walk):
-    ev = keyposer.Evaluator(walk)
-    kept = keyposer.extract(walk, "optimal", count=21, contacts="keep")
-    assert kept.count == 21
-    after = ev.evaluate(kept.keyframes).slide
-    assert after is not None and after.speed_p95 <= 1.5 * after.original_speed_p95
 
 
 def test_contacts_keep_adds_keys_to_methods_that_keep_their_own_rule(walk):
