@@ -153,6 +153,17 @@ def test_contacts_keep_holds_under_an_error_budget(walk):
     assert any(n.startswith("--contacts keep") for n in r.notes)
 
 
+def test_contacts_keep_under_hermite_keeps_the_curves_feet_planted(walk):
+    ev = keyposer.Evaluator(walk)
+    free = keyposer.extract(walk, "near-optimal", interpolation="hermite")
+    kept = keyposer.extract(walk, "near-optimal", interpolation="hermite", contacts="keep")
+    before, after = ev.evaluate(free.keyframes, "hermite").slide, ev.evaluate(kept.keyframes, "hermite").slide
+    assert before is not None and after is not None
+    assert before.speed_p95 > 1.5 * before.original_speed_p95
+    assert after.speed_p95 <= 1.5 * after.original_speed_p95
+    assert kept.tangents is not None and len(kept.tangents) == kept.count
+
+
 def test_contacts_keep_adds_keys_to_methods_that_keep_their_own_rule(walk):
     ev = keyposer.Evaluator(walk)
     free = keyposer.extract(walk, "uniform", count=21)

@@ -23,10 +23,15 @@ keys from ``k0`` up that meet the goal *and* keep the mean position error within
 then at :data:`COUNT_STEPS` times it, and bisected below the first that meets
 both; if none does, the fewest that meet the goal).
 
-**More keys** (every other method and interpolation, and wherever the above
-falls short): each round plays the keys back and counts, in every contact, its
-planted samples over ``s``; of those, all but 5% of the planted samples must
-go. The contacts with the most go first: each gets a key at the frame of its
+**Under hermite** a segment's curve also depends on the tangents it shares
+with its neighbours, so the slide is no cost of its two keys. Keys are added
+(below) from two starts: the method's keys, and those keys moved by the slerp
+slide in the objective (``lambda`` = 16 times the proxy per planted sample, a
+stand-in for the curve's); the fewer keys are kept.
+
+**More keys** (every other method, and wherever the above falls short): each
+round plays the keys back and counts, in every contact, its planted samples
+over ``s``; of those, all but 5% of the planted samples must go. The contacts with the most go first: each gets a key at the frame of its
 fastest sample over ``s``, until the contacts keyed hold as many as must go.
 Rounds repeat until the goal is met or every frame is a key.
 """
@@ -109,6 +114,18 @@ def keep_contacts(
         keys, met, note = _slide_in_objective(goal, keys, refiner, select_at)
         if met:
             return keys, note
+    elif refiner is not None:  # hermite: two starts for the added keys, the fewer kept
+        slide = SlideCosts(goal.motion, goal.contacts, goal.limit)
+        weight = WEIGHTS[FIRST_WEIGHT] * refiner.objective(keys) / slide.samples
+        moved = refiner.refine(keys, _Weighted(slide, weight))
+        keys, added = _add_keys(goal, keys, interpolation)
+        from_moved, added_to_moved = _add_keys(goal, moved, interpolation)
+        if len(from_moved) < len(keys):
+            return from_moved, (
+                f"--contacts keep: the keys moved by the slerp slide in the objective, then "
+                f"{added_to_moved} key-frames added where planted feet slid"
+            )
+        return keys, f"--contacts keep: added {added} key-frames where planted feet slid"
     keys, added = _add_keys(goal, keys, interpolation)
     return keys, (
         note + "; then " if note else "--contacts keep: "
