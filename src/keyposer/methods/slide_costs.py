@@ -53,7 +53,6 @@ class SlideCosts:
         self.planted = contacts.planted.astype(np.float64)
         self._planted_before = np.concatenate([[0.0], np.cumsum(self.planted.sum(axis=1))])
         self._known: dict[int, np.ndarray] = {}  # segment length -> cost by first frame (NaN: not yet)
-        self.frames_played = 0
 
     @property
     def samples(self) -> int:
@@ -65,22 +64,27 @@ class SlideCosts:
         a, b = np.broadcast_arrays(np.asarray(a, dtype=np.intp), np.asarray(b, dtype=np.intp))
         shape = a.shape
         a, b = a.ravel(), b.ravel()
-        out = np.empty(len(a))
-        lengths = b - a
-        for length in np.unique(lengths):
-            at = lengths == length
-            table = self._known.get(int(length))
-            if table is None:
-                table = self._known[int(length)] = np.full(self.motion.n_frames, np.nan)
-            out[at] = table[a[at]]
+        out = self._remembered(a, b)
         todo = np.isnan(out)
-        if todo.any():
+        if todo.any():  # play each new pair once, remember it, read again
             pairs = np.unique(np.stack([a[todo], b[todo]], axis=1), axis=0)
             values = self._compute(pairs[:, 0], pairs[:, 1])
-            for (first, last), value in zip(pairs, values, strict=True):
-                self._known[int(last - first)][first] = value
-            out[todo] = [self._known[int(y - x)][x] for x, y in zip(a[todo], b[todo], strict=True)]
+            gaps = pairs[:, 1] - pairs[:, 0]
+            for gap in np.unique(gaps):
+                self._known[int(gap)][pairs[gaps == gap, 0]] = values[gaps == gap]
+            out[todo] = self._remembered(a[todo], b[todo])
         return out.reshape(shape)
+
+    def _remembered(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """The costs known so far of the pairs (NaN where not yet played)."""
+        out = np.empty(len(a))
+        gaps = b - a
+        for gap in np.unique(gaps):
+            at = gaps == gap
+            if int(gap) not in self._known:
+                self._known[int(gap)] = np.full(self.motion.n_frames, np.nan)
+            out[at] = self._known[int(gap)][a[at]]
+        return out
 
     def _compute(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         values = np.zeros(len(a))
@@ -104,7 +108,6 @@ class SlideCosts:
         step = np.arange(int(lengths.sum())) - starts[pair]
         frame = a[pair] + step
         flat = np.delete(self._played(a, b, pair, step / (b - a)[pair]), self.contacts.up_axis, axis=-1)
-        self.frames_played += len(frame)
         ends = starts + lengths - 1
         diff = np.empty_like(flat)
         diff[1:-1] = 0.5 * (flat[2:] - flat[:-2])
