@@ -27,7 +27,7 @@ import keyposer
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))  # the corpus helper
 from corpus import data_dir, motion_files
 from corpus_tables import CorpusTables, sections
-from keyposer.bench import markdown, run_corpus
+from keyposer.bench import geomean, markdown, run_corpus
 from keyposer.io.bvh import _MOTION_RE
 from keyposer.motion import Motion
 
@@ -467,7 +467,7 @@ def bench_constraints() -> list[Table]:
                 ev.mean_error(keyposer.extract(m, "near-optimal", count=k, keep=keep).keyframes) / best
             )
             exact.append(ev.mean_error(keyposer.extract(m, "optimal", count=k, keep=keep).keyframes) / best)
-        g_near, g_exact = (float(np.exp(np.mean(np.log(r)))) for r in (near, exact))
+        g_near, g_exact = geomean(near), geomean(exact)
         pins.add(f.relative, k, g_near, g_exact, g_near / g_exact, "yes" if g_near <= 1.05 else "no")
 
     pins_all = Table(
@@ -490,12 +490,12 @@ def bench_constraints() -> list[Table]:
             draws.append(
                 ev.mean_error(keyposer.extract(m, "near-optimal", count=k, keep=keep).keyframes) / best
             )
-        ratios.append(float(np.exp(np.mean(np.log(draws)))))
+        ratios.append(geomean(draws))
         pins_all.add(f.relative, m.n_frames, k, ratios[-1], "yes" if ratios[-1] <= 1.05 else "no")
     r = np.array(ratios)
     pins_all.add(
         f"**{int((r <= 1.05).sum())} of {len(r)} files within 1.05x**", "", "",
-        f"geometric mean {np.exp(np.log(r).mean()):.3f}", "",
+        f"geometric mean {geomean(r):.3f}", "",
     )  # fmt: skip
 
     holds = Table(

@@ -41,13 +41,13 @@ def test_subtree_sizes_and_slicing():
     assert np.allclose(sub.fk(), m.fk()[[0, 10, 29]])
 
 
-def test_the_chains_of_some_points_play_those_points_alone():
+def test_a_motion_at_some_points_alone_plays_those_points():
     from keyposer.synthetic import example_motion
 
     m = example_motion(seconds=1.0)
     index = [i for i, name in enumerate(m.point_names) if "foot" in name.lower() or "toe" in name.lower()]
     assert index
-    legs = m.chains_of(index)
+    legs = m.only_points(index)
     assert legs.n_joints < m.n_joints  # arms and head are not needed for the feet
     assert legs.point_names == [m.point_names[i] for i in index]
     assert np.allclose(legs.points(), m.points()[:, index], atol=1e-12)

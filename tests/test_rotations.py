@@ -57,8 +57,8 @@ def test_slerp_between_keys_agrees_with_slerp_frame_by_frame():
     q = sign_consistent(normalize(np.cumsum(rng.normal(size=(200, 6, 4)) * 0.2, axis=0)))
     q[50:60] = q[50]  # nearly equal keys: the normalised linear branch
     for keys in (np.array([0, 10, 55, 57, 199]), np.array([30]), np.array([5, 190]), np.arange(0, 200, 7)):
-        a, b, frac = interpolation_weights(keys, 200)
-        segment = np.clip(np.searchsorted(keys, np.arange(200), side="right") - 1, 0, max(len(keys) - 2, 0))
+        segment, frac = interpolation_weights(keys, 200)
+        a, b = keys[segment], keys[np.minimum(segment + 1, len(keys) - 1)]
         fast = slerp_between_keys(q[keys], segment, frac)
         ref = slerp(q[a], q[b], np.broadcast_to(frac[:, None], a.shape + (6,)))
         assert np.allclose(fast, ref, atol=1e-12)

@@ -14,7 +14,7 @@ import numpy as np
 from .errors import MotionFileError
 from .holds import find_holds
 from .methods import METHODS, Diagnostics, MethodSpec, Selection
-from .methods.contact_keys import keep_contacts, keeps_feet
+from .methods.contact_keys import ContactGoal, keep_contacts
 from .methods.pinned import select_pinned
 from .metrics import Evaluator, Metrics
 from .motion import AnyMotion, MarkerMotion
@@ -281,22 +281,23 @@ def extract(
             return select_pinned(method, motion, count, options, request.interpolation, pins)
         return method.select(motion, count, options, request.interpolation)
 
+    # --contacts keep: one goal for every selection (an error budget's counts share its slide costs)
+    goal = ContactGoal(motion, evaluator) if request.contacts == "keep" and evaluator is not None else None
+
     def select(method: MethodSpec, count: int | None, options: Any) -> Selection:
         sel = chosen(method, count, options)
-        if request.contacts == "keep" and evaluator is not None:  # keys that keep feet planted
+        if goal is not None:  # keys that keep feet planted
+            refiner = method.refiner
             keys, note = keep_contacts(
-                motion, sel.keyframes, evaluator, request.interpolation,
-                method.refiner(motion, options, pins) if method.refiner is not None else None,
+                goal, sel.keyframes, request.interpolation,
+                (lambda: refiner(motion, options, pins)) if refiner is not None else None,
                 (lambda k: chosen(method, k, options).keyframes) if count is None else None,
             )  # fmt: skip
             sel = Selection(keys, sel.diagnostics)
             contact_notes[tuple(sel.keyframes.tolist())] = note
         return sel
 
-    def feet_kept(keys: np.ndarray) -> bool:
-        return evaluator is None or keeps_feet(motion, keys, evaluator, request.interpolation)
-
-    keeps = feet_kept if request.contacts == "keep" else None
+    keeps = (lambda keys: goal.met(keys, request.interpolation)) if goal is not None else None
 
     start = time.perf_counter()
     search = None

@@ -267,6 +267,12 @@ class Motion(MotionFacts):
             for j, off in zip(self.point_joints, self.point_offsets, strict=True)
         ]
 
+    def _attachments(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each error point's joint and its offset in that joint's frame (default: the joint origins)."""
+        joints = np.arange(self.n_joints) if self.point_joints is None else self.point_joints
+        offsets = np.zeros((self.n_joints, 3)) if self.point_offsets is None else self.point_offsets
+        return joints, offsets
+
     def points(self) -> np.ndarray:
         """``(N, P, 3)`` positions of the points position errors are measured at."""
         if self.point_joints is None or self.point_offsets is None:
@@ -274,11 +280,10 @@ class Motion(MotionFacts):
         pts = _attached(*self.fk_global(), self.point_joints, self.point_offsets)
         return np.ascontiguousarray(pts.transpose(2, 1, 0))
 
-    def chains_of(self, index: list[int]) -> Motion:
-        """The motion of only the joints that carry the error points ``index`` and their ancestors,
-        measured at those points alone (its ``points()`` is ``points()[:, index]``, for less FK)."""
-        joints = np.arange(self.n_joints) if self.point_joints is None else self.point_joints
-        offsets = np.zeros((self.n_joints, 3)) if self.point_offsets is None else self.point_offsets
+    def only_points(self, index: list[int]) -> Motion:
+        """The motion measured at the error points ``index`` alone, with only the joints that carry
+        them and their ancestors (its ``points()`` is ``points()[:, index]``, for less FK)."""
+        joints, offsets = self._attachments()
         chain: set[int] = set()
         for k in joints[index]:
             while k >= 0 and k not in chain:
@@ -399,7 +404,7 @@ class Motion(MotionFacts):
         """``(J,)`` the total weight of the error points attached in each joint's subtree, itself
         included. By default every joint carries one point of weight 1, so this is
         :meth:`subtree_sizes`; ``--joints``/``--ignore-joints`` leave out and weigh points."""
-        joints = np.arange(self.n_joints) if self.point_joints is None else self.point_joints
+        joints = self._attachments()[0]
         weights = np.ones(len(joints)) if self.point_weights is None else self.point_weights
         return self._subtree_sums(np.bincount(joints, weights=weights, minlength=self.n_joints))
 
@@ -426,8 +431,7 @@ class Motion(MotionFacts):
     def with_error_points(self, keep: np.ndarray, weights: np.ndarray | None = None) -> Motion:
         """The same motion measured only at the error points ``keep`` (indices into ``point_names``),
         each counting by ``weights`` when given."""
-        joints = np.arange(self.n_joints) if self.point_joints is None else self.point_joints
-        offsets = np.zeros((self.n_joints, 3)) if self.point_offsets is None else self.point_offsets
+        joints, offsets = self._attachments()
         keep = np.asarray(keep, dtype=np.intp)
         return replace(
             self,
@@ -554,6 +558,10 @@ class MarkerMotion(MotionFacts):
             point_weights=None if weights is None else np.asarray(weights, dtype=np.float64),
             warnings=list(self.warnings),
         )
+
+    def only_points(self, index: list[int]) -> MarkerMotion:
+        """The markers ``index`` alone (as :meth:`Motion.only_points`)."""
+        return self.with_error_points(np.asarray(index, dtype=np.intp))
 
     def with_positions(self, positions: np.ndarray) -> MarkerMotion:
         """The same markers with new per-frame positions (all of them computed, none missing)."""

@@ -31,17 +31,15 @@ def check_keyframes(keyframes: np.ndarray | list[int], n_frames: int) -> np.ndar
     return keys
 
 
-def interpolation_weights(keys: np.ndarray, n_frames: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """For every frame: the key before, the key after, and the fraction between them."""
+def interpolation_weights(keys: np.ndarray, n_frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """For every frame: its segment ``s`` (it lies between ``keys[s]`` and ``keys[s + 1]``) and
+    the fraction of the way; frames before the first key or after the last hold it (0 or 1)."""
     t = np.arange(n_frames)
     seg = np.clip(np.searchsorted(keys, t, side="right") - 1, 0, max(len(keys) - 2, 0))
     a = keys[seg]
     b = keys[np.minimum(seg + 1, len(keys) - 1)]
     span = np.where(b > a, b - a, 1)
-    frac = np.clip((t - a) / span, 0.0, 1.0)  # holds outside the first/last key
-    before_first = t < keys[0]
-    b = np.where(before_first, a, b)
-    return a, b, frac
+    return seg, np.clip((t - a) / span, 0.0, 1.0)
 
 
 INTERPOLATIONS = ("slerp", "hermite")
@@ -78,20 +76,35 @@ def reconstruct(
         return reconstruct_hermite(motion, keys, tangents)
     if interpolation != "slerp":
         raise ValueError(f"unknown interpolation {interpolation!r}; choose from {', '.join(INTERPOLATIONS)}")
-    a, b, frac = interpolation_weights(keys, motion.n_frames)
-    if isinstance(motion, MarkerMotion):
-        w3 = frac[:, None, None]
-        return motion.with_positions((1 - w3) * motion.positions[a] + w3 * motion.positions[b])
-    segment = np.clip(
-        np.searchsorted(keys, np.arange(motion.n_frames), side="right") - 1, 0, max(len(keys) - 2, 0)
-    )
-    rot = slerp_between_keys(motion.rotations[keys], segment, frac)
+    rec = slerp_frames(motion, keys, *interpolation_weights(keys, motion.n_frames))
+    if isinstance(rec, MarkerMotion):
+        return rec
+    return rec.with_frames(rec.rotations, rec.root_translation, rec.translations)  # signs aligned in time
+
+
+def slerp_frames(motion: AnyMotion, keys: np.ndarray, segment: np.ndarray, frac: np.ndarray) -> AnyMotion:
+    """The frames slerp plays (rotations slerped, root, joint offsets and markers linear): frame
+    ``i`` lies ``frac[i]`` of the way from frame ``keys[segment[i]]`` to ``keys[segment[i] + 1]``.
+    Rotations come as slerp gives them: each segment takes the short way, so their signs are not
+    aligned from one segment to the next (:func:`reconstruct` aligns them, as a Motion stores them).
+
+    :func:`reconstruct` passes consecutive key-frames; ``methods/slide_costs.py`` passes pairs.
+    """
+    a = keys[segment]
+    b = keys[np.minimum(segment + 1, len(keys) - 1)]
     w = frac[:, None]
+    if isinstance(motion, MarkerMotion):
+        return motion.with_positions(
+            (1 - w[..., None]) * motion.positions[a] + w[..., None] * motion.positions[b]
+        )
+    rot = slerp_between_keys(motion.rotations[keys], segment, frac)
     root = (1 - w) * motion.root_translation[a] + w * motion.root_translation[b]
     trans = None
     if motion.translations is not None:
         trans = (1 - w[..., None]) * motion.translations[a] + w[..., None] * motion.translations[b]
-    return motion.with_frames(rot, root, trans)
+    return replace(
+        motion, rotations=rot, root_translation=root, translations=trans, warnings=list(motion.warnings)
+    )
 
 
 def double_rate(motion: AnyMotion) -> AnyMotion:

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -65,8 +66,9 @@ class _Weighted:
         return self.weight * self.costs.cost(a, b)
 
 
-class _Goal:
-    """The slide goal of one motion, and the played checks against it."""
+class ContactGoal:
+    """The slide goal of one motion and the played checks against it, made once for every
+    selection of a request (an error budget's counts share its segments' slide costs)."""
 
     def __init__(self, motion: AnyMotion, evaluator: Evaluator):
         self.motion, self.evaluator = motion, evaluator
@@ -74,6 +76,11 @@ class _Goal:
         self.planted = self.contacts.planted
         own = self.contacts.speeds(evaluator.points)
         self.limit = SLIDE_RATIO * float(np.percentile(own[self.planted], 95)) if self.planted.any() else 0.0
+
+    @cached_property
+    def slide(self) -> SlideCosts:
+        """The slerp segments' slide costs (``slide_costs.py``), each segment played once."""
+        return SlideCosts(self.motion, self.contacts, self.limit)
 
     def speeds(self, keys: np.ndarray, interpolation: str) -> np.ndarray:
         from ..reconstruct import reconstruct
@@ -83,41 +90,37 @@ class _Goal:
     def p95(self, keys: np.ndarray, interpolation: str) -> float:
         return float(np.percentile(self.speeds(keys, interpolation)[self.planted], 95))
 
-
-def keeps_feet(motion: AnyMotion, keys: np.ndarray, evaluator: Evaluator, interpolation: str) -> bool:
-    """Whether ``keys`` played by ``interpolation`` meet the goal (the module docs)."""
-    goal = _Goal(motion, evaluator)
-    return not goal.planted.any() or goal.p95(np.asarray(keys), interpolation) <= goal.limit
+    def met(self, keys: np.ndarray, interpolation: str) -> bool:
+        """Whether ``keys`` played by ``interpolation`` meet the goal (the module docs)."""
+        return not self.planted.any() or self.p95(np.asarray(keys), interpolation) <= self.limit
 
 
 def keep_contacts(
-    motion: AnyMotion,
+    goal: ContactGoal,
     keyframes: np.ndarray,
-    evaluator: Evaluator,
     interpolation: str,
-    refiner: Any = None,
+    make_refiner: Callable[[], Any] | None = None,
     select_at: Callable[[int], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, str]:
     """``keyframes`` re-chosen or added to as the module docs say; (keys, what was done).
 
-    ``refiner``: the method's (``MethodSpec.refiner``, built for this motion), or None;
+    ``make_refiner()``: the method's refiner (``MethodSpec.refiner``) for this motion, or None;
     ``select_at(k)``: the method's own keys at ``k`` (given only when it chose the count itself).
     """
     keys = np.unique(np.asarray(keyframes, dtype=np.intp))
-    goal = _Goal(motion, evaluator)
     if not goal.planted.any():
         return keys, "--contacts keep: no planted foot to keep"
-    if goal.p95(keys, interpolation) <= goal.limit:
+    if goal.met(keys, interpolation):
         return keys, "--contacts keep: planted feet already stay within the limit"
+    refiner = make_refiner() if make_refiner is not None else None
     note = ""
     if refiner is not None and interpolation == "slerp":
         keys, met, note = _slide_in_objective(goal, keys, refiner, select_at)
         if met:
             return keys, note
     elif refiner is not None:  # hermite: two starts for the added keys, the fewer kept
-        slide = SlideCosts(goal.motion, goal.contacts, goal.limit)
-        weight = WEIGHTS[FIRST_WEIGHT] * refiner.objective(keys) / slide.samples
-        moved = refiner.refine(keys, _Weighted(slide, weight))
+        weight = WEIGHTS[FIRST_WEIGHT] * refiner.objective(keys) / goal.slide.samples
+        moved = refiner.refine(keys, _Weighted(goal.slide, weight))
         keys, added = _add_keys(goal, keys, interpolation)
         from_moved, added_to_moved = _add_keys(goal, moved, interpolation)
         if len(from_moved) < len(keys):
@@ -133,10 +136,10 @@ def keep_contacts(
 
 
 def _slide_in_objective(
-    goal: _Goal, keys0: np.ndarray, refiner: Any, select_at: Callable[[int], np.ndarray] | None
+    goal: ContactGoal, keys0: np.ndarray, refiner: Any, select_at: Callable[[int], np.ndarray] | None
 ) -> tuple[np.ndarray, bool, str]:
     """The module docs' first part: (keys, goal met, what was done)."""
-    slide = SlideCosts(goal.motion, goal.contacts, goal.limit)
+    slide = goal.slide
     scale = refiner.objective(keys0) / slide.samples or 1.0
     k0 = len(keys0)
     start = [FIRST_WEIGHT]
@@ -192,7 +195,7 @@ def _slide_in_objective(
 
 
 def _lightest_weight(
-    goal: _Goal, slide: SlideCosts, refiner: Any, seed: np.ndarray, scale: float, first: int
+    goal: ContactGoal, slide: SlideCosts, refiner: Any, seed: np.ndarray, scale: float, first: int
 ) -> tuple[np.ndarray, int | None]:
     """The keys refined from ``seed`` with the smallest weight of :data:`WEIGHTS` (searched from
     index ``first``) that meets the goal, and that index; else the keys that slid least, and None."""
@@ -219,7 +222,7 @@ def _lightest_weight(
     return least[0], None
 
 
-def _add_keys(goal: _Goal, keys: np.ndarray, interpolation: str) -> tuple[np.ndarray, int]:
+def _add_keys(goal: ContactGoal, keys: np.ndarray, interpolation: str) -> tuple[np.ndarray, int]:
     """The module docs' second part: (keys, how many were added)."""
     n = goal.motion.n_frames
     planted = goal.planted

@@ -19,7 +19,7 @@ segments of a key set it counts the planted samples over the limit, so "the
 95th percentile of the planted speed is at most ``s``" is "the sum is at most
 5% of the planted samples". Segments that hold no planted sample cost 0 and
 are never played; the others are played once each (FK of the contact points'
-chains only) and remembered, so a search that revisits a pair pays nothing.
+points only) and remembered, so a search that revisits a pair pays nothing.
 
 Only slerp has this form: a Hermite segment's curve also depends on the
 tangents it shares with its neighbours.
@@ -27,13 +27,11 @@ tangents it shares with its neighbours.
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from ..contacts import Contacts
-from ..motion import AnyMotion, MarkerMotion
-from ..rotations import slerp_between_keys
+from ..motion import AnyMotion
+from ..reconstruct import slerp_frames
 
 FRAMES_PER_BATCH = 100_000  # frames played at once (memory: a few arrays of this many poses)
 
@@ -43,13 +41,10 @@ class SlideCosts:
 
     def __init__(self, motion: AnyMotion, contacts: Contacts, limit: float):
         self.motion = motion
-        # a skeleton is played on the contact points' chains only (a foot needs its leg, not its hands)
-        self.played = (
-            motion if isinstance(motion, MarkerMotion) else motion.chains_of(list(contacts.point_index))
-        )
+        # played at the contact points alone (a foot needs its leg, not its hands)
+        self.played = motion.only_points(list(contacts.point_index))
         self.contacts = contacts
         self.limit = float(limit)
-        self.index = list(contacts.point_index)
         self.planted = contacts.planted.astype(np.float64)
         self._planted_before = np.concatenate([[0.0], np.cumsum(self.planted.sum(axis=1))])
         self._known: dict[int, np.ndarray] = {}  # segment length -> cost by first frame (NaN: not yet)
@@ -121,19 +116,6 @@ class SlideCosts:
 
     def _played(self, a: np.ndarray, b: np.ndarray, pair: np.ndarray, s: np.ndarray) -> np.ndarray:
         """Contact points ``(F, C, 3)`` of the slerp between frames ``a[pair]`` and ``b[pair]`` at
-        fractions ``s`` (one entry per played frame)."""
-        m = self.played
-        w = s[:, None]
-        first, last = a[pair], b[pair]
-        if isinstance(m, MarkerMotion):
-            pos = m.positions[:, self.index]
-            return (1 - w[..., None]) * pos[first] + w[..., None] * pos[last]
-        # each pair a segment of slerp_between_keys (keys a0, b0, a1, b1, ...): its angle and
-        # flip once per pair, two sines per frame
-        ends = np.stack([a, b], axis=1).ravel()
-        rot = slerp_between_keys(m.rotations[ends], 2 * pair, s)
-        root = (1 - w) * m.root_translation[first] + w * m.root_translation[last]
-        trans = None
-        if m.translations is not None:
-            trans = (1 - w[..., None]) * m.translations[first] + w[..., None] * m.translations[last]
-        return replace(m, rotations=rot, root_translation=root, translations=trans).points()
+        fractions ``s`` (one entry per played frame): each pair a segment of ``slerp_frames``."""
+        ends = np.stack([a, b], axis=1).ravel()  # keys a0, b0, a1, b1, ...: pair i is segment 2i
+        return slerp_frames(self.played, ends, 2 * pair, s).points()
