@@ -123,6 +123,7 @@ def smooth_keys(motion, evaluator, label: str) -> list[dict[str, Any]]:
             hermite_time = min(hermite_time, chosen.seconds)
         slerp, hermite = evaluator.evaluate(keys, "slerp"), evaluator.evaluate(keys, "hermite")
         slerp2 = evaluator.evaluate(double, "slerp")
+        chosen_metrics = evaluator.evaluate(chosen.keyframes, "hermite")
         polished = {
             model: extract(motion, "near-optimal", count=len(keys), interpolation=model, options=POLISH)
             for model in ("slerp", "hermite")
@@ -137,7 +138,8 @@ def smooth_keys(motion, evaluator, label: str) -> list[dict[str, Any]]:
                 "slerp_2k": slerp2.mean_position_error / h,
                 "slerp_worst": slerp.max_frame_position_error / h,
                 "hermite_worst": hermite.max_frame_position_error / h,
-                "chosen": evaluator.evaluate(chosen.keyframes, "hermite").mean_position_error / h,
+                "chosen": chosen_metrics.mean_position_error / h,
+                "chosen_worst": chosen_metrics.max_frame_position_error / h,
                 "chosen_time_ratio": hermite_time / max(slerp_time, 1e-9),
                 "slerp_polished": evaluator.mean_error(polished["slerp"].keyframes) / h,
                 "slerp_polished_time_ratio": polished["slerp"].seconds / max(slerp_time, 1e-9),
@@ -286,10 +288,11 @@ def sections(report: BenchReport, tables: CorpusTables) -> str:
         )
         w(
             "| keys | files | hermite / slerp (slerp keys) | hermite / slerp (hermite keys) | hermite keys / slerp keys, "
-            "played by hermite | hermite worst frame below slerp's (slerp keys) | hermite(k) / slerp(2k) (hermite keys) | "
+            "played by hermite | hermite keys worse than slerp keys, played by hermite | hermite worst frame below "
+            "slerp's (slerp keys / hermite keys) | hermite(k) / slerp(2k) (hermite keys) | "
             "hermite(k) better than slerp(2k) | hermite selection time / slerp's (median) |\n"
         )
-        w("|---|---|---|---|---|---|---|---|---|\n")
+        w("|---|---|---|---|---|---|---|---|---|---|\n")
         for ratio in SMOOTH_RATIOS:
             rows = [r for r in tables.smooth if r["ratio"] == ratio and r["slerp"] > 0 and r["slerp_2k"] > 0]
             if not rows:
@@ -298,7 +301,9 @@ def sections(report: BenchReport, tables: CorpusTables) -> str:
                 f"| {ratio:.0%} | {len(rows)} | {geomean([r['hermite'] / r['slerp'] for r in rows]):.3f} | "
                 f"{geomean([max(r['chosen'], 1e-300) / r['slerp'] for r in rows]):.3f} | "
                 f"{geomean([max(r['chosen'], 1e-300) / max(r['hermite'], 1e-300) for r in rows]):.3f} | "
-                f"{np.mean([r['hermite_worst'] < r['slerp_worst'] for r in rows]):.0%} | "
+                f"{np.mean([r['chosen'] > r['hermite'] * (1 + 1e-9) for r in rows]):.0%} | "
+                f"{np.mean([r['hermite_worst'] < r['slerp_worst'] for r in rows]):.0%} / "
+                f"{np.mean([r['chosen_worst'] < r['slerp_worst'] for r in rows]):.0%} | "
                 f"{geomean([max(r['chosen'], 1e-300) / r['slerp_2k'] for r in rows]):.3f} | "
                 f"{np.mean([r['chosen'] < r['slerp_2k'] for r in rows]):.0%} | "
                 f"{np.median([r['chosen_time_ratio'] for r in rows]):.1f}x |\n"

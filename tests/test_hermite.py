@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import numpy as np
@@ -12,6 +13,7 @@ import keyposer
 from helpers import chain_motion
 from keyposer.cli import main
 from keyposer.hermite import channels, fit_tangents, play
+from keyposer.methods.hermite_segments import HermiteSegmentCosts
 
 
 def gltf_cubicspline(times, values, tangents, t):
@@ -133,8 +135,6 @@ def test_hermite_plays_optimal_keys_closer_than_slerp(data, rel):
 
 
 def test_the_hermite_segment_cost_is_the_best_free_tangent_cubic():
-    from keyposer.methods.hermite_segments import HermiteSegmentCosts
-
     rng = np.random.default_rng(7)
     costs = HermiteSegmentCosts(np.cumsum(rng.normal(size=(3000, 6)), axis=0))
     pairs = [(0, 2), (5, 9), (10, 40), (100, 101), (2500, 2620), (2900, 2999)]
@@ -169,7 +169,97 @@ def test_keys_chosen_for_hermite_play_at_least_as_well_as_keys_chosen_for_slerp(
         assert for_hermite.count == for_slerp.count
         played = ev.mean_error(for_hermite.keyframes, "hermite")
         assert played <= ev.mean_error(for_slerp.keyframes, "hermite") + 1e-12
-        assert for_hermite.diagnostics.kept is not None
     opt = keyposer.extract(m, "optimal", count=16, interpolation="hermite")
     near = keyposer.extract(m, "near-optimal", count=16, interpolation="hermite")
-    assert opt.diagnostics.objective <= near.diagnostics.objective + 1e-9  # the exact optimum of the proxy
+    free = HermiteSegmentCosts(m.selection_points().reshape(m.n_frames, -1))  # optimal's objective
+    keys = near.keyframes
+    assert opt.diagnostics.objective <= free.cost(keys[:-1], keys[1:]).sum() + 1e-9  # its exact optimum
+    # near-optimal refines the slerp keys on the shared-tangent cost: never above where it started
+    assert near.diagnostics.objective <= near.diagnostics.seed_objective
+
+
+def _one_tangent_per_key_brute(x: np.ndarray, keys: np.ndarray) -> float:
+    """The least-squares error of the cubic Hermite curve through ``x[keys]`` with one free tangent
+    (per frame) per key and dimension: the design matrix of every frame, solved by lstsq."""
+    k = len(keys)
+    rows, target = [], []
+    for j in range(k - 1):
+        a, b = keys[j], keys[j + 1]
+        for u in range(a + 1, b):
+            s, L = (u - a) / (b - a), b - a
+            row = np.zeros(k)
+            row[j], row[j + 1] = L * (s**3 - 2 * s**2 + s), L * (s**3 - s**2)
+            rows.append(row)
+            target.append(x[u] - (2 * s**3 - 3 * s**2 + 1) * x[a] - (3 * s**2 - 2 * s**3) * x[b])
+    if not rows:
+        return 0.0
+    design, target = np.array(rows), np.array(target)
+    coef = np.linalg.lstsq(design, target, rcond=None)[0]
+    return float(((target - design @ coef) ** 2).sum())
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_shared_tangent_cost_is_the_least_squares_curve_with_one_tangent_per_key(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(40, 300))
+    costs = HermiteSegmentCosts(np.cumsum(np.cumsum(rng.normal(size=(n, 5)), axis=0), axis=0))
+    inner = rng.choice(np.arange(1, n - 1), size=int(rng.integers(1, 12)), replace=False)
+    keys = np.unique(np.concatenate([[0, n - 1], inner, inner[:2] + 1]))  # some keys a frame apart
+    keys = keys[keys < n]
+    brute = _one_tangent_per_key_brute(costs.x, keys)
+    assert costs.shared_cost(keys) == pytest.approx(brute, rel=1e-7, abs=1e-9 * float((costs.x**2).sum()))
+    # never below the free-tangent lower bound
+    assert costs.shared_cost(keys) >= costs.cost(keys[:-1], keys[1:]).sum() - 1e-6 * max(brute, 1.0)
+
+
+def test_local_sums_keep_the_digits_a_long_motion_loses():
+    """On 20,000 frames the prefix sums of ``(u - c)^3 X`` about the motion's centre reach 1e15:
+    sums over each segment's own frames give its terms to 1e-9 where the global ones cannot."""
+    rng = np.random.default_rng(3)
+    costs = HermiteSegmentCosts(50 * np.sin(np.cumsum(rng.normal(scale=0.05, size=(20_000, 4)), axis=0)))
+    a = rng.integers(0, 19_900, 30)
+    b = a + rng.integers(2, 60, 30)
+    local = costs.terms(a[:, None], b[:, None], local=True)
+    assert np.abs(costs.terms(a, b).residual - local.residual[:, 0]).max() > 1e-3  # what the global sums lose
+    for j in range(30):
+        direct = costs.x[a[j] + 1 : b[j]]
+        s = (np.arange(a[j] + 1, b[j]) - a[j]) / (b[j] - a[j])
+        r = (
+            direct
+            - np.outer(2 * s**3 - 3 * s**2 + 1, costs.x[a[j]])
+            - np.outer(3 * s**2 - 2 * s**3, costs.x[b[j]])
+        )
+        assert local.residual[j, 0] == pytest.approx(float((r**2).sum()), rel=1e-9, abs=1e-9)
+        assert np.allclose(local.g1[j, 0], (s**3 - 2 * s**2 + s) @ r, rtol=1e-9, atol=1e-9)
+
+
+def test_the_shared_tangent_windows_return_the_exact_cost_of_their_keys_and_never_climb():
+    from keyposer.methods.shared_tangents import SharedTangentWindows, refine_shared
+
+    rng = np.random.default_rng(11)
+    n = 400
+    costs = HermiteSegmentCosts(np.cumsum(np.cumsum(rng.normal(size=(n, 6)), axis=0), axis=0))
+    keys = np.unique(np.concatenate([[0, n - 1], rng.choice(np.arange(1, n - 1), size=14, replace=False)]))
+    start = costs.shared_cost(keys)
+    pins = (int(keys[5]),)
+    windows = SharedTangentWindows(costs, half_width=3, step=2, pins=pins)
+    cost, tangents = windows.current(keys)
+    assert cost == pytest.approx(start, rel=1e-9)
+    # the tangents it finds play the curve whose error that is
+    played = 0.0
+    for j, (a, b) in enumerate(itertools.pairwise(keys)):
+        s = (np.arange(a + 1, b) - a) / (b - a)
+        curve = (
+            np.outer(2 * s**3 - 3 * s**2 + 1, costs.x[a])
+            + np.outer(3 * s**2 - 2 * s**3, costs.x[b])
+            + (b - a) * (np.outer(s**3 - 2 * s**2 + s, tangents[j]) + np.outer(s**3 - s**2, tangents[j + 1]))
+        )
+        played += float(((costs.x[a + 1 : b] - curve) ** 2).sum())
+    assert played == pytest.approx(start, rel=1e-7)
+    moved, total = windows.best(keys)
+    assert total == pytest.approx(costs.shared_cost(moved), rel=1e-9)
+    assert pins[0] in moved and moved[0] == 0 and moved[-1] == n - 1 and np.all(np.diff(moved) > 0)
+    refined, _, objective, start_again = refine_shared(costs, keys, max_passes=20, pins=pins)
+    assert start_again == pytest.approx(start, rel=1e-9)
+    assert objective == pytest.approx(costs.shared_cost(refined), rel=1e-9)
+    assert objective <= start and pins[0] in refined

@@ -75,24 +75,27 @@ def test_kernels_agree_on_a_real_motion(real_files):
 
 
 @pytest.mark.parametrize("seed", range(4))
-def test_hermite_pair_costs_broadcast_over_windows_agree_with_one_pair_at_a_time(seed):
-    """near-optimal's windowed programme calls the Hermite costs with ``a`` ``(R, W, 1)`` and ``b``
-    ``(R, 1, W)`` (each key's rows gathered once): the same costs as the reference, pair by pair."""
+def test_hermite_pair_terms_broadcast_over_windows_agree_with_one_pair_at_a_time(seed):
+    """The shared-tangent windows ask for the Hermite terms with ``a`` ``(R, W, 1)`` and ``b``
+    ``(R, 1, W)`` (each key's rows gathered once) from block sums: the same terms, and the same
+    free-tangent costs, as one pair at a time from the motion's own prefix sums."""
     from keyposer.methods.hermite_segments import HermiteSegmentCosts
-    from keyposer.methods.near_optimal import _Windows
 
     rng = np.random.default_rng(seed)
     n, d = int(rng.integers(60, 400)), int(rng.integers(1, 30))
     costs = HermiteSegmentCosts(np.cumsum(rng.normal(size=(n, d)), axis=0))
     keys = np.unique(np.concatenate([[0, n - 1], rng.choice(np.arange(1, n - 1), size=8, replace=False)]))
-    windows = _Windows(costs, half_width=int(rng.integers(1, 6)), step=int(rng.integers(1, 4)))
-    cand, pair = windows.pair_costs(keys)
-    _, ok = windows.candidates(keys)
-    rows = np.arange(len(cand) - 1)
-    ref = kernels.layer_costs_reference(costs, cand, rows)
-    ref[~ok[rows]] = np.inf  # the windows' own mask: ends and pins stay
-    ref.transpose(0, 2, 1)[~ok[rows + 1]] = np.inf
-    finite = np.isfinite(ref)
-    assert np.array_equal(finite, np.isfinite(pair))
-    scale = max(1.0, float(np.abs(ref[finite]).max()))
-    assert np.allclose(pair[finite], ref[finite], rtol=1e-9, atol=1e-10 * scale)
+    offs = int(rng.integers(1, 4)) * np.arange(-int(rng.integers(1, 6)), int(rng.integers(1, 6)) + 1)
+    cand, _ = kernels.window_candidates(keys, offs, n, np.array([], dtype=np.intp))
+    a, b = cand[:-1][:, :, None], cand[1:][:, None, :]
+    valid = np.broadcast_to(b > a, (len(cand) - 1, len(offs), len(offs)))
+    window = costs.terms(np.minimum(a, n - 2), np.maximum(b, np.minimum(a, n - 2) + 1), local=True)
+    fa, fb = np.broadcast_arrays(a, b)
+    one = costs.terms(fa[valid], fb[valid])
+    scale = max(1.0, float((costs.x**2).sum()))
+    for name in ("residual", "G11", "G12", "G22"):
+        got = np.broadcast_to(getattr(window, name), valid.shape)[valid]
+        assert np.allclose(got, getattr(one, name), rtol=1e-9, atol=1e-10 * scale), name
+    for name in ("g1", "g2"):
+        got = np.broadcast_to(getattr(window, name), valid.shape + (d,))[valid]
+        assert np.allclose(got, getattr(one, name), rtol=1e-8, atol=1e-9 * np.sqrt(scale)), name

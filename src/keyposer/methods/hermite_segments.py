@@ -21,9 +21,28 @@ played error at the same keys, and it ignores the quaternion renormalisation.
 It ranks key sets as the played error does where segments are long enough for
 their tangents to matter; ``docs/benchmarks.md`` measures the keys it chooses
 under the played model.
+
+**Shared tangents.** In tangents per frame (``m = L v``) a segment's error is a
+quadratic ``residual - 2 g1.v_a - 2 g2.v_b + G11|v_a|^2 + 2 G12 v_a.v_b + G22|v_b|^2``
+(:class:`SegmentTerms`), whose curvatures ``G`` are scalars, the same in every
+dimension. The played curve's error at keys ``k_0 < ... < k_K`` is the minimum of
+the sum of these over one ``v_j`` per key. Minimising the tangents out key by key
+keeps it exact: the best cost up to key ``j`` is ``alpha |v_j|^2 - 2 beta.v_j + gamma``,
+and adding the segment to key ``j + 1`` gives, with ``A = alpha + G11`` and
+``B = beta + g1``::
+
+    alpha' = G22 - G12^2 / A,   beta' = g2 - (G12 / A) B,   gamma' = gamma + residual - |B|^2 / A
+
+and at the last key ``cost = gamma - |beta|^2 / alpha``
+(:meth:`HermiteSegmentCosts.shared_cost`). This *is* the played model's own fit of
+the tangents, on the positions instead of the rotation channels; ``near-optimal``
+refines its keys on it (``shared_tangents.py``), the free-tangent ``cost`` being
+what the exact programme of ``optimal`` and the own count can afford.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -56,6 +75,55 @@ def _product_sum(p: np.ndarray, q: np.ndarray, sums: np.ndarray) -> np.ndarray:
     return sums @ coef
 
 
+def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.einsum("...d,...d->...", u, v)
+
+
+RIDGE = 1e-9  # added to the tangent's curvature: a key with no frame on either side has none
+
+
+@dataclass(frozen=True)
+class SegmentTerms:
+    """A segment's error as a quadratic in its end tangents ``m_a``, ``m_b`` (units of the
+    segment, or of a frame after :meth:`per_frame`)::
+
+        residual - 2 g1 . m_a - 2 g2 . m_b + G11 |m_a|^2 + 2 G12 m_a . m_b + G22 |m_b|^2
+    """
+
+    lengths: np.ndarray
+    residual: np.ndarray
+    g1: np.ndarray  # (..., D)
+    g2: np.ndarray
+    G11: np.ndarray
+    G12: np.ndarray
+    G22: np.ndarray
+
+    def per_frame(self) -> SegmentTerms:
+        """The same form in tangents per frame (``m = L v``): what two segments meeting at a key share."""
+        L = self.lengths.astype(np.float64)
+        Lv = L[..., None]
+        return SegmentTerms(
+            self.lengths,
+            self.residual,
+            self.g1 * Lv,
+            self.g2 * Lv,
+            self.G11 * L**2,
+            self.G12 * L**2,
+            self.G22 * L**2,
+        )
+
+
+@dataclass(frozen=True)
+class _Sums:
+    """Prefix sums over frames of ``(u - centre)^q X_u`` (``q = 0..3``) and of ``|X_u|^2``, read at
+    ``offset + u`` (``offset`` and ``centre`` broadcast against the frames asked for)."""
+
+    powers: list[np.ndarray]
+    squares: np.ndarray
+    offset: np.ndarray | int
+    centre: np.ndarray | float
+
+
 class HermiteSegmentCosts:
     """Costs of segments under the Hermite proxy (module docs), with ``SegmentCosts``'s interface.
 
@@ -78,11 +146,55 @@ class HermiteSegmentCosts:
         self.sq = np.einsum("nd,nd->n", x, x)
         self.prefix_sq = prefix_sums(self.sq)
         self.prefix_pow = [prefix_sums(x * (u**p)[:, None]) for p in range(4)]
+        self._sums = _Sums(self.prefix_pow, self.prefix_sq, 0, self.centre)
+        self._block_cache: dict[int, tuple[list[np.ndarray], np.ndarray]] = {}
 
-    def _moments(self, a: np.ndarray, b: np.ndarray, lengths: np.ndarray) -> list[np.ndarray]:
+    def _local_sums(self, a: np.ndarray, b: np.ndarray) -> _Sums:
+        """Prefix sums that each row of pairs (``a``, ``b`` of shape ``(R, ...)``) reads within one
+        block of frames, about the block's centre: on a long motion ``(u - c)^3`` about the motion's
+        centre reaches ``(N/2)^3``, and the difference of two such sums loses digits a short
+        segment's error cannot spare. Blocks of ``2 h`` frames start every ``h`` frames
+        (:meth:`_blocks`), so a row spanning at most ``h`` frames lies inside the block where it starts."""
+        rows = len(a)
+        lo = a.reshape(rows, -1).min(axis=1)
+        span = int((b.reshape(rows, -1).max(axis=1) - lo).max(initial=0)) + 1
+        # blocks already made serve any row that fits them; else the next power of two
+        half = min((h for h in self._block_cache if h >= span), default=1 << max(4, (span - 1).bit_length()))
+        powers, squares = self._blocks(half)
+        block = lo // half
+        lead = (1,) * (a.ndim - 1)
+        offset = (block * (2 * half + 1) - block * half).reshape(rows, *lead)
+        centre = (block * half + (2 * half - 1) / 2.0).reshape(rows, *lead)
+        return _Sums(powers, squares, offset, centre)
+
+    def _blocks(self, half: int) -> tuple[list[np.ndarray], np.ndarray]:
+        """Prefix sums of ``(u - c)^q X_u`` and ``|X_u|^2`` within each block of ``2 half`` frames
+        starting every ``half`` frames (``c`` the block's centre), one row of ``2 half + 1`` per block
+        (flattened), computed once for each ``half``."""
+        if half not in self._block_cache:
+            size = 2 * half
+            starts = np.arange(0, max(self.n, 1), half)
+            frames = np.minimum(starts[:, None] + np.arange(size), self.n - 1)  # (blocks, size)
+            u = (np.arange(size) - (size - 1) / 2.0)[:, None, None]
+            x = self.x[frames].transpose(1, 0, 2)  # (size, blocks, D): prefix_sums runs down the first axis
+            powers = [
+                prefix_sums((x * u**q).reshape(size, -1))
+                .reshape(size + 1, len(starts), -1)
+                .transpose(1, 0, 2)
+                for q in range(4)
+            ]
+            squares = prefix_sums(self.sq[frames].T).T  # (blocks, size + 1)
+            self._block_cache[half] = (
+                [np.ascontiguousarray(p).reshape(len(starts) * (size + 1), -1) for p in powers],
+                np.ascontiguousarray(squares).reshape(-1),
+            )
+        return self._block_cache[half]
+
+    def _moments(self, a: np.ndarray, b: np.ndarray, lengths: np.ndarray, sums: _Sums) -> list[np.ndarray]:
         """``sum_{a<u<b} s_u^p X_u`` for ``p = 0..3``, each of shape ``a.shape + (D,)`` (or broadcast)."""
-        raw = [self.prefix_pow[q][b] - self.prefix_pow[q][a + 1] for q in range(4)]  # sum (u - c)^q X_u
-        shift = (a - self.centre)[..., None]  # u - a = (u - c) - (a - c)
+        ia, ib = a + 1 + sums.offset, b + sums.offset
+        raw = [sums.powers[q][ib] - sums.powers[q][ia] for q in range(4)]  # sum (u - c)^q X_u
+        shift = np.asarray(a - sums.centre)[..., None]  # u - a = (u - c) - (a - c)
         L = np.maximum(lengths, 1).astype(np.float64)[..., None]
         out = []
         binom = [[1], [1, 1], [1, 2, 1], [1, 3, 3, 1]]
@@ -93,21 +205,20 @@ class HermiteSegmentCosts:
             out.append(acc / L**p)
         return out
 
-    def cost(self, a: np.ndarray | int, b: np.ndarray | int) -> np.ndarray:
-        """Cost of each segment ``(a, b)`` (``a < b``; broadcast, so that ``a`` of shape ``(R, W, 1)``
-        and ``b`` of shape ``(R, 1, W)`` give every pair of two windows while each key's rows are
-        gathered once), ``O(D)`` each from prefix sums."""
-        a = np.atleast_1d(np.asarray(a, dtype=np.intp))
-        b = np.atleast_1d(np.asarray(b, dtype=np.intp))
+    def terms(self, a: np.ndarray, b: np.ndarray, local: bool = False) -> SegmentTerms:
+        """The quadratic form in the two end tangents of each segment ``(a, b)`` (``a < b``,
+        broadcast: ``a`` of shape ``(R, W, 1)`` and ``b`` of shape ``(R, 1, W)`` give every pair of
+        two windows while each key's rows are gathered once), ``O(D)`` each from prefix sums;
+        ``local``: from sums over each row's own frames (:meth:`_local_sums`), the precise ones."""
+        a = np.asarray(a, dtype=np.intp)
+        b = np.asarray(b, dtype=np.intp)
+        prefix = self._local_sums(a, b) if local else self._sums
         lengths = b - a
         sums = _power_sums(np.maximum(lengths, 0).reshape(-1)).reshape(*lengths.shape, _DEG)
-        m = self._moments(a, b, lengths)
+        m = self._moments(a, b, lengths, prefix)
 
         def weighted(poly: np.ndarray) -> np.ndarray:  # sum_u poly(s_u) X_u
             return sum(c * m[p] for p, c in enumerate(poly) if c)
-
-        def dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-            return np.einsum("...d,...d->...", u, v)
 
         xa, xb = self.x[a], self.x[b]
         s00, s01, s11 = (
@@ -116,9 +227,9 @@ class HermiteSegmentCosts:
             _product_sum(_H01, _H01, sums),
         )
         w00, w01 = weighted(_H00), weighted(_H01)
-        interior = self.prefix_sq[b] - self.prefix_sq[a + 1]
-        sq_a, sq_b, ab = self.sq[a], self.sq[b], dot(xa, xb)
-        residual = interior - 2 * dot(w00, xa) - 2 * dot(w01, xb) + s00 * sq_a + 2 * s01 * ab + s11 * sq_b
+        interior = prefix.squares[b + prefix.offset] - prefix.squares[a + 1 + prefix.offset]
+        sq_a, sq_b, ab = self.sq[a], self.sq[b], _dot(xa, xb)
+        residual = interior - 2 * _dot(w00, xa) - 2 * _dot(w01, xb) + s00 * sq_a + 2 * s01 * ab + s11 * sq_b
         # g_i = sum h1i r_u = sum h1i X_u - X_a sum h1i h00 - X_b sum h1i h01
         g1 = (
             weighted(_H10)
@@ -130,16 +241,42 @@ class HermiteSegmentCosts:
             - _product_sum(_H11, _H00, sums)[..., None] * xa
             - _product_sum(_H11, _H01, sums)[..., None] * xb
         )
-        G11, G12, G22 = (
+        gram = (
             _product_sum(_H10, _H10, sums),
             _product_sum(_H10, _H11, sums),
             _product_sum(_H11, _H11, sums),
         )
-        det = G11 * G22 - G12 * G12
-        fits = lengths > 3  # up to two frames between the keys: the free tangents fit them exactly
+        return SegmentTerms(lengths, residual, g1, g2, *gram)
+
+    def cost(self, a: np.ndarray | int, b: np.ndarray | int) -> np.ndarray:
+        """Cost of each segment ``(a, b)`` with both end tangents free (broadcast as :meth:`terms`)."""
+        t = self.terms(np.atleast_1d(a), np.atleast_1d(b))
+        det = t.G11 * t.G22 - t.G12 * t.G12
+        fits = t.lengths > 3  # up to two frames between the keys: the free tangents fit them exactly
         safe = np.where(fits & (det > 0), det, 1.0)
-        explained = (G22 * dot(g1, g1) - 2 * G12 * dot(g1, g2) + G11 * dot(g2, g2)) / safe
-        return np.where(fits, np.maximum(residual - explained, 0.0), 0.0)
+        explained = (
+            t.G22 * _dot(t.g1, t.g1) - 2 * t.G12 * _dot(t.g1, t.g2) + t.G11 * _dot(t.g2, t.g2)
+        ) / safe
+        return np.where(fits, np.maximum(t.residual - explained, 0.0), 0.0)
+
+    def shared_cost(self, keys: np.ndarray) -> float:
+        """The total cost of ``keys`` with one tangent per key shared by its two segments
+        (module docs, "Shared tangents"): the readable reference of ``shared_tangents.py``."""
+        keys = np.asarray(keys, dtype=np.intp)
+        if len(keys) < 2:
+            return 0.0
+        alpha, beta, gamma = 0.0, np.zeros(self.x.shape[1]), 0.0  # nothing before the first key
+        starts, ends = keys[:-1, None], keys[1:, None]
+        for lo in range(0, len(starts), 256):  # a row per segment, 256 at a time
+            t = self.terms(starts[lo : lo + 256], ends[lo : lo + 256], local=True).per_frame()
+            for j in range(len(t.lengths)):
+                A, B = alpha + t.G11[j, 0] + RIDGE, beta + t.g1[j, 0]
+                alpha, beta, gamma = (
+                    t.G22[j, 0] - t.G12[j, 0] ** 2 / A,
+                    t.g2[j, 0] - (t.G12[j, 0] / A) * B,
+                    gamma + t.residual[j, 0] - B @ B / A,
+                )
+        return float(gamma - beta @ beta / (alpha + RIDGE))
 
     def frame_errors(self, a: int, b: int) -> np.ndarray:
         """Squared error of each frame ``a..b`` under the segment's best free-tangent curve."""

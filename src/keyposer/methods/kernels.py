@@ -10,6 +10,7 @@ how much quicker.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -62,6 +63,44 @@ def prefix_sums(a: np.ndarray) -> np.ndarray:
 
 
 # -- the pair costs of near-optimal's windowed programme ---------------------
+
+
+def passes_until_no_gain(
+    best: Callable[[np.ndarray], tuple[np.ndarray, float]], keys: np.ndarray, total: float, max_passes: int
+) -> tuple[np.ndarray, float, int]:
+    """Windowed passes (``best``: keys -> moved keys and their objective) while the objective falls;
+    (keys, objective, passes run)."""
+    passes = 0
+    for _ in range(max_passes):
+        passes += 1
+        new, new_total = best(keys)
+        if not new_total < total - 1e-12 * max(total, 1.0) or np.array_equal(new, keys):
+            break
+        keys, total = new, new_total
+    return keys, total, passes
+
+
+def backtrack(cand: np.ndarray, back: np.ndarray, final: np.ndarray) -> tuple[np.ndarray, float]:
+    """The keys of a windowed programme's best path: ``back[m, c]`` the candidate of key ``m`` before
+    candidate ``c`` of key ``m + 1``, ``final`` the total of each candidate of the last key."""
+    k = len(cand)
+    path = np.empty(k, dtype=np.intp)
+    path[-1] = int(np.argmin(final))
+    for m in range(k - 1, 0, -1):
+        path[m - 1] = back[m - 1, path[m]]
+    return cand[np.arange(k), path], float(final[path[-1]])
+
+
+def window_candidates(
+    keys: np.ndarray, offs: np.ndarray, n: int, pins: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(k, W)`` candidate frames ``keys + offs`` (clipped to the motion) and which are allowed:
+    inside the motion, the end frames and ``pins`` only where they are."""
+    cand = keys[:, None] + offs[None, :]
+    ok = (cand >= 1) & (cand <= n - 2)
+    ok[0] = ok[-1] = offs == 0
+    ok[np.isin(keys, pins)] = offs == 0
+    return np.clip(cand, 0, n - 1), ok
 
 
 def layer_costs_reference(

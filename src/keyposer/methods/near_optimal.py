@@ -29,6 +29,11 @@ cheaper than the windows and is run instead, on the full positions: there
 the result *is* `optimal`'s. The result is never worse than its seed on the objective (the
 seed lies inside every window).
 
+Under ``interpolation="hermite"`` the seed is the slerp proxy's keys at the
+same count, and the windows (a quarter gap in steps of an eighth, then single
+frames) run on the played curve's own objective, one tangent per key shared by
+its two segments (``hermite_segments.py``, ``shared_tangents.py``).
+
 With ``polish`` (off by default) the keys then move on the played error itself,
 the one keyposer reports (``played_polish.py``).
 
@@ -52,23 +57,24 @@ from ..motion import AnyMotion
 from .base import Diagnostics, MethodSpec, Selection
 from .curve import insertion_order
 from .hermite_segments import HermiteSegmentCosts
-from .kernels import layer_costs
+from .kernels import backtrack, layer_costs, passes_until_no_gain, window_candidates
 from .optimal import gap_bound, segment_costs, solve
 from .options import MethodOptions, integer, number, option
 from .played_polish import polish
 from .segments import SegmentCosts
-
-Costs = SegmentCosts | HermiteSegmentCosts
+from .shared_tangents import refine_shared
 
 DEFAULT_TOLERANCE = 0.01  # fraction of body height, RMS over points and frames
 PCA_KEEP = 1.0 - 1e-6  # variance kept by the projection
 LAYER_CHUNK = 512  # layers whose pair costs are held in memory at once
-HERMITE_LAYER_CHUNK = 32  # the Hermite costs hold a few (layers, W, W, D) arrays at once
 COARSE_REACH = 1.5  # average gaps a key may move in the coarse passes
 # Under hermite the refinement starts from the slerp proxy's keys (near where the curve wants
 # them: measured, the same played error as a density seed with 1.5-gap windows, in half the time)
-HERMITE_REACH = 0.25
+HERMITE_REACH = 0.25  # average gaps a key may move
 HERMITE_STEPS = 8  # steps per average gap of the Hermite refinement (slerp's: 4)
+# passes per stage of the Hermite refinement, at most: measured on a quarter of the corpus, passes
+# after the fourth lower the played error by 0.1-0.2% at 2% and 10% keys, in a third more time
+HERMITE_PASSES = 4
 EXACT_BUDGET = 2e7  # below this many k x N x G table entries the exact programme is the cheaper one
 
 
@@ -81,7 +87,7 @@ class Options(MethodOptions):
         "own count: fewest keys with RMS interpolation error at most this fraction of body height",
         number(0, 1, low_open=True),
     )
-    max_passes: int = option(20, "windowed passes per stage, at most", integer(1))
+    max_passes: int = option(20, "windowed passes per stage, at most (under hermite at most 4)", integer(1))
     polish: int = option(
         0,
         "sweeps of key moves judged by the played (reported) error after the proxy's refinement "
@@ -98,14 +104,11 @@ class NearOptimalDiagnostics(Diagnostics):
     rule: str | None = None  # the own-count rule, when it chose the count
     exact: bool | None = None  # the exact programme ran (a short motion)
     seed_objective: float | None = None
-    objective: float | None = None  # the interpolation proxy of segments.py, summed over segments
+    objective: float | None = (
+        None  # what the refinement lowers (slerp: segments.py summed; hermite: shared tangents)
+    )
     refine_passes: int | None = None
     keys_per_second: float | None = None
-    # hermite: the played (fitted-tangent) mean error of the Hermite proxy's keys and of the
-    # slerp proxy's at the same count, and which were kept
-    hermite_played_error: float | None = None
-    slerp_keys_played_error: float | None = None
-    kept: str | None = None
     polish_playbacks: int | None = None  # playbacks of the motion the played-error polish ran
 
 
@@ -151,7 +154,7 @@ class _Windows:
 
     def __init__(
         self,
-        costs: Costs,
+        costs: SegmentCosts,
         half_width: int,
         step: int = 1,
         pins: tuple[int, ...] = (),
@@ -164,16 +167,8 @@ class _Windows:
         self.pair = np.empty((0, len(self.offs), len(self.offs)))
         self.pins = np.asarray(pins, dtype=np.intp)
 
-    def candidates(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        n = self.costs.n
-        cand = keys[:, None] + self.offs[None, :]
-        ok = (cand >= 1) & (cand <= n - 2)
-        ok[0] = ok[-1] = self.offs == 0  # the end frames stay
-        ok[np.isin(keys, self.pins)] = self.offs == 0  # and so do pinned keys
-        return np.clip(cand, 0, n - 1), ok
-
     def pair_costs(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        cand, ok = self.candidates(keys)
+        cand, ok = window_candidates(keys, self.offs, self.costs.n, self.pins)
         k = len(keys)
         if self.keys is None or len(self.keys) != k or len(self.pair) != k - 1:
             todo = np.arange(k - 1)
@@ -181,15 +176,9 @@ class _Windows:
         else:
             moved = keys != self.keys
             todo = np.flatnonzero(moved[:-1] | moved[1:])
-        chunk = LAYER_CHUNK if isinstance(self.costs, SegmentCosts) else HERMITE_LAYER_CHUNK
-        for lo in range(0, len(todo), chunk):
-            rows = todo[lo : lo + chunk]
-            if isinstance(self.costs, SegmentCosts):  # the hand-expanded kernel of the slerp proxy
-                pc = layer_costs(self.costs, cand, rows)
-            else:  # the Hermite costs, broadcast over the two windows (each key's rows gathered once)
-                a, b = cand[rows][:, :, None], cand[rows + 1][:, None, :]
-                pc = self.costs.cost(a, np.maximum(b, a))
-                pc[np.broadcast_to(b <= a, pc.shape)] = np.inf
+        for lo in range(0, len(todo), LAYER_CHUNK):
+            rows = todo[lo : lo + LAYER_CHUNK]
+            pc = layer_costs(self.costs, cand, rows)  # the hand-expanded kernel of the slerp proxy
             pc[~ok[rows]] = np.inf
             pc.transpose(0, 2, 1)[~ok[rows + 1]] = np.inf
             if self.term is not None:
@@ -215,16 +204,11 @@ def windowed_dp(windows: _Windows, keys: np.ndarray) -> tuple[np.ndarray, float]
         i = tot.argmin(axis=0)
         back[m] = i
         best = tot[i, cols]
-    path = np.empty(k, dtype=np.intp)
-    path[-1] = int(np.argmin(best))
-    total = float(best[path[-1]])
-    for m in range(k - 1, 0, -1):
-        path[m - 1] = back[m - 1, path[m]]
-    return cand[np.arange(k), path], total
+    return backtrack(cand, back, best)
 
 
 def _passes(
-    costs: Costs,
+    costs: SegmentCosts,
     keys: np.ndarray,
     total: float,
     half_width: int,
@@ -235,18 +219,11 @@ def _passes(
 ):
     """Windowed DP passes with one window shape until the objective stops falling."""
     windows = _Windows(costs, half_width, step, pins, term)
-    passes = 0
-    for _ in range(max_passes):
-        passes += 1
-        new, new_total = windowed_dp(windows, keys)
-        if new_total >= total - 1e-12 * max(total, 1.0) or np.array_equal(new, keys):
-            break
-        keys, total = new, new_total
-    return keys, total, passes
+    return passes_until_no_gain(lambda keys: windowed_dp(windows, keys), keys, total, max_passes)
 
 
 def refine(
-    costs: Costs,
+    costs: SegmentCosts,
     keys: np.ndarray,
     max_passes: int = 20,
     pins: tuple[int, ...] = (),
@@ -299,24 +276,23 @@ class Refiner:
         return refine(self.costs, keys, self.max_passes, self.pins, term=term)[0]
 
 
-def cumulative_density(costs: Costs, k: int) -> np.ndarray:
+def cumulative_density(costs: SegmentCosts, k: int) -> np.ndarray:
     """``(N,)`` the cumulative key density of ``density_seed`` for ``k`` keys (trapezoids over frames)."""
     n = costs.n
     h = max(1, round((n - 1) / (k - 1) / 2))
     t = np.arange(n)
     local = costs.cost(np.clip(t - h, 0, n - 1), np.clip(t + h, 0, n - 1))
-    rho = local ** (0.2 if isinstance(costs, SegmentCosts) else 1.0 / 9.0)
+    rho = local**0.2
     rho += 1e-9 * rho.max() + 1e-300  # still stretches still get a few keys, evenly
     return np.concatenate([[0.0], np.cumsum(0.5 * (rho[1:] + rho[:-1]))])
 
 
-def density_seed(costs: Costs, k: int) -> np.ndarray:
+def density_seed(costs: SegmentCosts, k: int) -> np.ndarray:
     """``k`` keys spaced by the asymptotically optimal density of linear interpolation.
 
     A segment of length ``h`` around frame ``t`` costs about ``|x''(t)|^2 h^5``,
     so the total error for a key density ``rho`` is smallest with ``rho``
-    proportional to ``|x''|^(2/5)``. (Under the Hermite proxy a segment costs
-    about ``|x''''|^2 h^9``: ``rho`` is the cost's ninth root instead of its fifth.) ``|x''(t)|^2`` is read off the cost of the
+    proportional to ``|x''|^(2/5)``. ``|x''(t)|^2`` is read off the cost of the
     segment ``t - h .. t + h`` with ``h`` half an average gap (which smooths
     the noise of a second difference at the scale the keys can resolve); the
     keys are then the quantiles of the cumulative density. ``O(N D)``.
@@ -331,14 +307,16 @@ def density_seed(costs: Costs, k: int) -> np.ndarray:
     return keys.astype(np.intp)
 
 
-def own_count(costs: Costs, n_points: int, height: float, tolerance: float) -> tuple[int, list[int]]:
+def own_count(
+    costs: SegmentCosts | HermiteSegmentCosts, n_points: int, height: float, tolerance: float
+) -> tuple[int, list[int]]:
     """Fewest greedy keys whose RMS interpolation error is within ``tolerance * height``."""
     target = (tolerance * height) ** 2 * costs.n * n_points  # a total squared error
     order = insertion_order(costs, costs.n, stop_below=target)
     return len(order), order
 
 
-def pinned_seed(costs: Costs, k: int, pins: tuple[int, ...]) -> np.ndarray:
+def pinned_seed(costs: SegmentCosts, k: int, pins: tuple[int, ...]) -> np.ndarray:
     """``k`` keys holding ``pins``: the pins and the ends, the rest spread by the key density."""
     from .pinned import allocate
 
@@ -395,59 +373,52 @@ def _select(
         k = max(2, count)
     if pins:
         k = max(k, len(pins) + 2)
-    slerp_keys = None
-    if interpolation == "hermite":
-        # the slerp proxy's keys: the seed of the Hermite refinement, and the safeguard's other choice
-        # (unpolished: a polish judges keys by the played error of the model that plays them)
-        unpolished = replace(options, polish=0)
-        slerp_keys = _select(motion, k, unpolished, "slerp", pins, pts, reduced).keyframes
-        seed = slerp_keys
+    if isinstance(costs, HermiteSegmentCosts):
+        # the slerp proxy's keys at the same count (they sit near where the curve needs keys), then
+        # small moves on the played curve's own objective, one tangent per key (shared_tangents.py);
+        # unpolished: a polish judges keys by the played error of the model that plays them
+        seed = _select(motion, k, replace(options, polish=0), "slerp", pins, pts, reduced).keyframes
+        keys, passes, objective, diag.seed_objective = refine_shared(
+            costs, seed, min(options.max_passes, HERMITE_PASSES), pins, HERMITE_REACH, HERMITE_STEPS
+        )
+        diag.exact = False
     else:
         seed = pinned_seed(costs, k, pins) if pins else density_seed(costs, k)
-    diag.seed_objective = float(costs.cost(seed[:-1], seed[1:]).sum())
-    # A short motion: the exact programme is the cheaper one, and runs on the full
-    # positions, optimal's own objective. (4 (N-1)/(k-1) is a lower bound of
-    # optimal's gap bound G, which costs a greedy run to know.)
-    exact = None
-    # (the Hermite proxy has no fast table: its exact programme is left to `optimal`)
-    if interpolation == "slerp" and k >= 3 and k * n * 4 * (n - 1) / (k - 1) <= EXACT_BUDGET:
-        full = segment_costs(pts.reshape(n, -1), interpolation)
-        gap = gap_bound(full, k)
-        exact = (full, gap) if k * n * gap <= EXACT_BUDGET else None
-    if exact is not None:
-        keys, objective = solve(exact[0], k, max(exact[1], int(np.diff(seed).max())), pins)
-        passes, diag.exact = 0, True
-    else:
-        # from the slerp keys (near their place already): small moves in fine steps
-        reach, steps = (COARSE_REACH, 4) if slerp_keys is None else (HERMITE_REACH, HERMITE_STEPS)
-        keys, passes, objective = refine(costs, seed, options.max_passes, pins, reach, steps)
-        diag.exact = False
+        diag.seed_objective = float(costs.cost(seed[:-1], seed[1:]).sum())
+        keys, objective, passes = _slerp_keys(costs, seed, k, n, pts, options, pins, diag)
     diag.objective, diag.refine_passes = objective, passes
-    if slerp_keys is not None or options.polish:  # judged by the played error
+    if options.polish:  # judged by the played error
         # the error points are the selection points unless weights scale those
         evaluator = Evaluator(motion, points=pts if motion.point_weights is None else None)
-        if slerp_keys is not None:
-            keys = _better_played(evaluator, keys, slerp_keys, diag)
-        if options.polish:
-            keys, diag.polish_playbacks = polish(evaluator, keys, interpolation, options.polish, pins)
+        keys, diag.polish_playbacks = polish(evaluator, keys, interpolation, options.polish, pins)
     diag.keys_per_second = len(keys) / motion.duration if motion.duration > 0 else None
     return Selection(keys, diag)
 
 
-def _better_played(
-    evaluator: Evaluator, keys: np.ndarray, other: np.ndarray, diag: NearOptimalDiagnostics
-) -> np.ndarray:
-    """The Hermite proxy lets each segment choose its own tangents, the played curve shares them:
-    of its keys and the slerp proxy's (``other``) at the same count, those the played Hermite curve
-    follows better."""
-    mine, theirs = evaluator.mean_error(keys, "hermite"), evaluator.mean_error(other, "hermite")
-    diag.hermite_played_error = mine
-    diag.slerp_keys_played_error = theirs
-    if theirs < mine:
-        diag.kept = "the slerp proxy's keys (the played Hermite curve follows them better)"
-        return other
-    diag.kept = "the Hermite proxy's keys"
-    return keys
+def _slerp_keys(
+    costs: SegmentCosts,
+    seed: np.ndarray,
+    k: int,
+    n: int,
+    pts: np.ndarray,
+    options: Options,
+    pins: tuple[int, ...],
+    diag: NearOptimalDiagnostics,
+) -> tuple[np.ndarray, float, int]:
+    """The slerp proxy's keys from ``seed``: (keys, objective, passes)."""
+    # A short motion: the exact programme is the cheaper one, and runs on the full
+    # positions, optimal's own objective. (4 (N-1)/(k-1) is a lower bound of
+    # optimal's gap bound G, which costs a greedy run to know.)
+    if k >= 3 and k * n * 4 * (n - 1) / (k - 1) <= EXACT_BUDGET:
+        full = segment_costs(pts.reshape(n, -1), "slerp")
+        gap = gap_bound(full, k)
+        if k * n * gap <= EXACT_BUDGET:
+            keys, objective = solve(full, k, max(gap, int(np.diff(seed).max())), pins)
+            diag.exact = True
+            return keys, objective, 0
+    keys, passes, objective = refine(costs, seed, options.max_passes, pins)
+    diag.exact = False
+    return keys, objective, passes
 
 
 SPEC = MethodSpec(

@@ -1,0 +1,201 @@
+"""near-optimal's refinement under hermite: windowed programmes on the shared-tangent objective.
+
+The played Hermite curve has one tangent per key, shared by the two segments
+that meet there, so its error is no sum of segment costs: a segment's best
+tangent at its first key depends on the segment before. ``hermite_segments.py``
+("Shared tangents") writes that error as a recursion over the keys whose state
+at key ``j`` is the quadratic ``alpha |v|^2 - 2 beta . v + gamma`` in its tangent
+(``2 + D`` numbers). The windows are ``near_optimal``'s (every key may move
+within a window around where it is, all keys jointly); in place of min-plus over
+fixed pair costs, each candidate ``c`` of key ``j + 1`` keeps the state of the
+predecessor ``i`` whose path costs least with the tangent at ``c`` set to
+``v*_{j+1}``, the tangent the current keys have there::
+
+    cost(i -> c) = alpha' |v*|^2 - 2 beta' . v* + gamma'     (alpha', beta', gamma' of the recursion)
+
+and at the last key the tangent is minimised out. That choice is greedy (a path
+dearer at ``c`` might end cheaper), so the programme is not exact over its
+windows; measured against the choice with the tangent at ``c`` minimised out
+(``gamma' - |beta'|^2 / alpha'``), it gives a 3% lower played error at 2% keys, the same at 10%. What it
+returns is exact: a path's states are that path's own recursion, so its total is
+the shared cost of the keys it returns, and a pass is kept only if it lowers
+that total.
+
+The state-free parts of each pair (the residual, the curvatures ``G``, the
+dot products of ``g1`` and ``g2``, and the vectors themselves) are kept between
+passes, as ``near_optimal`` keeps its pair costs, and recomputed only next to
+a key that moved. They take ``(k - 1) W^2 (2 D + 7)`` numbers, a few times the
+prefix sums of the costs themselves.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .hermite_segments import RIDGE, HermiteSegmentCosts
+from .kernels import backtrack, passes_until_no_gain, window_candidates
+
+LAYER_CHUNK = 32  # layers whose terms are computed at once (a few (layers, W, W, D) arrays)
+
+
+class SharedTangentWindows:
+    """Candidate frames (``+-half_width`` steps of ``step`` frames around each key) and the terms of
+    their pairs, kept between passes."""
+
+    def __init__(
+        self, costs: HermiteSegmentCosts, half_width: int, step: int = 1, pins: tuple[int, ...] = ()
+    ):
+        self.costs = costs
+        self.offs = step * np.arange(-half_width, half_width + 1)
+        self.pins = np.asarray(pins, dtype=np.intp)
+        self.keys: np.ndarray | None = None
+
+    def _update(self, keys: np.ndarray) -> np.ndarray:
+        n, width, k, dims = self.costs.n, len(self.offs), len(keys), self.costs.x.shape[1]
+        cand, ok = window_candidates(keys, self.offs, n, self.pins)
+        if self.keys is None or len(self.keys) != k:
+            todo = np.arange(k - 1)
+            # [layer, i, c, 0 or 1]: g1 or g2 of the pair (cand[layer, i], cand[layer + 1, c])
+            self.g = np.empty((k - 1, width, width, 2, dims))
+            # [layer, term, i, c]: residual (inf where the pair is not allowed), G11 + ridge, G12, G22,
+            # g1.g1, 2 g1.g2, g2.g2
+            self.scalars = np.empty((k - 1, 7, width, width))
+        else:
+            moved = keys != self.keys
+            todo = np.flatnonzero(moved[:-1] | moved[1:])
+        for lo in range(0, len(todo), LAYER_CHUNK):
+            rows = todo[lo : lo + LAYER_CHUNK]
+            a, b = np.minimum(cand[rows], n - 2)[:, :, None], cand[rows + 1][:, None, :]
+            t = self.costs.terms(
+                a, np.maximum(b, a + 1), local=True
+            ).per_frame()  # pairs with b <= a are masked below
+            allowed = (
+                ok[rows][:, :, None]
+                & ok[rows + 1][:, None, :]
+                & (cand[rows + 1][:, None, :] > cand[rows][:, :, None])
+            )
+            self.g[rows, ..., 0, :] = t.g1
+            self.g[rows, ..., 1, :] = t.g2
+            s = self.scalars
+            s[rows, 0] = np.where(allowed, t.residual, np.inf)
+            s[rows, 1], s[rows, 2], s[rows, 3] = t.G11 + RIDGE, t.G12, t.G22
+            s[rows, 4] = np.einsum("...d,...d->...", t.g1, t.g1)
+            s[rows, 5] = 2 * np.einsum("...d,...d->...", t.g1, t.g2)
+            s[rows, 6] = np.einsum("...d,...d->...", t.g2, t.g2)
+        self.keys = keys.copy()
+        return cand
+
+    def current(self, keys: np.ndarray) -> tuple[float, np.ndarray]:
+        """The shared cost of ``keys`` themselves (each at offset 0) and their best tangents
+        ``(k, D)``, from the kept terms: the recursion of ``HermiteSegmentCosts.shared_cost``
+        along one path, then back: ``v_a = (B - G12 v_b) / A``."""
+        self._update(keys)
+        c = int(np.flatnonzero(self.offs == 0)[0])
+        residual, G11, G12, G22 = (self.scalars[:, t, c, c] for t in range(4))
+        g = self.g[:, c, c]
+        k = len(keys)
+        alpha, beta, gamma = 0.0, np.zeros(g.shape[-1]), 0.0
+        A, B = np.empty(k - 1), np.empty((k - 1, g.shape[-1]))
+        for m in range(k - 1):
+            A[m], B[m] = alpha + G11[m], beta + g[m, 0]
+            alpha, beta, gamma = (
+                G22[m] - G12[m] ** 2 / A[m],
+                g[m, 1] - (G12[m] / A[m]) * B[m],
+                gamma + residual[m] - B[m] @ B[m] / A[m],
+            )
+        tangents = np.empty((k, g.shape[-1]))
+        tangents[-1] = beta / (alpha + RIDGE)
+        for m in range(k - 2, -1, -1):
+            tangents[m] = (B[m] - G12[m] * tangents[m + 1]) / A[m]
+        return float(gamma - beta @ beta / (alpha + RIDGE)), tangents
+
+    def best(self, keys: np.ndarray) -> tuple[np.ndarray, float]:
+        """Keys within their windows by the greedy programme (module docs), and their shared cost."""
+        _, tangents = self.current(keys)
+        cand = self._update(keys)
+        k, width, dims = len(keys), len(self.offs), self.costs.x.shape[1]
+        cols = np.arange(width)
+        # g1 . v* and g2 . v* of every pair, v* the tangent of the key the pair ends at
+        g_v = np.einsum("micud,md->micu", self.g, tangents[1:])
+        v_sq = np.einsum("md,md->m", tangents[1:], tangents[1:])
+        alpha, beta, beta_sq = np.zeros(width), np.zeros((width, dims)), np.zeros(width)
+        gamma = np.where(self.offs == 0, 0.0, np.inf)  # the first key stays
+        back = np.empty((k - 1, width), dtype=np.intp)
+        # every (i, c) of a layer: alpha', |beta'|^2, gamma', G12 / A; in place, since at a few
+        # dozen numbers per array the time goes to making arrays, not to the arithmetic
+        step = np.empty((4, width, width))
+        alpha2, beta2_sq, gamma2, r = step
+        inv, b_sq, value = np.empty((3, width, width))
+        for m in range(k - 1):
+            residual, G11, G12, G22, g11, g12_twice, g22 = self.scalars[m]
+            g = self.g[m]
+            # 2 beta_i . g1 and 2 beta_i . g2 for every pair (i, c): one batched product
+            bg = np.matmul(g.reshape(width, 2 * width, dims), 2 * beta[:, :, None]).reshape(width, width, 2)
+            np.add(alpha[:, None], G11, out=inv)
+            np.reciprocal(inv, out=inv)  # 1 / A
+            np.multiply(G12, inv, out=r)
+            np.add(beta_sq[:, None], g11, out=b_sq)
+            b_sq += bg[..., 0]  # |beta + g1|^2
+            np.multiply(G12, r, out=alpha2)
+            np.subtract(G22, alpha2, out=alpha2)
+            np.multiply(r, b_sq, out=beta2_sq)  # |g2 - r (beta + g1)|^2 = g22 + r (r B^2 - 2 (beta.g2 + g12))
+            beta2_sq -= bg[..., 1]
+            beta2_sq -= g12_twice
+            beta2_sq *= r
+            beta2_sq += g22
+            np.multiply(b_sq, inv, out=gamma2)
+            np.subtract(residual, gamma2, out=gamma2)
+            gamma2 += gamma[:, None]
+            if m < k - 2:  # the path's cost with the tangent at c the current keys' v*
+                # beta' . v* = g2 . v* - r (beta . v* + g1 . v*)
+                np.add((beta @ tangents[m + 1])[:, None], g_v[m, ..., 0], out=value)
+                value *= r
+                np.subtract(g_v[m, ..., 1], value, out=value)
+                value *= -2.0
+                value += gamma2
+                value += alpha2 * v_sq[m]
+            else:  # the last key: its tangent minimised out
+                np.add(alpha2, RIDGE, out=value)
+                np.divide(beta2_sq, value, out=value)
+                np.subtract(gamma2, value, out=value)
+            i = value.argmin(axis=0)
+            back[m] = i
+            alpha, beta_sq, gamma, r_chosen = step.reshape(4, -1)[:, i * width + cols]
+            chosen = g[i, cols]  # (W, 2, D)
+            beta = chosen[:, 1] - r_chosen[:, None] * (beta[i] + chosen[:, 0])
+        return backtrack(cand, back, gamma - beta_sq / (alpha + RIDGE))
+
+
+def refine_shared(
+    costs: HermiteSegmentCosts,
+    keys: np.ndarray,
+    max_passes: int,
+    pins: tuple[int, ...] = (),
+    reach: float = 0.25,
+    steps_per_gap: int = 8,
+) -> tuple[np.ndarray, int, float, float]:
+    """Coarse, then fine, passes on the shared-tangent objective; (keys, passes, objective, the
+    objective of the keys given).
+
+    Coarse: every key may move ``+-reach`` average gaps in steps of ``1/steps_per_gap`` of a gap;
+    fine: ``+-`` half a step in single frames (a key a coarse step from its best place is at most
+    half a step from a grid point; measured, no worse than a whole step, in half the pairs). Each
+    stage runs until no pass lowers the objective; ``pins`` (among ``keys``) stay.
+    """
+    keys = np.asarray(keys, dtype=np.intp)
+    k = len(keys)
+    if k < 3:
+        total = costs.shared_cost(keys)
+        return keys, 0, total, total
+    gap = max(2, math.ceil((costs.n - 1) / (k - 1)))
+    step = max(1, gap // steps_per_gap)
+    coarse = SharedTangentWindows(costs, math.ceil(reach * gap / step), step, pins)
+    start = coarse.current(keys)[0]
+    keys, total, passes = passes_until_no_gain(coarse.best, keys, start, max_passes)
+    if step > 1:
+        fine = SharedTangentWindows(costs, math.ceil(step / 2), 1, pins)
+        keys, total, more = passes_until_no_gain(fine.best, keys, total, max_passes)
+        passes += more
+    return keys, passes, total, start
