@@ -290,7 +290,7 @@ def sections(report: BenchReport, tables: CorpusTables) -> str:
             "| keys | files | hermite / slerp (slerp keys) | hermite / slerp (hermite keys) | hermite keys / slerp keys, "
             "played by hermite | hermite keys worse than slerp keys, played by hermite | hermite worst frame below "
             "slerp's (slerp keys / hermite keys) | hermite(k) / slerp(2k) (hermite keys) | "
-            "hermite(k) better than slerp(2k) | hermite selection time / slerp's (median) |\n"
+            "hermite(k) better than slerp(2k) | hermite selection time / slerp's (median; files within 3x) |\n"
         )
         w("|---|---|---|---|---|---|---|---|---|---|\n")
         for ratio in SMOOTH_RATIOS:
@@ -306,7 +306,8 @@ def sections(report: BenchReport, tables: CorpusTables) -> str:
                 f"{np.mean([r['chosen_worst'] < r['slerp_worst'] for r in rows]):.0%} | "
                 f"{geomean([max(r['chosen'], 1e-300) / r['slerp_2k'] for r in rows]):.3f} | "
                 f"{np.mean([r['chosen'] < r['slerp_2k'] for r in rows]):.0%} | "
-                f"{np.median([r['chosen_time_ratio'] for r in rows]):.1f}x |\n"
+                f"{np.median([r['chosen_time_ratio'] for r in rows]):.1f}x; "
+                f"{np.mean([r['chosen_time_ratio'] <= 3 for r in rows]):.0%} |\n"
             )
         w(
             "\n`near-optimal --set polish=1` (one sweep of key moves judged by the played error, "

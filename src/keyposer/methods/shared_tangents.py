@@ -48,6 +48,7 @@ class SharedTangentWindows:
         self, costs: HermiteSegmentCosts, half_width: int, step: int = 1, pins: tuple[int, ...] = ()
     ):
         self.costs = costs
+        self.step = step
         self.offs = step * np.arange(-half_width, half_width + 1)
         self.pins = np.asarray(pins, dtype=np.intp)
         self.keys: np.ndarray | None = None
@@ -55,37 +56,63 @@ class SharedTangentWindows:
     def _update(self, keys: np.ndarray) -> np.ndarray:
         n, width, k, dims = self.costs.n, len(self.offs), len(keys), self.costs.x.shape[1]
         cand, ok = window_candidates(keys, self.offs, n, self.pins)
-        if self.keys is None or len(self.keys) != k:
-            todo = np.arange(k - 1)
+        shift = None if self.keys is None or len(self.keys) != k else keys - self.keys
+        if shift is None or np.any(shift % self.step):
             # [layer, i, c, 0 or 1]: g1 or g2 of the pair (cand[layer, i], cand[layer + 1, c])
             self.g = np.empty((k - 1, width, width, 2, dims))
             # [layer, term, i, c]: residual (inf where the pair is not allowed), G11 + ridge, G12, G22,
             # g1.g1, 2 g1.g2, g2.g2
             self.scalars = np.empty((k - 1, 7, width, width))
+            for lo in range(0, k - 1, LAYER_CHUNK):  # whole windows: each key's rows gathered once
+                rows = np.arange(lo, min(lo + LAYER_CHUNK, k - 1))
+                a, b = cand[rows][:, :, None], cand[rows + 1][:, None, :]
+                allowed = ok[rows][:, :, None] & ok[rows + 1][:, None, :] & (b > a)
+                self.g[rows], self.scalars[rows] = self._terms(a, b, allowed)
         else:
-            moved = keys != self.keys
-            todo = np.flatnonzero(moved[:-1] | moved[1:])
-        for lo in range(0, len(todo), LAYER_CHUNK):
-            rows = todo[lo : lo + LAYER_CHUNK]
-            a, b = np.minimum(cand[rows], n - 2)[:, :, None], cand[rows + 1][:, None, :]
-            t = self.costs.terms(
-                a, np.maximum(b, a + 1), local=True
-            ).per_frame()  # pairs with b <= a are masked below
-            allowed = (
-                ok[rows][:, :, None]
-                & ok[rows + 1][:, None, :]
-                & (cand[rows + 1][:, None, :] > cand[rows][:, :, None])
-            )
-            self.g[rows, ..., 0, :] = t.g1
-            self.g[rows, ..., 1, :] = t.g2
-            s = self.scalars
-            s[rows, 0] = np.where(allowed, t.residual, np.inf)
-            s[rows, 1], s[rows, 2], s[rows, 3] = t.G11 + RIDGE, t.G12, t.G22
-            s[rows, 4] = np.einsum("...d,...d->...", t.g1, t.g1)
-            s[rows, 5] = 2 * np.einsum("...d,...d->...", t.g1, t.g2)
-            s[rows, 6] = np.einsum("...d,...d->...", t.g2, t.g2)
+            # a key that moved by s steps still has most of its candidates: the pairs of both windows
+            # that were there before are moved over, only the new ones computed
+            todo = np.flatnonzero((shift[:-1] != 0) | (shift[1:] != 0))
+            steps = shift // self.step
+            src_i = np.arange(width) + steps[todo][:, None]  # (T, W): where candidate i was
+            src_c = np.arange(width) + steps[todo + 1][:, None]
+            i, c = np.clip(src_i, 0, width - 1)[:, :, None], np.clip(src_c, 0, width - 1)[:, None, :]
+            layer = todo[:, None, None]
+            self.g[todo] = self.g[layer, i, c]
+            self.scalars[todo] = self.scalars[
+                layer[:, None], np.arange(7)[:, None, None], i[:, None], c[:, None]
+            ]
+            had = ((src_i >= 0) & (src_i < width))[:, :, None] & ((src_c >= 0) & (src_c < width))[:, None, :]
+            t, i_new, c_new = np.nonzero(~had)
+            for lo in range(0, len(t), 1 << 12):  # one pair per row
+                rows, ii, cc = (
+                    todo[t[lo : lo + (1 << 12)]],
+                    i_new[lo : lo + (1 << 12)],
+                    c_new[lo : lo + (1 << 12)],
+                )
+                a, b = cand[rows, ii], cand[rows + 1, cc]
+                allowed = ok[rows, ii] & ok[rows + 1, cc] & (b > a)
+                g, values = self._terms(a[:, None], b[:, None], allowed[:, None])
+                self.g[rows, ii, cc], self.scalars[rows, :, ii, cc] = g[:, 0], values[:, :, 0]
         self.keys = keys.copy()
         return cand
+
+    def _terms(self, a: np.ndarray, b: np.ndarray, allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``g`` ``(R, M, 2, D)`` and the seven scalars ``(R, 7, M)`` (``self.scalars``' order) of the
+        pairs ``(a, b)`` (frames, ``(R, M)`` after broadcasting; each row of pairs read from one block)."""
+        n = self.costs.n
+        first = np.minimum(a, n - 2)
+        t = self.costs.terms(first, np.maximum(b, first + 1), local=True).per_frame()  # b <= a: masked
+        g = np.stack(np.broadcast_arrays(t.g1, t.g2), axis=-2)
+        values = np.broadcast_arrays(
+            np.where(allowed, t.residual, np.inf),
+            t.G11 + RIDGE,
+            t.G12,
+            t.G22,
+            np.einsum("...d,...d->...", t.g1, t.g1),
+            2 * np.einsum("...d,...d->...", t.g1, t.g2),
+            np.einsum("...d,...d->...", t.g2, t.g2),
+        )
+        return g, np.stack(values, axis=1)
 
     def current(self, keys: np.ndarray) -> tuple[float, np.ndarray]:
         """The shared cost of ``keys`` themselves (each at offset 0) and their best tangents
