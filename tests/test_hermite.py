@@ -243,8 +243,7 @@ def test_the_shared_tangent_windows_return_the_exact_cost_of_their_keys_and_neve
     start = costs.shared_cost(keys)
     pins = (int(keys[5]),)
     windows = SharedTangentWindows(costs, half_width=3, step=2, pins=pins)
-    path = windows.current(keys)
-    cost, tangents = path.cost, path.tangents
+    cost, tangents = windows.current(keys)
     assert cost == pytest.approx(start, rel=1e-9)
     # the tangents it finds play the curve whose error that is
     played = 0.0

@@ -16,10 +16,13 @@ predecessor ``i`` whose path costs least with the tangent at ``c`` set to
 and at the last key the tangent is minimised out. That choice is greedy (a path
 dearer at ``c`` might end cheaper), so the programme is not exact over its
 windows; measured against the choice with the tangent at ``c`` minimised out
-(``gamma' - |beta'|^2 / alpha'``), it gives a 3% lower played error at 2% keys, the same at 10%. What it
-returns is exact: a path's states are that path's own recursion, so its total is
-the shared cost of the keys it returns, and a pass is kept only if it lowers
-that total.
+(``gamma' - |beta'|^2 / alpha'``), it gives a 3% lower played error at 2% keys,
+the same at 10%. What it returns is exact: a path's states are that path's own
+recursion, so its total is the shared cost of the keys it returns, and a pass is
+kept only if it lowers that total. (Blocks of keys run side by side, each between
+the current keys' states from either end, took 27% less time on a 5,000-frame
+motion but a third more on the corpus's files, which have a few dozen keys:
+not kept.)
 
 The state-free parts of each pair (the residual, the curvatures ``G``, the
 dot products of ``g1`` and ``g2``, and the vectors themselves) are kept between
@@ -31,40 +34,13 @@ prefix sums of the costs themselves.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solveh_banded
 
 from .hermite_segments import RIDGE, HermiteSegmentCosts
-from .kernels import passes_until_no_gain, window_candidates
+from .kernels import backtrack, passes_until_no_gain, window_candidates
 
 LAYER_CHUNK = 32  # layers whose terms are computed at once (a few (layers, W, W, D) arrays)
-BLOCK = 16  # segments per block of the greedy programme (SharedTangentWindows.best)
-
-
-@dataclass
-class _States:
-    """The recursion's state at every key: ``alpha (k,)``, ``beta (k, D)``, ``gamma (k,)``."""
-
-    alpha: np.ndarray
-    beta: np.ndarray
-    gamma: np.ndarray
-
-    @classmethod
-    def of(cls, alpha: list[float], k: int, dims: int) -> _States:
-        return cls(np.array(alpha), np.zeros((k, dims)), np.zeros(k))
-
-
-@dataclass
-class _Path:
-    """The current keys, their shared cost and tangents, and the states from either end."""
-
-    keys: np.ndarray
-    cost: float
-    tangents: np.ndarray
-    forward: _States
-    backward: _States
 
 
 class SharedTangentWindows:
@@ -79,8 +55,6 @@ class SharedTangentWindows:
         self.offs = step * np.arange(-half_width, half_width + 1)
         self.pins = np.asarray(pins, dtype=np.intp)
         self.keys: np.ndarray | None = None
-        self._path: _Path | None = None
-        self._calls = 0
 
     def _update(self, keys: np.ndarray) -> np.ndarray:
         n, width, k, dims = self.costs.n, len(self.offs), len(keys), self.costs.x.shape[1]
@@ -143,123 +117,85 @@ class SharedTangentWindows:
         )
         return g, np.stack(values, axis=1)
 
-    def current(self, keys: np.ndarray) -> _Path:
-        """The shared cost of ``keys`` themselves (each at offset 0), their best tangents, and the
-        recursion's states from either end (the ``alpha, beta, gamma`` of module docs)."""
-        if self._path is not None and np.array_equal(self._path.keys, keys):
-            return self._path
+    def current(self, keys: np.ndarray) -> tuple[float, np.ndarray]:
+        """The shared cost of ``keys`` themselves (each at offset 0) and their best tangents
+        ``(k, D)``, from the kept terms: the recursion of ``HermiteSegmentCosts.shared_cost``
+        along one path, then back: ``v_a = (B - G12 v_b) / A``."""
         self._update(keys)
         c = int(np.flatnonzero(self.offs == 0)[0])
-        residual, G11, G12, G22 = (self.scalars[:, t, c, c] for t in range(4))  # G11 holds the ridge
-        g1, g2 = self.g[:, c, c, 0], self.g[:, c, c, 1]
+        residual, G11, G12, G22 = (self.scalars[:, t, c, c] for t in range(4))
+        g = self.g[:, c, c]
         k = len(keys)
-        # the curvatures first (scalars: a Python loop over floats), then beta, linear given them
-        fa, ba = [0.0] * k, [0.0] * k
-        g11, g12, g22 = G11.tolist(), G12.tolist(), G22.tolist()
+        alpha, beta, gamma = 0.0, np.zeros(g.shape[-1]), 0.0
+        A, B = np.empty(k - 1), np.empty((k - 1, g.shape[-1]))
         for m in range(k - 1):
-            fa[m + 1] = g22[m] - g12[m] ** 2 / (fa[m] + g11[m])
-        for m in range(k - 2, -1, -1):  # from the last key back: the same with the roles swapped
-            ba[m] = g11[m] - g12[m] ** 2 / (ba[m + 1] + g22[m])
-        forward, backward = _States.of(fa, k, g1.shape[-1]), _States.of(ba, k, g1.shape[-1])
-        A, A_back = forward.alpha[:-1] + G11, backward.alpha[1:] + G22
-        r, r_back = G12 / A, G12 / A_back
-        const, const_back = g2 - r[:, None] * g1, g1 - r_back[:, None] * g2
-        for m in range(k - 1):  # beta' = g2 - r (beta + g1)
-            np.subtract(const[m], r[m] * forward.beta[m], out=forward.beta[m + 1])
+            A[m], B[m] = alpha + G11[m], beta + g[m, 0]
+            alpha, beta, gamma = (
+                G22[m] - G12[m] ** 2 / A[m],
+                g[m, 1] - (G12[m] / A[m]) * B[m],
+                gamma + residual[m] - B[m] @ B[m] / A[m],
+            )
+        tangents = np.empty((k, g.shape[-1]))
+        tangents[-1] = beta / (alpha + RIDGE)
         for m in range(k - 2, -1, -1):
-            np.subtract(const_back[m], r_back[m] * backward.beta[m + 1], out=backward.beta[m])
-        B, B_back = forward.beta[:-1] + g1, backward.beta[1:] + g2
-        forward.gamma[1:] = np.cumsum(residual - np.einsum("md,md->m", B, B) / A)
-        backward.gamma[:-1] = np.cumsum((residual - np.einsum("md,md->m", B_back, B_back) / A_back)[::-1])[
-            ::-1
-        ]
-        # the tangents: the tridiagonal normal equations, one banded solve for every dimension
-        banded = np.zeros((2, k))
-        banded[0, :-1] += G11
-        banded[0, 1:] += G22
-        banded[0, -1] += RIDGE  # the other keys' is in G11
-        banded[1, :-1] = G12
-        rhs = np.zeros((k, g1.shape[-1]))
-        rhs[:-1] += g1
-        rhs[1:] += g2
-        tangents = solveh_banded(banded, rhs, lower=True)
-        last = forward.beta[-1]
-        cost = float(forward.gamma[-1] - last @ last / (forward.alpha[-1] + RIDGE))
-        self._path = _Path(keys.copy(), cost, tangents, forward, backward)
-        return self._path
+            tangents[m] = (B[m] - G12[m] * tangents[m + 1]) / A[m]
+        return float(gamma - beta @ beta / (alpha + RIDGE)), tangents
 
     def best(self, keys: np.ndarray) -> tuple[np.ndarray, float]:
-        """Keys within their windows by the greedy programme (module docs), and their shared cost.
-
-        The keys fall into blocks of ``BLOCK`` segments whose end keys stay (half a block further on
-        at every other call, so that they move next time); each block starts from the current keys'
-        state at its first key and ends with their state from the far end at its last, so all blocks
-        run at once, ``BLOCK`` steps of arrays ``(blocks, W, W)`` instead of one step per key."""
-        path = self.current(keys)
+        """Keys within their windows by the greedy programme (module docs), and their shared cost."""
+        _, tangents = self.current(keys)
         cand = self._update(keys)
         k, width, dims = len(keys), len(self.offs), self.costs.x.shape[1]
-        centre = int(np.flatnonzero(self.offs == 0)[0])
-        start = (self._calls % 2) * (BLOCK // 2) or BLOCK
-        self._calls += 1
-        bounds = np.unique(np.concatenate([[0, k - 1], np.arange(start, k - 1, BLOCK)]))
-        firsts, lasts = bounds[:-1], bounds[1:]
-        blocks, longest = len(firsts), int((lasts - firsts).max())
         cols = np.arange(width)
-        f, b = path.forward, path.backward
-        alpha = np.repeat(f.alpha[firsts][:, None], width, axis=1)
-        beta = np.repeat(f.beta[firsts][:, None, :], width, axis=1)
-        beta_sq = np.einsum("xwd,xwd->xw", beta, beta)
-        gamma = np.full((blocks, width), np.inf)
-        gamma[:, centre] = f.gamma[firsts]  # a block's first key stays
-        back = np.full((blocks, longest, width), centre, dtype=np.intp)
-        for t in range(longest):
-            m = np.minimum(firsts + t, k - 2)  # the layer of each block (a finished block idles)
-            running = (firsts + t < lasts)[:, None]
-            ends = (firsts + t + 1 == lasts)[:, None, None]
-            nxt = m + 1
-            residual, G11, G12, G22, g11, g12_twice, g22 = np.moveaxis(self.scalars[m], 1, 0)
-            g = self.g[m]  # (blocks, W, W, 2, D)
-            # 2 beta_i . g1 and 2 beta_i . g2 of every pair (i, c): one batched product
-            bg = np.matmul(g.reshape(blocks, width, 2 * width, dims), 2 * beta[..., None])
-            bg = bg.reshape(blocks, width, width, 2)
-            inv = 1.0 / (alpha[:, :, None] + G11)
-            r = G12 * inv
-            b_sq = beta_sq[:, :, None] + g11 + bg[..., 0]  # |beta + g1|^2
-            alpha2 = G22 - G12 * r
-            beta2_sq = g22 + r * (r * b_sq - bg[..., 1] - g12_twice)  # |g2 - r (beta + g1)|^2
-            gamma2 = gamma[:, :, None] + residual - b_sq * inv
-            # a key inside a block: the cost with its tangent at the current keys' v*; a block's last
-            # key: the state from the far end added and the tangent minimised out
-            u = np.where(ends[:, 0], b.beta[nxt], path.tangents[nxt])  # (blocks, D)
-            u_sq = np.einsum("xd,xd->x", u, u)[:, None, None]
-            g_u = np.einsum("xicud,xd->xicu", g, u)
-            beta2_u = g_u[..., 1] - r * (np.einsum("xwd,xd->xw", beta, u)[:, :, None] + g_u[..., 0])
-            inside = gamma2 - 2 * beta2_u + alpha2 * u_sq
-            last = gamma2 + b.gamma[nxt][:, None, None]
-            last = last - (beta2_sq + 2 * beta2_u + u_sq) / (alpha2 + b.alpha[nxt][:, None, None] + RIDGE)
-            last[:, :, self.offs != 0] = np.inf  # and stays
-            i = np.where(running, np.where(ends, last, inside).argmin(axis=1), centre)
-            back[:, t] = i
-            flat = i * width + cols
-            step = np.stack([alpha2, beta2_sq, gamma2, r]).reshape(4, blocks, -1)
-            alpha_c, beta_sq_c, gamma_c, r_c = np.take_along_axis(step, flat[None], axis=2)
-            chosen = np.take_along_axis(
-                g.reshape(blocks, width * width, 2, dims), flat[..., None, None], axis=1
-            )  # (blocks, W, 2, D)
-            beta_i = np.take_along_axis(beta, i[..., None], axis=1)
-            new_beta = chosen[..., 1, :] - r_c[..., None] * (beta_i + chosen[..., 0, :])
-            alpha = np.where(running, alpha_c, alpha)
-            beta_sq = np.where(running, beta_sq_c, beta_sq)
-            gamma = np.where(running, gamma_c, gamma)
-            beta = np.where(running[..., None], new_beta, beta)
-        moved = keys.copy()
-        j = np.full(blocks, centre)
-        rows = np.arange(blocks)
-        for t in range(longest - 1, 0, -1):  # back from each block's last key (at the centre)
-            j = back[rows, t, j]
-            inside = firsts + t < lasts
-            moved[firsts[inside] + t] = cand[firsts[inside] + t, j[inside]]
-        return moved, self.current(moved).cost
+        # g1 . v* and g2 . v* of every pair, v* the tangent of the key the pair ends at
+        g_v = np.einsum("micud,md->micu", self.g, tangents[1:])
+        v_sq = np.einsum("md,md->m", tangents[1:], tangents[1:])
+        alpha, beta, beta_sq = np.zeros(width), np.zeros((width, dims)), np.zeros(width)
+        gamma = np.where(self.offs == 0, 0.0, np.inf)  # the first key stays
+        back = np.empty((k - 1, width), dtype=np.intp)
+        # every (i, c) of a layer: alpha', |beta'|^2, gamma', G12 / A; in place, since at a few
+        # dozen numbers per array the time goes to making arrays, not to the arithmetic
+        step = np.empty((4, width, width))
+        alpha2, beta2_sq, gamma2, r = step
+        inv, b_sq, value = np.empty((3, width, width))
+        for m in range(k - 1):
+            residual, G11, G12, G22, g11, g12_twice, g22 = self.scalars[m]
+            g = self.g[m]
+            # 2 beta_i . g1 and 2 beta_i . g2 for every pair (i, c): one batched product
+            bg = np.matmul(g.reshape(width, 2 * width, dims), 2 * beta[:, :, None]).reshape(width, width, 2)
+            np.add(alpha[:, None], G11, out=inv)
+            np.reciprocal(inv, out=inv)  # 1 / A
+            np.multiply(G12, inv, out=r)
+            np.add(beta_sq[:, None], g11, out=b_sq)
+            b_sq += bg[..., 0]  # |beta + g1|^2
+            np.multiply(G12, r, out=alpha2)
+            np.subtract(G22, alpha2, out=alpha2)
+            np.multiply(r, b_sq, out=beta2_sq)  # |g2 - r (beta + g1)|^2 = g22 + r (r B^2 - 2 (beta.g2 + g12))
+            beta2_sq -= bg[..., 1]
+            beta2_sq -= g12_twice
+            beta2_sq *= r
+            beta2_sq += g22
+            np.multiply(b_sq, inv, out=gamma2)
+            np.subtract(residual, gamma2, out=gamma2)
+            gamma2 += gamma[:, None]
+            if m < k - 2:  # the path's cost with the tangent at c the current keys' v*
+                # beta' . v* = g2 . v* - r (beta . v* + g1 . v*)
+                np.add((beta @ tangents[m + 1])[:, None], g_v[m, ..., 0], out=value)
+                value *= r
+                np.subtract(g_v[m, ..., 1], value, out=value)
+                value *= -2.0
+                value += gamma2
+                value += alpha2 * v_sq[m]
+            else:  # the last key: its tangent minimised out
+                np.add(alpha2, RIDGE, out=value)
+                np.divide(beta2_sq, value, out=value)
+                np.subtract(gamma2, value, out=value)
+            i = value.argmin(axis=0)
+            back[m] = i
+            alpha, beta_sq, gamma, r_chosen = step.reshape(4, -1)[:, i * width + cols]
+            chosen = g[i, cols]  # (W, 2, D)
+            beta = chosen[:, 1] - r_chosen[:, None] * (beta[i] + chosen[:, 0])
+        return backtrack(cand, back, gamma - beta_sq / (alpha + RIDGE))
 
 
 def refine_shared(
@@ -286,7 +222,7 @@ def refine_shared(
     gap = max(2, math.ceil((costs.n - 1) / (k - 1)))
     step = max(1, gap // steps_per_gap)
     coarse = SharedTangentWindows(costs, math.ceil(reach * gap / step), step, pins)
-    start = coarse.current(keys).cost
+    start = coarse.current(keys)[0]
     keys, total, passes = passes_until_no_gain(coarse.best, keys, start, max_passes)
     if step > 1:
         fine = SharedTangentWindows(costs, math.ceil(step / 2), 1, pins)
