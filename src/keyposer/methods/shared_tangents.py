@@ -41,6 +41,7 @@ from .hermite_segments import RIDGE, HermiteSegmentCosts
 from .kernels import backtrack, passes_until_no_gain, window_candidates
 
 LAYER_CHUNK = 32  # layers whose terms are computed at once (a few (layers, W, W, D) arrays)
+PAIR_CHUNK = 4096  # single pairs whose terms are computed at once
 
 
 class SharedTangentWindows:
@@ -86,12 +87,9 @@ class SharedTangentWindows:
             ]
             had = ((src_i >= 0) & (src_i < width))[:, :, None] & ((src_c >= 0) & (src_c < width))[:, None, :]
             t, i_new, c_new = np.nonzero(~had)
-            for lo in range(0, len(t), 1 << 12):  # one pair per row
-                rows, ii, cc = (
-                    todo[t[lo : lo + (1 << 12)]],
-                    i_new[lo : lo + (1 << 12)],
-                    c_new[lo : lo + (1 << 12)],
-                )
+            for lo in range(0, len(t), PAIR_CHUNK):  # one pair per row
+                part = slice(lo, lo + PAIR_CHUNK)
+                rows, ii, cc = todo[t[part]], i_new[part], c_new[part]
                 a, b = cand[rows, ii], cand[rows + 1, cc]
                 allowed = ok[rows, ii] & ok[rows + 1, cc] & (b > a)
                 g, values = self._terms(a[:, None], b[:, None], allowed[:, None])
@@ -100,8 +98,8 @@ class SharedTangentWindows:
         return cand
 
     def _terms(self, a: np.ndarray, b: np.ndarray, allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``g`` ``(R, M, 2, D)`` and the seven scalars ``(R, 7, M)`` (``self.scalars``' order) of the
-        pairs ``(a, b)`` (frames, ``(R, M)`` after broadcasting; each row of pairs read from one block)."""
+        """``g`` ``(R, ..., 2, D)`` and the seven scalars ``(R, 7, ...)`` (``self.scalars``' order) of
+        the pairs ``(a, b)`` (frames, ``(R, ...)`` after broadcasting; each row read from one block)."""
         n = self.costs.n
         first = np.minimum(a, n - 2)
         t = self.costs.terms(first, np.maximum(b, first + 1), local=True).per_frame()  # b <= a: masked
