@@ -73,7 +73,7 @@ COARSE_REACH = 1.5  # average gaps a key may move in the coarse passes
 HERMITE_REACH = 0.25  # average gaps a key may move
 HERMITE_STEPS = 8  # steps per average gap of the Hermite refinement (slerp's: 4)
 # passes per stage of the Hermite refinement, at most: measured on a quarter of the corpus, passes
-# after the fourth lower the played error by 0.1-0.2% at 2% and 10% keys, in a third more time
+# after the fourth lower the played error by 0.3% at 2% and 10% keys, in up to a third more time
 HERMITE_PASSES = 4
 EXACT_BUDGET = 2e7  # below this many k x N x G table entries the exact programme is the cheaper one
 
