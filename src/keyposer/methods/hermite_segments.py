@@ -80,6 +80,7 @@ def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 RIDGE = 1e-9  # added to the tangent's curvature: a key with no frame on either side has none
+SEGMENT_CHUNK = 256  # segments whose terms shared_cost computes at once
 
 
 @dataclass(frozen=True)
@@ -99,7 +100,8 @@ class SegmentTerms:
     G22: np.ndarray
 
     def per_frame(self) -> SegmentTerms:
-        """The same form in tangents per frame (``m = L v``): what two segments meeting at a key share."""
+        """The same form in tangents per frame (``m = L v``): what two segments meeting at a key
+        share; ``RIDGE`` added to ``G11``, so that the recursion never divides by zero."""
         L = self.lengths.astype(np.float64)
         Lv = L[..., None]
         return SegmentTerms(
@@ -107,10 +109,18 @@ class SegmentTerms:
             self.residual,
             self.g1 * Lv,
             self.g2 * Lv,
-            self.G11 * L**2,
+            self.G11 * L**2 + RIDGE,
             self.G12 * L**2,
             self.G22 * L**2,
         )
+
+
+def eliminate(alpha, beta, gamma, residual, g1, g2, G11, G12, G22):  # type: ignore[no-untyped-def]
+    """One key of the shared-tangent recursion (module docs): the state ``alpha, beta, gamma`` at a
+    segment's first key and the segment's per-frame terms give ``A``, ``B`` and the state at its
+    last key."""
+    A, B = alpha + G11, beta + g1
+    return A, B, G22 - G12**2 / A, g2 - (G12 / A) * B, gamma + residual - B @ B / A
 
 
 @dataclass(frozen=True)
@@ -141,12 +151,12 @@ class HermiteSegmentCosts:
             if n > 1:
                 x -= np.outer(tc, (tc @ x) / (tc @ tc))
         self.x, self.n = x, n
-        self.centre = (n - 1) / 2.0  # powers of (u - centre) stay small: fewer digits cancel
-        u = t - self.centre
+        centre = (n - 1) / 2.0  # powers of (u - centre) stay small: fewer digits cancel
+        u = t - centre
         self.sq = np.einsum("nd,nd->n", x, x)
-        self.prefix_sq = prefix_sums(self.sq)
-        self.prefix_pow = [prefix_sums(x * (u**p)[:, None]) for p in range(4)]
-        self._sums = _Sums(self.prefix_pow, self.prefix_sq, 0, self.centre)
+        self._sums = _Sums(
+            [prefix_sums(x * (u**p)[:, None]) for p in range(4)], prefix_sums(self.sq), 0, centre
+        )
         self._block_cache: dict[int, tuple[list[np.ndarray], np.ndarray]] = {}
 
     def _local_sums(self, a: np.ndarray, b: np.ndarray) -> _Sums:
@@ -163,7 +173,7 @@ class HermiteSegmentCosts:
         powers, squares = self._blocks(half)
         block = lo // half
         lead = (1,) * (a.ndim - 1)
-        offset = (block * (2 * half + 1) - block * half).reshape(rows, *lead)
+        offset = (block * (half + 1)).reshape(rows, *lead)  # block * (2 half + 1) rows, less its start
         centre = (block * half + (2 * half - 1) / 2.0).reshape(rows, *lead)
         return _Sums(powers, squares, offset, centre)
 
@@ -267,14 +277,21 @@ class HermiteSegmentCosts:
             return 0.0
         alpha, beta, gamma = 0.0, np.zeros(self.x.shape[1]), 0.0  # nothing before the first key
         starts, ends = keys[:-1, None], keys[1:, None]
-        for lo in range(0, len(starts), 256):  # a row per segment, 256 at a time
-            t = self.terms(starts[lo : lo + 256], ends[lo : lo + 256], local=True).per_frame()
+        for lo in range(0, len(starts), SEGMENT_CHUNK):  # a row per segment
+            t = self.terms(
+                starts[lo : lo + SEGMENT_CHUNK], ends[lo : lo + SEGMENT_CHUNK], local=True
+            ).per_frame()
             for j in range(len(t.lengths)):
-                A, B = alpha + t.G11[j, 0] + RIDGE, beta + t.g1[j, 0]
-                alpha, beta, gamma = (
-                    t.G22[j, 0] - t.G12[j, 0] ** 2 / A,
-                    t.g2[j, 0] - (t.G12[j, 0] / A) * B,
-                    gamma + t.residual[j, 0] - B @ B / A,
+                _, _, alpha, beta, gamma = eliminate(
+                    alpha,
+                    beta,
+                    gamma,
+                    t.residual[j, 0],
+                    t.g1[j, 0],
+                    t.g2[j, 0],
+                    t.G11[j, 0],
+                    t.G12[j, 0],
+                    t.G22[j, 0],
                 )
         return float(gamma - beta @ beta / (alpha + RIDGE))
 

@@ -68,8 +68,7 @@ DEFAULT_TOLERANCE = 0.01  # fraction of body height, RMS over points and frames
 PCA_KEEP = 1.0 - 1e-6  # variance kept by the projection
 LAYER_CHUNK = 512  # layers whose pair costs are held in memory at once
 COARSE_REACH = 1.5  # average gaps a key may move in the coarse passes
-# Under hermite the refinement starts from the slerp proxy's keys (near where the curve wants
-# them: measured, the same played error as a density seed with 1.5-gap windows, in half the time)
+# Under hermite the refinement starts from the slerp proxy's keys, near where the curve wants them
 HERMITE_REACH = 0.25  # average gaps a key may move
 HERMITE_STEPS = 8  # steps per average gap of the Hermite refinement (slerp's: 4)
 # passes per stage of the Hermite refinement, at most: measured on a quarter of the corpus, passes

@@ -37,7 +37,7 @@ import math
 
 import numpy as np
 
-from .hermite_segments import RIDGE, HermiteSegmentCosts
+from .hermite_segments import RIDGE, HermiteSegmentCosts, eliminate
 from .kernels import backtrack, passes_until_no_gain, window_candidates
 
 LAYER_CHUNK = 32  # layers whose terms are computed at once (a few (layers, W, W, D) arrays)
@@ -56,8 +56,11 @@ class SharedTangentWindows:
         self.offs = step * np.arange(-half_width, half_width + 1)
         self.pins = np.asarray(pins, dtype=np.intp)
         self.keys: np.ndarray | None = None
+        self.cand = np.empty((0, len(self.offs)), dtype=np.intp)
 
     def _update(self, keys: np.ndarray) -> np.ndarray:
+        if self.keys is not None and np.array_equal(keys, self.keys):
+            return self.cand
         n, width, k, dims = self.costs.n, len(self.offs), len(keys), self.costs.x.shape[1]
         cand, ok = window_candidates(keys, self.offs, n, self.pins)
         shift = None if self.keys is None or len(self.keys) != k else keys - self.keys
@@ -94,7 +97,7 @@ class SharedTangentWindows:
                 allowed = ok[rows, ii] & ok[rows + 1, cc] & (b > a)
                 g, values = self._terms(a[:, None], b[:, None], allowed[:, None])
                 self.g[rows, ii, cc], self.scalars[rows, :, ii, cc] = g[:, 0], values[:, :, 0]
-        self.keys = keys.copy()
+        self.keys, self.cand = keys.copy(), cand
         return cand
 
     def _terms(self, a: np.ndarray, b: np.ndarray, allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -106,7 +109,7 @@ class SharedTangentWindows:
         g = np.stack(np.broadcast_arrays(t.g1, t.g2), axis=-2)
         values = np.broadcast_arrays(
             np.where(allowed, t.residual, np.inf),
-            t.G11 + RIDGE,
+            t.G11,
             t.G12,
             t.G22,
             np.einsum("...d,...d->...", t.g1, t.g1),
@@ -127,11 +130,8 @@ class SharedTangentWindows:
         alpha, beta, gamma = 0.0, np.zeros(g.shape[-1]), 0.0
         A, B = np.empty(k - 1), np.empty((k - 1, g.shape[-1]))
         for m in range(k - 1):
-            A[m], B[m] = alpha + G11[m], beta + g[m, 0]
-            alpha, beta, gamma = (
-                G22[m] - G12[m] ** 2 / A[m],
-                g[m, 1] - (G12[m] / A[m]) * B[m],
-                gamma + residual[m] - B[m] @ B[m] / A[m],
+            A[m], B[m], alpha, beta, gamma = eliminate(
+                alpha, beta, gamma, residual[m], g[m, 0], g[m, 1], G11[m], G12[m], G22[m]
             )
         tangents = np.empty((k, g.shape[-1]))
         tangents[-1] = beta / (alpha + RIDGE)
@@ -142,7 +142,7 @@ class SharedTangentWindows:
     def best(self, keys: np.ndarray) -> tuple[np.ndarray, float]:
         """Keys within their windows by the greedy programme (module docs), and their shared cost."""
         _, tangents = self.current(keys)
-        cand = self._update(keys)
+        cand = self.cand  # current() brought the terms to these keys
         k, width, dims = len(keys), len(self.offs), self.costs.x.shape[1]
         cols = np.arange(width)
         # g1 . v* and g2 . v* of every pair, v* the tangent of the key the pair ends at
@@ -153,8 +153,8 @@ class SharedTangentWindows:
         back = np.empty((k - 1, width), dtype=np.intp)
         # every (i, c) of a layer: alpha', |beta'|^2, gamma', G12 / A; in place, since at a few
         # dozen numbers per array the time goes to making arrays, not to the arithmetic
-        step = np.empty((4, width, width))
-        alpha2, beta2_sq, gamma2, r = step
+        layer = np.empty((4, width, width))
+        alpha2, beta2_sq, gamma2, r = layer
         inv, b_sq, value = np.empty((3, width, width))
         for m in range(k - 1):
             residual, G11, G12, G22, g11, g12_twice, g22 = self.scalars[m]
@@ -190,7 +190,7 @@ class SharedTangentWindows:
                 np.subtract(gamma2, value, out=value)
             i = value.argmin(axis=0)
             back[m] = i
-            alpha, beta_sq, gamma, r_chosen = step.reshape(4, -1)[:, i * width + cols]
+            alpha, beta_sq, gamma, r_chosen = layer.reshape(4, -1)[:, i * width + cols]
             chosen = g[i, cols]  # (W, 2, D)
             beta = chosen[:, 1] - r_chosen[:, None] * (beta[i] + chosen[:, 0])
         return backtrack(cand, back, gamma - beta_sq / (alpha + RIDGE))
