@@ -243,7 +243,8 @@ def test_the_shared_tangent_windows_return_the_exact_cost_of_their_keys_and_neve
     start = costs.shared_cost(keys)
     pins = (int(keys[5]),)
     windows = SharedTangentWindows(costs, half_width=3, step=2, pins=pins)
-    cost, tangents = windows.current(keys)
+    path = windows.current(keys)
+    cost, tangents = path.cost, path.tangents
     assert cost == pytest.approx(start, rel=1e-9)
     # the tangents it finds play the curve whose error that is
     played = 0.0
@@ -263,3 +264,46 @@ def test_the_shared_tangent_windows_return_the_exact_cost_of_their_keys_and_neve
     assert start_again == pytest.approx(start, rel=1e-9)
     assert objective == pytest.approx(costs.shared_cost(refined), rel=1e-9)
     assert objective <= start and pins[0] in refined
+
+
+def test_the_states_from_either_end_meet_at_every_key_in_the_shared_cost():
+    """``Path``'s forward state (segments before a key) and backward state (segments after it),
+    added and minimised over the key's tangent, give the whole cost at every key."""
+    from keyposer.methods.shared_tangents import SharedTangentWindows
+
+    rng = np.random.default_rng(4)
+    n = 600
+    costs = HermiteSegmentCosts(np.cumsum(np.cumsum(rng.normal(size=(n, 5)), axis=0), axis=0))
+    keys = np.unique(np.concatenate([[0, 1, n - 1], rng.choice(np.arange(2, n - 1), size=40, replace=False)]))
+    path = SharedTangentWindows(costs, half_width=2).current(keys)
+    assert path.cost == pytest.approx(costs.shared_cost(keys), rel=1e-9)
+    f, b = path.forward, path.backward
+    at_each_key = (
+        f.gamma + b.gamma - np.einsum("kd,kd->k", f.beta + b.beta, f.beta + b.beta) / (f.alpha + b.alpha)
+    )
+    assert np.allclose(at_each_key, path.cost, rtol=1e-9)
+    # and the tangent that minimises it there is the key's tangent
+    assert np.allclose((f.beta + b.beta) / (f.alpha + b.alpha)[:, None], path.tangents, rtol=1e-6, atol=1e-9)
+
+
+def test_passes_in_blocks_return_the_exact_cost_of_their_keys_and_hold_pins_and_ends():
+    """Enough keys for many blocks: every pass (the first in longer blocks, then blocks whose
+    boundaries move) returns the shared cost of the keys it returns, never more than it was given."""
+    from keyposer.methods import shared_tangents
+
+    rng = np.random.default_rng(12)
+    n = 3000
+    costs = HermiteSegmentCosts(np.cumsum(rng.normal(size=(n, 4)), axis=0))
+    keys = np.unique(np.concatenate([[0, n - 1], rng.choice(np.arange(1, n - 1), size=90, replace=False)]))
+    pins = (int(keys[17]), int(keys[50]))
+    windows = shared_tangents.SharedTangentWindows(costs, half_width=3, step=2, pins=pins)
+    assert len(keys) > 2 * shared_tangents.FIRST_BLOCK
+    total, start = windows.current(keys).cost, keys
+    for _ in range(5):
+        moved, new_total = windows.best(keys)
+        assert new_total == pytest.approx(costs.shared_cost(moved), rel=1e-9)
+        assert new_total <= total + 1e-9 * total
+        assert set(pins) <= set(moved.tolist()) and moved[0] == 0 and moved[-1] == n - 1
+        assert np.all(np.diff(moved) > 0) and np.all(np.abs(moved - keys) <= 6)
+        keys, total = moved, new_total
+    assert np.sum(keys != start) > 20 and total < 0.99 * costs.shared_cost(start)

@@ -99,3 +99,64 @@ def test_hermite_pair_terms_broadcast_over_windows_agree_with_one_pair_at_a_time
     for name in ("g1", "g2"):
         got = np.broadcast_to(getattr(window, name), valid.shape + (d,))[valid]
         assert np.allclose(got, getattr(one, name), rtol=1e-8, atol=1e-9 * np.sqrt(scale)), name
+
+
+def _direct_hermite_terms(x: np.ndarray, a: int, b: int) -> tuple[float, np.ndarray, np.ndarray]:
+    """A segment's residual and per-frame ``g1``, ``g2``, summed frame by frame."""
+    s = (np.arange(a + 1, b) - a) / (b - a)
+    r = x[a + 1 : b] - np.outer(2 * s**3 - 3 * s**2 + 1, x[a]) - np.outer(3 * s**2 - 2 * s**3, x[b])
+    return float((r**2).sum()), (b - a) * ((s**3 - 2 * s**2 + s) @ r), (b - a) * ((s**3 - s**2) @ r)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_hermite_window_terms_agree_with_the_reference(seed):
+    """Whole windows (``(R, W, 1)`` by ``(R, 1, W)``) and single pairs (``(P, 1, 1)``), as the
+    shared-tangent windows ask for them, including pairs that overlap (masked by the caller)."""
+    from keyposer.methods.hermite_segments import HermiteSegmentCosts
+
+    rng = np.random.default_rng(seed)
+    n, d = int(rng.integers(60, 2_000)), int(rng.integers(1, 30))
+    costs = HermiteSegmentCosts(np.cumsum(rng.normal(size=(n, d)), axis=0))
+    cand = _random_windows(rng, n, keys=int(rng.integers(3, 40)), width=int(rng.integers(1, 8)))
+    a, b = np.minimum(cand[:-1], n - 2)[:, :, None], cand[1:][:, None, :]
+    valid = np.broadcast_to(b > a, (len(a), a.shape[1], b.shape[2]))
+    single = a[:, :, 0][valid.any(axis=2)][:, None, None]
+    for first, last in ((a, b), (single, single + rng.integers(1, 30, size=single.shape))):
+        last = np.minimum(last, n - 1)
+        fast_g, fast = kernels.hermite_window_terms(costs, first, last)
+        ref_g, ref = kernels.hermite_window_terms_reference(costs, first, last)
+        ok = np.broadcast_to(last > first, fast[:, 0].shape)
+        scale = float((costs.x**2).sum())  # the digits any residual here can have: 1e-16 of this
+        for j in range(4):  # residual, G11, G12, G22
+            assert np.allclose(fast[:, j][ok], ref[:, j][ok], rtol=1e-9, atol=1e-10 * scale)
+        assert np.allclose(fast_g[ok], ref_g[ok], rtol=1e-9, atol=1e-8 * np.abs(ref_g[ok]).max())
+
+
+def test_hermite_window_terms_keep_the_digits_of_short_segments_on_a_long_take():
+    """20,000 frames of a smooth motion far from the origin, windows of a frame's steps (short
+    segments among them): the kernel's terms are as close to sums over each segment's own frames
+    as the reference's."""
+    from keyposer.methods.hermite_segments import HermiteSegmentCosts
+
+    rng = np.random.default_rng(5)
+    n = 20_000
+    costs = HermiteSegmentCosts(300 + 50 * np.sin(np.cumsum(rng.normal(scale=0.03, size=(n, 6)), axis=0)))
+    keys = np.unique(np.concatenate([[0, n - 1], rng.choice(np.arange(1, n - 1), size=400, replace=False)]))
+    cand, _ = kernels.window_candidates(keys, np.arange(-3, 4), n, np.array([], dtype=np.intp))
+    a, b = np.minimum(cand[:-1], n - 2)[:, :, None], cand[1:][:, None, :]
+    errors = {}
+    for kernel in (kernels.hermite_window_terms, kernels.hermite_window_terms_reference):
+        g, quadratic = kernel(costs, a, b)
+        worst_residual = worst_g = 0.0
+        for layer in range(0, len(a), 9):
+            for i in range(7):
+                for c in range(7):
+                    first, last = int(a[layer, i, 0]), int(b[layer, 0, c])
+                    if last > first:
+                        residual, g1, g2 = _direct_hermite_terms(costs.x, first, last)
+                        worst_residual = max(worst_residual, abs(quadratic[layer, 0, i, c] - residual))
+                        worst_g = max(worst_g, float(np.abs(g[layer, i, c] - [g1, g2]).max()))
+        errors[kernel] = worst_residual, worst_g
+    fast, reference = errors[kernels.hermite_window_terms], errors[kernels.hermite_window_terms_reference]
+    assert fast[0] <= 3 * reference[0] + 1e-9 and fast[1] <= 3 * reference[1] + 1e-9, (fast, reference)
+    assert fast[0] < 1e-3 and fast[1] < 1e-3  # against residuals up to 1e5, |g| up to 5e4

@@ -43,6 +43,7 @@ what the exact programme of ``optimal`` and the own count can afford.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -67,12 +68,30 @@ _H00 = np.array([1.0, 0.0, -3.0, 2.0])
 _H01 = np.array([0.0, 0.0, 3.0, -2.0])
 _H10 = np.array([0.0, 1.0, -2.0, 1.0])
 _H11 = np.array([0.0, 0.0, -1.0, 1.0])
+HERMITE_BASIS = np.stack([_H00, _H01, _H10, _H11])  # rows h00, h01, h10, h11; column p: s^p
 
 
 def _product_sum(p: np.ndarray, q: np.ndarray, sums: np.ndarray) -> np.ndarray:
     """``sum_u p(s_u) q(s_u)`` for cubic polynomials ``p``, ``q`` from the power sums."""
     coef = np.convolve(p, q)  # degree 6
     return sums @ coef
+
+
+def length_sums(most: int) -> np.ndarray:
+    """``(10, M)`` for segment lengths ``0 .. M - 1`` (``M > most``): the sums over a segment's
+    inner frames of ``h00 h00, h00 h01, h01 h01, h10 h00, h10 h01, h11 h00, h11 h01, h10 h10,
+    h10 h11, h11 h11`` (the last three are the Gram matrix ``G``), in units of the segment."""
+    return _length_sums(1 << max(5, int(most).bit_length()))
+
+
+@lru_cache(maxsize=8)
+def _length_sums(size: int) -> np.ndarray:
+    sums = _power_sums(np.arange(size))
+    pairs = [(_H00, _H00), (_H00, _H01), (_H01, _H01), (_H10, _H00), (_H10, _H01)]
+    pairs += [(_H11, _H00), (_H11, _H01), (_H10, _H10), (_H10, _H11), (_H11, _H11)]
+    out = np.stack([_product_sum(p, q, sums) for p, q in pairs])
+    out.flags.writeable = False
+    return out
 
 
 def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -125,13 +144,20 @@ def eliminate(alpha, beta, gamma, residual, g1, g2, G11, G12, G22):  # type: ign
 
 @dataclass(frozen=True)
 class _Sums:
-    """Prefix sums over frames of ``(u - centre)^q X_u`` (``q = 0..3``) and of ``|X_u|^2``, read at
-    ``offset + u`` (``offset`` and ``centre`` broadcast against the frames asked for)."""
+    """Prefix sums over frames of ``(u - centre)^q (X_u - mean)`` (``powers[:, q]``, ``q = 0..3``) and
+    of ``|X_u - mean|^2``, read at row ``offset + stride u`` (``offset``, ``centre`` and ``mean``
+    broadcast against the frames asked for; the motion's own sums have ``stride`` 1 and ``mean`` 0)."""
 
-    powers: list[np.ndarray]
+    powers: np.ndarray  # (rows, 4, D)
     squares: np.ndarray
     offset: np.ndarray | int
     centre: np.ndarray | float
+    mean: np.ndarray | float = 0.0
+    stride: int = 1
+
+    def row(self, u: np.ndarray) -> np.ndarray:
+        """Where the sums over the frames before ``u`` are."""
+        return self.offset + self.stride * u
 
 
 class HermiteSegmentCosts:
@@ -151,59 +177,66 @@ class HermiteSegmentCosts:
             if n > 1:
                 x -= np.outer(tc, (tc @ x) / (tc @ tc))
         self.x, self.n = x, n
-        centre = (n - 1) / 2.0  # powers of (u - centre) stay small: fewer digits cancel
-        u = t - centre
         self.sq = np.einsum("nd,nd->n", x, x)
-        self._sums = _Sums(
-            [prefix_sums(x * (u**p)[:, None]) for p in range(4)], prefix_sums(self.sq), 0, centre
-        )
-        self._block_cache: dict[int, tuple[list[np.ndarray], np.ndarray]] = {}
+        self._block_cache: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    @cached_property
+    def _sums(self) -> _Sums:
+        """The motion's own prefix sums, about its centre (``(u - centre)^q`` stays smaller than
+        ``u^q``: fewer digits cancel); what :meth:`cost` reads, made when first needed."""
+        centre = (self.n - 1) / 2.0
+        u = np.arange(self.n, dtype=np.float64) - centre
+        powers = np.stack([prefix_sums(self.x * (u**p)[:, None]) for p in range(4)], axis=1)
+        return _Sums(powers, prefix_sums(self.sq), 0, centre)
 
     def _local_sums(self, a: np.ndarray, b: np.ndarray) -> _Sums:
         """Prefix sums that each row of pairs (``a``, ``b`` of shape ``(R, ...)``) reads within one
-        block of frames, about the block's centre: on a long motion ``(u - c)^3`` about the motion's
-        centre reaches ``(N/2)^3``, and the difference of two such sums loses digits a short
-        segment's error cannot spare. Blocks of ``2 h`` frames start every ``h`` frames
-        (:meth:`_blocks`), so a row spanning at most ``h`` frames lies inside the block where it starts."""
+        block of frames, about the block's centre and less the block's mean: on a long motion
+        ``(u - c)^3`` about the motion's centre reaches ``(N/2)^3``, and the difference of two such
+        sums loses digits a short segment's error cannot spare (the mean changes no segment's terms:
+        ``h00 + h01 = 1``). Blocks of ``2 h`` frames start every ``h`` frames (:meth:`_blocks`), so a
+        row spanning at most ``h`` frames lies inside the block where it starts."""
         rows = len(a)
         lo = a.reshape(rows, -1).min(axis=1)
         span = int((b.reshape(rows, -1).max(axis=1) - lo).max(initial=0)) + 1
         # blocks already made serve any row that fits them; else the next power of two
         half = min((h for h in self._block_cache if h >= span), default=1 << max(4, (span - 1).bit_length()))
-        powers, squares = self._blocks(half)
-        block = lo // half
+        powers, squares, means = self._blocks(half)
+        block, blocks = lo // half, len(means)
         lead = (1,) * (a.ndim - 1)
-        offset = (block * (half + 1)).reshape(rows, *lead)  # block * (2 half + 1) rows, less its start
+        # frame u of block i is its (u - i half)-th: row (u - i half) blocks + i
+        offset = (block * (1 - half * blocks)).reshape(rows, *lead)
         centre = (block * half + (2 * half - 1) / 2.0).reshape(rows, *lead)
-        return _Sums(powers, squares, offset, centre)
+        return _Sums(powers, squares, offset, centre, means[block].reshape(rows, *lead, -1), blocks)
 
-    def _blocks(self, half: int) -> tuple[list[np.ndarray], np.ndarray]:
-        """Prefix sums of ``(u - c)^q X_u`` and ``|X_u|^2`` within each block of ``2 half`` frames
-        starting every ``half`` frames (``c`` the block's centre), one row of ``2 half + 1`` per block
-        (flattened), computed once for each ``half``."""
+    def _blocks(self, half: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Prefix sums of ``(u - c)^q (X_u - m)`` ``(rows, 4, D)`` and of ``|X_u - m|^2`` within each
+        block of ``2 half`` frames starting every ``half`` frames (``c`` the block's centre, ``m`` its
+        mean), the ``j``-th frames of every block side by side (rows ``j blocks .. (j + 1) blocks``:
+        ``2 half + 1`` of them, flattened), and the means; once for each ``half``."""
         if half not in self._block_cache:
             size = 2 * half
             starts = np.arange(0, max(self.n, 1), half)
-            frames = np.minimum(starts[:, None] + np.arange(size), self.n - 1)  # (blocks, size)
-            u = (np.arange(size) - (size - 1) / 2.0)[:, None, None]
-            x = self.x[frames].transpose(1, 0, 2)  # (size, blocks, D): prefix_sums runs down the first axis
-            powers = [
-                prefix_sums((x * u**q).reshape(size, -1))
-                .reshape(size + 1, len(starts), -1)
-                .transpose(1, 0, 2)
-                for q in range(4)
-            ]
-            squares = prefix_sums(self.sq[frames].T).T  # (blocks, size + 1)
-            self._block_cache[half] = (
-                [np.ascontiguousarray(p).reshape(len(starts) * (size + 1), -1) for p in powers],
-                np.ascontiguousarray(squares).reshape(-1),
-            )
+            frames = np.minimum(starts + np.arange(size)[:, None], self.n - 1)  # (size, blocks)
+            x = self.x[frames]
+            means = x.mean(axis=0)
+            x -= means
+            u = np.arange(size) - (size - 1) / 2.0
+            powered = x[:, :, None, :] * np.stack([u**q for q in range(4)], axis=1)[:, None, :, None]
+            sums = np.empty((size + 1,) + powered.shape[1:])
+            sums[0] = 0.0
+            for j in range(size):  # every block at once, one frame at a time (cf. kernels.prefix_sums)
+                np.add(sums[j], powered[j], out=sums[j + 1])
+            squares = np.zeros((size + 1, len(starts)))
+            np.cumsum(np.einsum("fbd,fbd->fb", x, x), axis=0, out=squares[1:])
+            self._block_cache[half] = (sums.reshape(-1, 4, x.shape[-1]), squares.reshape(-1), means)
         return self._block_cache[half]
 
     def _moments(self, a: np.ndarray, b: np.ndarray, lengths: np.ndarray, sums: _Sums) -> list[np.ndarray]:
         """``sum_{a<u<b} s_u^p X_u`` for ``p = 0..3``, each of shape ``a.shape + (D,)`` (or broadcast)."""
-        ia, ib = a + 1 + sums.offset, b + sums.offset
-        raw = [sums.powers[q][ib] - sums.powers[q][ia] for q in range(4)]  # sum (u - c)^q X_u
+        ia, ib = sums.row(a + 1), sums.row(b)
+        both = sums.powers[ib] - sums.powers[ia]
+        raw = [both[..., q, :] for q in range(4)]  # sum (u - c)^q (X_u - mean)
         shift = np.asarray(a - sums.centre)[..., None]  # u - a = (u - c) - (a - c)
         L = np.maximum(lengths, 1).astype(np.float64)[..., None]
         out = []
@@ -230,15 +263,16 @@ class HermiteSegmentCosts:
         def weighted(poly: np.ndarray) -> np.ndarray:  # sum_u poly(s_u) X_u
             return sum(c * m[p] for p, c in enumerate(poly) if c)
 
-        xa, xb = self.x[a], self.x[b]
+        xa, xb = self.x[a] - prefix.mean, self.x[b] - prefix.mean
         s00, s01, s11 = (
             _product_sum(_H00, _H00, sums),
             _product_sum(_H00, _H01, sums),
             _product_sum(_H01, _H01, sums),
         )
         w00, w01 = weighted(_H00), weighted(_H01)
-        interior = prefix.squares[b + prefix.offset] - prefix.squares[a + 1 + prefix.offset]
-        sq_a, sq_b, ab = self.sq[a], self.sq[b], _dot(xa, xb)
+        interior = prefix.squares[prefix.row(b)] - prefix.squares[prefix.row(a + 1)]
+        sq_a, sq_b = (_dot(xa, xa), _dot(xb, xb)) if local else (self.sq[a], self.sq[b])
+        ab = _dot(xa, xb)
         residual = interior - 2 * _dot(w00, xa) - 2 * _dot(w01, xb) + s00 * sq_a + 2 * s01 * ab + s11 * sq_b
         # g_i = sum h1i r_u = sum h1i X_u - X_a sum h1i h00 - X_b sum h1i h01
         g1 = (

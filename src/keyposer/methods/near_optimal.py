@@ -30,9 +30,10 @@ the result *is* `optimal`'s. The result is never worse than its seed on the obje
 seed lies inside every window).
 
 Under ``interpolation="hermite"`` the seed is the slerp proxy's keys at the
-same count, and the windows (a quarter gap in steps of an eighth, then single
-frames) run on the played curve's own objective, one tangent per key shared by
-its two segments (``hermite_segments.py``, ``shared_tangents.py``).
+same count (at most ``SEED_PASSES`` windowed passes per stage: more moved the
+final keys by nothing measurable), and the windows (a quarter gap in steps of an
+eighth, then single frames) run on the played curve's own objective, one tangent
+per key shared by its two segments (``hermite_segments.py``, ``shared_tangents.py``).
 
 With ``polish`` (off by default) the keys then move on the played error itself,
 the one keyposer reports (``played_polish.py``).
@@ -74,6 +75,10 @@ HERMITE_STEPS = 8  # steps per average gap of the Hermite refinement (slerp's: 4
 # passes per stage of the Hermite refinement, at most: measured on a quarter of the corpus, passes
 # after the fourth lower the played error by 0.3% at 2% and 10% keys, in up to a third more time
 HERMITE_PASSES = 4
+# passes per stage of the slerp seed under hermite, at most: on the 5,000-frame bench motion at 2, 5
+# and 10% keys, 2 against 20 changed the hermite objective by 0 / +0.6 / +0.2% (the refinement moves
+# the keys on anyway) and the seed's time by -5 / -18 / -17% (4 passes in all against 5 / 8 / 8)
+SEED_PASSES = 2
 EXACT_BUDGET = 2e7  # below this many k x N x G table entries the exact programme is the cheaper one
 
 
@@ -376,7 +381,8 @@ def _select(
         # the slerp proxy's keys at the same count (they sit near where the curve needs keys), then
         # small moves on the played curve's own objective, one tangent per key (shared_tangents.py);
         # unpolished: a polish judges keys by the played error of the model that plays them
-        seed = _select(motion, k, replace(options, polish=0), "slerp", pins, pts, reduced).keyframes
+        seeding = replace(options, polish=0, max_passes=min(options.max_passes, SEED_PASSES))
+        seed = _select(motion, k, seeding, "slerp", pins, pts, reduced).keyframes
         keys, passes, objective, diag.seed_objective = refine_shared(
             costs, seed, min(options.max_passes, HERMITE_PASSES), pins, HERMITE_REACH, HERMITE_STEPS
         )

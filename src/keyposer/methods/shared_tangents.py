@@ -6,23 +6,37 @@ tangent at its first key depends on the segment before. ``hermite_segments.py``
 ("Shared tangents") writes that error as a recursion over the keys whose state
 at key ``j`` is the quadratic ``alpha |v|^2 - 2 beta . v + gamma`` in its tangent
 (``2 + D`` numbers). The windows are ``near_optimal``'s (every key may move
-within a window around where it is, all keys jointly); in place of min-plus over
+within a window around where it is, keys jointly); in place of min-plus over
 fixed pair costs, each candidate ``c`` of key ``j + 1`` keeps the state of the
 predecessor ``i`` whose path costs least with the tangent at ``c`` set to
 ``v*_{j+1}``, the tangent the current keys have there::
 
     cost(i -> c) = alpha' |v*|^2 - 2 beta' . v* + gamma'     (alpha', beta', gamma' of the recursion)
 
-and at the last key the tangent is minimised out. That choice is greedy (a path
-dearer at ``c`` might end cheaper), so the programme is not exact over its
-windows; measured against the choice with the tangent at ``c`` minimised out
-(``gamma' - |beta'|^2 / alpha'``), it gives a 3% lower played error at 2% keys,
-the same at 10%. What it returns is exact: a path's states are that path's own
-recursion, so its total is the shared cost of the keys it returns, and a pass is
-kept only if it lowers that total. (Blocks of keys run side by side, each between
-the current keys' states from either end, took 27% less time on a 5,000-frame
-motion but a third more on the corpus's files, which have a few dozen keys:
-not kept.)
+and at a programme's last key the tangent is minimised out. That choice is
+greedy (a path dearer at ``c`` might end cheaper), so the programme is not exact
+over its windows; measured against the choice with the tangent at ``c``
+minimised out (``gamma' - |beta'|^2 / alpha'``), it gives a 3% lower played
+error at 2% keys, the same at 10%.
+
+**Blocks.** A programme steps from key to key, and a step is a few dozen
+numpy calls on arrays of ``W x W`` numbers, so its time is the number of steps,
+not the arithmetic. The keys therefore fall into blocks of about ``BLOCK``
+segments that run side by side, ``(blocks, W, W)`` arrays at each step. A block
+starts from the current keys' state at its first key and ends with their state
+from the far end of the motion at its last (:class:`Path` keeps both), so its
+path's total is the exact cost of the keys with that block moved and the others
+where they are; a block keeps its keys unless that total is lower. Its end keys
+stay, and the boundaries move half a block at every other pass. The first pass
+of a stage, which moves keys furthest, runs blocks of ``FIRST_BLOCK``: long
+chains move together. Measured on a third of the corpus at 2, 5 and 10% keys,
+blocks of 8 gave the objective of a single programme over all keys within
+-0.3% to +0.8% (geometric means) in 60-85% of its time; blocks of 3 or 5 were
+2-6% worse, and all-8 blocks lost 18% at 2% keys on the 5,000-frame bench
+motion, which the first pass's longer blocks win back.
+
+What a pass returns is exact: the shared cost of the keys it moved to, from
+their own recursion (:meth:`Path.of`), and a pass is kept only if it lowers it.
 
 The state-free parts of each pair (the residual, the curvatures ``G``, the
 dot products of ``g1`` and ``g2``, and the vectors themselves) are kept between
@@ -34,14 +48,18 @@ prefix sums of the costs themselves.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import solve_banded, solveh_banded
 
-from .hermite_segments import RIDGE, HermiteSegmentCosts, eliminate
-from .kernels import backtrack, passes_until_no_gain, window_candidates
+from .hermite_segments import RIDGE, HermiteSegmentCosts
+from .kernels import hermite_window_terms, passes_until_no_gain, window_candidates
 
 LAYER_CHUNK = 32  # layers whose terms are computed at once (a few (layers, W, W, D) arrays)
 PAIR_CHUNK = 4096  # single pairs whose terms are computed at once
+BLOCK = 8  # segments per block of the greedy programme, about (module docs, "Blocks")
+FIRST_BLOCK = 32  # the same in a stage's first pass
 
 
 class SharedTangentWindows:
@@ -57,6 +75,8 @@ class SharedTangentWindows:
         self.pins = np.asarray(pins, dtype=np.intp)
         self.keys: np.ndarray | None = None
         self.cand = np.empty((0, len(self.offs)), dtype=np.intp)
+        self._path: Path | None = None
+        self._calls = 0
 
     def _update(self, keys: np.ndarray) -> np.ndarray:
         if self.keys is not None and np.array_equal(keys, self.keys):
@@ -95,105 +115,217 @@ class SharedTangentWindows:
                 rows, ii, cc = todo[t[part]], i_new[part], c_new[part]
                 a, b = cand[rows, ii], cand[rows + 1, cc]
                 allowed = ok[rows, ii] & ok[rows + 1, cc] & (b > a)
-                g, values = self._terms(a[:, None], b[:, None], allowed[:, None])
-                self.g[rows, ii, cc], self.scalars[rows, :, ii, cc] = g[:, 0], values[:, :, 0]
+                g, values = self._terms(a[:, None, None], b[:, None, None], allowed[:, None, None])
+                self.g[rows, ii, cc], self.scalars[rows, :, ii, cc] = g[:, 0, 0], values[:, :, 0, 0]
         self.keys, self.cand = keys.copy(), cand
         return cand
 
     def _terms(self, a: np.ndarray, b: np.ndarray, allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``g`` ``(R, ..., 2, D)`` and the seven scalars ``(R, 7, ...)`` (``self.scalars``' order) of
-        the pairs ``(a, b)`` (frames, ``(R, ...)`` after broadcasting; each row read from one block)."""
-        n = self.costs.n
-        first = np.minimum(a, n - 2)
-        t = self.costs.terms(first, np.maximum(b, first + 1), local=True).per_frame()  # b <= a: masked
-        g = np.stack(np.broadcast_arrays(t.g1, t.g2), axis=-2)
-        values = np.broadcast_arrays(
-            np.where(allowed, t.residual, np.inf),
-            t.G11,
-            t.G12,
-            t.G22,
-            np.einsum("...d,...d->...", t.g1, t.g1),
-            2 * np.einsum("...d,...d->...", t.g1, t.g2),
-            np.einsum("...d,...d->...", t.g2, t.g2),
-        )
-        return g, np.stack(values, axis=1)
+        """``g`` ``(R, Wa, Wb, 2, D)`` and the seven scalars ``(R, 7, Wa, Wb)`` (``self.scalars``' order)
+        of the pairs ``(a, b)`` (frames, ``a`` ``(R, Wa, 1)`` and ``b`` ``(R, 1, Wb)``)."""
+        g, quadratic = hermite_window_terms(self.costs, np.minimum(a, self.costs.n - 2), b)
+        values = np.empty((len(g), 7) + g.shape[1:3])
+        values[:, 0] = np.where(allowed, quadratic[:, 0], np.inf)
+        values[:, 1:4] = quadratic[:, 1:]
+        g1, g2 = g[..., 0, :], g[..., 1, :]
+        values[:, 4] = np.einsum("...d,...d->...", g1, g1)
+        values[:, 5] = 2 * np.einsum("...d,...d->...", g1, g2)
+        values[:, 6] = np.einsum("...d,...d->...", g2, g2)
+        return g, values
 
-    def current(self, keys: np.ndarray) -> tuple[float, np.ndarray]:
-        """The shared cost of ``keys`` themselves (each at offset 0) and their best tangents
-        ``(k, D)``, from the kept terms: the recursion of ``HermiteSegmentCosts.shared_cost``
-        along one path, then back: ``v_a = (B - G12 v_b) / A``."""
+    def current(self, keys: np.ndarray) -> Path:
+        """The current keys' own recursion (each key at offset 0), from the kept terms."""
+        if self._path is not None and np.array_equal(self._path.keys, keys):
+            return self._path
         self._update(keys)
         c = int(np.flatnonzero(self.offs == 0)[0])
         residual, G11, G12, G22 = (self.scalars[:, t, c, c] for t in range(4))
-        g = self.g[:, c, c]
-        k = len(keys)
-        alpha, beta, gamma = 0.0, np.zeros(g.shape[-1]), 0.0
-        A, B = np.empty(k - 1), np.empty((k - 1, g.shape[-1]))
-        for m in range(k - 1):
-            A[m], B[m], alpha, beta, gamma = eliminate(
-                alpha, beta, gamma, residual[m], g[m, 0], g[m, 1], G11[m], G12[m], G22[m]
-            )
-        tangents = np.empty((k, g.shape[-1]))
-        tangents[-1] = beta / (alpha + RIDGE)
-        for m in range(k - 2, -1, -1):
-            tangents[m] = (B[m] - G12[m] * tangents[m + 1]) / A[m]
-        return float(gamma - beta @ beta / (alpha + RIDGE)), tangents
+        self._path = Path.of(keys, residual, self.g[:, c, c, 0], self.g[:, c, c, 1], G11, G12, G22)
+        return self._path
 
     def best(self, keys: np.ndarray) -> tuple[np.ndarray, float]:
-        """Keys within their windows by the greedy programme (module docs), and their shared cost."""
-        _, tangents = self.current(keys)
-        cand = self.cand  # current() brought the terms to these keys
-        k, width, dims = len(keys), len(self.offs), self.costs.x.shape[1]
+        """Keys within their windows by the greedy programme in blocks (module docs), and their
+        shared cost."""
+        path = self.current(keys)
+        layers = len(keys) - 1
+        blocks = max(1, round(layers / (FIRST_BLOCK if self._calls == 0 else BLOCK)))
+        span = -(-layers // blocks)  # segments per block
+        shift = (self._calls % 2) * (span // 2) if blocks > 1 else 0
+        self._calls += 1
+        # a block owns the keys from its nominal start to the next one's and runs span segments
+        # from that start (moved back where it would run past the end), holding the keys it does
+        # not own and both its ends
+        owners = np.unique(np.concatenate([[0], np.arange(shift or span, layers, span)]))
+        owned_to = np.append(owners[1:], layers)
+        firsts = np.minimum(owners, layers - span)
+        steps = firsts + np.arange(span)[:, None]  # (span, blocks): each block's layer at each step
+        free = (steps + 1 > owners) & (steps + 1 < owned_to)  # the key each step ends at is the block's
+        held = np.where(free[..., None] | (self.offs == 0), 0.0, np.inf)  # (span, blocks, W)
+        moved = keys.copy()
+        for first, lo, hi, frames in zip(
+            firsts, owners, owned_to, self._programme(path, steps, held), strict=True
+        ):
+            if frames is not None:
+                moved[lo + 1 : hi] = frames[lo + 1 - first : hi - first]
+        return moved, self.current(moved).cost
+
+    def _programme(self, path: Path, steps: np.ndarray, held: np.ndarray) -> list[np.ndarray | None]:
+        """Each block's greedy programme from its first key's state to its last (``steps`` the layer
+        of each block at each step, ``held`` what each candidate costs for being there: 0 or inf);
+        the frames of each block's path, or ``None`` where that costs no less than its keys."""
+        span, blocks = steps.shape
+        far = steps[-1] + 1  # each block's last key
+        width, dims = len(self.offs), self.g.shape[-1]
         cols = np.arange(width)
-        # g1 . v* and g2 . v* of every pair, v* the tangent of the key the pair ends at
-        g_v = np.einsum("micud,md->micu", self.g, tangents[1:])
-        v_sq = np.einsum("md,md->m", tangents[1:], tangents[1:])
-        alpha, beta, beta_sq = np.zeros(width), np.zeros((width, dims)), np.zeros(width)
-        gamma = np.where(self.offs == 0, 0.0, np.inf)  # the first key stays
-        back = np.empty((k - 1, width), dtype=np.intp)
-        # every (i, c) of a layer: alpha', |beta'|^2, gamma', G12 / A; in place, since at a few
-        # dozen numbers per array the time goes to making arrays, not to the arithmetic
-        layer = np.empty((4, width, width))
-        alpha2, beta2_sq, gamma2, r = layer
-        inv, b_sq, value = np.empty((3, width, width))
-        for m in range(k - 1):
-            residual, G11, G12, G22, g11, g12_twice, g22 = self.scalars[m]
-            g = self.g[m]
-            # 2 beta_i . g1 and 2 beta_i . g2 for every pair (i, c): one batched product
-            bg = np.matmul(g.reshape(width, 2 * width, dims), 2 * beta[:, :, None]).reshape(width, width, 2)
-            np.add(alpha[:, None], G11, out=inv)
+        rows = np.arange(blocks)[:, None]
+        centre = int(np.flatnonzero(self.offs == 0)[0])
+        f, w = path.forward, path.backward
+        first = steps[0]
+        alpha = np.repeat(f.alpha[first][:, None], width, axis=1)  # (B, W)
+        beta = np.repeat(f.beta[first][:, None, :], width, axis=1)  # (B, W, D)
+        beta_sq = np.einsum("bwd,bwd->bw", beta, beta)
+        gamma = np.full((blocks, width), np.inf)
+        gamma[:, centre] = f.gamma[first]  # a block's first key stays
+        back = np.empty((span, blocks, width), dtype=np.intp)
+        # each step's layers gathered at once, (span, B, ...); v* the current keys' tangent where a
+        # pair ends, 2 g1 . v* and 2 g2 . v* of every pair
+        all_g, all_scalars, v2 = self.g[steps], self.scalars[steps], 2 * path.tangents[steps + 1]
+        all_g_v2 = np.einsum("tbicud,tbd->tbicu", all_g, v2)
+        all_v_sq = np.einsum("tbd,tbd->tb", v2, v2)[..., None, None] / 4
+        all_v2 = v2[..., None]
+        any_held = np.isinf(held).any(axis=(1, 2))
+        # the arrays of a step, (B, W, W) each, written in place: at a few dozen numbers per array
+        # the time goes to making arrays, not to the arithmetic
+        layer = np.empty((3, blocks, width, width))
+        alpha2, gamma2, r = layer
+        inv, b_sq, value = np.empty((3, blocks, width, width))
+        for t in range(span):
+            residual, G11, G12, G22, g11 = all_scalars[t, :, :5].transpose(1, 0, 2, 3)
+            g = all_g[t]  # (B, W, W, 2, D)
+            # beta_i . g1 and beta_i . g2 of every pair (i, c): one batched product
+            bg = np.matmul(g.reshape(blocks, width, 2 * width, dims), beta[..., None]).reshape(
+                blocks, width, width, 2
+            )
+            np.add(alpha[:, :, None], G11, out=inv)
             np.reciprocal(inv, out=inv)  # 1 / A
             np.multiply(G12, inv, out=r)
-            np.add(beta_sq[:, None], g11, out=b_sq)
+            np.add(beta_sq[:, :, None], g11, out=b_sq)
+            b_sq += bg[..., 0]
             b_sq += bg[..., 0]  # |beta + g1|^2
             np.multiply(G12, r, out=alpha2)
-            np.subtract(G22, alpha2, out=alpha2)
-            np.multiply(r, b_sq, out=beta2_sq)  # |g2 - r (beta + g1)|^2 = g22 + r (r B^2 - 2 (beta.g2 + g12))
-            beta2_sq -= bg[..., 1]
-            beta2_sq -= g12_twice
-            beta2_sq *= r
-            beta2_sq += g22
+            np.subtract(G22, alpha2, out=alpha2)  # alpha'
             np.multiply(b_sq, inv, out=gamma2)
             np.subtract(residual, gamma2, out=gamma2)
-            gamma2 += gamma[:, None]
-            if m < k - 2:  # the path's cost with the tangent at c the current keys' v*
-                # beta' . v* = g2 . v* - r (beta . v* + g1 . v*)
-                np.add((beta @ tangents[m + 1])[:, None], g_v[m, ..., 0], out=value)
+            gamma2 += gamma[:, :, None]  # gamma'
+            if t < span - 1:  # the path's cost with the tangent at c the current keys' v*:
+                # gamma' + alpha' |v*|^2 - 2 beta' . v*, beta' . v* = g2 . v* - r (beta . v* + g1 . v*)
+                gv = all_g_v2[t]
+                np.matmul(beta, all_v2[t], out=value[:, :, :1])
+                np.add(value[:, :, :1], gv[..., 0], out=value)
                 value *= r
-                np.subtract(g_v[m, ..., 1], value, out=value)
-                value *= -2.0
+                value -= gv[..., 1]
                 value += gamma2
-                value += alpha2 * v_sq[m]
-            else:  # the last key: its tangent minimised out
-                np.add(alpha2, RIDGE, out=value)
-                np.divide(beta2_sq, value, out=value)
-                np.subtract(gamma2, value, out=value)
-            i = value.argmin(axis=0)
-            back[m] = i
-            alpha, beta_sq, gamma, r_chosen = layer.reshape(4, -1)[:, i * width + cols]
-            chosen = g[i, cols]  # (W, 2, D)
-            beta = chosen[:, 1] - r_chosen[:, None] * (beta[i] + chosen[:, 0])
-        return backtrack(cand, back, gamma - beta_sq / (alpha + RIDGE))
+                value += alpha2 * all_v_sq[t]
+            else:  # a block's last key: the current keys' state from the far end added, the tangent
+                # minimised out (at the motion's last key that state is nothing: the ridge alone)
+                u = w.beta[far]  # (B, D)
+                g_u = np.einsum("bicud,bd->bicu", g, u)
+                beta2_u = g_u[..., 1] - r * (np.einsum("bwd,bd->bw", beta, u)[:, :, None] + g_u[..., 0])
+                g12_twice, g22 = all_scalars[t, :, 5:].transpose(1, 0, 2, 3)
+                beta2_sq = g22 + r * (r * b_sq - 2 * bg[..., 1] - g12_twice)  # |beta'|^2
+                u_sq = np.einsum("bd,bd->b", u, u)[:, None, None]
+                beyond = w.gamma[far][:, None, None] - (beta2_sq + 2 * beta2_u + u_sq) / (
+                    alpha2 + w.alpha[far][:, None, None]
+                )
+                np.add(gamma2, beyond, out=value)
+            if any_held[t]:
+                value += held[t][:, None, :]
+            i = value.argmin(axis=1)  # (B, W)
+            back[t] = i
+            flat = i * width + cols
+            alpha, gamma, r_chosen = layer.reshape(3, blocks, -1)[:, rows, flat]
+            chosen = g.reshape(blocks, width * width, 2, dims)[rows, flat]  # (B, W, 2, D)
+            beta = chosen[..., 1, :] - r_chosen[..., None] * (beta[rows, i] + chosen[..., 0, :])
+            beta_sq = np.einsum("bwd,bwd->bw", beta, beta)
+        total = value.min(axis=1)[:, centre]  # each block's path with the current keys elsewhere
+        out: list[np.ndarray | None] = []
+        for b in range(blocks):  # back from each block's last key, at its centre
+            if not total[b] < path.cost - 1e-12 * max(path.cost, 1.0):
+                out.append(None)
+                continue
+            frames = np.empty(span + 1, dtype=np.intp)
+            j = centre
+            frames[span] = self.cand[steps[-1, b] + 1, j]
+            for t in range(span - 1, -1, -1):
+                j = back[t, b, j]
+                frames[t] = self.cand[steps[t, b], j]
+            out.append(frames)
+        return out
+
+
+@dataclass
+class States:
+    """The recursion's state at every key: ``alpha |v|^2 - 2 beta . v + gamma``, the best cost of the
+    segments on one side of the key as a quadratic in its tangent; ``alpha`` ``(k,)``, ``beta``
+    ``(k, D)``, ``gamma`` ``(k,)``."""
+
+    alpha: np.ndarray
+    beta: np.ndarray
+    gamma: np.ndarray
+
+
+@dataclass
+class Path:
+    """Keys, their shared cost and tangents, and their states from the first key (``forward``) and
+    from the last (``backward``)."""
+
+    keys: np.ndarray
+    cost: float
+    tangents: np.ndarray
+    forward: States
+    backward: States
+
+    @classmethod
+    def of(cls, keys, residual, g1, g2, G11, G12, G22) -> Path:  # type: ignore[no-untyped-def]
+        """From the per-frame terms of the keys' segments (``G11`` holding the ridge)."""
+        k, dims = len(keys), g1.shape[-1]
+        # the curvatures first (a loop over floats), then beta, linear given them; from the last
+        # key back, the same with the roles of the two ends swapped
+        fa, ba = [0.0] * k, [0.0] * k
+        ba[-1] = RIDGE  # the last key's (the others' is in G11)
+        g11, g12, g22 = G11.tolist(), G12.tolist(), G22.tolist()
+        for m in range(k - 1):
+            fa[m + 1] = g22[m] - g12[m] ** 2 / (fa[m] + g11[m])
+        for m in range(k - 2, -1, -1):
+            ba[m] = g11[m] - g12[m] ** 2 / (ba[m + 1] + g22[m])
+        forward = States(np.array(fa), np.zeros((k, dims)), np.zeros(k))
+        backward = States(np.array(ba), np.zeros((k, dims)), np.zeros(k))
+        A, A_back = forward.alpha[:-1] + G11, backward.alpha[1:] + G22
+        r, r_back = G12 / A, G12 / A_back
+        # beta' = g2 - r (beta + g1), i.e. beta_{m+1} + r_m beta_m = g2 - r_m g1 from beta_0 = 0:
+        # a unit bidiagonal system, one banded solve for every dimension (from the far end likewise)
+        bidiagonal = np.ones((2, k - 1))
+        bidiagonal[1, :-1] = r[1:]
+        forward.beta[1:] = solve_banded((1, 0), bidiagonal, g2 - r[:, None] * g1)
+        bidiagonal[0, 1:], bidiagonal[1] = r_back[:-1], 1.0
+        backward.beta[:-1] = solve_banded((0, 1), bidiagonal, g1 - r_back[:, None] * g2)
+        B, B_back = forward.beta[:-1] + g1, backward.beta[1:] + g2
+        forward.gamma[1:] = np.cumsum(residual - np.einsum("md,md->m", B, B) / A)
+        back_steps = residual - np.einsum("md,md->m", B_back, B_back) / A_back
+        backward.gamma[:-1] = np.cumsum(back_steps[::-1])[::-1]
+        # the tangents: the tridiagonal normal equations, one banded solve for every dimension
+        banded = np.zeros((2, k))
+        banded[0, :-1] += G11
+        banded[0, 1:] += G22
+        banded[0, -1] += RIDGE
+        banded[1, :-1] = G12
+        rhs = np.zeros((k, dims))
+        rhs[:-1] += g1
+        rhs[1:] += g2
+        tangents = solveh_banded(banded, rhs, lower=True)
+        last = forward.beta[-1]
+        cost = float(forward.gamma[-1] - last @ last / (forward.alpha[-1] + RIDGE))
+        return cls(keys.copy(), cost, tangents, forward, backward)
 
 
 def refine_shared(
@@ -220,7 +352,7 @@ def refine_shared(
     gap = max(2, math.ceil((costs.n - 1) / (k - 1)))
     step = max(1, gap // steps_per_gap)
     coarse = SharedTangentWindows(costs, math.ceil(reach * gap / step), step, pins)
-    start = coarse.current(keys)[0]
+    start = coarse.current(keys).cost
     keys, total, passes = passes_until_no_gain(coarse.best, keys, start, max_passes)
     if step > 1:
         fine = SharedTangentWindows(costs, math.ceil(step / 2), 1, pins)
