@@ -222,11 +222,13 @@ class HermiteSegmentCosts:
             means = x.mean(axis=0)
             x -= means
             u = np.arange(size) - (size - 1) / 2.0
-            powered = x[:, :, None, :] * np.stack([u**q for q in range(4)], axis=1)[:, None, :, None]
-            sums = np.empty((size + 1,) + powered.shape[1:])
+            u_powers = np.stack([u**q for q in range(4)], axis=1)[:, None, :, None]  # (size, 1, 4, 1)
+            sums = np.empty((size + 1, len(starts), 4, x.shape[-1]))
             sums[0] = 0.0
+            term = np.empty(sums.shape[1:])
             for j in range(size):  # every block at once, one frame at a time (cf. kernels.prefix_sums)
-                np.add(sums[j], powered[j], out=sums[j + 1])
+                np.multiply(x[j][:, None, :], u_powers[j], out=term)
+                np.add(sums[j], term, out=sums[j + 1])
             squares = np.zeros((size + 1, len(starts)))
             np.cumsum(np.einsum("fbd,fbd->fb", x, x), axis=0, out=squares[1:])
             self._block_cache[half] = (sums.reshape(-1, 4, x.shape[-1]), squares.reshape(-1), means)

@@ -93,8 +93,9 @@ class SharedTangentWindows:
             for lo in range(0, k - 1, LAYER_CHUNK):  # whole windows: each key's rows gathered once
                 rows = np.arange(lo, min(lo + LAYER_CHUNK, k - 1))
                 a, b = cand[rows][:, :, None], cand[rows + 1][:, None, :]
-                allowed = ok[rows][:, :, None] & ok[rows + 1][:, None, :] & (b > a)
-                self.g[rows], self.scalars[rows] = self._terms(a, b, allowed)
+                self.g[rows], self.scalars[rows] = self._terms(
+                    a, b, ok[rows][:, :, None] & ok[rows + 1][:, None, :]
+                )
         else:
             # a key that moved by s steps still has most of its candidates: the pairs of both windows
             # that were there before are moved over, only the new ones computed
@@ -108,24 +109,42 @@ class SharedTangentWindows:
             self.scalars[todo] = self.scalars[
                 layer[:, None], np.arange(7)[:, None, None], i[:, None], c[:, None]
             ]
-            had = ((src_i >= 0) & (src_i < width))[:, :, None] & ((src_c >= 0) & (src_c < width))[:, None, :]
-            t, i_new, c_new = np.nonzero(~had)
-            for lo in range(0, len(t), PAIR_CHUNK):  # one pair per row
-                part = slice(lo, lo + PAIR_CHUNK)
-                rows, ii, cc = todo[t[part]], i_new[part], c_new[part]
-                a, b = cand[rows, ii], cand[rows + 1, cc]
-                allowed = ok[rows, ii] & ok[rows + 1, cc] & (b > a)
-                g, values = self._terms(a[:, None, None], b[:, None, None], allowed[:, None, None])
-                self.g[rows, ii, cc], self.scalars[rows, :, ii, cc] = g[:, 0, 0], values[:, :, 0, 0]
+            # new pairs: the rows of candidates new to the first key's window (with every candidate of
+            # the second), and the columns new to the second's
+            layers, new = np.nonzero((src_i < 0) | (src_i >= width))
+            self._store(cand, ok, todo[layers], new, rows=True)
+            layers, new = np.nonzero((src_c < 0) | (src_c >= width))
+            self._store(cand, ok, todo[layers], new, rows=False)
         self.keys, self.cand = keys.copy(), cand
         return cand
 
+    def _store(
+        self, cand: np.ndarray, ok: np.ndarray, layers: np.ndarray, new: np.ndarray, rows: bool
+    ) -> None:
+        """Compute and keep the terms of candidate ``new[j]`` of layer ``layers[j]``'s first key with
+        every candidate of its second (``rows``), or of every candidate of its first with candidate
+        ``new[j]`` of its second."""
+        for lo in range(0, len(layers), PAIR_CHUNK):
+            layer = layers[lo : lo + PAIR_CHUNK]
+            pick = np.arange(len(layer)), new[lo : lo + PAIR_CHUNK]
+            a, a_ok, b, b_ok = cand[layer], ok[layer], cand[layer + 1], ok[layer + 1]  # (P, W) each
+            if rows:
+                a, a_ok = a[pick][:, None], a_ok[pick][:, None]
+            else:
+                b, b_ok = b[pick][:, None], b_ok[pick][:, None]
+            g, values = self._terms(a[:, :, None], b[:, None, :], a_ok[:, :, None] & b_ok[:, None, :])
+            if rows:
+                self.g[layer, pick[1]], self.scalars[layer, :, pick[1]] = g[:, 0], values[:, :, 0]
+            else:
+                self.g[layer, :, pick[1]], self.scalars[layer, :, :, pick[1]] = g[:, :, 0], values[..., 0]
+
     def _terms(self, a: np.ndarray, b: np.ndarray, allowed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``g`` ``(R, Wa, Wb, 2, D)`` and the seven scalars ``(R, 7, Wa, Wb)`` (``self.scalars``' order)
-        of the pairs ``(a, b)`` (frames, ``a`` ``(R, Wa, 1)`` and ``b`` ``(R, 1, Wb)``)."""
+        of the pairs ``(a, b)`` (frames, ``a`` ``(R, Wa, 1)`` and ``b`` ``(R, 1, Wb)``; ``allowed``:
+        the candidates that may be keys: a pair is allowed where both are and ``b > a``)."""
         g, quadratic = hermite_window_terms(self.costs, np.minimum(a, self.costs.n - 2), b)
         values = np.empty((len(g), 7) + g.shape[1:3])
-        values[:, 0] = np.where(allowed, quadratic[:, 0], np.inf)
+        values[:, 0] = np.where(allowed & (b > a), quadratic[:, 0], np.inf)  # not allowed: never chosen
         values[:, 1:4] = quadratic[:, 1:]
         g1, g2 = g[..., 0, :], g[..., 1, :]
         values[:, 4] = np.einsum("...d,...d->...", g1, g1)
@@ -246,7 +265,7 @@ class SharedTangentWindows:
             alpha, gamma, r_chosen = layer.reshape(3, blocks, -1)[:, rows, flat]
             chosen = g.reshape(blocks, width * width, 2, dims)[rows, flat]  # (B, W, 2, D)
             beta = chosen[..., 1, :] - r_chosen[..., None] * (beta[rows, i] + chosen[..., 0, :])
-            beta_sq = np.einsum("bwd,bwd->bw", beta, beta)
+            beta_sq = np.vecdot(beta, beta)
         total = value.min(axis=1)[:, centre]  # each block's path with the current keys elsewhere
         out: list[np.ndarray | None] = []
         for b in range(blocks):  # back from each block's last key, at its centre
