@@ -213,15 +213,16 @@ class HermiteSegmentCosts:
         """Prefix sums of ``(u - c)^q (X_u - m)`` ``(rows, 4, D)`` and of ``|X_u - m|^2`` within each
         block of ``2 half`` frames starting every ``half`` frames (``c`` the block's centre, ``m`` its
         mean), the ``j``-th frames of every block side by side (rows ``j blocks .. (j + 1) blocks``:
-        ``2 half + 1`` of them, flattened), and the means; once for each ``half``."""
+        ``2 half + 1`` of them, flattened, or ``N + 1`` on a shorter motion), and the means; once for
+        each ``half``."""
         if half not in self._block_cache:
-            size = 2 * half
+            size = min(2 * half, max(self.n, 1))  # no block reads past the motion's last frame
             starts = np.arange(0, max(self.n, 1), half)
             frames = np.minimum(starts + np.arange(size)[:, None], self.n - 1)  # (size, blocks)
             x = self.x[frames]
             means = x.mean(axis=0)
             x -= means
-            u = np.arange(size) - (size - 1) / 2.0
+            u = np.arange(size) - (2 * half - 1) / 2.0  # about the centre of the block's 2 half frames
             u_powers = np.stack([u**q for q in range(4)], axis=1)[:, None, :, None]  # (size, 1, 4, 1)
             sums = np.empty((size + 1, len(starts), 4, x.shape[-1]))
             sums[0] = 0.0

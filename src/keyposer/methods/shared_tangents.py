@@ -51,13 +51,13 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_banded, solveh_banded
+from scipy.linalg.lapack import dptsv, dtbtrs
 
 from .hermite_segments import RIDGE, HermiteSegmentCosts
 from .kernels import hermite_window_terms, passes_until_no_gain, window_candidates
 
-LAYER_CHUNK = 32  # layers whose terms are computed at once (a few (layers, W, W, D) arrays)
-PAIR_CHUNK = 4096  # single pairs whose terms are computed at once
+PAIR_CHUNK = 4096  # pairs whose terms are computed at once (a few (pairs, 6, D) arrays)
+SMALL = 512  # pairs in all below which a pass computes them all again rather than move them over
 BLOCK = 8  # segments per block of the greedy programme, about (module docs, "Blocks")
 FIRST_BLOCK = 32  # the same in a stage's first pass
 
@@ -84,14 +84,16 @@ class SharedTangentWindows:
         n, width, k, dims = self.costs.n, len(self.offs), len(keys), self.costs.x.shape[1]
         cand, ok = window_candidates(keys, self.offs, n, self.pins)
         shift = None if self.keys is None or len(self.keys) != k else keys - self.keys
-        if shift is None or np.any(shift % self.step):
+        # all pairs at once where they fit in one product: fewer calls than moving them over
+        if shift is None or np.any(shift % self.step) or (k - 1) * width * width <= SMALL:
             # [layer, i, c, 0 or 1]: g1 or g2 of the pair (cand[layer, i], cand[layer + 1, c])
             self.g = np.empty((k - 1, width, width, 2, dims))
             # [layer, term, i, c]: residual (inf where the pair is not allowed), G11 + ridge, G12, G22,
             # g1.g1, 2 g1.g2, g2.g2
             self.scalars = np.empty((k - 1, 7, width, width))
-            for lo in range(0, k - 1, LAYER_CHUNK):  # whole windows: each key's rows gathered once
-                rows = np.arange(lo, min(lo + LAYER_CHUNK, k - 1))
+            chunk = max(1, PAIR_CHUNK // (width * width))
+            for lo in range(0, k - 1, chunk):  # whole windows: each key's rows gathered once
+                rows = np.arange(lo, min(lo + chunk, k - 1))
                 a, b = cand[rows][:, :, None], cand[rows + 1][:, None, :]
                 self.g[rows], self.scalars[rows] = self._terms(
                     a, b, ok[rows][:, :, None] & ok[rows + 1][:, None, :]
@@ -124,9 +126,10 @@ class SharedTangentWindows:
         """Compute and keep the terms of candidate ``new[j]`` of layer ``layers[j]``'s first key with
         every candidate of its second (``rows``), or of every candidate of its first with candidate
         ``new[j]`` of its second."""
-        for lo in range(0, len(layers), PAIR_CHUNK):
-            layer = layers[lo : lo + PAIR_CHUNK]
-            pick = np.arange(len(layer)), new[lo : lo + PAIR_CHUNK]
+        chunk = max(1, PAIR_CHUNK // len(self.offs))
+        for lo in range(0, len(layers), chunk):
+            layer = layers[lo : lo + chunk]
+            pick = np.arange(len(layer)), new[lo : lo + chunk]
             a, a_ok, b, b_ok = cand[layer], ok[layer], cand[layer + 1], ok[layer + 1]  # (P, W) each
             if rows:
                 a, a_ok = a[pick][:, None], a_ok[pick][:, None]
@@ -322,26 +325,29 @@ class Path:
         A, A_back = forward.alpha[:-1] + G11, backward.alpha[1:] + G22
         r, r_back = G12 / A, G12 / A_back
         # beta' = g2 - r (beta + g1), i.e. beta_{m+1} + r_m beta_m = g2 - r_m g1 from beta_0 = 0:
-        # a unit bidiagonal system, one banded solve for every dimension (from the far end likewise)
+        # a unit bidiagonal system, one banded solve for every dimension (from the far end likewise;
+        # LAPACK's own routines: scipy.linalg's wrappers cost more than the solve at a few dozen keys)
         bidiagonal = np.ones((2, k - 1))
         bidiagonal[1, :-1] = r[1:]
-        forward.beta[1:] = solve_banded((1, 0), bidiagonal, g2 - r[:, None] * g1)
+        forward.beta[1:], info = dtbtrs(bidiagonal, g2 - r[:, None] * g1, uplo="L", diag="U")
         bidiagonal[0, 1:], bidiagonal[1] = r_back[:-1], 1.0
-        backward.beta[:-1] = solve_banded((0, 1), bidiagonal, g1 - r_back[:, None] * g2)
+        backward.beta[:-1], info_back = dtbtrs(bidiagonal, g1 - r_back[:, None] * g2, uplo="U", diag="U")
         B, B_back = forward.beta[:-1] + g1, backward.beta[1:] + g2
         forward.gamma[1:] = np.cumsum(residual - np.einsum("md,md->m", B, B) / A)
         back_steps = residual - np.einsum("md,md->m", B_back, B_back) / A_back
         backward.gamma[:-1] = np.cumsum(back_steps[::-1])[::-1]
-        # the tangents: the tridiagonal normal equations, one banded solve for every dimension
-        banded = np.zeros((2, k))
-        banded[0, :-1] += G11
-        banded[0, 1:] += G22
-        banded[0, -1] += RIDGE
-        banded[1, :-1] = G12
+        # the tangents: the tridiagonal normal equations (positive definite: the ridge), one solve
+        # for every dimension
+        diagonal = np.zeros(k)
+        diagonal[:-1] += G11
+        diagonal[1:] += G22
+        diagonal[-1] += RIDGE
         rhs = np.zeros((k, dims))
         rhs[:-1] += g1
         rhs[1:] += g2
-        tangents = solveh_banded(banded, rhs, lower=True)
+        *_, tangents, info_tangents = dptsv(diagonal, G12, rhs)
+        if info or info_back or info_tangents:
+            raise np.linalg.LinAlgError(f"shared tangents: LAPACK info {info}, {info_back}, {info_tangents}")
         last = forward.beta[-1]
         cost = float(forward.gamma[-1] - last @ last / (forward.alpha[-1] + RIDGE))
         return cls(keys.copy(), cost, tangents, forward, backward)
