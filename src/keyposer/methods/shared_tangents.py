@@ -29,11 +29,12 @@ path's total is the exact cost of the keys with that block moved and the others
 where they are; a block keeps its keys unless that total is lower. Its end keys
 stay, and the boundaries move half a block at every other pass. The first pass
 of a stage, which moves keys furthest, runs blocks of ``FIRST_BLOCK``: long
-chains move together. Measured on a third of the corpus at 2, 5 and 10% keys,
-blocks of 8 gave the objective of a single programme over all keys within
--0.3% to +0.8% (geometric means) in 60-85% of its time; blocks of 3 or 5 were
-2-6% worse, and all-8 blocks lost 18% at 2% keys on the 5,000-frame bench
-motion, which the first pass's longer blocks win back.
+chains move together. Measured on a third of the corpus at 2, 5 and 10% keys
+against a single programme over all keys: the objective -0.2 / -0.3 / +0.8%
+(geometric means), the median selection time 1.85 / 2.37 / 2.36x slerp's against
+1.96 / 2.70 / 2.91x; blocks of 3 or 5 were 2-6% worse, and blocks of 8 in every
+pass lost 18% at 2% keys on the 5,000-frame bench motion (32 in the first pass:
+1%).
 
 What a pass returns is exact: the shared cost of the keys it moved to, from
 their own recursion (:meth:`Path.of`), and a pass is kept only if it lowers it.
