@@ -198,15 +198,32 @@ def hermite_window_terms_reference(
 
 @lru_cache(maxsize=1)
 def _moment_basis() -> np.ndarray:
-    """``(16, 16)``: row ``(p, e)`` (``L^-p (-delta)^e``), column ``(h, q)``: ``h[p] C(p, q)`` where
-    ``q = p - e`` (``h`` the Hermite basis functions, ``HERMITE_BASIS``' order)."""
+    """``(20, 16)``: row ``(j, e)`` (``L^(1 - j) (-delta)^e``), column ``(h, q)``: the coefficient of
+    ``raw_q`` in ``sum_u h(s_u) X_u`` for ``h = h00, h01`` (times ``L`` for ``h10``, ``h11``: the
+    tangents per frame), ``h[p] C(p, q)`` where ``q = p - e`` and ``L^-p`` (``L^(1 - p)``)."""
     from .hermite_segments import HERMITE_BASIS
 
-    out = np.zeros((4, 4, 4, 4))
-    for p in range(4):
-        for q in range(p + 1):
-            out[p, p - q, :, q] = math.comb(p, q) * HERMITE_BASIS[:, p]
-    return out.reshape(16, 16)
+    out = np.zeros((5, 4, 4, 4))
+    for h in range(4):
+        for p in range(4):
+            for q in range(p + 1):
+                out[p + (1 if h < 2 else 0), p - q, h, q] = math.comb(p, q) * HERMITE_BASIS[h, p]
+    return out.reshape(20, 16)
+
+
+@lru_cache(maxsize=8)
+def _length_table(size: int) -> np.ndarray:
+    """``(15, size)`` by segment length ``L`` (at least 1): ``s00, s01, s11`` (``hermite_segments.
+    length_sums``), ``-L s10_00, -L s10_01, -L s11_00, -L s11_01``, ``L^2 G11 + RIDGE, L^2 G12,
+    L^2 G22``, and ``L^1 .. L^-3``: everything of a pair that depends on its length alone."""
+    from .hermite_segments import RIDGE, length_sums
+
+    sums = length_sums(size - 1)[:, :size]
+    L = np.maximum(np.arange(size), 1).astype(np.float64)
+    out = np.concatenate([sums[:3], -L * sums[3:7], L**2 * sums[7:], L ** (1 - np.arange(5))[:, None]])
+    out[7] += RIDGE
+    out.flags.writeable = False
+    return out
 
 
 def hermite_window_terms(
@@ -226,8 +243,6 @@ def hermite_window_terms(
     20,000-frame random walk). The sums over a segment of products of the basis depend on ``L`` alone and come
     from a table (``hermite_segments.length_sums``).
     """
-    from .hermite_segments import RIDGE, length_sums
-
     a, b = np.asarray(a, dtype=np.intp), np.asarray(b, dtype=np.intp)
     rows, wa, wb = a.shape[0], a.shape[1], b.shape[2]
     sums = costs._local_sums(a, b)
@@ -236,11 +251,10 @@ def hermite_window_terms(
     mean = np.asarray(sums.mean)[:, 0]  # (R, 1, D): the block's, which changes no term
     xa, xb = costs.x[a[:, :, 0]] - mean, costs.x[b[:, 0, :]] - mean
     lengths = np.maximum(b - a, 1)  # (R, Wa, Wb); pairs with b <= a are the caller's to mask
-    L = lengths.astype(np.float64)
-    inv = 1.0 / L
+    size = 1 << max(5, int(lengths.max()).bit_length())
+    by_length = np.moveaxis(_length_table(size)[:, lengths], 0, -1)  # (R, Wa, Wb, 15)
+    s00, s01, s11 = by_length[..., 0], by_length[..., 1], by_length[..., 2]
     minus_delta = np.asarray(sums.centre - a, dtype=np.float64)  # (R, Wa, 1)
-    # the sums over the segment of products of the basis: by length, from a table
-    s00, s01, s11, s10_00, s10_01, s11_00, s11_01, G11, G12, G22 = length_sums(int(lengths.max()))[:, lengths]
     # sum_u h(s_u) X_u for h = h00, h01 (for the residual), then g1, g2 per frame:
     # g_j = L (sum_q K_jq raw_q - S(h1j, h00) X_a - S(h1j, h01) X_b), one product of a pair's
     # coefficients with its vectors [raw_0..raw_3, X_a, X_b]; raw_q first: the difference of two
@@ -249,14 +263,11 @@ def hermite_window_terms(
     np.subtract(sums.powers[ib][:, None], sums.powers[ia][:, :, None], out=vectors[..., :4, :])
     vectors[..., 4, :] = xa[:, :, None]
     vectors[..., 5, :] = xb[:, None]
-    coef = np.zeros(L.shape + (4, 6))  # [..., h, q]: h = h00, h01, h10, h11 (HERMITE_BASIS' order)
-    # K_hq = sum_p h[p] C(p, q) (-delta)^(p - q) / L^p: every L^-p (-delta)^e at once, then one product
-    exponents = np.arange(4)
-    scales = (inv[..., None] ** exponents)[..., :, None] * (minus_delta[..., None] ** exponents)[..., None, :]
-    coef[..., :4] = (scales.reshape(L.shape + (16,)) @ _moment_basis()).reshape(L.shape + (4, 4))
-    coef[..., 2:, :4] *= L[..., None, None]
-    coef[..., 2, 4], coef[..., 2, 5] = -s10_00 * L, -s10_01 * L
-    coef[..., 3, 4], coef[..., 3, 5] = -s11_00 * L, -s11_01 * L
+    coef = np.zeros(lengths.shape + (4, 6))  # [..., h, q]: h = h00, h01, h10, h11 (HERMITE_BASIS' order)
+    # K_hq = sum_p h[p] C(p, q) (-delta)^(p - q) L^-p: every power of L and of -delta, then one product
+    scales = by_length[..., 10:, None] * (minus_delta[..., None] ** np.arange(4))[..., None, :]
+    coef[..., :4] = (scales.reshape(lengths.shape + (20,)) @ _moment_basis()).reshape(lengths.shape + (4, 4))
+    coef[..., 2:, 4:] = by_length[..., 3:7].reshape(lengths.shape + (2, 2))
     sums_ab = np.matmul(coef, vectors)  # (R, Wa, Wb, 4, D)
     w00, w01, g = sums_ab[..., 0, :], sums_ab[..., 1, :], sums_ab[..., 2:, :]
     interior = sums.squares[ib][:, None, :] - sums.squares[ia][:, :, None]
@@ -265,5 +276,7 @@ def hermite_window_terms(
     ab = np.matmul(xa, xb.transpose(0, 2, 1))
     residual = interior - 2 * np.einsum("rabd,rad->rab", w00, xa) - 2 * np.einsum("rabd,rbd->rab", w01, xb)
     residual += s00 * sq_a + 2 * s01 * ab + s11 * sq_b
-    L2 = L * L
-    return g, np.stack([residual, G11 * L2 + RIDGE, G12 * L2, G22 * L2], axis=1)
+    quadratic = np.empty((rows, 4, wa, wb))
+    quadratic[:, 0] = residual
+    quadratic[:, 1:] = np.moveaxis(by_length[..., 7:10], -1, 1)
+    return g, quadratic

@@ -151,9 +151,7 @@ class SharedTangentWindows:
         values[:, 0] = np.where(allowed & (b > a), quadratic[:, 0], np.inf)  # not allowed: never chosen
         values[:, 1:4] = quadratic[:, 1:]
         g1, g2 = g[..., 0, :], g[..., 1, :]
-        values[:, 4] = np.einsum("...d,...d->...", g1, g1)
-        values[:, 5] = 2 * np.einsum("...d,...d->...", g1, g2)
-        values[:, 6] = np.einsum("...d,...d->...", g2, g2)
+        values[:, 4], values[:, 5], values[:, 6] = np.vecdot(g1, g1), 2 * np.vecdot(g1, g2), np.vecdot(g2, g2)
         return g, values
 
     def current(self, keys: np.ndarray) -> Path:
@@ -206,7 +204,7 @@ class SharedTangentWindows:
         first = steps[0]
         alpha = np.repeat(f.alpha[first][:, None], width, axis=1)  # (B, W)
         beta = np.repeat(f.beta[first][:, None, :], width, axis=1)  # (B, W, D)
-        beta_sq = np.einsum("bwd,bwd->bw", beta, beta)
+        beta_sq = np.vecdot(beta, beta)
         gamma = np.full((blocks, width), np.inf)
         gamma[:, centre] = f.gamma[first]  # a block's first key stays
         back = np.empty((span, blocks, width), dtype=np.intp)
@@ -252,11 +250,11 @@ class SharedTangentWindows:
             else:  # a block's last key: the current keys' state from the far end added, the tangent
                 # minimised out (at the motion's last key that state is nothing: the ridge alone)
                 u = w.beta[far]  # (B, D)
-                g_u = np.einsum("bicud,bd->bicu", g, u)
-                beta2_u = g_u[..., 1] - r * (np.einsum("bwd,bd->bw", beta, u)[:, :, None] + g_u[..., 0])
+                g_u = np.vecdot(g, u[:, None, None, None, :])
+                beta2_u = g_u[..., 1] - r * (np.vecdot(beta, u[:, None, :])[:, :, None] + g_u[..., 0])
                 g12_twice, g22 = all_scalars[t, :, 5:].transpose(1, 0, 2, 3)
                 beta2_sq = g22 + r * (r * b_sq - 2 * bg[..., 1] - g12_twice)  # |beta'|^2
-                u_sq = np.einsum("bd,bd->b", u, u)[:, None, None]
+                u_sq = np.vecdot(u, u)[:, None, None]
                 beyond = w.gamma[far][:, None, None] - (beta2_sq + 2 * beta2_u + u_sq) / (
                     alpha2 + w.alpha[far][:, None, None]
                 )
