@@ -240,8 +240,7 @@ def hermite_window_terms(
     product in place of a few dozen passes over ``(pairs, D)`` arrays. The prefix sums are
     gathered once per candidate and differenced before anything multiplies them (multiplying
     first, then subtracting, left 10 to 100 times the reference's error on short segments of a
-    20,000-frame random walk). The sums over a segment of products of the basis depend on ``L`` alone and come
-    from a table (``hermite_segments.length_sums``).
+    20,000-frame random walk). What depends on ``L`` alone comes from a table (:func:`_length_table`).
     """
     a, b = np.asarray(a, dtype=np.intp), np.asarray(b, dtype=np.intp)
     rows, wa, wb = a.shape[0], a.shape[1], b.shape[2]
