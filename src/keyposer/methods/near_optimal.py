@@ -108,9 +108,8 @@ class NearOptimalDiagnostics(Diagnostics):
     rule: str | None = None  # the own-count rule, when it chose the count
     exact: bool | None = None  # the exact programme ran (a short motion)
     seed_objective: float | None = None
-    objective: float | None = (
-        None  # what the refinement lowers (slerp: segments.py summed; hermite: shared tangents)
-    )
+    # what the refinement lowers (slerp: segments.py summed; hermite: shared tangents)
+    objective: float | None = None
     refine_passes: int | None = None
     keys_per_second: float | None = None
     polish_playbacks: int | None = None  # playbacks of the motion the played-error polish ran

@@ -210,10 +210,10 @@ class SharedTangentWindows:
         back = np.empty((span, blocks, width), dtype=np.intp)
         # each step's layers gathered at once, (span, B, ...); v* the current keys' tangent where a
         # pair ends, 2 g1 . v* and 2 g2 . v* of every pair
-        all_g, all_scalars, v2 = self.g[steps], self.scalars[steps], 2 * path.tangents[steps + 1]
-        all_g_v2 = np.einsum("tbicud,tbd->tbicu", all_g, v2)
-        all_v_sq = np.einsum("tbd,tbd->tb", v2, v2)[..., None, None] / 4
-        all_v2 = v2[..., None]
+        all_g, all_scalars, v = self.g[steps], self.scalars[steps], path.tangents[steps + 1]
+        all_g_v2 = 2 * np.einsum("tbicud,tbd->tbicu", all_g, v)
+        all_v_sq = np.einsum("tbd,tbd->tb", v, v)[..., None, None]
+        all_v2 = 2 * v[..., None]
         any_held = np.isinf(held).any(axis=(1, 2))
         # the arrays of a step, (B, W, W) each, written in place: at a few dozen numbers per array
         # the time goes to making arrays, not to the arithmetic
@@ -307,7 +307,16 @@ class Path:
     backward: States
 
     @classmethod
-    def of(cls, keys, residual, g1, g2, G11, G12, G22) -> Path:  # type: ignore[no-untyped-def]
+    def of(
+        cls,
+        keys: np.ndarray,
+        residual: np.ndarray,
+        g1: np.ndarray,
+        g2: np.ndarray,
+        G11: np.ndarray,
+        G12: np.ndarray,
+        G22: np.ndarray,
+    ) -> Path:
         """From the per-frame terms of the keys' segments (``G11`` holding the ridge)."""
         k, dims = len(keys), g1.shape[-1]
         # the curvatures first (a loop over floats), then beta, linear given them; from the last
