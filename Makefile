@@ -1,20 +1,58 @@
 # keyposer developer commands. Everything runs inside .venv/, which `make setup`
-# creates from scratch on a fresh machine (only Python 3.11 and make needed).
+# creates from scratch on a fresh machine (only Python 3.11 and make needed), installing
+# exactly the versions pinned (with hashes) in requirements/dev.lock.
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 DEMO_DIR ?= demo-output
 
-.PHONY: setup test test-corpus lint wheel-check pytest demo bench golden clean
+# The lock: every package `make setup` installs (the extras below and the build backend),
+# pinned with hashes, compiled by uv from pyproject.toml's ranges for every platform.
+# uv itself is pinned here and installed by pip into its own venv (build/tools).
+LOCK := requirements/dev.lock
+comma := ,
+EXTRAS := test,report,bench
+UV_VERSION := 0.13.8
+UV := build/tools/bin/uv
+BUILD_REQUIRES := build/lock/build-requires.in
+export UV_PYTHON_DOWNLOADS := never
+COMPILE = $(UV) pip compile --quiet pyproject.toml $(BUILD_REQUIRES) $(foreach extra,$(subst $(comma), ,$(EXTRAS)),--extra $(extra)) \
+	--universal --python-version 3.11 --generate-hashes --no-emit-index-url --no-annotate --custom-compile-command "make lock"
+
+.PHONY: setup lock lock-check test test-corpus test-latest lint wheel-check pytest demo bench golden clean
 
 setup: $(STAMP)
 
-$(STAMP): pyproject.toml
-	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test,report,bench]'
+$(UV):
+	$(PYTHON) -m venv build/tools
+	build/tools/bin/python -m pip install --quiet --disable-pip-version-check uv==$(UV_VERSION)
+
+# The build backend's requirement, read from pyproject.toml so that it is stated once.
+$(BUILD_REQUIRES): pyproject.toml
+	mkdir -p $(dir $@)
+	$(PYTHON) -c "import tomllib; print(*tomllib.load(open('pyproject.toml', 'rb'))['build-system']['requires'], sep='\n')" > $@
+
+$(STAMP): pyproject.toml $(LOCK) | $(UV)
+	rm -rf $(VENV)
+	$(UV) venv --quiet --python $(PYTHON) $(VENV)
+	$(UV) pip sync --quiet --python $(BIN)/python $(LOCK)
+	$(UV) pip install --quiet --python $(BIN)/python --no-deps --no-build-isolation -e .
 	touch $(STAMP)
+
+# Refresh the lock: the newest versions pyproject.toml allows (commit the result).
+lock: $(BUILD_REQUIRES) | $(UV)
+	$(COMPILE) --upgrade -o $(LOCK)
+
+# Fails when the lock no longer matches pyproject.toml: the lock is compiled again with its
+# own pins preferred, so only a changed range or a new or dropped package changes a pin.
+lock-check: $(BUILD_REQUIRES) | $(UV)
+	cp $(LOCK) build/lock/check.lock
+	$(COMPILE) -o build/lock/check.lock
+	@grep -E '^[a-z0-9]' $(LOCK) > build/lock/pins.old; grep -E '^[a-z0-9]' build/lock/check.lock > build/lock/pins.new
+	@diff -u build/lock/pins.old build/lock/pins.new \
+		|| (echo "$(LOCK) is stale against pyproject.toml: run 'make lock' and commit it" >&2; exit 1)
+	@echo "$(LOCK) matches pyproject.toml"
 
 lint: setup
 	$(BIN)/ruff check src tests benchmarks
@@ -25,7 +63,7 @@ lint: setup
 # ships everything it needs outside this checkout.
 wheel-check: setup
 	rm -rf build/wheel-check && mkdir -p build/wheel-check
-	$(BIN)/python -m build --wheel --outdir build/wheel-check/dist . > build/wheel-check/build.log 2>&1 \
+	$(BIN)/python -m build --wheel --no-isolation --outdir build/wheel-check/dist . > build/wheel-check/build.log 2>&1 \
 		|| (cat build/wheel-check/build.log; exit 1)
 	$(PYTHON) -m venv build/wheel-check/venv
 	build/wheel-check/venv/bin/python -m pip install --quiet build/wheel-check/dist/*.whl
@@ -35,7 +73,20 @@ wheel-check: setup
 pytest: setup
 	$(BIN)/python -m pytest -m "not corpus and not fuzz"
 
-test: lint pytest wheel-check
+test: lock-check lint pytest wheel-check
+
+# The everyday tests on the newest versions pyproject.toml allows (not the lock), in their
+# own venv: a release that breaks keyposer is seen here before users meet it. CI runs it
+# and reports it, but does not fail on it (a green run must not depend on the day).
+test-latest: | $(UV)
+	rm -rf build/latest
+	$(UV) venv --quiet --python $(PYTHON) build/latest
+	$(UV) pip install --quiet --python build/latest/bin/python --upgrade -e '.[$(EXTRAS)]'
+	@$(UV) pip freeze --python build/latest/bin/python | grep -v '^-e' > build/latest/pins.txt
+	@echo "newest allowed versions that differ from $(LOCK):"; \
+		grep -E '^[a-z0-9]' $(LOCK) | sed 's/ .*//' | sort > build/latest/locked.txt; \
+		tr A-Z_ a-z- < build/latest/pins.txt | sort | comm -13 build/latest/locked.txt - | sed 's/^/  /'
+	build/latest/bin/python -m pytest -m "not corpus and not fuzz" -p no:cacheprovider
 
 # The corpus-wide tests (golden key-frames of every method on every shared file, batch
 # engines over the corpus, ...) and the fuzzers: slower; CI runs them after make test.

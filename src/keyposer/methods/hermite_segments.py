@@ -43,7 +43,7 @@ what the exact programme of ``optimal`` and the own count can afford.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cached_property, lru_cache
+from functools import cached_property, lru_cache, reduce
 
 import numpy as np
 
@@ -264,7 +264,8 @@ class HermiteSegmentCosts:
         m = self._moments(a, b, lengths, prefix)
 
         def weighted(poly: np.ndarray) -> np.ndarray:  # sum_u poly(s_u) X_u
-            return sum(c * m[p] for p, c in enumerate(poly) if c)
+            # reduce, not sum(): sum's start of 0 makes the result "ndarray | int" to a type checker
+            return reduce(np.add, [c * m[p] for p, c in enumerate(poly) if c])
 
         xa, xb = self.x[a] - prefix.mean, self.x[b] - prefix.mean
         s00, s01, s11 = (
