@@ -16,7 +16,7 @@ from keyposer import Evaluator, Motion, extract
 from keyposer.bench import BenchReport, by_method, geomean
 from keyposer.methods.isodata import IsodataDiagnostics
 from keyposer.methods.isodata import Options as IsodataOptions
-from keyposer.reconstruct import double_rate
+from keyposer.playback import double_rate
 
 
 @dataclass

@@ -11,7 +11,7 @@ from keyposer.methods import near_optimal as no
 from keyposer.methods.curve import insertion_order
 from keyposer.methods.optimal import gap_bound, solve
 from keyposer.methods.segments import SegmentCosts
-from keyposer.reconstruct import double_rate
+from keyposer.playback import double_rate
 
 
 def objective(costs, keys):

@@ -50,7 +50,7 @@ def test_sign_consistent_removes_flips():
 
 
 def test_slerp_between_keys_agrees_with_slerp_frame_by_frame():
-    from keyposer.reconstruct import interpolation_weights
+    from keyposer.playback import interpolation_weights
     from keyposer.rotations import normalize, slerp_between_keys
 
     rng = np.random.default_rng(3)

@@ -19,6 +19,7 @@ from .methods.pinned import select_pinned
 from .metrics import Evaluator, Metrics
 from .motion import AnyMotion, MarkerMotion
 from .request import Budget, Request, RequestError
+from .segment_figures import SegmentFigures
 
 
 @dataclass(frozen=True)
@@ -69,18 +70,21 @@ SLOPE = 1.7  # error ~ k^-SLOPE: the first steps of a budget search, before two 
 
 
 def smallest_count_within(
-    select_at: Callable[[int], Selection],
+    select_at: Callable[[int, np.ndarray | None], Selection],
     n_frames: int,
     limits: Mapping[str, float],
-    evaluator: Evaluator,
+    figures: SegmentFigures,
     progress: bool = False,
     start: int | None = None,
-    interpolation: str = "slerp",
     keeps: Callable[[np.ndarray], bool] | None = None,
 ) -> tuple[Selection, list[tuple[int, tuple[float, ...]]], int]:
     """Fewest key-frames whose figures are all within ``limits`` (kind -> bound, measured units);
-    (the selection, each count tried with its figures, keys added at worst frames). ``keeps``:
-    what else keys with added frames must still do (``--contacts keep``: planted feet planted).
+    (the selection, each count tried with its figures, keys added at worst frames).
+    ``select_at(k, near)``: the keys at ``k``, ``near`` those of the count tried nearest ``k`` (None
+    for the first; a method that warm-starts starts from them, ``MethodSpec.warm_starts``). ``figures``
+    measures the key sets (its kinds those of ``limits``; each slerp segment played once for the
+    whole search: ``segment_figures.py``). ``keeps``: what else keys with added frames must still
+    do (``--contacts keep``: planted feet planted).
 
     The search runs on the worst ratio of figure to bound, ``max_i e_i(k) / b_i``, against 1.
 
@@ -112,10 +116,11 @@ def smallest_count_within(
 
     def error_at(k: int) -> float:
         if k not in cache:
-            sel = select_at(k)
-            figures = evaluator.bounded(sel.keyframes, kinds, interpolation)
-            cache[k] = (sel, float(np.max(np.asarray(figures) / bounds)))
-            tried.append((k, figures))
+            near = min(cache, key=lambda c: (abs(c - k), c), default=None)
+            sel = select_at(k, None if near is None else cache[near][0].keyframes)
+            found = figures.bounded_at(sel.keyframes)[0]
+            cache[k] = (sel, float(np.max(np.asarray(found) / bounds)))
+            tried.append((k, found))
             bar.update()
         return cache[k][1]
 
@@ -168,9 +173,9 @@ def smallest_count_within(
         start_at = max(fewest, math.floor(high * PROBES_BELOW[-1]))
         if start_at < high - 1:
             # (a selection may hold more keys than its count: pins, --contacts keep)
-            base = cache[start_at][0] if start_at in cache else select_at(start_at)
+            base = cache[start_at][0] if start_at in cache else select_at(start_at, None)
             fewer = len(cache[high][0].keyframes) - 1
-            answer = _keys_added_at_worst_frames(base, fewer, kinds, bounds, evaluator, interpolation)
+            answer = _keys_added_at_worst_frames(base, fewer, bounds, figures)
             if answer is not None and keeps is not None and not keeps(answer.keyframes):
                 answer = None
             if answer is not None:
@@ -180,20 +185,15 @@ def smallest_count_within(
 
 
 def _keys_added_at_worst_frames(
-    sel: Selection,
-    most: int,
-    kinds: tuple[str, ...],
-    bounds: np.ndarray,
-    evaluator: Evaluator,
-    interpolation: str,
+    sel: Selection, most: int, bounds: np.ndarray, figures: SegmentFigures
 ) -> Selection | None:
     """``sel`` with keys added one at a time where the figure furthest over its bound peaks, until
     every figure is within its bound (the selection), or ``most`` keys or a ``slide`` bound (no
     single worst frame) stop it (None)."""
     keys = np.asarray(sel.keyframes, dtype=np.intp)
     while True:
-        figures, peaks = evaluator.bounded_at(keys, kinds, interpolation)
-        ratios = np.asarray(figures) / bounds
+        found, peaks = figures.bounded_at(keys)
+        ratios = np.asarray(found) / bounds
         if ratios.max() <= 1.0:
             return Selection(keys, sel.diagnostics)
         frame = peaks[int(np.argmax(ratios))]
@@ -276,7 +276,11 @@ def extract(
     pins, pin_notes = _pins(motion, request)
     contact_notes: dict[tuple[int, ...], str] = {}  # what --contacts keep did, by the keys it gave
 
-    def chosen(method: MethodSpec, count: int | None, options: Any) -> Selection:
+    def chosen(
+        method: MethodSpec, count: int | None, options: Any, near: np.ndarray | None = None
+    ) -> Selection:
+        if near is not None and method.warm_starts:  # from another count's keys (a budget's trials)
+            return method.select(motion, count, options, request.interpolation, pins, near=near)  # type: ignore[call-arg]
         if pins:  # pinned keys: the method chooses around them (methods/pinned.py)
             return select_pinned(method, motion, count, options, request.interpolation, pins)
         return method.select(motion, count, options, request.interpolation)
@@ -284,8 +288,10 @@ def extract(
     # --contacts keep: one goal for every selection (an error budget's counts share its slide costs)
     goal = ContactGoal(motion, evaluator) if request.contacts == "keep" and evaluator is not None else None
 
-    def select(method: MethodSpec, count: int | None, options: Any) -> Selection:
-        sel = chosen(method, count, options)
+    def select(
+        method: MethodSpec, count: int | None, options: Any, near: np.ndarray | None = None
+    ) -> Selection:
+        sel = chosen(method, count, options, near)
         if goal is not None:  # keys that keep feet planted
             refiner = method.refiner
             keys, note = keep_contacts(
@@ -306,17 +312,18 @@ def extract(
         if "angle" in limits and isinstance(motion, MarkerMotion):
             raise MotionFileError(motion.source, "an angle budget needs joint rotations; markers have none")
         show = progress and sys.stderr.isatty()
+        figures = SegmentFigures(evaluator, tuple(limits), request.interpolation)  # one for every count
         guess = None
         if spec.budget_stand_in is not None:  # search with a fast stand-in, then confirm with the method
             stand_in = METHODS[spec.budget_stand_in]
             sel, _, _ = smallest_count_within(
-                lambda c: select(stand_in, c, stand_in.options()),
-                motion.n_frames, limits, evaluator, show, interpolation=request.interpolation, keeps=keeps,
+                lambda c, near: select(stand_in, c, stand_in.options(), near),
+                motion.n_frames, limits, figures, show, keeps=keeps,
             )  # fmt: skip
             guess = len(sel.keyframes)
         sel, tried, added = smallest_count_within(
-            lambda c: select(spec, c, request.options),
-            motion.n_frames, limits, evaluator, show, guess, request.interpolation, keeps,
+            lambda c, near: select(spec, c, request.options, near),
+            motion.n_frames, limits, figures, show, guess, keeps,
         )  # fmt: skip
         search = BudgetSearch(request.max_error, tuple(limits.values()), tuple(tried), added)
     else:

@@ -14,22 +14,22 @@ import sys
 import warnings
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
-import numpy as np
 
 from . import __version__
-from .api import Comparison, Result, compare, extract
-from .errors import MotionFileError
-from .io import Reading
-from .io.atomic import atomic_write_text, check_output
-from .keys_file import dumps, keys_document, read_keys, to_jsonable
-from .methods import DEFAULT_METHOD, METHODS
-from .metrics import POSITION_FIGURES, Metrics, error_unit, evaluate
-from .motion import AnyMotion, MarkerMotion
-from .reconstruct import INTERPOLATIONS
-from .request import CONTACT_MODES, Request, RequestError
+from .choices import CONTACT_MODES, DEFAULT_METHOD, INTERPOLATIONS, METHOD_NAMES
+from .errors import MotionFileError, RequestError
+
+# The library loads inside the commands that use it: `--version`, `--help` and `info` start
+# without scipy and the methods (tests/test_cli.py checks what each loads).
+if TYPE_CHECKING:
+    from .api import Comparison, Result
+    from .io import Reading
+    from .metrics import Metrics
+    from .motion import AnyMotion
+    from .request import Request
 
 STDOUT = "-"
 
@@ -45,7 +45,6 @@ class _OneLineErrors(click.Group):
     def main(self, *args: Any, **kwargs: Any) -> Any:  # type: ignore[override]
         kwargs["standalone_mode"] = False
         warnings.simplefilter("ignore")
-        np.seterr(all="ignore")
         try:
             return super().main(*args, **kwargs)
         except click.UsageError as e:
@@ -73,6 +72,9 @@ def _fail_cleanly(fn: Callable[..., Any]) -> Callable[..., Any]:
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        import numpy as np
+
+        np.seterr(all="ignore")  # numerical warnings are not the user's business
         try:
             return fn(*args, **kwargs)
         except (MotionFileError, RequestError) as e:
@@ -90,6 +92,8 @@ def reading_options(fn: Callable[..., Any]) -> Callable[..., Any]:
 
     @functools.wraps(fn)
     def with_reading(*args: Any, **kwargs: Any) -> Any:
+        from .io import Reading
+
         asf = kwargs.pop("asf")
         kwargs["reading"] = Reading(
             asf=str(asf) if asf is not None else None,
@@ -111,8 +115,9 @@ def reading_options(fn: Callable[..., Any]) -> Callable[..., Any]:
         click.option("--fps", type=float, help="Frame rate (AMC files carry none; default 120 Hz)."),
         click.option(
             "--unit",
-            type=click.Choice(["mm", "cm", "m", "inch"]),
-            help="Length unit of a BVH file (BVH does not say).",
+            type=click.Choice(["mm", "cm", "m", "inch", "auto"]),
+            help="Length unit of a BVH file (BVH does not say); auto: the one unit (m, cm, mm, inch or "
+            "CMU's 1/0.45 inch) in which the body is a person's height (1 to 2.3 m), with a note saying which.",
         ),
         click.option(
             "--frames",
@@ -188,7 +193,7 @@ def request_options(fn: Callable[..., Any]) -> Callable[..., Any]:
         "--method",
         default=DEFAULT_METHOD,
         show_default=True,
-        help=f"Key-frame method: {', '.join(METHODS)}.",
+        help=f"Key-frame method: {', '.join(METHOD_NAMES)}.",
     )(fn)
 
 
@@ -204,6 +209,8 @@ def interpolation_option(fn: Callable[..., Any]) -> Callable[..., Any]:
 
 def given_request(given: dict[str, Any]) -> Request:
     """The request the options of ``request_options`` ask for."""
+    from .request import Request
+
     options: dict[str, str] = {}
     for item in given["settings"]:
         name, sep, value = item.partition("=")
@@ -222,6 +229,8 @@ def given_request(given: dict[str, Any]) -> Request:
 
 def _outputs(paths: list[Path | None], inputs: list[Path | str | None]) -> None:
     """Every output checked before any work; ``-`` (stdout) needs no check."""
+    from .io.atomic import check_output
+
     for p in paths:
         if p is not None and str(p) != STDOUT:
             check_output(p, inputs)
@@ -229,8 +238,12 @@ def _outputs(paths: list[Path | None], inputs: list[Path | str | None]) -> None:
 
 def _load(reading: Reading, file: Path) -> AnyMotion:
     """``file`` read as ``reading`` says, with a note for what its options dropped or changed."""
+    from .io.plausible import ZERO_HEIGHT
+
     motion, done = reading.read(file)
     _notes(done)
+    if ZERO_HEIGHT in motion.warnings:
+        click.echo(f"warning: {ZERO_HEIGHT}", err=True)
     return motion
 
 
@@ -250,6 +263,8 @@ def main() -> None:
 
 def motion_info(motion: AnyMotion) -> dict[str, Any]:
     """The facts ``keyposer info`` reports: a skeleton's joints, or a C3D file's markers."""
+    from .motion import MarkerMotion
+
     height = motion.height()
     facts: dict[str, Any] = {
         "file": motion.source,
@@ -286,6 +301,8 @@ def motion_info(motion: AnyMotion) -> dict[str, Any]:
 @_fail_cleanly
 def info(file: Path, reading: Reading, as_json: bool) -> None:
     """Show what a motion file holds: frames, rate, joints or markers, height, unit."""
+    from .keys_file import dumps
+
     facts = motion_info(_load(reading, file))
     if as_json:
         click.echo(dumps(facts), nl=False)
@@ -327,6 +344,11 @@ def export(file: Path, reading: Reading, positions_out: Path) -> None:
     Frames are numbered as the file numbers them (a C3D file may start at 833).
     For a C3D file, a sample the file marks as missing is an empty cell.
     """
+    import numpy as np
+
+    from .io.atomic import atomic_write_text
+    from .motion import MarkerMotion
+
     _outputs([positions_out], [file, reading.asf])
     motion = _load(reading, file)
     markers = isinstance(motion, MarkerMotion)
@@ -371,6 +393,8 @@ def blender_script() -> None:
 @click.argument("name", required=False)
 def methods(name: str | None) -> None:
     """List the key-frame methods, or the options of method NAME (for --set NAME=VALUE)."""
+    from .methods import METHODS
+
     if name is None:
         for spec in METHODS.values():
             count = "chooses its own count" if spec.chooses_count else "needs --count, --ratio or --max-error"
@@ -401,6 +425,10 @@ def methods(name: str | None) -> None:
 @_fail_cleanly
 def extract_cmd(file, as_json, output, explain, **given: Any) -> None:
     """Choose the key-frames of a motion file."""
+    from .api import extract
+    from .io.atomic import atomic_write_text
+    from .keys_file import dumps, keys_document
+
     request, reading = given_request(given), given["reading"]
     _outputs([output], [file, reading.asf])
     motion = _load(reading, file)
@@ -468,6 +496,9 @@ def evaluate_cmd(file, reading, keys, interpolation, as_json) -> None:
     The keys play back as the key file says (hermite with its own tangents), unless
     --interpolation asks for another model.
     """
+    from .keys_file import dumps, read_keys
+    from .metrics import POSITION_FIGURES, evaluate
+
     motion = _load(reading, file)
     keys_file = read_keys(keys, motion)
     _notes(keys_file.notes)
@@ -525,6 +556,11 @@ def compare_cmd(file, reading, count, ratio, interpolation, as_json) -> None:
     interpolation of positions), not of the error shown here. Every method keeps its
     own selection rule; --interpolation says how all the keys are played back.
     """
+    from .api import compare
+    from .keys_file import dumps
+    from .metrics import error_unit
+    from .request import Request
+
     if (count is None) == (ratio is None):
         raise RequestError("compare needs exactly one of --count or --ratio")
     request = Request.create("uniform", count=count, ratio=ratio, interpolation=interpolation)
@@ -558,6 +594,8 @@ def compare_cmd(file, reading, count, ratio, interpolation, as_json) -> None:
 
 
 def _comparison_json(row: Comparison) -> dict[str, Any]:
+    from .keys_file import to_jsonable
+
     return to_jsonable(
         {
             "method": row.result.method,
@@ -590,6 +628,7 @@ def bench_cmd(folders, reading, output, csv_out, ratios, interpolation) -> None:
     """Every method on every motion in FOLDERS at several key ratios (Markdown + CSV)."""
     from .bench import run_corpus, write_reports
     from .io import find_motion_files
+    from .request import Request
 
     try:
         ratio_list = [float(r) for r in ratios.split(",")]
@@ -624,6 +663,8 @@ def bench_cmd(folders, reading, output, csv_out, ratios, interpolation) -> None:
 @_fail_cleanly
 def reduce_cmd(file, output, reconstructed, **given: Any) -> None:
     """Write the keys as glTF (an animation at the keys' own times) or as a BVH pose list, with OUT.keys.json."""
+    from .api import extract
+    from .motion import MarkerMotion
     from .report import GLTF_SUFFIXES, reduce_motion
 
     request, reading = given_request(given), given["reading"]
@@ -637,7 +678,9 @@ def reduce_cmd(file, output, reconstructed, **given: Any) -> None:
     if markers and (output.suffix.lower() == ".bvh" or reconstructed is not None):
         raise MotionFileError(file, "a C3D marker motion has no skeleton to write as BVH: write OUT.glb")
     if output.suffix.lower() in GLTF_SUFFIXES and not motion.mm_per_unit:
-        raise MotionFileError(file, "glTF is in metres, and this file's length unit is unknown: give --unit")
+        raise MotionFileError(
+            file, "glTF is in metres, and this file's length unit is unknown: give --unit (or --unit auto)"
+        )
     result = extract(motion, request, progress=True)
     _notes(result.notes)
     reduce_motion(motion, result, output, reconstructed)
@@ -680,6 +723,7 @@ def reduce_cmd(file, output, reconstructed, **given: Any) -> None:
 @_fail_cleanly
 def report_cmd(file, out_dir, with_others, **given: Any) -> None:
     """Write a self-contained report folder: index.html (viewer, figures), keys.json, summary.csv, PNGs."""
+    from .io.atomic import check_output
     from .report import write_report
 
     request, reading = given_request(given), given["reading"]
@@ -730,6 +774,7 @@ def batch_cmd(inputs, out_dir, workers, dask, resume, timeout, reduce, with_repo
     Exit status: 0 every file succeeded, 1 some failed, 2 bad arguments, 130 interrupted.
     """
     from .batch import BatchError, run_batch
+    from .io.atomic import check_output
 
     request, reading = given_request(given), given["reading"]
     check_output(out_dir, [], folder=True)
@@ -765,6 +810,7 @@ def batch_cmd(inputs, out_dir, workers, dask, resume, timeout, reduce, with_repo
 def demo_cmd(out_dir: Path) -> None:
     """Run keyposer on its built-in example motion (a walk that stops, turns and waves)."""
     from .demo import run_demo
+    from .io.atomic import check_output
 
     check_output(out_dir, [], folder=True)
     run_demo(out_dir, click.echo)

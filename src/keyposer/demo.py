@@ -8,9 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .api import extract
 from .io import save_bvh
 from .io.bvh import read_bvh
-from .methods import DEFAULT_METHOD
+from .methods import DEFAULT_METHOD, METHODS
 from .metrics import Evaluator
 from .report import reduce_motion, write_report
 from .request import Request
@@ -39,12 +40,20 @@ def run_demo(out_dir: Path, echo: Callable[[str], object] = print) -> None:
     echo(f"  {'method':24s} {'slerp':>8s} {'worst frame':>12s} {'hermite':>8s} {'select ms':>10s}")
     for r in rows:
         keys = np.array([int(k) for k in r["keyframes"].split()])
+        spec = METHODS[r["method"]]
+        if spec.chooses_for_playback:  # its keys chosen for the curves that play them
+            keys = extract(
+                motion, Request.create(spec.name, count=result.count, interpolation="hermite")
+            ).keyframes
         hermite = evaluator.evaluate(keys, "hermite").mean_position_error * (motion.mm_per_unit or 1.0)
         echo(
             f"  {LABELS.get(r['method'], r['method']):24s} {float(r['mean_position_error_mm']):8.2f} "
             f"{float(r['max_frame_position_error_mm']):12.2f} {hermite:8.2f} {float(r['selection_seconds']) * 1000:10.1f}"
         )
-    echo("  (slerp: whole poses joined by slerp; hermite: the same keys as curves with fitted tangents)")
+    echo(
+        "  (slerp: whole poses joined by slerp; hermite: curves with fitted tangents through the keys, "
+        "which near-optimal and optimal choose for them, at the same count; the others' own keys)"
+    )
     echo(
         "  (optimal is optimal for its proxy, squared linear interpolation of positions, not for this error)"
     )

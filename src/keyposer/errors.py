@@ -1,4 +1,4 @@
-"""The one exception type keyposer raises for bad input."""
+"""The exception types keyposer raises for bad input: a motion file, or a request."""
 
 from __future__ import annotations
 
@@ -33,3 +33,7 @@ class MotionFileError(ValueError):
     def without_path(self) -> str:
         """The message without the file name (for a table whose row already names the file)."""
         return f"{self.where}: {self.what}" if self.where else self.what
+
+
+class RequestError(ValueError):
+    """A request that cannot be run: the message names the setting and what it allows."""

@@ -7,15 +7,17 @@ import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .api import Result
 from .errors import MotionFileError
 from .io.atomic import atomic_write_text
 from .motion import AnyMotion, Motion
-from .reconstruct import INTERPOLATIONS, check_keyframes
+from .playback import INTERPOLATIONS, check_keyframes
+
+if TYPE_CHECKING:
+    from .api import Result
 
 
 def keys_document(motion: AnyMotion, result: Result) -> dict[str, Any]:

@@ -20,7 +20,7 @@ import numpy as np
 
 from .contacts import ContactRule, Contacts, FootSlide, detect_contacts, foot_slide, slide_travel_max
 from .motion import AnyMotion, MarkerMotion
-from .reconstruct import check_keyframes, reconstruct
+from .playback import check_keyframes, reconstruct
 from .rotations import quat_angle
 
 POSITION_FIGURES = ("mean_position_error", "max_frame_position_error", "rms_position_error")
@@ -217,6 +217,7 @@ class Evaluator:
         rec = reconstruct(self.motion, keyframes, interpolation)
         rec_points = rec.points()
         dist = np.linalg.norm(rec_points - self.points, axis=-1)
+        curves = iter(self.budget_curves(dist, slice(None), rec, kinds))
         figures: list[float] = []
         frames: list[int | None] = []
         for kind in kinds:
@@ -224,35 +225,49 @@ class Evaluator:
                 figures.append(slide_travel_max(self.contacts, rec_points))
                 frames.append(None)
                 continue
-            if kind == "mean":
-                curve = self._per_frame(dist)
-                figures.append(float(np.nanmean(curve)))
-            elif kind == "joint":
-                curve = (dist if self.mask is None else np.where(self.mask, dist, 0.0)).max(axis=1)
-                figures.append(float(curve.max()))
-            elif kind == "angle":
-                if isinstance(rec, MarkerMotion) or isinstance(self.motion, MarkerMotion):
-                    raise ValueError("an angle budget needs joint rotations; markers have none")
-                curve = np.degrees(quat_angle(rec.rotations, self.motion.rotations)).max(axis=1)
-                figures.append(float(curve.max()))
-            else:
-                raise ValueError(f"unknown budget kind {kind!r}")
+            curve = next(curves)
+            figures.append(float(np.nanmean(curve)) if kind == "mean" else float(curve.max()))
             frames.append(int(np.argmax(np.nan_to_num(curve))))
         return tuple(figures), tuple(frames)
 
-    def _per_frame(self, dist: np.ndarray) -> np.ndarray:
-        """Each frame's (weighted) mean over its measured points."""
+    def budget_curves(
+        self, dist: np.ndarray, frames: slice | np.ndarray, rec: AnyMotion, kinds: tuple[str, ...]
+    ) -> list[np.ndarray]:
+        """Per-frame curves of the budget kinds other than ``slide``, in ``kinds``' order, for the
+        original's ``frames`` played as ``rec`` (``dist``: its point distances): ``mean``, each
+        frame's mean point error; ``joint``, its worst point's; ``angle``, its worst rotation's (deg)."""
+        mask = None if self.mask is None else self.mask[frames]
+        curves = []
+        for kind in kinds:
+            if kind == "slide":
+                continue
+            if kind == "mean":
+                curves.append(self._per_frame(dist, frames))
+            elif kind == "joint":
+                curves.append((dist if mask is None else np.where(mask, dist, 0.0)).max(axis=1))
+            elif kind == "angle":
+                if isinstance(rec, MarkerMotion) or isinstance(self.motion, MarkerMotion):
+                    raise ValueError("an angle budget needs joint rotations; markers have none")
+                curves.append(
+                    np.degrees(quat_angle(rec.rotations, self.motion.rotations[frames])).max(axis=1)
+                )
+            else:
+                raise ValueError(f"unknown budget kind {kind!r}")
+        return curves
+
+    def _per_frame(self, dist: np.ndarray, frames: slice | np.ndarray = slice(None)) -> np.ndarray:
+        """Each frame's (weighted) mean over its measured points (``dist``: the original's ``frames``)."""
         if self.mask is None and self.weights is None:
             return dist.mean(axis=1)
-        w = self._sample_weights(dist.shape)
+        w = self._sample_weights(dist.shape, frames)
         counts = w.sum(axis=1)
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(counts > 0, (dist * w).sum(axis=1) / counts, np.nan)
 
-    def _sample_weights(self, shape: tuple[int, ...]) -> np.ndarray:
-        """``(N, P)`` how much each sample counts: its point's weight, 0 where not measured."""
+    def _sample_weights(self, shape: tuple[int, ...], frames: slice | np.ndarray = slice(None)) -> np.ndarray:
+        """``(N, P)`` how much each sample of ``frames`` counts: its point's weight, 0 where not measured."""
         w = np.ones(shape) if self.weights is None else np.broadcast_to(self.weights, shape).copy()
-        return w if self.mask is None else w * self.mask
+        return w if self.mask is None else w * self.mask[frames]
 
     def frame_errors(
         self,

@@ -17,20 +17,14 @@ from typing import Any
 
 import numpy as np
 
-from .errors import MotionFileError
+from . import __version__
+from .choices import CONTACT_MODES, INTERPOLATIONS
+from .errors import MotionFileError, RequestError
 from .methods import DEFAULT_METHOD, MethodOptions, MethodSpec, method_spec
 from .motion import AnyMotion
-from .reconstruct import INTERPOLATIONS  # slerp (whole poses) or hermite (curves with tangents)
-
-#: What a request does with ground contacts and holds: nothing, or keep them.
-CONTACT_MODES = ("ignore", "keep")
 
 #: Lengths an error budget may be given in, as millimetres per unit.
 BUDGET_UNITS_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0}
-
-
-class RequestError(ValueError):
-    """A request that cannot be run: the message names the setting and what it allows."""
 
 
 #: What a budget can bound: the mean error (the default), the worst point, the worst joint
@@ -256,14 +250,5 @@ class Request:
             "contacts": self.contacts,
             "holds": self.holds,
             "options": dict(self.options.to_dict()),
-            "keyposer_version": _version(),
+            "keyposer_version": __version__,
         }
-
-
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("keyposer")
-    except PackageNotFoundError:
-        return "0.0.0+unknown"

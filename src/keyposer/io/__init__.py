@@ -13,7 +13,7 @@ from ..errors import MotionFileError
 from ..motion import AnyMotion, Motion
 from .asfamc import find_asf, read_asf, read_asfamc
 from .bvh import read_bvh, write_bvh
-from .plausible import check_fps, check_motion
+from .plausible import check_fps, check_motion, with_guessed_unit
 
 MOTION_SUFFIXES = (".bvh", ".amc", ".c3d")
 
@@ -33,7 +33,9 @@ def load(
         fps: frame rate; overrides the BVH ``Frame Time``, and sets the AMC rate
             (AMC files carry none; the default is CMU's 120 Hz).
         unit: the length unit of a BVH file (``"cm"``, ``"mm"``, ``"m"``,
-            ``"inch"``), which BVH does not record.
+            ``"inch"``), which BVH does not record; ``"auto"``: the one unit in which the
+            body height is a person's (``plausible.with_guessed_unit``; a file that gives its
+            unit keeps it), said among the motion's warnings.
 
     Raises:
         MotionFileError: the file is missing, unreadable or malformed; the
@@ -49,6 +51,10 @@ def load(
     suffix = path.suffix.lower()
     if asf is not None and suffix != ".amc":
         raise MotionFileError(path, "--asf gives the skeleton of an .amc file; this file is not one")
+    if unit == "auto":  # read as the file says, then a person's height where it says no unit
+        motion, note = with_guessed_unit(load(path, asf=asf, fps=fps))
+        motion.warnings.append(note)
+        return motion
     if unit is not None and suffix in (".amc", ".c3d"):
         raise MotionFileError(path, f"--unit is for BVH files, which do not say theirs; {suffix} files do")
     if suffix == ".bvh":
@@ -112,6 +118,8 @@ class Reading:
         """The motion, and what these options dropped or changed (also among its warnings)."""
         motion = load(path, asf=self.asf, fps=self.fps, unit=self.unit)
         done: list[str] = []
+        if self.unit == "auto" and motion.unit is not None:  # which unit (the note load() left)
+            done.append(motion.warnings.pop())
         if self.frames is not None:
             start, end = frame_range(self.frames, motion.n_frames, motion.source)
             done.append(

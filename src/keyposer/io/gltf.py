@@ -100,7 +100,8 @@ def _box(a: np.ndarray, b: np.ndarray, width: float) -> tuple[np.ndarray, np.nda
 def _metres(motion: AnyMotion) -> float:
     if not motion.mm_per_unit:
         raise MotionFileError(
-            motion.source, "glTF is in metres, and this file's length unit is unknown: give --unit"
+            motion.source,
+            "glTF is in metres, and this file's length unit is unknown: give --unit (or --unit auto)",
         )
     return motion.mm_per_unit / 1000.0
 

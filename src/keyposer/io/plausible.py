@@ -112,4 +112,44 @@ def check_motion(motion: AnyMotion) -> AnyMotion:
                 f"beyond {MAX_COORDINATE:g} file units",
                 frame=motion.first_frame + at[0],
             )
+    if motion.n_frames and not (np.any(motion.offsets) or np.any(motion.end_offsets)):
+        motion.warnings.append(ZERO_HEIGHT)
     return motion
+
+
+#: The warning of a skeleton whose offsets are all zero: every joint sits at the root.
+ZERO_HEIGHT = (
+    "every joint OFFSET is zero (body height 0): errors in % of height cannot be given, and "
+    "near-optimal's own count measures its tolerance against the extent of the motion's travel instead"
+)
+
+
+#: ``--unit auto``: the units a BVH file may be in, and the body heights taken for a person's
+#: (a child's to a tall adult's standing height). CMU's conversions keep its ASF scale, 1/0.45 inch.
+AUTO_UNITS_MM = {"m": 1000.0, "cm": 10.0, "mm": 1.0, "inch": 25.4, "inch/0.45": 25.4 / 0.45}
+HUMAN_HEIGHT_MM = (1000.0, 2300.0)
+
+
+def with_guessed_unit(motion: AnyMotion) -> tuple[AnyMotion, str]:
+    """``--unit auto``: ``motion`` with the one unit of :data:`AUTO_UNITS_MM` in which its body
+    height is a person's (:data:`HUMAN_HEIGHT_MM`), and a note saying which; a motion whose file
+    gave its unit is returned as it is. A height that fits no unit, or more than one, is an error."""
+    if motion.mm_per_unit is not None:
+        return motion, f"--unit auto: the file gives its unit ({motion.unit})"
+    height = motion.height()
+    low, high = HUMAN_HEIGHT_MM
+    fits = [unit for unit, mm in AUTO_UNITS_MM.items() if low <= height * mm <= high]
+    if len(fits) != 1:
+        readings = ", ".join(f"{height * mm / 1000:.3g} m in {unit}" for unit, mm in AUTO_UNITS_MM.items())
+        what = "no unit" if not fits else f"more than one unit ({' or '.join(fits)})"
+        raise MotionFileError(
+            motion.source,
+            f"--unit auto: the body height {height:.4g} gives a person's height "
+            f"({low / 1000:g} to {high / 1000:g} m) in {what} ({readings}): give --unit",
+        )
+    unit = fits[0]
+    motion.unit, motion.mm_per_unit = unit, AUTO_UNITS_MM[unit]
+    return (
+        motion,
+        f"--unit auto: read as {unit} (body height {height:.4g} = {height * motion.mm_per_unit / 1000:.2f} m)",
+    )

@@ -7,6 +7,7 @@ in ``METHODS`` below.
 
 from __future__ import annotations
 
+from ..choices import DEFAULT_METHOD, METHOD_NAMES
 from . import curve, isodata, kmeans, near_optimal, optimal, uniform
 from .base import Diagnostics, MethodSpec, Selection
 from .options import MethodOptions, OptionError
@@ -17,8 +18,7 @@ METHODS: dict[str, MethodSpec] = {
     for spec in (isodata.SPEC, near_optimal.SPEC, uniform.SPEC, curve.SPEC, kmeans.SPEC, optimal.SPEC)
 }
 
-#: The method used when none is named: keyposer's own (the README says why).
-DEFAULT_METHOD = "near-optimal"
+assert tuple(METHODS) == METHOD_NAMES, "choices.METHOD_NAMES must list the registered methods"
 
 
 def method_spec(name: str) -> MethodSpec:

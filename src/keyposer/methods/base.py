@@ -60,6 +60,8 @@ class MethodSpec:
     # selects with pinned frames itself: ``select(motion, count, options, interpolation, pins)``
     # (else ``pinned.py`` splits the motion at the pins and runs the method on each stretch)
     takes_pins: bool = False
+    # starts from another count's keys: ``select(..., near=keys)`` (an error budget's next trial)
+    warm_starts: bool = False
     # re-chooses its keys with an extra segment cost in its objective (``--contacts keep``'s
     # slide, ``contact_keys.py``): ``refiner(motion, options, pins)`` has ``objective(keys)``
     # and ``refine(keys, term)``

@@ -83,7 +83,7 @@ class ContactGoal:
         return SlideCosts(self.motion, self.contacts, self.limit)
 
     def speeds(self, keys: np.ndarray, interpolation: str) -> np.ndarray:
-        from ..reconstruct import reconstruct
+        from ..playback import reconstruct
 
         return self.contacts.speeds(reconstruct(self.motion, keys, interpolation).points())
 

@@ -48,6 +48,7 @@ more going on needs more keys to stay within it.
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass, replace
 from typing import Protocol
 
@@ -55,7 +56,7 @@ import numpy as np
 
 from ..metrics import Evaluator
 from ..motion import AnyMotion
-from .base import Diagnostics, MethodSpec, Selection
+from .base import Diagnostics, MethodSpec, Selection, with_ends
 from .curve import insertion_order
 from .hermite_segments import HermiteSegmentCosts
 from .kernels import backtrack, layer_costs, passes_until_no_gain, window_candidates
@@ -266,7 +267,7 @@ class Refiner:
     (``contact_keys.py``). ``pins`` stay where they are."""
 
     def __init__(self, motion: AnyMotion, pins: tuple[int, ...] = (), max_passes: int = 20):
-        self.costs = SegmentCosts(reduced_positions(motion)[0])
+        self.costs = SegmentCosts(_prepared(motion)[1][0])
         self.max_passes = max_passes
         self.pins = pins
 
@@ -310,6 +311,17 @@ def density_seed(costs: SegmentCosts, k: int) -> np.ndarray:
     return keys.astype(np.intp)
 
 
+def _own_count_scale(motion: AnyMotion, pts: np.ndarray) -> tuple[float, str]:
+    """The length the own count's tolerance is a fraction of, and what it is: the body height;
+    where that is 0 (a skeleton whose offsets are all zero), the extent of the motion's travel,
+    the diagonal of the box its points move in (0 too where nothing moves: then the two ends)."""
+    height = motion.height()
+    if height > 0:
+        return height, "height"
+    travel = float(np.linalg.norm(np.ptp(pts.reshape(-1, 3), axis=0)))
+    return travel, "the motion's extent (the diagonal of the box its points move in: body height is 0)"
+
+
 def own_count(
     costs: SegmentCosts | HermiteSegmentCosts, n_points: int, height: float, tolerance: float
 ) -> tuple[int, list[int]]:
@@ -317,6 +329,35 @@ def own_count(
     target = (tolerance * height) ** 2 * costs.n * n_points  # a total squared error
     order = insertion_order(costs, costs.n, stop_below=target)
     return len(order), order
+
+
+def reseed(costs: SegmentCosts, keys: np.ndarray, k: int, pins: tuple[int, ...] = ()) -> np.ndarray:
+    """``keys`` (another count's refined keys, with the ends) brought to ``k`` keys, the seed of a
+    warm start: to add keys, the segments of highest cost split at their middles; to drop keys,
+    those whose removal raises the cost least, ``cost(a, c) - cost(a, b) - cost(b, c)`` for a key
+    ``b`` between ``a`` and ``c``, no two neighbours in one round, never an end or a pin."""
+    keys = with_ends(keys, costs.n)
+    k = max(k, len(set(pins) | {0, costs.n - 1}))
+    held = np.isin(keys, np.asarray(pins, dtype=np.intp))
+    while len(keys) < k:
+        cost = np.where(np.diff(keys) >= 2, costs.cost(keys[:-1], keys[1:]), -np.inf)
+        split = np.argsort(-cost, kind="stable")[: min(k - len(keys), int(np.isfinite(cost).sum()))]
+        if not len(split):
+            break
+        keys = np.union1d(keys, (keys[split] + keys[split + 1]) // 2)
+        held = np.isin(keys, np.asarray(pins, dtype=np.intp))
+    while len(keys) > k:
+        a, b, c = keys[:-2], keys[1:-1], keys[2:]
+        rise = costs.cost(a, c) - costs.cost(a, b) - costs.cost(b, c)
+        rise[held[1:-1]] = np.inf
+        drop = np.zeros(len(keys), dtype=bool)
+        for i in np.argsort(rise, kind="stable")[: len(keys) - k]:
+            if np.isfinite(rise[i]) and not (drop[i] or drop[i + 2]):  # keys[i + 1], its neighbours kept
+                drop[i + 1] = True
+        if not drop.any():
+            break
+        keys, held = keys[~drop], held[~drop]
+    return keys
 
 
 def pinned_seed(costs: SegmentCosts, k: int, pins: tuple[int, ...]) -> np.ndarray:
@@ -344,14 +385,32 @@ def select(
     options: Options,
     interpolation: str = "slerp",
     pins: tuple[int, ...] = (),
+    near: np.ndarray | None = None,
 ) -> Selection:
     """Near-optimal keys; with ``pins``, the pins are keys and the rest are chosen around them
-    (seeded by the density within each stretch, then refined with the pins held)."""
+    (seeded by the density within each stretch, then refined with the pins held). ``near``:
+    another count's keys of this request to start from (:func:`reseed`), as an error budget's
+    next trial does: the refinement then needs few passes."""
     n = motion.n_frames
     if n <= 2 or (count is not None and count >= n):
         return Selection(np.arange(n), NearOptimalDiagnostics(reason="every frame is a key-frame"))
-    pts = motion.selection_points()
-    return _select(motion, count, options, interpolation, pins, pts, reduced_positions(motion, pts))
+    return _select(motion, count, options, interpolation, pins, *_prepared(motion), near=near)
+
+
+# What select() computes of a motion before any count: an error budget, --contacts keep and
+# pins select on one motion many times. Keyed weakly: it lives as long as the motion does.
+_PREPARED: weakref.WeakKeyDictionary[AnyMotion, tuple[np.ndarray, tuple[np.ndarray, int, int]]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def _prepared(motion: AnyMotion) -> tuple[np.ndarray, tuple[np.ndarray, int, int]]:
+    """The motion's selection points and their principal components (:func:`reduced_positions`),
+    computed once per motion."""
+    if motion not in _PREPARED:
+        pts = motion.selection_points()
+        _PREPARED[motion] = (pts, reduced_positions(motion, pts))
+    return _PREPARED[motion]
 
 
 def _select(
@@ -362,6 +421,7 @@ def _select(
     pins: tuple[int, ...],
     pts: np.ndarray,
     reduced: tuple[np.ndarray, int, int],
+    near: np.ndarray | None = None,
 ) -> Selection:
     """:func:`select` on the motion's (selection) points and their principal components, computed once."""
     n = motion.n_frames
@@ -370,8 +430,9 @@ def _select(
     costs = segment_costs(x, interpolation)
     diag = NearOptimalDiagnostics(pca_dims=dims, points=n_points)
     if count is None:
-        k, _ = own_count(costs, n_points, motion.height(), options.tolerance)
-        diag.rule = f"fewest keys with RMS interpolation error <= {options.tolerance:g} x height"
+        scale, of = _own_count_scale(motion, pts)
+        k, _ = own_count(costs, n_points, scale, options.tolerance)
+        diag.rule = f"fewest keys with RMS interpolation error <= {options.tolerance:g} x {of}"
     else:
         k = max(2, count)
     if pins:
@@ -381,13 +442,16 @@ def _select(
         # small moves on the played curve's own objective, one tangent per key (shared_tangents.py);
         # unpolished: a polish judges keys by the played error of the model that plays them
         seeding = replace(options, polish=0, max_passes=min(options.max_passes, SEED_PASSES))
-        seed = _select(motion, k, seeding, "slerp", pins, pts, reduced).keyframes
+        seed = _select(motion, k, seeding, "slerp", pins, pts, reduced, near).keyframes
         keys, passes, objective, diag.seed_objective = refine_shared(
             costs, seed, min(options.max_passes, HERMITE_PASSES), pins, HERMITE_REACH, HERMITE_STEPS
         )
         diag.exact = False
     else:
-        seed = pinned_seed(costs, k, pins) if pins else density_seed(costs, k)
+        if near is not None:
+            seed = reseed(costs, near, k, pins)
+        else:
+            seed = pinned_seed(costs, k, pins) if pins else density_seed(costs, k)
         diag.seed_objective = float(costs.cost(seed[:-1], seed[1:]).sum())
         keys, objective, passes = _slerp_keys(costs, seed, k, n, pts, options, pins, diag)
     diag.objective, diag.refine_passes = objective, passes
@@ -433,5 +497,6 @@ SPEC = MethodSpec(
     chooses_count=True,
     chooses_for_playback=True,
     takes_pins=True,
+    warm_starts=True,
     refiner=lambda motion, options, pins: Refiner(motion, pins, options.max_passes),
 )

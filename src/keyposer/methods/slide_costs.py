@@ -1,7 +1,7 @@
 """How much planted feet slide between two slerp keys: a segment cost for ``--contacts keep``.
 
 Between key-frames ``a < b`` the slerp reconstruction ``r(t)``, ``a <= t <= b``,
-depends on those two keys alone (``reconstruct.py``), and so does the
+depends on those two keys alone (``playback.py``), and so does the
 horizontal speed of each contact point ``c`` along it,
 
     v_c(t) = |h(r_c(t + 1) - r_c(t - 1))| fps / 2        for a < t < b,
@@ -31,7 +31,7 @@ import numpy as np
 
 from ..contacts import Contacts
 from ..motion import AnyMotion
-from ..reconstruct import slerp_frames
+from ..playback import slerp_frames
 
 FRAMES_PER_BATCH = 100_000  # frames played at once (memory: a few arrays of this many poses)
 

@@ -27,7 +27,7 @@ from ..methods import METHODS
 from ..methods.isodata import IsodataDiagnostics
 from ..metrics import Evaluator, Metrics, error_unit
 from ..motion import AnyMotion, MarkerMotion
-from ..reconstruct import reconstruct
+from ..playback import reconstruct
 from ..request import Request
 from ..summary import summary_row, to_csv
 from .figures import (

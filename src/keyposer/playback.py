@@ -15,6 +15,7 @@ from typing import overload
 
 import numpy as np
 
+from .choices import INTERPOLATIONS
 from .motion import AnyMotion, MarkerMotion, Motion
 from .rotations import slerp, slerp_between_keys
 
@@ -40,9 +41,6 @@ def interpolation_weights(keys: np.ndarray, n_frames: int) -> tuple[np.ndarray, 
     b = keys[np.minimum(seg + 1, len(keys) - 1)]
     span = np.where(b > a, b - a, 1)
     return seg, np.clip((t - a) / span, 0.0, 1.0)
-
-
-INTERPOLATIONS = ("slerp", "hermite")
 
 
 @overload

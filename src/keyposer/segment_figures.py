@@ -1,0 +1,140 @@
+"""The figures an error budget bounds, kept segment by segment so that a search over key sets
+plays each slerp segment once.
+
+Under slerp (and the linear playback of markers) the rebuilt frame ``t`` with
+``k_s <= t < k_{s+1}`` depends on the two keys ``k_s, k_{s+1}`` alone
+(``playback.py``). Its figures do too: the frame's mean point error ``e_t``,
+its worst point ``j_t``, its worst joint rotation ``g_t`` and the rebuilt
+contact points ``r_t`` (what a ``slide`` budget measures). Call the frames a pair
+plays its *piece*: ``[k_s, k_{s+1})``, the first piece also holding the frames
+before the first key and the last one every frame from its first key on. Then
+for a key set ``K``
+
+    mean(K)  = nanmean_t e_t,      joint(K) = max_t j_t,      angle(K) = max_t g_t,
+    slide(K) = the worst contact's travel of r (``contacts.slide_travel_max``),
+
+where each frame's figures come from its own piece. :class:`SegmentFigures`
+remembers every piece it has played, so the next key set of a budget search
+(a count tried after another, a key added where the worst figure peaks) plays
+only the pieces it has not seen: adding one key plays one piece's frames, not
+the motion's. The figures are then reduced over whole-motion curves as
+:meth:`Evaluator.bounded_at` reduces them, so they are the same numbers to the
+last bit (``tests/test_segment_figures.py``).
+
+Hermite playback has no such form (a segment's curve depends on the tangents
+it shares with its neighbours, fitted to the whole key set): there each key
+set is played whole, as before.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .contacts import slide_travel_max
+from .metrics import Evaluator
+from .motion import MarkerMotion
+from .playback import check_keyframes, slerp_frames
+
+FRAMES_PER_BATCH = 100_000  # frames of new pieces played at once (memory: a few arrays of poses)
+
+Piece = tuple[int, int, int, int]  # (first frame, end frame, key a, key b): frames first..end-1 from a, b
+
+
+class SegmentFigures:
+    """:meth:`Evaluator.bounded_at` for many key sets of one motion, each slerp piece played once."""
+
+    def __init__(self, evaluator: Evaluator, kinds: tuple[str, ...], interpolation: str = "slerp"):
+        self.evaluator, self.kinds, self.interpolation = evaluator, kinds, interpolation
+        motion = evaluator.motion
+        if "angle" in kinds and isinstance(motion, MarkerMotion):
+            raise ValueError("an angle budget needs joint rotations; markers have none")
+        self.n = motion.n_frames
+        self._slide_points = list(evaluator.contacts.point_index) if "slide" in kinds else []
+        self._pieces: dict[Piece, tuple[np.ndarray, ...]] = {}  # every piece played, its frames' figures
+        # the whole-motion curves of the last key set, and its pieces
+        self._curves: list[np.ndarray] | None = None
+        self._current: set[Piece] = set()
+        self.frames_played = 0  # frames of pieces played so far (what the cache saved shows in it)
+
+    def bounded_at(
+        self, keyframes: np.ndarray | list[int]
+    ) -> tuple[tuple[float, ...], tuple[int | None, ...]]:
+        """The figures of ``keyframes`` and the frame where each peaks (``Evaluator.bounded_at``)."""
+        keys = check_keyframes(keyframes, self.n)
+        if self.interpolation != "slerp" or len(keys) < 2:
+            return self.evaluator.bounded_at(keys, self.kinds, self.interpolation)
+        pieces = _pieces(keys, self.n)
+        self._play([p for p in dict.fromkeys(pieces) if p not in self._pieces])
+        if self._curves is None:
+            changed = pieces
+            self._curves = [np.empty((self.n, *part.shape[1:])) for part in self._pieces[pieces[0]]]
+        else:  # only the pieces the last key set did not have (a key added: the two it made)
+            changed = list(set(pieces) - self._current)
+        for piece in changed:
+            first, end = piece[0], piece[1]
+            for curve, part in zip(self._curves, self._pieces[piece], strict=True):
+                curve[first:end] = part
+        self._current = set(pieces)
+        return self._reduce(self._curves)
+
+    def _play(self, pieces: list[Piece]) -> None:
+        """Plays the new ``pieces`` in batches of about :data:`FRAMES_PER_BATCH` frames."""
+        lengths = np.array([end - first for first, end, _, _ in pieces], dtype=np.intp)
+        lo = 0
+        while lo < len(pieces):
+            total = np.cumsum(lengths[lo:])
+            hi = lo + max(1, int(np.searchsorted(total, FRAMES_PER_BATCH, side="right")))
+            self._play_batch(pieces[lo:hi])
+            lo = hi
+
+    def _play_batch(self, pieces: list[Piece]) -> None:
+        ev = self.evaluator
+        first, end, a, b = (np.array(c, dtype=np.intp) for c in zip(*pieces, strict=True))
+        lengths = end - first
+        pair = np.repeat(np.arange(len(pieces)), lengths)
+        starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+        frame = first[pair] + np.arange(int(lengths.sum())) - starts[pair]
+        span = np.where(b > a, b - a, 1)[pair]
+        frac = np.clip((frame - a[pair]) / span, 0.0, 1.0)  # as reconstruct.interpolation_weights
+        ends = np.stack([a, b], axis=1).ravel()  # keys a0, b0, a1, b1, ...: piece i is segment 2i
+        rec = slerp_frames(ev.motion, ends, 2 * pair, frac)
+        rec_points = rec.points()
+        dist = np.linalg.norm(rec_points - ev.points[frame], axis=-1)
+        curves = ev.budget_curves(dist, frame, rec, self.kinds)
+        if self._slide_points:
+            curves.append(rec_points[:, self._slide_points])
+        cuts = starts[1:]
+        for piece, *split in zip(pieces, *(np.split(c, cuts) for c in curves), strict=True):
+            self._pieces[piece] = tuple(split)
+        self.frames_played += len(frame)
+
+    def _reduce(self, curves: list[np.ndarray]) -> tuple[tuple[float, ...], tuple[int | None, ...]]:
+        """The figures from whole-motion curves, as :meth:`Evaluator.bounded_at` reduces them."""
+        ev = self.evaluator
+        figures: list[float] = []
+        frames: list[int | None] = []
+        curve_of = iter(curves)
+        for kind in self.kinds:
+            if kind == "slide":
+                continue
+            curve = next(curve_of)
+            figures.append(float(np.nanmean(curve)) if kind == "mean" else float(curve.max()))
+            frames.append(int(np.argmax(np.nan_to_num(curve))))
+        if self._slide_points:  # the rebuilt contact points, placed where slide_travel_max reads them
+            points = np.zeros((self.n, ev.points.shape[1], 3))
+            points[:, self._slide_points] = curves[-1]
+            travel = slide_travel_max(ev.contacts, points)
+            slide_at = self.kinds.index("slide")
+            figures.insert(slide_at, travel)
+            frames.insert(slide_at, None)
+        return tuple(figures), tuple(frames)
+
+
+def _pieces(keys: np.ndarray, n: int) -> list[Piece]:
+    """The pieces of ``keys`` (sorted, unique, at least two), in frame order (the module docs)."""
+    a, b = keys[:-1], keys[1:]
+    first = a.copy()
+    first[0] = 0
+    end = b.copy()
+    end[-1] = n
+    return list(zip(first.tolist(), end.tolist(), a.tolist(), b.tolist(), strict=True))
