@@ -68,3 +68,24 @@ def test_hermite_key_sets_are_played_whole(data):
     keys = np.linspace(0, motion.n_frames - 1, 20).astype(int)
     assert figures.bounded_at(keys) == ev.bounded_at(keys, ("mean", "joint"), "hermite")
     assert figures.frames_played == 0
+
+
+@pytest.mark.parametrize("kind", ["joint", "angle"])
+def test_keys_added_piece_by_piece_are_the_keys_added_one_at_a_time(data, kind):
+    motion = keyposer.load(data / WALK)
+    ev = Evaluator(motion)
+    keys = keyposer.extract(motion, "near-optimal", count=8).keyframes
+    bound = 0.4 * ev.bounded(keys, (kind,))[0]  # well below: many keys to add
+    one_at_a_time = keys
+    while True:  # the motion's worst frame, one key a playback
+        (figure,), (frame,) = ev.bounded_at(one_at_a_time, (kind,))
+        if figure <= bound:
+            break
+        one_at_a_time = np.union1d(one_at_a_time, [frame])
+    figures = SegmentFigures(ev, (kind,))
+    assert figures.pieces_independent
+    batched = figures.keys_within(keys, np.array([bound]), most=motion.n_frames)
+    assert batched is not None and len(batched) > len(keys) + 5
+    assert np.array_equal(batched, one_at_a_time)
+    assert figures.keys_within(keys, np.array([bound]), most=len(batched) - 1) is None
+    assert not SegmentFigures(ev, (kind, "mean")).pieces_independent

@@ -66,6 +66,9 @@ class Result:
 
 
 PROBES_BELOW = (0.85, 0.7, 0.55)  # worst-case budgets: counts tried below the answer (fractions of it)
+# worst-case budgets: the counts are settled to within this fraction (the keys added at the worst
+# frames, from the lowest probe, are what finds the fewest keys: those trials would be spent for nothing)
+WORST_CASE_SETTLE = 0.05
 SLOPE = 1.7  # error ~ k^-SLOPE: the first steps of a budget search, before two trials measure it
 
 
@@ -100,10 +103,13 @@ def smallest_count_within(
     not be the smallest; worst-case figures (``joint``, ``angle``, ``slide``) are
     the least monotone, so for them three counts below the answer
     (:data:`PROBES_BELOW`) are tried too, and the search settles again below the
-    smallest that meets the budget. Often one bad frame is what fails a count, so
-    finally the selection at the lowest probe gets keys added, one at a time, where
-    the figure furthest over its bound peaks (``joint``, ``angle``, ``mean``: one frame
-    each); if that meets the budget with fewer keys, it is the answer.
+    smallest that meets the budget, each time by bisection (their figures are too
+    flat and too rough for regula falsi) and only to within :data:`WORST_CASE_SETTLE`. Often one bad frame is what fails a count, so
+    finally the selection at the lowest probe gets keys added where the figure
+    furthest over its bound peaks (``joint``, ``angle``, ``mean``: one frame each;
+    a piece at a time, all at once, where the pieces are independent); if that
+    meets the budget with fewer keys, it is the answer: on long takes it is the
+    answer by far the most often, which is why the counts need not settle further.
     """
     from tqdm import tqdm
 
@@ -141,12 +147,17 @@ def smallest_count_within(
         else:
             high = k
 
+    worst_case = any(kind != "mean" for kind in kinds)
+    close_enough = WORST_CASE_SETTLE if worst_case else 0.0
+
     def settle(low: int, high: int) -> int:
         same_end, last = 0, ""
-        while high - low > 1:  # regula falsi in log-log, bisection when one end sticks
+        while high - low > max(
+            1, math.floor(close_enough * high)
+        ):  # regula falsi in log-log, bisection when one end sticks
             e_low, e_high = error_at(low), error_at(high)
             guess = (low + high) / 2
-            if same_end < 2 and e_low > budget >= e_high > 0:
+            if not worst_case and same_end < 2 and e_low > budget >= e_high > 0:
                 slope = math.log(e_high / e_low) / math.log(high / low)
                 if slope < 0:
                     guess = math.exp(math.log(low) + math.log(budget / e_low) / slope)
@@ -161,7 +172,7 @@ def smallest_count_within(
 
     high = settle(low, high)
     answer, added = None, 0
-    if any(kind != "mean" for kind in kinds):
+    if worst_case:
         # a worst-case figure (a joint, an angle, a slide) is not monotone in the count: a few
         # counts below the answer may meet the budget too; the smallest that does is settled again
         for factor in PROBES_BELOW:
@@ -173,7 +184,9 @@ def smallest_count_within(
         start_at = max(fewest, math.floor(high * PROBES_BELOW[-1]))
         if start_at < high - 1:
             # (a selection may hold more keys than its count: pins, --contacts keep)
-            base = cache[start_at][0] if start_at in cache else select_at(start_at, None)
+            if start_at not in cache:
+                error_at(start_at)
+            base = cache[start_at][0]
             fewer = len(cache[high][0].keyframes) - 1
             answer = _keys_added_at_worst_frames(base, fewer, bounds, figures)
             if answer is not None and keeps is not None and not keeps(answer.keyframes):
@@ -189,8 +202,12 @@ def _keys_added_at_worst_frames(
 ) -> Selection | None:
     """``sel`` with keys added one at a time where the figure furthest over its bound peaks, until
     every figure is within its bound (the selection), or ``most`` keys or a ``slide`` bound (no
-    single worst frame) stop it (None)."""
+    single worst frame) stop it (None). Budgets of worst points and angles alone, played by slerp,
+    add a key to every piece over its bound at once (``SegmentFigures.keys_within``)."""
     keys = np.asarray(sel.keyframes, dtype=np.intp)
+    if figures.pieces_independent:
+        within = figures.keys_within(keys, bounds, most)
+        return None if within is None else Selection(within, sel.diagnostics)
     while True:
         found, peaks = figures.bounded_at(keys)
         ratios = np.asarray(found) / bounds

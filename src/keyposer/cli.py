@@ -539,6 +539,12 @@ def _slide_text(metrics: Metrics) -> str:
     return (
         f"{s.contacts} contacts: worst travel {s.travel_max * k:.3g} {length} (original {s.original_travel_max * k:.3g}), "
         f"speed p95 {s.speed_p95 * k:.3g} {speed} (original {s.original_speed_p95 * k:.3g})"
+        + (
+            f"; by the plain definition, speed p95 {s.plain_speed_p95 * k:.3g} {speed} "
+            f"(original {s.plain_original_speed_p95 * k:.3g})"
+            if s.plain_speed_p95 is not None and s.plain_original_speed_p95 is not None
+            else ""
+        )
     )
 
 

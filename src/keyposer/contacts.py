@@ -36,6 +36,17 @@ metres per second, and those landing frames are contact but not a foot that
 should stand still). Its horizontal speed ``|h(dr_p/dt)|`` over every planted
 frame gives the mean and the 95th percentile. The same figures of the original
 itself (mocap feet are never perfectly still) stand beside them.
+
+**The plain definition** (:class:`PlainContactRule`), an outside check of the above
+that covers the whole stance, heel strike and toe-off included: a point is planted at
+frame ``t`` where
+
+    y_p(t) - f_p <= 0.03 H   and   |h(v_p(t))| < 0.1 H per second   (in the original),
+
+``f_p`` the point's floor, the 5th percentile of its own height over the take (so an
+ankle joint, which never reaches the floor, is measured from where it rests). No
+hysteresis, no minimum duration, no plane fit. The same speed figures are given over
+these samples too (``FootSlide.plain_*``), and ``--contacts keep`` holds both.
 """
 
 from __future__ import annotations
@@ -72,6 +83,27 @@ class ContactRule:
 
 
 @dataclass(frozen=True)
+class PlainContactRule:
+    """The plain definition of a planted point (the module docs): near its floor, slow."""
+
+    height: float = 0.03  # fraction of body height above the point's floor
+    speed: float = 0.1  # body heights per second, horizontal, in the original
+    floor_percentile: float = 5.0  # the point's floor: this percentile of its height over the take
+
+
+def plain_planted(
+    tracks: np.ndarray, up: int, fps: float, height: float, rule: PlainContactRule | None = None
+) -> np.ndarray:
+    """``(N, C)`` where each of the points ``tracks`` ``(N, C, 3)`` is planted by the plain definition."""
+    rule = rule or PlainContactRule()
+    if len(tracks) < 2 or not height > 0:
+        return np.zeros(tracks.shape[:2], dtype=bool)
+    y = tracks[..., up]
+    above = y - np.percentile(y, rule.floor_percentile, axis=0)
+    return (above <= rule.height * height) & (horizontal_speed(tracks, up, fps) < rule.speed * height)
+
+
+@dataclass(frozen=True)
 class Contacts:
     """The contacts of a motion: for each chosen point, its intervals (first and last frame)."""
 
@@ -84,6 +116,7 @@ class Contacts:
     planted: (
         np.ndarray
     )  # (N, C) contact frames where the original point is still (the slide is measured there)
+    plain: np.ndarray  # (N, C) the frames each point is planted by the plain definition
 
     @property
     def count(self) -> int:
@@ -217,7 +250,10 @@ def detect_contacts(
         for a, b in intervals[-1]:
             planted[a : b + 1, c] = still[a : b + 1]
     names = motion.point_names
-    return Contacts(tuple(chosen), tuple(names[p] for p in chosen), tuple(intervals), n, up, fps, planted)
+    plain = plain_planted(pts[:, chosen], up, fps, height)
+    return Contacts(
+        tuple(chosen), tuple(names[p] for p in chosen), tuple(intervals), n, up, fps, planted, plain
+    )
 
 
 @dataclass(frozen=True)
@@ -238,6 +274,10 @@ class FootSlide:
     original_travel_mean: float
     original_speed_mean: float
     original_speed_p95: float
+    # the plain definition's planted samples (module docs), None where it finds none
+    plain_samples: int = 0
+    plain_speed_p95: float | None = None
+    plain_original_speed_p95: float | None = None
 
     def to_dict(self, mm_per_unit: float | None) -> dict[str, Any]:
         out: dict[str, Any] = {"contacts": self.contacts}
@@ -250,11 +290,18 @@ class FootSlide:
             "original_travel_mean",
             "original_speed_mean",
             "original_speed_p95",
+            "plain_speed_p95",
+            "plain_original_speed_p95",
         ):
-            value = float(getattr(self, name))
-            out[name] = value
+            value = getattr(self, name)
+            out[name] = None if value is None else float(value)
             unit = "_mm_per_s" if "speed" in name else "_mm"
-            out[name + unit] = value * mm_per_unit if mm_per_unit else None
+            out[name + unit] = value * mm_per_unit if mm_per_unit and value is not None else None
+        out["plain_samples"] = self.plain_samples
+        out["plain_definition"] = (
+            "a foot point within 3% of body height of its floor (its 5th-percentile height) "
+            "moving under 0.1 body heights per second in the original"
+        )
         return out
 
 
@@ -288,6 +335,11 @@ def foot_slide(contacts: Contacts, original: np.ndarray, reconstructed: np.ndarr
     own_travel, own_speed = _slide(contacts, original)
     if len(travel) == 0:
         return None
+    plain = contacts.plain
+    plain_p95 = own_plain_p95 = None
+    if plain.any():
+        plain_p95 = float(np.percentile(contacts.speeds(reconstructed)[plain], 95))
+        own_plain_p95 = float(np.percentile(contacts.speeds(original)[plain], 95))
     return FootSlide(
         contacts=contacts.count,
         travel_max=float(travel.max()),
@@ -298,4 +350,7 @@ def foot_slide(contacts: Contacts, original: np.ndarray, reconstructed: np.ndarr
         original_travel_mean=float(own_travel.mean()),
         original_speed_mean=float(own_speed.mean()),
         original_speed_p95=float(np.percentile(own_speed, 95)),
+        plain_samples=int(plain.sum()),
+        plain_speed_p95=plain_p95,
+        plain_original_speed_p95=own_plain_p95,
     )

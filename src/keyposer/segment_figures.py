@@ -77,6 +77,39 @@ class SegmentFigures:
         self._current = set(pieces)
         return self._reduce(self._curves)
 
+    @property
+    def pieces_independent(self) -> bool:
+        """Whether each piece's figures are its own: worst points and angles played by slerp (a
+        mean and a slide are figures of the whole motion, a hermite curve's of all its keys)."""
+        return self.interpolation == "slerp" and set(self.kinds) <= {"joint", "angle"}
+
+    def keys_within(self, keyframes: np.ndarray, bounds: np.ndarray, most: int) -> np.ndarray | None:
+        """``keyframes`` with keys added until every figure is within its bound (``bounds``, in
+        ``kinds``' order): in every round, each piece over a bound gets a key at the frame where
+        its figure furthest over its bound peaks; None once more than ``most`` keys would be needed.
+
+        Needs :attr:`pieces_independent`: then what a key does in one piece changes no other, so
+        for one kind these are the keys that adding one key at a time at the motion's worst frame
+        gives, in a few batched playbacks instead of one playback a key."""
+        if not self.pieces_independent:
+            raise ValueError("keys are added piece by piece only where the pieces are independent")
+        keys = check_keyframes(keyframes, self.n)
+        bounds = np.asarray(bounds, dtype=float)
+        while True:
+            pieces = _pieces(keys, self.n) if len(keys) >= 2 else []
+            self._play([p for p in dict.fromkeys(pieces) if p not in self._pieces])
+            new = []
+            for piece in pieces:
+                ratio = np.max(np.stack(self._pieces[piece], axis=1) / bounds, axis=1)
+                worst = int(np.argmax(ratio))
+                if ratio[worst] > 1.0:
+                    new.append(piece[0] + worst)
+            if not new:
+                return keys
+            if len(keys) + len(new) > most or np.isin(new, keys).any():
+                return None
+            keys = np.union1d(keys, new)
+
     def _play(self, pieces: list[Piece]) -> None:
         """Plays the new ``pieces`` in batches of about :data:`FRAMES_PER_BATCH` frames."""
         lengths = np.array([end - first for first, end, _, _ in pieces], dtype=np.intp)
