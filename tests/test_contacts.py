@@ -254,3 +254,39 @@ def test_holds_keep_a_key_at_each_end_of_a_still_stretch(data):
     assert np.nanmean(ev.evaluate(kept.keyframes).per_frame[still]) < 0.1 * np.nanmean(
         ev.evaluate(free.keyframes).per_frame[still]
     )
+
+
+def test_the_plain_definition_is_near_the_floor_and_slow():
+    from keyposer.contacts import plain_planted
+
+    fps, height, n = 100.0, 1.0, 200
+    track = np.zeros((n, 2, 3))  # two points, Y up
+    track[:, 0, 0] = np.linspace(0, 0.05, n)  # 0.025 H/s along the floor: planted
+    track[:, 1, 0] = np.linspace(0, 0.4, n)  # 0.2 H/s: too fast
+    track[100:, 0, 1] = 0.05  # then lifted 5% of H above its floor
+    planted = plain_planted(track, up=1, fps=fps, height=height)
+    assert planted[:99, 0].all() and not planted[101:, 0].any()
+    assert not planted[:, 1].any()
+    assert not plain_planted(track, 1, fps, 0.0).any()  # no height: no contact
+
+
+PLAIN_FAILED = (
+    "cmu_asfamc__SheffieldML_GPmat/35_01.amc"  # keys for the detector alone slid 2x by the plain one
+)
+
+
+def test_contacts_keep_holds_feet_by_the_detector_and_by_the_plain_definition(data):
+    motion = keyposer.load(data / PLAIN_FAILED)
+    ev = keyposer.Evaluator(motion)
+    free = keyposer.extract(motion, "near-optimal")
+    kept = keyposer.extract(motion, "near-optimal", contacts="keep")
+    before, after = ev.evaluate(free.keyframes).slide, ev.evaluate(kept.keyframes).slide
+    assert before is not None and after is not None and after.plain_samples > 0
+    assert before.plain_speed_p95 > 1.5 * before.plain_original_speed_p95  # the problem is real here
+    assert after.speed_p95 <= 1.5 * after.original_speed_p95
+    assert after.plain_speed_p95 <= 1.5 * after.plain_original_speed_p95
+    assert kept.count <= 1.2 * free.count  # (a median of 1.09x on the shared walks: make bench)
+    slide = ev.evaluate(kept.keyframes).to_dict()["foot_slide"]
+    assert (
+        slide["plain_speed_p95_mm_per_s"] > 0 and "0.1 body heights per second" in slide["plain_definition"]
+    )

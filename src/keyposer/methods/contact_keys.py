@@ -5,7 +5,10 @@ Interpolating joint rotations between keys (slerp or Hermite) moves a planted
 foot: the foot is at the end of a chain of rotations, and a straight path in
 rotation space is a curved path for the foot. The goal: the 95th percentile of
 the reconstruction's planted speed (``contacts.py``) at most :data:`SLIDE_RATIO`
-times the original's own, ``s``.
+times the original's own, ``s``, by each of two definitions of a planted sample
+(:class:`SlideLimit`): keyposer's detector, and the plain one that covers the whole
+stance (heel strike and toe-off too), each with its own ``s``. Below, "the planted
+samples over ``s``" are both definitions' samples over their own limits.
 
 **The slide in the objective** (methods with a ``refiner``: `near-optimal` and
 `optimal`, under slerp). The keys are re-chosen by near-optimal's windowed
@@ -40,6 +43,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
@@ -66,33 +70,64 @@ class _Weighted:
         return self.weight * self.costs.cost(a, b)
 
 
+@dataclass(frozen=True)
+class SlideLimit:
+    """One definition's planted samples and the speed their 95th percentile must stay within:
+    :data:`SLIDE_RATIO` times the original's own over the same samples (file units per second)."""
+
+    name: str
+    planted: np.ndarray  # (N, C)
+    limit: float
+    groups: tuple[tuple[tuple[int, int], ...], ...]  # per contact point, the stretches keys are added to
+
+
 class ContactGoal:
     """The slide goal of one motion and the played checks against it, made once for every
-    selection of a request (an error budget's counts share its segments' slide costs)."""
+    selection of a request (an error budget's counts share its segments' slide costs).
+
+    The goal holds by two definitions of a planted foot at once (``contacts.py``): keyposer's
+    detector (its contacts' still frames) and the plain one (near the floor, slow: the whole
+    stance, heel strike and toe-off included); each has its own limit."""
 
     def __init__(self, motion: AnyMotion, evaluator: Evaluator):
         self.motion, self.evaluator = motion, evaluator
-        self.contacts = evaluator.contacts
-        self.planted = self.contacts.planted
-        own = self.contacts.speeds(evaluator.points)
-        self.limit = SLIDE_RATIO * float(np.percentile(own[self.planted], 95)) if self.planted.any() else 0.0
+        self.contacts = contacts = evaluator.contacts
+        own = contacts.speeds(evaluator.points)
+        limits = []
+        for name, planted, groups in (
+            ("detector", contacts.planted, contacts.intervals),
+            ("plain", contacts.plain, tuple(_runs(column) for column in contacts.plain.T)),
+        ):
+            if planted.any():
+                limit = SLIDE_RATIO * float(np.percentile(own[planted], 95))
+                limits.append(SlideLimit(name, planted, limit, groups))
+        self.limits = tuple(limits)
+        self.planted = contacts.planted | contacts.plain  # a sample of any definition
 
     @cached_property
     def slide(self) -> SlideCosts:
         """The slerp segments' slide costs (``slide_costs.py``), each segment played once."""
-        return SlideCosts(self.motion, self.contacts, self.limit)
+        return SlideCosts(self.motion, self.contacts, [(g.planted, g.limit) for g in self.limits])
 
     def speeds(self, keys: np.ndarray, interpolation: str) -> np.ndarray:
         from ..playback import reconstruct
 
         return self.contacts.speeds(reconstruct(self.motion, keys, interpolation).points())
 
-    def p95(self, keys: np.ndarray, interpolation: str) -> float:
-        return float(np.percentile(self.speeds(keys, interpolation)[self.planted], 95))
+    def excess(self, keys: np.ndarray, interpolation: str) -> float:
+        """The largest ratio of a definition's 95th-percentile speed to its limit (met: at most 1)."""
+        speed = self.speeds(np.asarray(keys), interpolation)
+        return max((float(np.percentile(speed[g.planted], 95)) / g.limit for g in self.limits), default=0.0)
 
     def met(self, keys: np.ndarray, interpolation: str) -> bool:
         """Whether ``keys`` played by ``interpolation`` meet the goal (the module docs)."""
-        return not self.planted.any() or self.p95(np.asarray(keys), interpolation) <= self.limit
+        return self.excess(keys, interpolation) <= 1.0
+
+
+def _runs(mask: np.ndarray) -> tuple[tuple[int, int], ...]:
+    """The first and last frame of each run of True in ``mask`` ``(N,)``."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    return tuple((int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2], strict=True))
 
 
 def keep_contacts(
@@ -204,8 +239,8 @@ def _lightest_weight(
     def run(i: int) -> bool:
         if i not in results:
             keys = refiner.refine(seed, _Weighted(slide, WEIGHTS[i] * scale))
-            results[i] = (keys, goal.p95(keys, "slerp"))
-        return results[i][1] <= goal.limit
+            results[i] = (keys, goal.excess(keys, "slerp"))
+        return results[i][1] <= 1.0
 
     i = first
     if run(i):
@@ -223,37 +258,46 @@ def _lightest_weight(
 
 
 def _add_keys(goal: ContactGoal, keys: np.ndarray, interpolation: str) -> tuple[np.ndarray, int]:
-    """The module docs' second part: (keys, how many were added)."""
+    """The module docs' second part, for every definition not yet met: (keys, how many were added)."""
     n = goal.motion.n_frames
-    planted = goal.planted
-    allowed = int(0.05 * planted.sum())  # planted samples that may be over the limit (the 95th percentile)
     added = 0
     while len(keys) < n:
         speed = goal.speeds(keys, interpolation)
-        if np.percentile(speed[planted], 95) <= goal.limit:
-            break
-        over = planted & (speed > goal.limit)
-        fastest = np.where(over, speed, -np.inf)
-        worst: list[tuple[int, int]] = []  # (samples over the limit, the frame of the fastest), per contact
-        for c, intervals in enumerate(goal.contacts.intervals):
-            for a, b in intervals:
-                count = int(over[a : b + 1, c].sum())
-                if count:
-                    worst.append((count, a + int(np.argmax(fastest[a : b + 1, c]))))
         is_key = np.zeros(n, dtype=bool)
         is_key[keys] = True
         new: set[int] = set()
-        covered, needed = 0, max(1, int(over.sum()) - allowed)
-        for count, t in sorted(worst, reverse=True):
-            if covered >= needed:
-                break
-            # a key's own speed comes from its neighbours (central differences): key those
-            frames = [f for f in ((t,) if not is_key[t] else (t - 1, t + 1)) if 0 <= f < n and not is_key[f]]
-            if frames:
-                new.update(frames)
-                covered += count
-        if not new:  # nothing left to gain where the feet are planted
+        for g in goal.limits:
+            if np.percentile(speed[g.planted], 95) <= g.limit:
+                continue
+            new |= _frames_to_key(g, speed, is_key)
+        if not new:  # met, or nothing left to gain where the feet are planted
             break
         keys = np.union1d(keys, sorted(new))
         added += len(new)
     return keys, added
+
+
+def _frames_to_key(g: SlideLimit, speed: np.ndarray, is_key: np.ndarray) -> set[int]:
+    """One round's keys for the definition ``g``: of its planted samples over the limit, all but
+    5% must go; the stretches with the most go first, each keyed at its fastest sample over it."""
+    n = len(is_key)
+    allowed = int(0.05 * g.planted.sum())  # planted samples that may be over the limit (the 95th percentile)
+    over = g.planted & (speed > g.limit)
+    fastest = np.where(over, speed, -np.inf)
+    worst: list[tuple[int, int]] = []  # (samples over the limit, the frame of the fastest), per stretch
+    for c, stretches in enumerate(g.groups):
+        for a, b in stretches:
+            count = int(over[a : b + 1, c].sum())
+            if count:
+                worst.append((count, a + int(np.argmax(fastest[a : b + 1, c]))))
+    new: set[int] = set()
+    covered, needed = 0, max(1, int(over.sum()) - allowed)
+    for count, t in sorted(worst, reverse=True):
+        if covered >= needed:
+            break
+        # a key's own speed comes from its neighbours (central differences): key those
+        frames = [f for f in ((t,) if not is_key[t] else (t - 1, t + 1)) if 0 <= f < n and not is_key[f]]
+        if frames:
+            new.update(frames)
+            covered += count
+    return new

@@ -70,6 +70,8 @@ DEFAULT_TOLERANCE = 0.01  # fraction of body height, RMS over points and frames
 PCA_KEEP = 1.0 - 1e-6  # variance kept by the projection
 LAYER_CHUNK = 512  # layers whose pair costs are held in memory at once
 COARSE_REACH = 1.5  # average gaps a key may move in the coarse passes
+CONTACT_REACH = 0.25  # likewise, when --contacts keep moves the keys with the slide in the objective
+CONTACT_STEPS = 8  # and its steps per average gap (the fine passes reach one step)
 # Under hermite the refinement starts from the slerp proxy's keys, near where the curve wants them
 HERMITE_REACH = 0.25  # average gaps a key may move
 HERMITE_STEPS = 8  # steps per average gap of the Hermite refinement (slerp's: 4)
@@ -277,7 +279,15 @@ class Refiner:
 
     def refine(self, keys: np.ndarray, term: PairTerm) -> np.ndarray:
         """``keys`` moved (coarse, then fine windows) to lower the objective plus ``term``."""
-        return refine(self.costs, keys, self.max_passes, self.pins, term=term)[0]
+        return refine(
+            self.costs,
+            keys,
+            self.max_passes,
+            self.pins,
+            coarse_reach=CONTACT_REACH,
+            steps_per_gap=CONTACT_STEPS,
+            term=term,
+        )[0]
 
 
 def cumulative_density(costs: SegmentCosts, k: int) -> np.ndarray:

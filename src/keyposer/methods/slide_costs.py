@@ -37,22 +37,26 @@ FRAMES_PER_BATCH = 100_000  # frames played at once (memory: a few arrays of thi
 
 
 class SlideCosts:
-    """:func:`cost` of segments for one motion, its contacts and a speed limit (file units per second)."""
+    """:func:`cost` of segments for one motion, its contacts and speed limits (file units per
+    second): one limit for all planted samples, or several, each with its own planted samples
+    (``limits``: pairs of an ``(N, C)`` mask and its limit; a sample counts once for each limit
+    of a mask it is in that it moves faster than)."""
 
-    def __init__(self, motion: AnyMotion, contacts: Contacts, limit: float):
+    def __init__(self, motion: AnyMotion, contacts: Contacts, limit: float | list[tuple[np.ndarray, float]]):
         self.motion = motion
         # played at the contact points alone (a foot needs its leg, not its hands)
         self.played = motion.only_points(list(contacts.point_index))
         self.contacts = contacts
-        self.limit = float(limit)
-        self.planted = contacts.planted.astype(np.float64)
+        masks = [(contacts.planted, float(limit))] if isinstance(limit, (int, float)) else limit
+        self.limits = [(np.asarray(m, dtype=np.float64), float(v)) for m, v in masks]
+        self.planted = np.maximum.reduce([m for m, _ in self.limits])  # any limit's sample
         self._planted_before = np.concatenate([[0.0], np.cumsum(self.planted.sum(axis=1))])
         self._known: dict[int, np.ndarray] = {}  # segment length -> cost by first frame (NaN: not yet)
 
     @property
     def samples(self) -> int:
-        """The planted samples, the total that the 5% is of."""
-        return int(self.planted.sum())
+        """The planted samples of every limit, the total that the 5% is of."""
+        return int(sum(m.sum() for m, _ in self.limits))
 
     def cost(self, a: np.ndarray | int, b: np.ndarray | int) -> np.ndarray:
         """``slide(a[i], b[i])`` for each pair (``a < b``), broadcasting."""
@@ -111,7 +115,7 @@ class SlideCosts:
         speed = np.linalg.norm(diff, axis=-1) * self.contacts.fps
         weight = np.ones(len(frame))
         weight[starts] = weight[ends] = 0.5
-        over = ((speed > self.limit) * self.planted[frame]).sum(axis=1) * weight
+        over = sum(((speed > limit) * mask[frame]).sum(axis=1) for mask, limit in self.limits) * weight
         return np.bincount(pair, over, minlength=len(a))
 
     def _played(self, a: np.ndarray, b: np.ndarray, pair: np.ndarray, s: np.ndarray) -> np.ndarray:
