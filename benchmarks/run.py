@@ -7,7 +7,8 @@ several runs on this machine; they are indicative, never asserted in tests.
 
     python benchmarks/run.py                  # everything, tables to stdout
     python benchmarks/run.py --docs docs/benchmarks.md
-    python benchmarks/run.py --only readers   # readers | methods | wide | budget | constraints | gltf | batch | corpus
+    python benchmarks/run.py --only readers   # readers | methods | wide | budget | constraints | long | gltf | batch | corpus
+    python benchmarks/run.py --only long --tables docs/benchmarks-long-takes.md   # one part's tables, written
 """
 
 from __future__ import annotations
@@ -338,6 +339,71 @@ def bench_budget() -> list[Table]:
     return [t]
 
 
+def _take_repeated(copies: int) -> Motion:
+    """A 2,727-frame CMU take (01_01, after its rest frame), ``copies`` times end to end."""
+    take = concatenated(2727)
+    return take.with_frames(
+        np.concatenate([take.rotations] * copies), np.concatenate([take.root_translation] * copies)
+    )
+
+
+def _peak_bytes(fn: Callable[[], object]) -> int:
+    """The peak of memory allocated while ``fn`` runs (tracemalloc: numpy's arrays included)."""
+    import tracemalloc
+
+    tracemalloc.start()
+    try:
+        fn()
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+
+
+LONG_TAKE_REQUESTS = (  # (label, extract's keywords, target: at most this many times --count's time)
+    ("--ratio 0.05 (the plain selection)", {"ratio": 0.05}, None),
+    ("--interpolation hermite", {"interpolation": "hermite"}, None),
+    ("--max-error 1%", {"max_error": "1%"}, 3.0),
+    ("--max-error joint:3%", {"max_error": "joint:3%"}, 5.0),
+    ("--max-error angle:30deg", {"max_error": "angle:30deg"}, 5.0),
+    ("--contacts keep", {"contacts": "keep"}, 4.0),
+)
+
+
+def bench_long_takes() -> list[Table]:
+    """Issue 23: constraints on long takes cost a few times a plain selection, linear in the length."""
+    short, long = _take_repeated(1), _take_repeated(8)
+    t = Table(
+        f"Constraints on long takes: near-optimal's selection time (its own seconds, best of 3, "
+        f"interleaved) on a {short.n_frames}-frame CMU take and on eight copies end to end "
+        f"({long.n_frames} frames); peak memory (tracemalloc) on the long one",
+        ["request", "keys (long)", f"{short.n_frames} fr s", "x count", f"{long.n_frames} fr s", "x count",
+         "target", "s/frame long / short (<= 1.5)", "memory MB", "x count (<= 3)"],
+    )  # fmt: skip
+    runs = [(m, kw) for _, kw, _ in LONG_TAKE_REQUESTS for m in (short, long)]
+    best = [float("inf")] * len(runs)
+    counts: dict[int, int] = {}
+    for _ in range(3):  # interleaved: every request on both lengths in each round
+        for i, (m, kw) in enumerate(runs):
+            r = keyposer.extract(m, "near-optimal", **kw)
+            best[i], counts[i] = min(best[i], r.seconds), r.count
+    memory = [
+        _peak_bytes(lambda kw=kw: keyposer.extract(long, "near-optimal", **kw))
+        for _, kw, _ in LONG_TAKE_REQUESTS
+    ]
+    base_short, base_long, base_memory = best[0], best[1], memory[0]
+    for j, (label, _, target) in enumerate(LONG_TAKE_REQUESTS):
+        s, lg = best[2 * j], best[2 * j + 1]
+        per_frame = (lg / long.n_frames) / (s / short.n_frames)
+        goal = (
+            "-"
+            if target is None
+            else f"<= {target:g}x: {verdict(lg / base_long / target, lg / base_long <= target)}"
+        )
+        t.add(label, counts[2 * j + 1], s, s / base_short, lg, lg / base_long, goal, per_frame,
+              memory[j] / 1e6, memory[j] / base_memory)  # fmt: skip
+    return [t]
+
+
 def _load(f) -> keyposer.AnyMotion:
     return keyposer.load(f.path, asf=f.asf)
 
@@ -358,9 +424,11 @@ def bench_constraints() -> list[Table]:
 
     slide = Table(
         "Foot contacts: near-optimal's own count against --contacts keep (walking, running and gait "
-        "files; times best of 2, interleaved)",
+        "files; times best of 2, interleaved); the speeds' 95th percentiles by keyposer's detector and "
+        "by the plain definition (within 3% of height of the point's floor, under 0.1 H/s)",
         ["file", "keys", "keep: keys", "keys ratio", "mean error ratio",
-         "orig p95 mm/s", "unconstrained p95", "keep p95", "keep / orig", "<= 1.5x", "time ratio"],
+         "orig p95 mm/s", "unconstrained p95", "keep p95", "keep / orig",
+         "plain: orig p95", "plain: unconstrained / orig", "plain: keep / orig", "both <= 1.5x", "time ratio"],
     )  # fmt: skip
     met = total = within = 0
     ratios, times = [], []
@@ -382,7 +450,10 @@ def bench_constraints() -> list[Table]:
             continue
         scale = m.mm_per_unit or 1.0
         own = mb.slide.original_speed_p95
-        ok = mk.slide.speed_p95 <= 1.5 * own
+        plain_own = mk.slide.plain_original_speed_p95 or float("nan")
+        plain_free = (mb.slide.plain_speed_p95 or float("nan")) / plain_own
+        plain_kept = (mk.slide.plain_speed_p95 or float("nan")) / plain_own
+        ok = mk.slide.speed_p95 <= 1.5 * own and plain_kept <= 1.5
         error_ratio = mk.mean_position_error / mb.mean_position_error
         met, total = met + ok, total + 1
         within += ok and kept.count <= 1.1 * base.count and error_ratio <= 1.05
@@ -391,19 +462,29 @@ def bench_constraints() -> list[Table]:
         slide.add(
             f.relative, base.count, kept.count, kept.count / base.count, error_ratio,
             own * scale, mb.slide.speed_p95 * scale, mk.slide.speed_p95 * scale,
-            mk.slide.speed_p95 / own, "yes" if ok else "no", times[-1],
+            mk.slide.speed_p95 / own, plain_own * scale, plain_free, plain_kept, "yes" if ok else "no", times[-1],
         )  # fmt: skip
     slide.add(
-        f"**{met} of {total} files within 1.5x (target >= 90%); {within} of {total} also within 1.1x "
-        "the keys and 1.05x the mean error**", "", "",
-        f"median {np.median(ratios):.3f} (target <= 1.1)", "", "", "", "", "", "",
+        f"**{met} of {total} files within 1.5x by both definitions (target >= 90%); {within} of {total} "
+        "also within 1.1x the keys and 1.05x the mean error**", "", "",
+        f"median {np.median(ratios):.3f} (target <= 1.1)", "", "", "", "", "", "", "", "", "",
         f"median {np.median(times):.0f}",
     )  # fmt: skip
 
     slide_h = Table(
-        "Foot contacts under hermite (keys added where feet slide: no slide in the hermite objective)",
-        ["file", "keys", "keep: keys", "keys ratio", "keep p95 / orig", "<= 1.5x"],
+        "Foot contacts under hermite (keys added where feet slide: no slide in the hermite objective); "
+        "by keyposer's detector and by the plain definition",
+        [
+            "file",
+            "keys",
+            "keep: keys",
+            "keys ratio (target <= 1.3)",
+            "keep p95 / orig",
+            "plain: keep / orig",
+            "both <= 1.5x",
+        ],
     )
+    hermite_ratios = []
     for f in _gait_files():
         m = _load(f)
         ev = Evaluator(m)
@@ -413,9 +494,15 @@ def bench_constraints() -> list[Table]:
         if mk.slide is None:
             continue
         r = mk.slide.speed_p95 / mk.slide.original_speed_p95
-        slide_h.add(
-            f.relative, base.count, kept.count, kept.count / base.count, r, "yes" if r <= 1.5 else "no"
+        plain = (mk.slide.plain_speed_p95 or float("nan")) / (
+            mk.slide.plain_original_speed_p95 or float("nan")
         )
+        hermite_ratios.append(kept.count / base.count)
+        slide_h.add(
+            f.relative, base.count, kept.count, kept.count / base.count, r, plain,
+            "yes" if r <= 1.5 and plain <= 1.5 else "no",
+        )  # fmt: skip
+    slide_h.add("**median**", "", "", f"{np.median(hermite_ratios):.3f}", "", "", "")
 
     budgets = Table(
         "--max-error joint:E and angle:D (E, D: near-optimal's worst point and worst angle at 5% keys), "
@@ -712,9 +799,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--docs", type=Path, help="write the Markdown report here (docs/benchmarks.md)")
     ap.add_argument(
         "--only",
-        choices=["readers", "methods", "wide", "budget", "constraints", "gltf", "batch", "corpus"],
+        choices=["readers", "methods", "wide", "budget", "constraints", "long", "gltf", "batch", "corpus"],
         help="run one part",
     )
+    ap.add_argument("--tables", type=Path, help="also write the tables of the parts run here, as Markdown")
     args = ap.parse_args(argv)
     tables: list[Table] = []
     if args.only in (None, "readers"):
@@ -727,6 +815,8 @@ def main(argv: list[str] | None = None) -> int:
         tables += bench_budget()
     if args.only in (None, "constraints"):
         tables += bench_constraints()
+    if args.only in (None, "long"):
+        tables += bench_long_takes()
     if args.only in (None, "gltf"):
         tables += bench_gltf_round_trip()
     if args.only in (None, "batch"):
@@ -734,6 +824,15 @@ def main(argv: list[str] | None = None) -> int:
     for t in tables:
         t.print()
     sys.stdout.flush()
+    if args.tables:
+        command = "python benchmarks/run.py" + (f" --only {args.only}" if args.only else "")
+        args.tables.write_text(
+            f"# Benchmark tables: `{command}`\n\nMade by `{command} --tables {args.tables}` on this "
+            "project's machine (2 cores, shared: times are the best of several runs).\n\n"
+            + "\n".join(t.markdown() for t in tables),
+            encoding="utf-8",
+        )
+        print(f"wrote {args.tables}")
     if args.only in (None, "corpus"):
         bench_corpus(args.docs, tables)
     return 0

@@ -33,7 +33,7 @@ from ..contacts import Contacts
 from ..motion import AnyMotion
 from ..playback import slerp_frames
 
-FRAMES_PER_BATCH = 100_000  # frames played at once (memory: a few arrays of this many poses)
+FRAMES_PER_BATCH = 25_000  # frames played at once (memory: a few arrays of this many poses; 100,000 was slower, 2.6x the plain selection's peak)
 
 
 class SlideCosts:
