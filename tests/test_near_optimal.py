@@ -182,3 +182,22 @@ def test_polish_under_slerp_ends_where_no_single_frame_move_helps():
             trial[i] += d
             if keys[i - 1] < trial[i] < keys[i + 1]:
                 assert ev.mean_error(trial) >= best - 1e-12 * best, (i, d)
+
+
+def test_reseed_brings_another_counts_keys_to_any_count_keeping_ends_and_pins():
+    motion = chain_motion(n_frames=400, n_joints=5, seed=7)
+    costs = SegmentCosts(no.reduced_positions(motion)[0])
+    keys = keyposer.extract(motion, "near-optimal", count=20).keyframes
+    pins = (int(keys[5]), int(keys[6]))
+    for k in (8, 19, 20, 21, 45):
+        seeded = no.reseed(costs, keys, k, pins)
+        assert len(seeded) == k and np.all(np.diff(seeded) > 0)
+        assert seeded[0] == 0 and seeded[-1] == motion.n_frames - 1 and set(pins) <= set(seeded)
+    # dropping removes the keys whose removal raises the cost least: never dearer than dropping at random
+    fewer = no.reseed(costs, keys, 15)
+    total = float(costs.cost(fewer[:-1], fewer[1:]).sum())
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        drop = rng.choice(np.arange(1, len(keys) - 1), 5, replace=False)
+        other = np.delete(keys, drop)
+        assert total <= float(costs.cost(other[:-1], other[1:]).sum()) + 1e-9
