@@ -109,7 +109,9 @@ def smallest_count_within(
     furthest over its bound peaks (``joint``, ``angle``, ``mean``: one frame each;
     a piece at a time, all at once, where the pieces are independent); if that
     meets the budget with fewer keys, it is the answer: on long takes it is the
-    answer by far the most often, which is why the counts need not settle further.
+    answer by far the most often, which is why the counts need not settle further,
+    and why it is tried first, from the first count that meets the budget, before
+    any settling (the probes and the settling run only where that fails).
     """
     from tqdm import tqdm
 
@@ -138,6 +140,28 @@ def smallest_count_within(
         low = k
         k = min(n, max(k + 1, math.ceil(k * (error_at(k) / budget) ** (1 / SLOPE))))
     high = k
+    worst_case = any(kind != "mean" for kind in kinds)
+
+    def keys_added(high: int) -> tuple[Selection | None, int]:
+        """The selection at the lowest probe below ``high`` with keys added where the figure
+        furthest over its bound peaks, if that meets the budget with fewer keys than ``high``'s
+        (and keeps what ``keeps`` asks); the keys added."""
+        start_at = max(fewest, math.floor(high * PROBES_BELOW[-1]))
+        if start_at >= high - 1:
+            return None, 0
+        error_at(start_at)
+        base = cache[start_at][0]
+        # (a selection may hold more keys than its count: pins, --contacts keep)
+        answer = _keys_added_at_worst_frames(base, len(cache[high][0].keyframes) - 1, bounds, figures)
+        if answer is None or (keeps is not None and not keeps(answer.keyframes)):
+            return None, 0
+        return answer, len(answer.keyframes) - len(base.keyframes)
+
+    if worst_case and error_at(high) <= budget:  # the added keys straight from the first count met
+        answer, added = keys_added(high)
+        if answer is not None:
+            bar.close()
+            return answer, tried, added
     while low < fewest <= high - 1 and error_at(high) <= budget:  # walk down until a count fails
         k = max(fewest, min(high - 1, math.floor(high * (error_at(high) / budget) ** (1 / SLOPE))))
         if start is not None and len(tried) == 1:
@@ -147,7 +171,6 @@ def smallest_count_within(
         else:
             high = k
 
-    worst_case = any(kind != "mean" for kind in kinds)
     close_enough = WORST_CASE_SETTLE if worst_case else 0.0
 
     def settle(low: int, high: int) -> int:
@@ -181,18 +204,7 @@ def smallest_count_within(
                 below = max((c for c, (_, e) in cache.items() if c < k and e > budget), default=fewest - 1)
                 high = settle(below, k)
         # and a key at the worst frame often fixes a count that fails by one bad frame
-        start_at = max(fewest, math.floor(high * PROBES_BELOW[-1]))
-        if start_at < high - 1:
-            # (a selection may hold more keys than its count: pins, --contacts keep)
-            if start_at not in cache:
-                error_at(start_at)
-            base = cache[start_at][0]
-            fewer = len(cache[high][0].keyframes) - 1
-            answer = _keys_added_at_worst_frames(base, fewer, bounds, figures)
-            if answer is not None and keeps is not None and not keeps(answer.keyframes):
-                answer = None
-            if answer is not None:
-                added = len(answer.keyframes) - len(base.keyframes)
+        answer, added = keys_added(high)
     bar.close()
     return (answer if answer is not None else cache[high][0]), tried, added
 
