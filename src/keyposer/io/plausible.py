@@ -137,6 +137,10 @@ def with_guessed_unit(motion: AnyMotion) -> tuple[AnyMotion, str]:
     if motion.mm_per_unit is not None:
         return motion, f"--unit auto: the file gives its unit ({motion.unit})"
     height = motion.height()
+    if not height > 0:
+        raise MotionFileError(
+            motion.source, "--unit auto: the body height is 0, so it tells no unit: give --unit"
+        )
     low, high = HUMAN_HEIGHT_MM
     fits = [unit for unit, mm in AUTO_UNITS_MM.items() if low <= height * mm <= high]
     if len(fits) != 1:
