@@ -8,7 +8,7 @@ several runs on this machine; they are indicative, never asserted in tests.
     python benchmarks/run.py                  # everything, tables to stdout
     python benchmarks/run.py --docs docs/benchmarks.md
     python benchmarks/run.py --only readers   # readers | methods | wide | budget | constraints | long | gltf | batch | corpus
-    python benchmarks/run.py --only long --tables docs/benchmarks-long-takes.md   # one part's tables, written
+    python benchmarks/run.py --only long --tables long-takes.md   # one part's tables, also written as Markdown
 """
 
 from __future__ import annotations

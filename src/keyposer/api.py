@@ -104,7 +104,8 @@ def smallest_count_within(
     the least monotone, so for them three counts below the answer
     (:data:`PROBES_BELOW`) are tried too, and the search settles again below the
     smallest that meets the budget, each time by bisection (their figures are too
-    flat and too rough for regula falsi) and only to within :data:`WORST_CASE_SETTLE`. Often one bad frame is what fails a count, so
+    flat and too rough for regula falsi) and only to within :data:`WORST_CASE_SETTLE`.
+    Often one bad frame is what fails a count, so
     finally the selection at the lowest probe gets keys added where the figure
     furthest over its bound peaks (``joint``, ``angle``, ``mean``: one frame each;
     a piece at a time, all at once, where the pieces are independent); if that
@@ -149,7 +150,7 @@ def smallest_count_within(
         start_at = max(fewest, math.floor(high * PROBES_BELOW[-1]))
         if start_at >= high - 1:
             return None, 0
-        error_at(start_at)
+        error_at(start_at)  # selects at the count, and measures it, once
         base = cache[start_at][0]
         # (a selection may hold more keys than its count: pins, --contacts keep)
         answer = _keys_added_at_worst_frames(base, len(cache[high][0].keyframes) - 1, bounds, figures)
@@ -174,10 +175,9 @@ def smallest_count_within(
     close_enough = WORST_CASE_SETTLE if worst_case else 0.0
 
     def settle(low: int, high: int) -> int:
+        """Regula falsi in log-log (bisection when one end sticks, and for worst-case figures)."""
         same_end, last = 0, ""
-        while high - low > max(
-            1, math.floor(close_enough * high)
-        ):  # regula falsi in log-log, bisection when one end sticks
+        while high - low > max(1, math.floor(close_enough * high)):
             e_low, e_high = error_at(low), error_at(high)
             guess = (low + high) / 2
             if not worst_case and same_end < 2 and e_low > budget >= e_high > 0:

@@ -90,6 +90,13 @@ class PlainContactRule:
     speed: float = 0.1  # body heights per second, horizontal, in the original
     floor_percentile: float = 5.0  # the point's floor: this percentile of its height over the take
 
+    def describe(self) -> str:
+        return (
+            f"a foot point within {self.height:.0%} of body height of its floor (its "
+            f"{self.floor_percentile:g}th-percentile height) moving under {self.speed:g} body heights "
+            "per second in the original"
+        )
+
 
 def plain_planted(
     tracks: np.ndarray, up: int, fps: float, height: float, rule: PlainContactRule | None = None
@@ -298,32 +305,27 @@ class FootSlide:
             unit = "_mm_per_s" if "speed" in name else "_mm"
             out[name + unit] = value * mm_per_unit if mm_per_unit and value is not None else None
         out["plain_samples"] = self.plain_samples
-        out["plain_definition"] = (
-            "a foot point within 3% of body height of its floor (its 5th-percentile height) "
-            "moving under 0.1 body heights per second in the original"
-        )
+        out["plain_definition"] = PlainContactRule().describe()
         return out
 
 
-def _slide(contacts: Contacts, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per interval travel, and the horizontal speed at every planted frame, of ``points`` (N, P, 3)."""
+def _travels(contacts: Contacts, points: np.ndarray) -> np.ndarray:
+    """Each contact's travel of ``points`` (N, P, 3): the horizontal distance from where it stood,
+    at its worst planted frame (contacts with no planted frame are left out)."""
     horizontal = [a for a in range(3) if a != contacts.up_axis]
-    speed = contacts.speeds(points)
-    travels, speeds = [], []
+    travels = []
     for c, p in enumerate(contacts.point_index):
         track = points[:, p, horizontal]
         for a, b in contacts.intervals[c]:
             frames = a + np.flatnonzero(contacts.planted[a : b + 1, c])
-            if len(frames) == 0:
-                continue
-            travels.append(np.linalg.norm(track[frames] - track[frames[0]], axis=-1).max())
-            speeds.append(speed[frames, c])
-    return np.asarray(travels), (np.concatenate(speeds) if speeds else np.zeros(0))
+            if len(frames):
+                travels.append(np.linalg.norm(track[frames] - track[frames[0]], axis=-1).max())
+    return np.asarray(travels)
 
 
 def slide_travel_max(contacts: Contacts, points: np.ndarray) -> float:
     """The worst interval's travel of ``points`` (the figure a ``slide:`` budget bounds)."""
-    travels, _ = _slide(contacts, points)
+    travels = _travels(contacts, points)
     return float(travels.max()) if len(travels) else 0.0
 
 
@@ -331,15 +333,17 @@ def foot_slide(contacts: Contacts, original: np.ndarray, reconstructed: np.ndarr
     """The slide figures of ``reconstructed`` points over ``contacts`` (``None`` when there are none)."""
     if contacts.count == 0:
         return None
-    travel, speed = _slide(contacts, reconstructed)
-    own_travel, own_speed = _slide(contacts, original)
+    travel, own_travel = _travels(contacts, reconstructed), _travels(contacts, original)
     if len(travel) == 0:
         return None
+    rebuilt_speeds, own_speeds = contacts.speeds(reconstructed), contacts.speeds(original)
+    # every planted frame's speed, contact point by contact point (each point's contacts in order)
+    speed, own_speed = rebuilt_speeds.T[contacts.planted.T], own_speeds.T[contacts.planted.T]
     plain = contacts.plain
     plain_p95 = own_plain_p95 = None
     if plain.any():
-        plain_p95 = float(np.percentile(contacts.speeds(reconstructed)[plain], 95))
-        own_plain_p95 = float(np.percentile(contacts.speeds(original)[plain], 95))
+        plain_p95 = float(np.percentile(rebuilt_speeds[plain], 95))
+        own_plain_p95 = float(np.percentile(own_speeds[plain], 95))
     return FootSlide(
         contacts=contacts.count,
         travel_max=float(travel.max()),

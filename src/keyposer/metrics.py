@@ -12,6 +12,7 @@ pose is flat).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -217,18 +218,8 @@ class Evaluator:
         rec = reconstruct(self.motion, keyframes, interpolation)
         rec_points = rec.points()
         dist = np.linalg.norm(rec_points - self.points, axis=-1)
-        curves = iter(self.budget_curves(dist, slice(None), rec, kinds))
-        figures: list[float] = []
-        frames: list[int | None] = []
-        for kind in kinds:
-            if kind == "slide":
-                figures.append(slide_travel_max(self.contacts, rec_points))
-                frames.append(None)
-                continue
-            curve = next(curves)
-            figures.append(float(np.nanmean(curve)) if kind == "mean" else float(curve.max()))
-            frames.append(int(np.argmax(np.nan_to_num(curve))))
-        return tuple(figures), tuple(frames)
+        curves = self.budget_curves(dist, slice(None), rec, kinds)
+        return budget_figures(kinds, curves, lambda: slide_travel_max(self.contacts, rec_points))
 
     def budget_curves(
         self, dist: np.ndarray, frames: slice | np.ndarray, rec: AnyMotion, kinds: tuple[str, ...]
@@ -343,6 +334,27 @@ class Evaluator:
             angle_max_deg=None if angles is None else angles.max(axis=0),
             per_frame=masked,
         )
+
+
+def budget_figures(
+    kinds: tuple[str, ...], curves: list[np.ndarray], slide: Callable[[], float]
+) -> tuple[tuple[float, ...], tuple[int | None, ...]]:
+    """The figures a budget bounds, from the per-frame ``curves`` of its kinds other than ``slide``
+    (:meth:`Evaluator.budget_curves`, in ``kinds``' order) and ``slide()``, the worst contact's
+    travel; and where each peaks (``None`` for ``slide``: no single frame). ``mean`` averages its
+    curve over the frames measured, the others take its largest value."""
+    figures: list[float] = []
+    frames: list[int | None] = []
+    curve_of = iter(curves)
+    for kind in kinds:
+        if kind == "slide":
+            figures.append(slide())
+            frames.append(None)
+            continue
+        curve = next(curve_of)
+        figures.append(float(np.nanmean(curve)) if kind == "mean" else float(curve.max()))
+        frames.append(int(np.argmax(np.nan_to_num(curve))))
+    return tuple(figures), tuple(frames)
 
 
 def evaluate(

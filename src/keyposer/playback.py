@@ -10,7 +10,7 @@ that key-frame. One vectorised pass over all frames and points.
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import overload
 
 import numpy as np
@@ -103,6 +103,43 @@ def slerp_frames(motion: AnyMotion, keys: np.ndarray, segment: np.ndarray, frac:
     return replace(
         motion, rotations=rot, root_translation=root, translations=trans, warnings=list(motion.warnings)
     )
+
+
+@dataclass(frozen=True)
+class PlayedPairs:
+    """Frames played by slerp between many pairs of keys at once (:func:`slerp_pairs`)."""
+
+    motion: AnyMotion  # the played frames, one after another, pair by pair
+    pair: np.ndarray  # (F,) the pair each played frame belongs to
+    frame: np.ndarray  # (F,) its frame number in the original
+    starts: np.ndarray  # (pairs,) where each pair's frames begin among the played ones
+
+
+def slerp_pairs(
+    motion: AnyMotion, a: np.ndarray, b: np.ndarray, first: np.ndarray, end: np.ndarray
+) -> PlayedPairs:
+    """Frames ``first[i]`` to ``end[i] - 1`` as slerp plays them between keys ``a[i]`` and ``b[i]``
+    (frames outside ``a..b`` hold the nearer key, as :func:`interpolation_weights` has them)."""
+    lengths = end - first
+    pair = np.repeat(np.arange(len(a)), lengths)
+    starts = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.intp)
+    frame = first[pair] + np.arange(int(lengths.sum())) - starts[pair]
+    span = np.where(b > a, b - a, 1)[pair]
+    frac = np.clip((frame - a[pair]) / span, 0.0, 1.0)
+    ends = np.stack([a, b], axis=1).ravel()  # keys a0, b0, a1, b1, ...: pair i is segment 2i
+    return PlayedPairs(slerp_frames(motion, ends, 2 * pair, frac), pair, frame, starts)
+
+
+def batches(lengths: np.ndarray, frames: int) -> list[slice]:
+    """Consecutive runs of items whose ``lengths`` add up to about ``frames`` each (at least one
+    item a run): how many pairs to play at once for a bounded memory."""
+    out, lo, total = [], 0, np.cumsum(lengths)
+    while lo < len(lengths):
+        base = total[lo - 1] if lo else 0
+        hi = max(lo + 1, int(np.searchsorted(total, base + frames, side="right")))
+        out.append(slice(lo, hi))
+        lo = hi
+    return out
 
 
 def double_rate(motion: AnyMotion) -> AnyMotion:

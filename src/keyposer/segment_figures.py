@@ -31,9 +31,8 @@ from __future__ import annotations
 import numpy as np
 
 from .contacts import slide_travel_max
-from .metrics import Evaluator
-from .motion import MarkerMotion
-from .playback import check_keyframes, slerp_frames
+from .metrics import Evaluator, budget_figures
+from .playback import PlayedPairs, batches, check_keyframes, slerp_pairs
 
 FRAMES_PER_BATCH = 100_000  # frames of new pieces played at once (memory: a few arrays of poses)
 
@@ -45,10 +44,7 @@ class SegmentFigures:
 
     def __init__(self, evaluator: Evaluator, kinds: tuple[str, ...], interpolation: str = "slerp"):
         self.evaluator, self.kinds, self.interpolation = evaluator, kinds, interpolation
-        motion = evaluator.motion
-        if "angle" in kinds and isinstance(motion, MarkerMotion):
-            raise ValueError("an angle budget needs joint rotations; markers have none")
-        self.n = motion.n_frames
+        self.n = evaluator.motion.n_frames
         self._slide_points = list(evaluator.contacts.point_index) if "slide" in kinds else []
         self._pieces: dict[Piece, tuple[np.ndarray, ...]] = {}  # every piece played, its frames' figures
         # the whole-motion curves of the last key set, and its pieces
@@ -111,56 +107,36 @@ class SegmentFigures:
             keys = np.union1d(keys, new)
 
     def _play(self, pieces: list[Piece]) -> None:
-        """Plays the new ``pieces`` in batches of about :data:`FRAMES_PER_BATCH` frames."""
-        lengths = np.array([end - first for first, end, _, _ in pieces], dtype=np.intp)
-        lo = 0
-        while lo < len(pieces):
-            total = np.cumsum(lengths[lo:])
-            hi = lo + max(1, int(np.searchsorted(total, FRAMES_PER_BATCH, side="right")))
-            self._play_batch(pieces[lo:hi])
-            lo = hi
-
-    def _play_batch(self, pieces: list[Piece]) -> None:
-        ev = self.evaluator
+        """Plays the new ``pieces``, about :data:`FRAMES_PER_BATCH` frames at a time."""
+        if not pieces:
+            return
         first, end, a, b = (np.array(c, dtype=np.intp) for c in zip(*pieces, strict=True))
-        lengths = end - first
-        pair = np.repeat(np.arange(len(pieces)), lengths)
-        starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-        frame = first[pair] + np.arange(int(lengths.sum())) - starts[pair]
-        span = np.where(b > a, b - a, 1)[pair]
-        frac = np.clip((frame - a[pair]) / span, 0.0, 1.0)  # as reconstruct.interpolation_weights
-        ends = np.stack([a, b], axis=1).ravel()  # keys a0, b0, a1, b1, ...: piece i is segment 2i
-        rec = slerp_frames(ev.motion, ends, 2 * pair, frac)
-        rec_points = rec.points()
-        dist = np.linalg.norm(rec_points - ev.points[frame], axis=-1)
-        curves = ev.budget_curves(dist, frame, rec, self.kinds)
+        for part in batches(end - first, FRAMES_PER_BATCH):
+            self._play_batch(
+                pieces[part], slerp_pairs(self.evaluator.motion, a[part], b[part], first[part], end[part])
+            )
+
+    def _play_batch(self, pieces: list[Piece], played: PlayedPairs) -> None:
+        ev = self.evaluator
+        rec_points = played.motion.points()
+        dist = np.linalg.norm(rec_points - ev.points[played.frame], axis=-1)
+        curves = ev.budget_curves(dist, played.frame, played.motion, self.kinds)
         if self._slide_points:
             curves.append(rec_points[:, self._slide_points])
-        cuts = starts[1:]
+        cuts = played.starts[1:]
         for piece, *split in zip(pieces, *(np.split(c, cuts) for c in curves), strict=True):
             self._pieces[piece] = tuple(split)
-        self.frames_played += len(frame)
+        self.frames_played += len(played.frame)
 
     def _reduce(self, curves: list[np.ndarray]) -> tuple[tuple[float, ...], tuple[int | None, ...]]:
         """The figures from whole-motion curves, as :meth:`Evaluator.bounded_at` reduces them."""
-        ev = self.evaluator
-        figures: list[float] = []
-        frames: list[int | None] = []
-        curve_of = iter(curves)
-        for kind in self.kinds:
-            if kind == "slide":
-                continue
-            curve = next(curve_of)
-            figures.append(float(np.nanmean(curve)) if kind == "mean" else float(curve.max()))
-            frames.append(int(np.argmax(np.nan_to_num(curve))))
-        if self._slide_points:  # the rebuilt contact points, placed where slide_travel_max reads them
-            points = np.zeros((self.n, ev.points.shape[1], 3))
+
+        def slide() -> float:  # the rebuilt contact points, placed where slide_travel_max reads them
+            points = np.zeros((self.n, self.evaluator.points.shape[1], 3))
             points[:, self._slide_points] = curves[-1]
-            travel = slide_travel_max(ev.contacts, points)
-            slide_at = self.kinds.index("slide")
-            figures.insert(slide_at, travel)
-            frames.insert(slide_at, None)
-        return tuple(figures), tuple(frames)
+            return slide_travel_max(self.evaluator.contacts, points)
+
+        return budget_figures(self.kinds, curves, slide)
 
 
 def _pieces(keys: np.ndarray, n: int) -> list[Piece]:

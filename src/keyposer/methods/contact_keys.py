@@ -75,7 +75,6 @@ class SlideLimit:
     """One definition's planted samples and the speed their 95th percentile must stay within:
     :data:`SLIDE_RATIO` times the original's own over the same samples (file units per second)."""
 
-    name: str
     planted: np.ndarray  # (N, C)
     limit: float
     groups: tuple[tuple[tuple[int, int], ...], ...]  # per contact point, the stretches keys are added to
@@ -94,15 +93,14 @@ class ContactGoal:
         self.contacts = contacts = evaluator.contacts
         own = contacts.speeds(evaluator.points)
         limits = []
-        for name, planted, groups in (
-            ("detector", contacts.planted, contacts.intervals),
-            ("plain", contacts.plain, tuple(_runs(column) for column in contacts.plain.T)),
+        for planted, groups in (  # keyposer's detector, then the plain definition
+            (contacts.planted, contacts.intervals),
+            (contacts.plain, tuple(_runs(column) for column in contacts.plain.T)),
         ):
             if planted.any():
                 limit = SLIDE_RATIO * float(np.percentile(own[planted], 95))
-                limits.append(SlideLimit(name, planted, limit, groups))
-        self.limits = tuple(limits)
-        self.planted = contacts.planted | contacts.plain  # a sample of any definition
+                limits.append(SlideLimit(planted, limit, groups))
+        self.limits = tuple(limits)  # none: no foot is planted by either definition
 
     @cached_property
     def slide(self) -> SlideCosts:
@@ -143,7 +141,7 @@ def keep_contacts(
     ``select_at(k)``: the method's own keys at ``k`` (given only when it chose the count itself).
     """
     keys = np.unique(np.asarray(keyframes, dtype=np.intp))
-    if not goal.planted.any():
+    if not goal.limits:
         return keys, "--contacts keep: no planted foot to keep"
     if goal.met(keys, interpolation):
         return keys, "--contacts keep: planted feet already stay within the limit"

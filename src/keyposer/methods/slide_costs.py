@@ -31,9 +31,11 @@ import numpy as np
 
 from ..contacts import Contacts
 from ..motion import AnyMotion
-from ..playback import slerp_frames
+from ..playback import batches, slerp_pairs
 
-FRAMES_PER_BATCH = 25_000  # frames played at once (memory: a few arrays of this many poses; 100,000 was slower, 2.6x the plain selection's peak)
+# frames played at once (memory: a few arrays of this many poses; 100,000 was slower, and peaked
+# at 2.6x the plain selection's memory on a 21,816-frame take against 1.8x)
+FRAMES_PER_BATCH = 25_000
 
 
 class SlideCosts:
@@ -89,25 +91,16 @@ class SlideCosts:
         values = np.zeros(len(a))
         busy = self._planted_before[b + 1] - self._planted_before[a] > 0  # planted samples inside
         rows = np.flatnonzero(busy)
-        frames = np.cumsum(b[rows] - a[rows] + 1)
-        lo = 0
-        while lo < len(rows):  # batches of about FRAMES_PER_BATCH frames
-            base = frames[lo - 1] if lo else 0
-            hi = max(lo + 1, int(np.searchsorted(frames, base + FRAMES_PER_BATCH, side="right")))
-            part = rows[lo:hi]
-            values[part] = self._over_limit(a[part], b[part])
-            lo = hi
+        for part in batches(b[rows] - a[rows] + 1, FRAMES_PER_BATCH):
+            values[rows[part]] = self._over_limit(a[rows[part]], b[rows[part]])
         return values
 
     def _over_limit(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """The planted samples over the limit, weighted as the module docs say, for each segment."""
-        lengths = b - a + 1
-        starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
-        pair = np.repeat(np.arange(len(a)), lengths)
-        step = np.arange(int(lengths.sum())) - starts[pair]
-        frame = a[pair] + step
-        flat = np.delete(self._played(a, b, pair, step / (b - a)[pair]), self.contacts.up_axis, axis=-1)
-        ends = starts + lengths - 1
+        played = slerp_pairs(self.played, a, b, a, b + 1)  # the contact points alone, frames a..b
+        starts, frame = played.starts, played.frame
+        flat = np.delete(played.motion.points(), self.contacts.up_axis, axis=-1)
+        ends = starts + (b - a)
         diff = np.empty_like(flat)
         diff[1:-1] = 0.5 * (flat[2:] - flat[:-2])
         diff[starts] = flat[starts + 1] - flat[starts]
@@ -116,10 +109,4 @@ class SlideCosts:
         weight = np.ones(len(frame))
         weight[starts] = weight[ends] = 0.5
         over = sum(((speed > limit) * mask[frame]).sum(axis=1) for mask, limit in self.limits) * weight
-        return np.bincount(pair, over, minlength=len(a))
-
-    def _played(self, a: np.ndarray, b: np.ndarray, pair: np.ndarray, s: np.ndarray) -> np.ndarray:
-        """Contact points ``(F, C, 3)`` of the slerp between frames ``a[pair]`` and ``b[pair]`` at
-        fractions ``s`` (one entry per played frame): each pair a segment of ``slerp_frames``."""
-        ends = np.stack([a, b], axis=1).ravel()  # keys a0, b0, a1, b1, ...: pair i is segment 2i
-        return slerp_frames(self.played, ends, 2 * pair, s).points()
+        return np.bincount(played.pair, over, minlength=len(a))
