@@ -7,7 +7,7 @@ several runs on this machine; they are indicative, never asserted in tests.
 
     python benchmarks/run.py                  # everything, tables to stdout
     python benchmarks/run.py --docs docs/benchmarks.md
-    python benchmarks/run.py --only readers   # readers | methods | wide | budget | constraints | long | gltf | batch | corpus
+    python benchmarks/run.py --only readers   # readers | methods | wide | budget | constraints | long | objectives | gltf | batch | corpus
     python benchmarks/run.py --only long --tables long-takes.md   # one part's tables, also written as Markdown
 """
 
@@ -621,6 +621,47 @@ def bench_constraints() -> list[Table]:
     return [slide, slide_h, budgets, pins, pins_all, holds]
 
 
+def bench_objectives(every: int = 1) -> list[Table]:
+    """``--objective worst`` on the corpus (every ``every``-th file) at 2, 5 and 10% keys: near-optimal's
+    worst segment (on the full positions' proxy) against the exact min-max optimum (`optimal`),
+    its played worst frame (slerp) against the mean objective's keys', and its selection time."""
+    from keyposer.api import measure
+    from keyposer.objectives import segment_objective, value
+
+    table = Table(
+        "The worst-frame objective (--objective worst): near-optimal against the exact min-max optimum",
+        ["keys", "files", "worst proxy / exact optimum (geomean)", "played worst frame below mean keys'",
+         "played worst / mean keys' (geomean)", "time / mean objective's (median)"],
+    )  # fmt: skip
+    files = motion_files(data_dir())[::every]
+    for ratio in RATIOS:
+        gaps, lower, played, times = [], 0, [], []
+        for f in files:
+            motion = _load(f)
+            mean = keyposer.extract(motion, ratio=ratio)
+            worst = keyposer.extract(motion, ratio=ratio, objective="worst")
+            exact = keyposer.extract(motion, "optimal", ratio=ratio, objective="worst")
+            full = segment_objective(motion.selection_points().reshape(motion.n_frames, -1), "slerp", "worst")
+            optimum = value(full, exact.keyframes)
+            if optimum > 0:
+                gaps.append(value(full, worst.keyframes) / optimum)
+            ev = keyposer.Evaluator(motion)
+            a, b = (measure(ev, r).max_frame_position_error for r in (mean, worst))
+            lower += b < a
+            if a > 0 and b > 0:
+                played.append(b / a)
+            times.append(worst.seconds / max(mean.seconds, 1e-9))
+        table.add(
+            f"{ratio:.0%}",
+            len(files),
+            geomean(gaps),
+            f"{lower}/{len(files)}",
+            geomean(played),
+            float(np.median(times)),
+        )
+    return [table]
+
+
 def bench_methods() -> list[Table]:
     m5 = concatenated(5000)
     m50 = concatenated(50000)
@@ -799,7 +840,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--docs", type=Path, help="write the Markdown report here (docs/benchmarks.md)")
     ap.add_argument(
         "--only",
-        choices=["readers", "methods", "wide", "budget", "constraints", "long", "gltf", "batch", "corpus"],
+        choices=[
+            "readers",
+            "methods",
+            "wide",
+            "budget",
+            "constraints",
+            "long",
+            "objectives",
+            "gltf",
+            "batch",
+            "corpus",
+        ],
         help="run one part",
     )
     ap.add_argument("--tables", type=Path, help="also write the tables of the parts run here, as Markdown")
@@ -817,6 +869,8 @@ def main(argv: list[str] | None = None) -> int:
         tables += bench_constraints()
     if args.only in (None, "long"):
         tables += bench_long_takes()
+    if args.only in (None, "objectives"):
+        tables += bench_objectives()
     if args.only in (None, "gltf"):
         tables += bench_gltf_round_trip()
     if args.only in (None, "batch"):

@@ -176,7 +176,7 @@ def test_contacts_keep_adds_keys_to_methods_that_keep_their_own_rule(walk):
 
 def test_slide_costs_count_the_planted_samples_over_the_limit(walk):
     from keyposer.contacts import horizontal_speed
-    from keyposer.methods.slide_costs import SlideCosts
+    from keyposer.objectives.slide import SlideCosts
 
     ev = keyposer.Evaluator(walk)
     contacts = ev.contacts

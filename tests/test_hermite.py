@@ -13,7 +13,7 @@ import keyposer
 from helpers import chain_motion
 from keyposer.cli import main
 from keyposer.hermite import channels, fit_tangents, play
-from keyposer.methods.hermite_segments import HermiteSegmentCosts
+from keyposer.objectives.hermite_curve import HermiteSegmentCosts
 
 
 def gltf_cubicspline(times, values, tangents, t):
@@ -234,7 +234,7 @@ def test_local_sums_keep_the_digits_a_long_motion_loses():
 
 
 def test_the_shared_tangent_windows_return_the_exact_cost_of_their_keys_and_never_climb():
-    from keyposer.methods.shared_tangents import SharedTangentWindows, refine_shared
+    from keyposer.solvers.shared_tangents import SharedTangentWindows, refine_shared
 
     rng = np.random.default_rng(11)
     n = 400
@@ -269,7 +269,7 @@ def test_the_shared_tangent_windows_return_the_exact_cost_of_their_keys_and_neve
 def test_the_states_from_either_end_meet_at_every_key_in_the_shared_cost():
     """``Path``'s forward state (segments before a key) and backward state (segments after it),
     added and minimised over the key's tangent, give the whole cost at every key."""
-    from keyposer.methods.shared_tangents import SharedTangentWindows
+    from keyposer.solvers.shared_tangents import SharedTangentWindows
 
     rng = np.random.default_rng(4)
     n = 600
@@ -289,7 +289,7 @@ def test_the_states_from_either_end_meet_at_every_key_in_the_shared_cost():
 def test_passes_in_blocks_return_the_exact_cost_of_their_keys_and_hold_pins_and_ends():
     """Enough keys for many blocks: every pass (the first in longer blocks, then blocks whose
     boundaries move) returns the shared cost of the keys it returns, never more than it was given."""
-    from keyposer.methods import shared_tangents
+    from keyposer.solvers import shared_tangents
 
     rng = np.random.default_rng(12)
     n = 3000

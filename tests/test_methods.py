@@ -10,11 +10,11 @@ import pytest
 import keyposer
 from helpers import chain_motion
 from keyposer.methods import METHODS
-from keyposer.methods.curve import insertion_order
-from keyposer.methods.optimal import solve
-from keyposer.methods.segments import SegmentCosts
 from keyposer.motion import Motion
+from keyposer.objectives.slerp_proxy import SegmentCosts
 from keyposer.rotations import euler_to_quat
+from keyposer.solvers.dynamic import solve
+from keyposer.solvers.greedy import insertion_order
 
 
 def test_all_frames_as_keys_give_zero_error():

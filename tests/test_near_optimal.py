@@ -7,11 +7,13 @@ import pytest
 
 import keyposer
 from helpers import chain_motion
-from keyposer.methods import near_optimal as no
-from keyposer.methods.curve import insertion_order
-from keyposer.methods.optimal import gap_bound, solve
-from keyposer.methods.segments import SegmentCosts
+from keyposer.objectives.positions import reduced_positions
+from keyposer.objectives.slerp_proxy import SegmentCosts
 from keyposer.playback import double_rate
+from keyposer.solvers.dynamic import gap_bound, solve
+from keyposer.solvers.greedy import insertion_order
+from keyposer.solvers.seeds import density_seed, reseed
+from keyposer.solvers.windows import refine
 
 
 def objective(costs, keys):
@@ -21,11 +23,11 @@ def objective(costs, keys):
 @pytest.mark.parametrize("seed", range(5))
 def test_never_worse_than_its_seed_and_close_to_optimal(seed):
     m = chain_motion(n_frames=160, n_joints=6, seed=seed)
-    x, _, _ = no.reduced_positions(m)
+    x, _, _ = reduced_positions(m)
     costs = SegmentCosts(x)
     for k in (4, 9, 20):
         seed_keys = np.sort(insertion_order(costs, k)[:k])
-        keys, _, total = no.refine(costs, seed_keys)
+        keys, _, total = refine(costs, seed_keys)
         assert total <= objective(costs, seed_keys) + 1e-9
         assert total == pytest.approx(objective(costs, keys), rel=1e-8, abs=1e-8)
         _, best = solve(costs, k, max_gap=159)
@@ -102,9 +104,9 @@ def test_density_seed_gives_k_distinct_keys_with_the_ends():
     rot[:120] = rot[0]  # a still stretch: no density there at all
     still = m.with_frames(rot, m.root_translation * 0)
     for motion in (m, still):
-        costs = SegmentCosts(no.reduced_positions(motion)[0])
+        costs = SegmentCosts(reduced_positions(motion)[0])
         for k in (3, 10, 150, 299, 300):
-            keys = no.density_seed(costs, k)
+            keys = density_seed(costs, k)
             assert len(keys) == k and keys[0] == 0 and keys[-1] == 299
             assert np.all(np.diff(keys) > 0)
 
@@ -115,7 +117,7 @@ def test_a_long_motion_uses_the_windows_and_stays_close_to_optimal(data):
         r = keyposer.extract(m, "near-optimal", count=k)
         assert r.diagnostics.exact is False  # past the exact programme's budget
         assert r.diagnostics.objective <= r.diagnostics.seed_objective + 1e-9
-        costs = SegmentCosts(no.reduced_positions(m)[0])
+        costs = SegmentCosts(reduced_positions(m)[0])
         _, best = solve(costs, k, gap_bound(costs, k))
         assert best <= r.diagnostics.objective + 1e-9
         assert r.diagnostics.objective <= 1.05 * best
@@ -136,7 +138,7 @@ def test_wide_skeletons_project_through_the_frame_gram_matrix():
     """More coordinates than frames (1,000 joints, 60 frames): the projection comes from the
     N x N Gram matrix, never a (3 x points)^2 one, and keeps the segment costs."""
     m = chain_motion(n_frames=60, n_joints=1000, seed=4)
-    x, dims, points = no.reduced_positions(m)
+    x, dims, points = reduced_positions(m)
     assert points == 1000 and x.shape == (60, dims) and dims <= 60
     full = SegmentCosts(m.points().reshape(60, -1))
     small = SegmentCosts(x)
@@ -167,8 +169,8 @@ def test_polish_lowers_the_played_error_and_holds_ends_and_pins(interpolation):
 def test_polish_under_slerp_ends_where_no_single_frame_move_helps():
     """Slerp is local: once the single-frame sweeps stop, moving any one key by a frame either
     way (the others held) cannot lower the played error."""
-    from keyposer.methods.played_polish import polish
     from keyposer.metrics import Evaluator
+    from keyposer.solvers.polish import polish
 
     m = chain_motion(n_frames=200, n_joints=5, seed=11)
     ev = Evaluator(m)
@@ -186,15 +188,15 @@ def test_polish_under_slerp_ends_where_no_single_frame_move_helps():
 
 def test_reseed_brings_another_counts_keys_to_any_count_keeping_ends_and_pins():
     motion = chain_motion(n_frames=400, n_joints=5, seed=7)
-    costs = SegmentCosts(no.reduced_positions(motion)[0])
+    costs = SegmentCosts(reduced_positions(motion)[0])
     keys = keyposer.extract(motion, "near-optimal", count=20).keyframes
     pins = (int(keys[5]), int(keys[6]))
     for k in (8, 19, 20, 21, 45):
-        seeded = no.reseed(costs, keys, k, pins)
+        seeded = reseed(costs, keys, k, pins)
         assert len(seeded) == k and np.all(np.diff(seeded) > 0)
         assert seeded[0] == 0 and seeded[-1] == motion.n_frames - 1 and set(pins) <= set(seeded)
     # dropping removes the keys whose removal raises the cost least: never dearer than dropping at random
-    fewer = no.reseed(costs, keys, 15)
+    fewer = reseed(costs, keys, 15)
     total = float(costs.cost(fewer[:-1], fewer[1:]).sum())
     rng = np.random.default_rng(0)
     for _ in range(5):

@@ -193,7 +193,7 @@ def test_pinned_near_optimal_stays_near_the_unconstrained_optimum(data):
 
 
 def test_allocation_shares_keys_by_density_within_room():
-    from keyposer.methods.pinned import allocate
+    from keyposer.solvers.seeds import allocate
 
     give = allocate(np.array([1.0, 3.0, 0.0, 6.0]), np.array([5, 5, 5, 2]), 8)
     assert give.sum() == 8 and give[3] == 2 and give[1] >= give[0]
@@ -255,7 +255,7 @@ def test_an_angle_budget_of_markers_is_refused():
 def test_optimal_with_pins_is_the_exact_optimum_holding_them():
     import itertools
 
-    from keyposer.methods.segments import SegmentCosts
+    from keyposer.objectives.slerp_proxy import SegmentCosts
 
     m = chain_motion(n_frames=36)
     pins, k = (9, 22), 6

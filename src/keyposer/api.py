@@ -2,46 +2,21 @@
 
 from __future__ import annotations
 
-import math
 import sys
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from .constraints.budgets import BudgetSearch, within_budget
+from .constraints.compose import Selector, pinned_frames
 from .errors import MotionFileError
-from .holds import find_holds
-from .methods import METHODS, Diagnostics, MethodSpec, Selection
-from .methods.contact_keys import ContactGoal, keep_contacts
-from .methods.pinned import select_pinned
+from .methods import METHODS, Diagnostics
 from .metrics import Evaluator, Metrics
-from .motion import AnyMotion, MarkerMotion
-from .request import Budget, Request, RequestError
-from .segment_figures import SegmentFigures
-
-
-@dataclass(frozen=True)
-class BudgetSearch:
-    """How an error budget was met: each limit in measured units (file units, or degrees for
-    ``angle``) and, for every count tried, the figure of each limit's kind."""
-
-    budget: Budget
-    limits: tuple[float, ...]  # per budget.limits, in measured units
-    tried: tuple[tuple[int, tuple[float, ...]], ...]  # (key count, figures in measured units)
-    # keys the search added to the method's selection where a worst-case figure peaked
-    added_at_worst_frames: int = 0
-
-    def to_dict(self) -> dict[str, Any]:
-        kinds = self.budget.kinds
-        return {
-            "max_error": str(self.budget),
-            "limits": {str(k): v for k, v in zip(self.budget.limits, self.limits, strict=True)},
-            "units": "file units for lengths, degrees for angle",
-            "tried": [{"count": c, **dict(zip(kinds, figures, strict=True))} for c, figures in self.tried],
-            "added_at_worst_frames": self.added_at_worst_frames,
-        }
+from .motion import AnyMotion
+from .request import Request, RequestError
 
 
 @dataclass(frozen=True)
@@ -65,172 +40,6 @@ class Result:
         return len(self.keyframes)
 
 
-PROBES_BELOW = (0.85, 0.7, 0.55)  # worst-case budgets: counts tried below the answer (fractions of it)
-# worst-case budgets: the counts are settled to within this fraction (the keys added at the worst
-# frames, from the lowest probe, are what finds the fewest keys: those trials would be spent for nothing)
-WORST_CASE_SETTLE = 0.05
-SLOPE = 1.7  # error ~ k^-SLOPE: the first steps of a budget search, before two trials measure it
-
-
-def smallest_count_within(
-    select_at: Callable[[int, np.ndarray | None], Selection],
-    n_frames: int,
-    limits: Mapping[str, float],
-    figures: SegmentFigures,
-    progress: bool = False,
-    start: int | None = None,
-    keeps: Callable[[np.ndarray], bool] | None = None,
-) -> tuple[Selection, list[tuple[int, tuple[float, ...]]], int]:
-    """Fewest key-frames whose figures are all within ``limits`` (kind -> bound, measured units);
-    (the selection, each count tried with its figures, keys added at worst frames).
-    ``select_at(k, near)``: the keys at ``k``, ``near`` those of the count tried nearest ``k`` (None
-    for the first; a method that warm-starts starts from them, ``MethodSpec.warm_starts``). ``figures``
-    measures the key sets (its kinds those of ``limits``; each slerp segment played once for the
-    whole search: ``segment_figures.py``). ``keeps``: what else keys with added frames must still
-    do (``--contacts keep``: planted feet planted).
-
-    The search runs on the worst ratio of figure to bound, ``max_i e_i(k) / b_i``, against 1.
-
-    A root search on the count, each trial a full selection and evaluation.
-    The error of interpolating between ``k`` keys falls roughly as a power of
-    ``k`` (``k^-2`` for smooth motion), so each next count is where the line
-    through the last two trials crosses the budget in log-log coordinates
-    (regula falsi, with a bisection whenever the same end moves twice): a
-    handful of trials from a first guess (``start``, else 2% of the frames)
-    instead of the dozen of doubling and bisecting. The answer ``k`` meets the budget and
-    ``k - 1`` (when tried, as it is unless ``k`` is 1 or 2) does not. Where a
-    figure is not monotone in ``k`` the count still meets the budget but may
-    not be the smallest; worst-case figures (``joint``, ``angle``, ``slide``) are
-    the least monotone, so for them three counts below the answer
-    (:data:`PROBES_BELOW`) are tried too, and the search settles again below the
-    smallest that meets the budget, each time by bisection (their figures are too
-    flat and too rough for regula falsi) and only to within :data:`WORST_CASE_SETTLE`.
-    Often one bad frame is what fails a count, so
-    finally the selection at the lowest probe gets keys added where the figure
-    furthest over its bound peaks (``joint``, ``angle``, ``mean``: one frame each;
-    a piece at a time, all at once, where the pieces are independent); if that
-    meets the budget with fewer keys, it is the answer: on long takes it is the
-    answer by far the most often, which is why the counts need not settle further,
-    and why it is tried first, from the first count that meets the budget, before
-    any settling (the probes and the settling run only where that fails).
-    """
-    from tqdm import tqdm
-
-    n = n_frames
-    kinds, bounds = tuple(limits), np.array(list(limits.values()), dtype=float)
-    budget = 1.0  # every figure over its bound: at most 1
-    tried: list[tuple[int, tuple[float, ...]]] = []
-    cache: dict[int, tuple[Selection, float]] = {}
-    bar = tqdm(desc="error budget: counts tried", unit="count", delay=2.0, leave=False, disable=not progress)
-
-    def error_at(k: int) -> float:
-        if k not in cache:
-            near = min(cache, key=lambda c: (abs(c - k), c), default=None)
-            sel = select_at(k, None if near is None else cache[near][0].keyframes)
-            found = figures.bounded_at(sel.keyframes)[0]
-            cache[k] = (sel, float(np.max(np.asarray(found) / bounds)))
-            tried.append((k, found))
-            bar.update()
-        return cache[k][1]
-
-    fewest = min(2, n)  # the fewest keys a method returns
-    first = start if start is not None else round(0.02 * n)
-    low, high = fewest - 1, min(n, max(fewest, first))  # low fails (or is below fewest), high meets
-    k = high
-    while error_at(k) > budget and k < n:  # walk up along the power law until the budget is met
-        low = k
-        k = min(n, max(k + 1, math.ceil(k * (error_at(k) / budget) ** (1 / SLOPE))))
-    high = k
-    worst_case = any(kind != "mean" for kind in kinds)
-
-    def keys_added(high: int) -> tuple[Selection | None, int]:
-        """The selection at the lowest probe below ``high`` with keys added where the figure
-        furthest over its bound peaks, if that meets the budget with fewer keys than ``high``'s
-        (and keeps what ``keeps`` asks); the keys added."""
-        start_at = max(fewest, math.floor(high * PROBES_BELOW[-1]))
-        if start_at >= high - 1:
-            return None, 0
-        error_at(start_at)  # selects at the count, and measures it, once
-        base = cache[start_at][0]
-        # (a selection may hold more keys than its count: pins, --contacts keep)
-        answer = _keys_added_at_worst_frames(base, len(cache[high][0].keyframes) - 1, bounds, figures)
-        if answer is None or (keeps is not None and not keeps(answer.keyframes)):
-            return None, 0
-        return answer, len(answer.keyframes) - len(base.keyframes)
-
-    if worst_case and error_at(high) <= budget:  # the added keys straight from the first count met
-        answer, added = keys_added(high)
-        if answer is not None:
-            bar.close()
-            return answer, tried, added
-    while low < fewest <= high - 1 and error_at(high) <= budget:  # walk down until a count fails
-        k = max(fewest, min(high - 1, math.floor(high * (error_at(high) / budget) ** (1 / SLOPE))))
-        if start is not None and len(tried) == 1:
-            k = high - 1  # a good first guess: its neighbour is the likeliest answer
-        if error_at(k) > budget:
-            low = k
-        else:
-            high = k
-
-    close_enough = WORST_CASE_SETTLE if worst_case else 0.0
-
-    def settle(low: int, high: int) -> int:
-        """Regula falsi in log-log (bisection when one end sticks, and for worst-case figures)."""
-        same_end, last = 0, ""
-        while high - low > max(1, math.floor(close_enough * high)):
-            e_low, e_high = error_at(low), error_at(high)
-            guess = (low + high) / 2
-            if not worst_case and same_end < 2 and e_low > budget >= e_high > 0:
-                slope = math.log(e_high / e_low) / math.log(high / low)
-                if slope < 0:
-                    guess = math.exp(math.log(low) + math.log(budget / e_low) / slope)
-            k = min(high - 1, max(low + 1, math.ceil(guess)))
-            end = "high" if error_at(k) <= budget else "low"
-            same_end, last = (same_end + 1 if end == last else 0), end
-            if end == "high":
-                high = k
-            else:
-                low = k
-        return high
-
-    high = settle(low, high)
-    answer, added = None, 0
-    if worst_case:
-        # a worst-case figure (a joint, an angle, a slide) is not monotone in the count: a few
-        # counts below the answer may meet the budget too; the smallest that does is settled again
-        for factor in PROBES_BELOW:
-            k = max(fewest, math.floor(high * factor))
-            if k < high and error_at(k) <= budget:
-                below = max((c for c, (_, e) in cache.items() if c < k and e > budget), default=fewest - 1)
-                high = settle(below, k)
-        # and a key at the worst frame often fixes a count that fails by one bad frame
-        answer, added = keys_added(high)
-    bar.close()
-    return (answer if answer is not None else cache[high][0]), tried, added
-
-
-def _keys_added_at_worst_frames(
-    sel: Selection, most: int, bounds: np.ndarray, figures: SegmentFigures
-) -> Selection | None:
-    """``sel`` with keys added one at a time where the figure furthest over its bound peaks, until
-    every figure is within its bound (the selection), or ``most`` keys or a ``slide`` bound (no
-    single worst frame) stop it (None). Budgets of worst points and angles alone, played by slerp,
-    add a key to every piece over its bound at once (``SegmentFigures.keys_within``)."""
-    keys = np.asarray(sel.keyframes, dtype=np.intp)
-    if figures.pieces_independent:
-        within = figures.keys_within(keys, bounds, most)
-        return None if within is None else Selection(within, sel.diagnostics)
-    while True:
-        found, peaks = figures.bounded_at(keys)
-        ratios = np.asarray(found) / bounds
-        if ratios.max() <= 1.0:
-            return Selection(keys, sel.diagnostics)
-        frame = peaks[int(np.argmax(ratios))]
-        if frame is None or len(keys) >= most or frame in keys:
-            return None
-        keys = np.sort(np.append(keys, frame))
-
-
 def extract(
     motion: AnyMotion,
     request: Request | str | None = None,
@@ -243,6 +52,7 @@ def extract(
     keep: Iterable[int] = (),
     contacts: str = "ignore",
     holds: str = "ignore",
+    objective: str = "mean",
     progress: bool = False,
 ) -> Result:
     """Choose key-frames of ``motion``.
@@ -263,8 +73,10 @@ def extract(
         keep: frames that must be keys (pinned); the method chooses the others around them.
         contacts: ``"keep"``: keys that keep planted feet planted, the slide in near-optimal's
             or optimal's objective under slerp, else keys added where feet slide
-            (``methods/contact_keys.py``).
+            (``constraints/contacts.py``).
         holds: ``"keep"`` pins both ends of every still stretch (``holds.py``).
+        objective: what near-optimal and optimal minimise (``objectives/``): ``"mean"``, the
+            error of every frame, or ``"worst"``, the worst frame's.
         progress: show a bar on stderr while an error budget search runs (after 2 s).
 
     Returns:
@@ -281,6 +93,7 @@ def extract(
             or keep
             or contacts != "ignore"
             or holds != "ignore"
+            or objective != "mean"
         ):
             raise RequestError("give a Request, or a method name with its settings, not both")
     else:
@@ -294,93 +107,36 @@ def extract(
             keep=keep,
             contacts=contacts,
             holds=holds,
+            objective=objective,
         )
     if motion.n_frames == 0:
         raise MotionFileError(motion.source, "the motion has no frames")
-    spec = request.spec
-    k, note = request.key_count(motion.n_frames)
-
+    k, count_note = request.key_count(motion.n_frames)
     # one FK of the original for whatever measures it: the budget search, --contacts keep
     evaluator = Evaluator(motion) if request.max_error is not None or request.contacts == "keep" else None
-    pins, pin_notes = _pins(motion, request)
-    contact_notes: dict[tuple[int, ...], str] = {}  # what --contacts keep did, by the keys it gave
-
-    def chosen(
-        method: MethodSpec, count: int | None, options: Any, near: np.ndarray | None = None
-    ) -> Selection:
-        if near is not None and method.warm_starts:  # from another count's keys (a budget's trials)
-            return method.select(motion, count, options, request.interpolation, pins, near=near)  # type: ignore[call-arg]
-        if pins:  # pinned keys: the method chooses around them (methods/pinned.py)
-            return select_pinned(method, motion, count, options, request.interpolation, pins)
-        return method.select(motion, count, options, request.interpolation)
-
-    # --contacts keep: one goal for every selection (an error budget's counts share its slide costs)
-    goal = ContactGoal(motion, evaluator) if request.contacts == "keep" and evaluator is not None else None
-
-    def select(
-        method: MethodSpec, count: int | None, options: Any, near: np.ndarray | None = None
-    ) -> Selection:
-        sel = chosen(method, count, options, near)
-        if goal is not None:  # keys that keep feet planted
-            refiner = method.refiner
-            keys, note = keep_contacts(
-                goal, sel.keyframes, request.interpolation,
-                (lambda: refiner(motion, options, pins)) if refiner is not None else None,
-                (lambda k: chosen(method, k, options).keyframes) if count is None else None,
-            )  # fmt: skip
-            sel = Selection(keys, sel.diagnostics)
-            contact_notes[tuple(sel.keyframes.tolist())] = note
-        return sel
-
-    keeps = (lambda keys: goal.met(keys, request.interpolation)) if goal is not None else None
+    pins, pin_notes = pinned_frames(motion, request)  # --keep, --holds keep
+    selector = Selector(motion, request, pins, evaluator)  # the method on the objective, pins held, feet kept
 
     start = time.perf_counter()
     search = None
-    if request.max_error is not None and evaluator is not None:
-        limits = {lim.kind: lim.in_measured_units(motion) for lim in request.max_error.limits}
-        if "angle" in limits and isinstance(motion, MarkerMotion):
-            raise MotionFileError(motion.source, "an angle budget needs joint rotations; markers have none")
-        show = progress and sys.stderr.isatty()
-        figures = SegmentFigures(evaluator, tuple(limits), request.interpolation)  # one for every count
-        guess = None
-        if spec.budget_stand_in is not None:  # search with a fast stand-in, then confirm with the method
-            stand_in = METHODS[spec.budget_stand_in]
-            sel, _, _ = smallest_count_within(
-                lambda c, near: select(stand_in, c, stand_in.options(), near),
-                motion.n_frames, limits, figures, show, keeps=keeps,
-            )  # fmt: skip
-            guess = len(sel.keyframes)
-        sel, tried, added = smallest_count_within(
-            lambda c, near: select(spec, c, request.options, near),
-            motion.n_frames, limits, figures, show, guess, keeps,
-        )  # fmt: skip
-        search = BudgetSearch(request.max_error, tuple(limits.values()), tuple(tried), added)
+    if request.max_error is not None and evaluator is not None:  # the fewest keys within the budget
+        sel, search = within_budget(selector, evaluator, progress and sys.stderr.isatty())
     else:
-        sel = select(spec, k, request.options)
+        sel = selector.at(k)
     seconds = time.perf_counter() - start
+
     keys = np.asarray(sel.keyframes, dtype=np.intp)
     tangents = None
     if request.interpolation == "hermite":
         from .hermite import fit_tangents
 
         tangents = fit_tangents(motion, keys)
-    contact_note = contact_notes.get(tuple(keys.tolist()))
-    if contact_note is None and request.contacts == "keep":  # the budget search added keys after it
-        contact_note = (
-            "--contacts keep: planted feet kept planted (checked again after the keys the budget added)"
+    notes = ((count_note,) if count_note else ()) + pin_notes + sel.notes
+    if request.contacts == "keep" and not sel.notes:  # the budget search added keys after it
+        notes += (
+            "--contacts keep: planted feet kept planted (checked again after the keys the budget added)",
         )
-    notes = ((note,) if note else ()) + pin_notes + ((contact_note,) if contact_note else ())
     return Result(request, keys, sel.diagnostics, seconds, search, notes, tangents)
-
-
-def _pins(motion: AnyMotion, request: Request) -> tuple[tuple[int, ...], tuple[str, ...]]:
-    """The frames that must be keys: the request's own, and with ``holds="keep"`` each hold's ends."""
-    if request.holds != "keep":
-        return request.keep, ()
-    holds = find_holds(motion)
-    ends = {f for a, b in holds for f in (a, b)}
-    note = f"--holds keep: {len(holds)} still stretch{'es' if len(holds) != 1 else ''} found, their {len(ends)} end frames pinned"
-    return tuple(sorted(set(request.keep) | ends)), (note,)
 
 
 def measure(evaluator: Evaluator, result: Result) -> Metrics:

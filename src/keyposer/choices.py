@@ -12,5 +12,9 @@ DEFAULT_METHOD = "near-optimal"
 #: How keys play back: slerp (whole poses) or hermite (curves with tangents).
 INTERPOLATIONS = ("slerp", "hermite")
 
+#: What key-frames are chosen to minimise (``objectives/``): the error of every frame (``mean``),
+#: or the worst frame's (``worst``).
+OBJECTIVE_NAMES = ("mean", "worst")
+
 #: What ``--contacts`` and ``--holds`` take.
 CONTACT_MODES = ("ignore", "keep")

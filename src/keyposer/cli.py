@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 import click
 
 from . import __version__
-from .choices import CONTACT_MODES, DEFAULT_METHOD, INTERPOLATIONS, METHOD_NAMES
+from .choices import CONTACT_MODES, DEFAULT_METHOD, INTERPOLATIONS, METHOD_NAMES, OBJECTIVE_NAMES
 from .errors import MotionFileError, RequestError
 
 # The library loads inside the commands that use it: `--version`, `--help` and `info` start
@@ -172,6 +172,14 @@ def request_options(fn: Callable[..., Any]) -> Callable[..., Any]:
     fn = click.option("--count", type=int, help="Exactly this many key-frames.")(fn)
     fn = interpolation_option(fn)
     fn = click.option(
+        "--objective",
+        type=click.Choice(OBJECTIVE_NAMES),
+        default="mean",
+        show_default=True,
+        help="What near-optimal and optimal minimise: mean (every frame's error) or worst (the worst "
+        "frame's, min-max).",
+    )(fn)
+    fn = click.option(
         "--keep",
         metavar="FRAMES",
         help="Frames that must be keys, comma-separated (as read, from 0); the method chooses the rest around them.",
@@ -224,6 +232,7 @@ def given_request(given: dict[str, Any]) -> Request:
     return Request.create(
         given["method"], count=given["count"], ratio=given["ratio"], max_error=given["max_error"],
         options=options, interpolation=given["interpolation"], keep=keep, contacts=given["contacts"], holds=given["holds"],
+        objective=given["objective"],
     )  # fmt: skip
 
 

@@ -86,7 +86,7 @@ def slerp_frames(motion: AnyMotion, keys: np.ndarray, segment: np.ndarray, frac:
     Rotations come as slerp gives them: each segment takes the short way, so their signs are not
     aligned from one segment to the next (:func:`reconstruct` aligns them, as a Motion stores them).
 
-    :func:`reconstruct` passes consecutive key-frames; ``methods/slide_costs.py`` passes pairs.
+    :func:`reconstruct` passes consecutive key-frames; ``objectives/slide.py`` passes pairs.
     """
     a = keys[segment]
     b = keys[np.minimum(segment + 1, len(keys) - 1)]

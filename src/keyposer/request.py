@@ -18,9 +18,9 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .choices import CONTACT_MODES, INTERPOLATIONS
+from .choices import CONTACT_MODES, INTERPOLATIONS, OBJECTIVE_NAMES
 from .errors import MotionFileError, RequestError
-from .methods import DEFAULT_METHOD, MethodOptions, MethodSpec, method_spec
+from .methods import DEFAULT_METHOD, METHODS, MethodOptions, MethodSpec, method_spec
 from .motion import AnyMotion
 
 #: Lengths an error budget may be given in, as millimetres per unit.
@@ -149,6 +149,7 @@ class Request:
     keep: tuple[int, ...] = ()  # frames (as read, from 0) that must be keys
     contacts: str = "ignore"  # "keep": keys that keep planted feet planted (methods/contact_keys.py)
     holds: str = "ignore"  # "keep": a key at each end of every still stretch (holds.py)
+    objective: str = "mean"  # what the keys minimise (objectives/): every frame's error, or the worst
 
     def __post_init__(self) -> None:
         spec = method_spec(self.method)
@@ -171,6 +172,16 @@ class Request:
             )
         if self.contacts not in CONTACT_MODES:
             raise RequestError(f"contacts must be one of {', '.join(CONTACT_MODES)}, got {self.contacts!r}")
+        if self.objective not in OBJECTIVE_NAMES:
+            raise RequestError(
+                f"objective must be one of {', '.join(OBJECTIVE_NAMES)}, got {self.objective!r}"
+            )
+        if self.objective != "mean" and self.objective not in spec.objectives:
+            takes = [m.name for m in METHODS.values() if self.objective in m.objectives]
+            raise RequestError(
+                f"method {self.method} follows its own rule and minimises no objective; "
+                f"--objective {self.objective} needs {' or '.join(takes)}"
+            )
         if self.holds not in CONTACT_MODES:
             raise RequestError(f"holds must be one of {', '.join(CONTACT_MODES)}, got {self.holds!r}")
         keep = []
@@ -199,6 +210,7 @@ class Request:
         keep: Iterable[int] = (),
         contacts: str = "ignore",
         holds: str = "ignore",
+        objective: str = "mean",
     ) -> Request:
         """A request from loose values: option values may be text (``--set``), the budget a string."""
         try:
@@ -210,7 +222,9 @@ class Request:
             opts = spec.parse_options(dict(options or {}))
         except ValueError as e:
             raise RequestError(str(e)) from None
-        return cls(spec.name, count, ratio, budget, interpolation, opts, tuple(keep), contacts, holds)
+        return cls(
+            spec.name, count, ratio, budget, interpolation, opts, tuple(keep), contacts, holds, objective
+        )
 
     @property
     def spec(self) -> MethodSpec:
@@ -246,6 +260,7 @@ class Request:
             "ratio": self.ratio,
             "max_error": None if self.max_error is None else str(self.max_error),
             "interpolation": self.interpolation,
+            "objective": self.objective,
             "keep": list(self.keep),
             "contacts": self.contacts,
             "holds": self.holds,

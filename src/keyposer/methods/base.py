@@ -39,6 +39,7 @@ class Diagnostics:
 class Selection:
     keyframes: np.ndarray
     diagnostics: Diagnostics
+    notes: tuple[str, ...] = ()  # what a constraint did to the keys (constraints/), for the user
 
     def __post_init__(self) -> None:
         self.keyframes = np.unique(np.asarray(self.keyframes, dtype=np.intp))
@@ -51,7 +52,7 @@ class MethodSpec:
     name: str
     summary: str  # one line: what it does
     options: type[MethodOptions]
-    select: Callable[[AnyMotion, int | None, Any, str], Selection]
+    select: Callable[..., Selection]  # (motion, count, options, interpolation, **what it takes)
     chooses_count: bool = False  # can run without a count
     chooses_for_playback: bool = False  # chooses its keys for the request's interpolation
     # a faster method whose count for an error budget is close to this one's: the budget
@@ -66,10 +67,35 @@ class MethodSpec:
     # slide, ``contact_keys.py``): ``refiner(motion, options, pins)`` has ``objective(keys)``
     # and ``refine(keys, term)``
     refiner: Callable[..., Any] | None = None
+    # the objectives (objectives/) it minimises, chosen by the request: ``select(..., objective=name)``
+    # (the methods with rules of their own minimise none: they take only the default, ``mean``)
+    objectives: tuple[str, ...] = ()
+
+    def run(
+        self,
+        motion: AnyMotion,
+        count: int | None,
+        options: Any,
+        interpolation: str = "slerp",
+        *,
+        pins: tuple[int, ...] = (),
+        near: np.ndarray | None = None,
+        objective: str = "mean",
+    ) -> Selection:
+        """``select`` with what this method takes of the rest: ``pins`` (``takes_pins``), ``near``
+        (``warm_starts``; else ignored) and ``objective`` (one of ``objectives``; ``mean`` for all)."""
+        extra: dict[str, Any] = {}
+        if pins:
+            if not self.takes_pins:
+                raise ValueError(f"{self.name} does not hold pins itself (constraints/pins.py does)")
+            extra["pins"] = pins
+        if near is not None and self.warm_starts:
+            extra["near"] = near
+        if self.objectives:
+            extra["objective"] = objective
+        elif objective != "mean":
+            raise ValueError(f"{self.name} minimises no objective of its own, so not {objective!r}")
+        return self.select(motion, count, options, interpolation, **extra)
 
     def parse_options(self, values: dict[str, Any] | None = None) -> MethodOptions:
         return self.options.from_mapping(values)
-
-
-def with_ends(keys: np.ndarray, n_frames: int) -> np.ndarray:
-    return np.unique(np.concatenate([np.asarray(keys, dtype=np.intp), [0, n_frames - 1]]))

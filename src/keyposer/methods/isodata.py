@@ -21,9 +21,10 @@ from typing import Any
 import numpy as np
 
 from ..motion import AnyMotion, MarkerMotion
-from .base import Diagnostics, MethodSpec, Selection, with_ends
+from ..objectives.prefix_sums import prefix_sums
+from ..solvers.seeds import with_ends
+from .base import Diagnostics, MethodSpec, Selection
 from .features import WEIGHTS_RULE, WeightSpec, joint_weights, marker_features
-from .kernels import prefix_sums
 from .options import MethodOptions, boolean, choice, derived, either, integer, number, option
 
 LOG_EPS = 1e-12  # added before log(): keeps exact repeats (d = 0) finite

@@ -16,7 +16,7 @@ refinement on
 
     sum over segments of  cost(a, b) + lambda slide(a, b),
 
-its own proxy plus the planted samples over ``s`` (``slide_costs.py``). The
+its own proxy plus the planted samples over ``s`` (``objectives/slide.py``). The
 weight ``lambda`` runs over powers of 4 times the proxy per planted sample
 (from where the last count succeeded); the smallest that meets the goal is
 kept, as it costs the rest of the motion least. With a count asked for, that is
@@ -51,7 +51,7 @@ import numpy as np
 
 from ..metrics import Evaluator
 from ..motion import AnyMotion
-from .slide_costs import SlideCosts
+from ..objectives.slide import SlideCosts
 
 SLIDE_RATIO = 1.5  # the reconstruction's planted-foot speed (p95) may be this much above the original's
 WEIGHTS = 4.0 ** np.arange(-3, 9)  # lambda, in units of the proxy per planted sample
@@ -104,7 +104,7 @@ class ContactGoal:
 
     @cached_property
     def slide(self) -> SlideCosts:
-        """The slerp segments' slide costs (``slide_costs.py``), each segment played once."""
+        """The slerp segments' slide costs (``objectives/slide.py``), each segment played once."""
         return SlideCosts(self.motion, self.contacts, [(g.planted, g.limit) for g in self.limits])
 
     def speeds(self, keys: np.ndarray, interpolation: str) -> np.ndarray:

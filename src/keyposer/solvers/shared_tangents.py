@@ -2,10 +2,10 @@
 
 The played Hermite curve has one tangent per key, shared by the two segments
 that meet there, so its error is no sum of segment costs: a segment's best
-tangent at its first key depends on the segment before. ``hermite_segments.py``
+tangent at its first key depends on the segment before. ``hermite_curve.py``
 ("Shared tangents") writes that error as a recursion over the keys whose state
 at key ``j`` is the quadratic ``alpha |v|^2 - 2 beta . v + gamma`` in its tangent
-(``2 + D`` numbers). The windows are ``near_optimal``'s (every key may move
+(``2 + D`` numbers). The windows are ``solvers/windows.py``'s (every key may move
 within a window around where it is, keys jointly); in place of min-plus over
 fixed pair costs, each candidate ``c`` of key ``j + 1`` keeps the state of the
 predecessor ``i`` whose path costs least with the tangent at ``c`` set to
@@ -54,8 +54,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg.lapack import dptsv, dtbtrs
 
-from .hermite_segments import RIDGE, HermiteSegmentCosts
-from .kernels import hermite_window_terms, passes_until_no_gain, window_candidates
+from ..objectives.hermite_curve import RIDGE, HermiteSegmentCosts
+from ..objectives.hermite_kernels import hermite_window_terms
+from .windows import passes_until_no_gain, window_candidates, worst_of
 
 PAIR_CHUNK = 4096  # pairs whose terms are computed at once (a few (pairs, 6, D) arrays)
 SMALL = 512  # pairs in all below which a pass computes them all again rather than move them over
@@ -386,9 +387,9 @@ def refine_shared(
     step = max(1, gap // steps_per_gap)
     coarse = SharedTangentWindows(costs, math.ceil(reach * gap / step), step, pins)
     start = coarse.current(keys).cost
-    keys, total, passes = passes_until_no_gain(coarse.best, keys, start, max_passes)
+    keys, reached, passes = passes_until_no_gain(coarse.best, keys, start, max_passes)
     if step > 1:
         fine = SharedTangentWindows(costs, math.ceil(step / 2), 1, pins)
-        keys, total, more = passes_until_no_gain(fine.best, keys, total, max_passes)
+        keys, reached, more = passes_until_no_gain(fine.best, keys, reached, max_passes)
         passes += more
-    return keys, passes, total, start
+    return keys, passes, worst_of(reached), start

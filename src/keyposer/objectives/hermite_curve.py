@@ -1,5 +1,5 @@
 """The segment cost of the Hermite model, the objective `near-optimal` and `optimal` use for
-``interpolation="hermite"`` (``segments.py`` is the slerp one, and the model of this module).
+``interpolation="hermite"`` (``slerp_proxy.py`` is the slerp one, and the model of this module).
 
 For key-frames ``a < b`` (``L = b - a``), the frames strictly between them at
 ``s_u = (u - a) / L``, and the error points' positions ``X``, the cost is the
@@ -47,7 +47,8 @@ from functools import cached_property, lru_cache, reduce
 
 import numpy as np
 
-from .kernels import prefix_sums
+from .prefix_sums import prefix_sums
+from .slerp_kernels import layer_costs_reference
 
 _DEG = 7  # powers of s needed: s^0 .. s^6
 
@@ -167,6 +168,9 @@ class HermiteSegmentCosts:
         x: ``(N, D)`` per-frame features (flattened positions); detrended here.
     """
 
+    combine = "sum"
+    tie_break = None
+
     def __init__(self, x: np.ndarray):
         x = np.array(x, dtype=np.float64)
         n = len(x)
@@ -227,7 +231,7 @@ class HermiteSegmentCosts:
             sums = np.empty((size + 1, len(starts), 4, x.shape[-1]))
             sums[0] = 0.0
             term = np.empty(sums.shape[1:])
-            for j in range(size):  # every block at once, one frame at a time (cf. kernels.prefix_sums)
+            for j in range(size):  # every block at once, one frame at a time (cf. prefix_sums.prefix_sums)
                 np.multiply(x[j][:, None, :], u_powers[j], out=term)
                 np.add(sums[j], term, out=sums[j + 1])
             squares = np.zeros((size + 1, len(starts)))
@@ -347,6 +351,15 @@ class HermiteSegmentCosts:
         d = r - fit
         d[[0, -1]] = 0.0
         return np.einsum("nd,nd->n", d, d)
+
+    def pair_costs(self, cand: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """The windowed solver's pair costs (free tangents; the shared-tangent windows of
+        ``shared_tangents.py`` are what near-optimal refines hermite keys with)."""
+        return layer_costs_reference(self, cand, rows)
+
+    def table_work(self, max_gap: int) -> float:
+        """None counted beyond the programme's (``O(N G D)``, as ``optimal`` has always run it)."""
+        return 0.0
 
     def table(self, max_gap: int) -> np.ndarray:
         """``c[a, L-1] = cost(a, a + L)`` for ``L = 1..max_gap``; ``inf`` past the end."""

@@ -1,7 +1,7 @@
 """Key moves judged by the played error: the error keyposer reports, not a proxy of it.
 
 `near-optimal` and `optimal` optimise a segment proxy (``segments.py``,
-``hermite_segments.py``); what users are shown is the mean position error of
+``objectives/hermite_curve.py``); what users are shown is the mean position error of
 the motion *played* from the keys (``metrics.py``). This polish moves keys to
 lower the played error itself, in sweeps:
 

@@ -19,7 +19,7 @@ remembers every piece it has played, so the next key set of a budget search
 only the pieces it has not seen: adding one key plays one piece's frames, not
 the motion's. The figures are then reduced over whole-motion curves as
 :meth:`Evaluator.bounded_at` reduces them, so they are the same numbers to the
-last bit (``tests/test_segment_figures.py``).
+last bit (``tests/test_budget_figures.py``).
 
 Hermite playback has no such form (a segment's curve depends on the tangents
 it shares with its neighbours, fitted to the whole key set): there each key
@@ -30,9 +30,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .contacts import slide_travel_max
-from .metrics import Evaluator, budget_figures
-from .playback import PlayedPairs, batches, check_keyframes, slerp_pairs
+from ..contacts import slide_travel_max
+from ..metrics import Evaluator, budget_figures
+from ..playback import PlayedPairs, batches, check_keyframes, slerp_pairs
 
 FRAMES_PER_BATCH = 100_000  # frames of new pieces played at once (memory: a few arrays of poses)
 

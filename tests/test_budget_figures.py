@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import keyposer
+from keyposer.constraints.budget_figures import SegmentFigures
 from keyposer.metrics import Evaluator
-from keyposer.segment_figures import SegmentFigures
 
 WALK = "cmu_asfamc__Visdoom_mocapPlayer/07_01-walk.amc"
 GAIT = "c3d_gait__keenon_nimblephysics/JA1Gait35.c3d"  # markers, with gaps

@@ -1,5 +1,5 @@
-"""Interpolation error of a segment of frames, the objective `curve`, `optimal`
-and `near-optimal` share.
+"""The slerp proxy (objective ``mean``): the interpolation error of a segment of frames, the
+objective `curve`, `optimal` and `near-optimal` share.
 
 For key-frames ``a < b`` the error of the segment is the total squared
 distance, over the frames strictly between them and over every error point,
@@ -21,7 +21,8 @@ import numpy as np
 from numpy.lib.stride_tricks import as_strided
 
 from ..motion import AnyMotion
-from .kernels import prefix_sums
+from .prefix_sums import prefix_sums
+from .slerp_kernels import layer_costs
 
 _BLOCK = 512
 
@@ -46,6 +47,9 @@ class SegmentCosts:
     Args:
         x: ``(N, D)`` per-frame features (flattened positions); centred here.
     """
+
+    combine = "sum"
+    tie_break = None
 
     def __init__(self, x: np.ndarray):
         x = np.array(x, dtype=np.float64)  # a copy: detrended in place below
@@ -105,7 +109,15 @@ class SegmentCosts:
         d = self.x[a : b + 1] - interp
         return np.einsum("nd,nd->n", d, d)
 
+    def pair_costs(self, cand: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """The windowed solver's pair costs, by the hand-expanded kernel (``slerp_kernels.py``)."""
+        return layer_costs(self, cand, rows)
+
     # -- the whole table ---------------------------------------------------
+    def table_work(self, max_gap: int) -> float:
+        """None beyond the programme's (one banded product: ``O(N G D)``, as the programme's ``N G k``)."""
+        return 0.0
+
     def table(self, max_gap: int) -> np.ndarray:
         """``c[a, L-1] = cost(a, a + L)`` for ``L = 1..max_gap``; ``inf`` past the end."""
         n, G = self.n, int(max_gap)

@@ -1,0 +1,141 @@
+"""The worst-frame objective (``--objective worst``): min-max keys, on every solver and constraint."""
+
+from __future__ import annotations
+
+import ast
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import keyposer
+from helpers import chain_motion
+from keyposer.errors import RequestError
+from keyposer.objectives import segment_objective, value
+from keyposer.objectives.worst import WorstFrameCosts
+from keyposer.solvers.dynamic import solve
+from keyposer.solvers.windows import refine
+
+
+@pytest.mark.parametrize("interpolation", ["slerp", "hermite"])
+def test_a_segments_cost_is_its_worst_frames_error(interpolation):
+    x = np.cumsum(np.random.default_rng(3).normal(size=(120, 9)), axis=0)
+    costs = WorstFrameCosts(x, interpolation)
+    a = np.array([0, 3, 10, 10, 50, 100, 7])
+    b = np.array([1, 9, 11, 40, 99, 119, 8])
+    expected = [costs.frame_errors(int(i), int(j)).max() for i, j in zip(a, b, strict=True)]
+    assert np.allclose(costs.cost(a, b), expected, rtol=1e-12, atol=0)
+    table = costs.table(30)  # the exact programme's table: under slerp from the band of the Gram matrix
+    for i, length in ((0, 1), (5, 2), (17, 30), (80, 29), (90, 29)):
+        assert table[i, length - 1] == pytest.approx(float(costs.cost(i, i + length)[0]), rel=1e-9, abs=1e-12)
+    assert np.isinf(table[119, 0]) and np.isinf(table[100, 29])
+
+
+@pytest.mark.parametrize("interpolation", ["slerp", "hermite"])
+def test_the_exact_programme_finds_the_min_max_optimum(interpolation):
+    x = np.cumsum(np.random.default_rng(5).normal(size=(16, 6)), axis=0)
+    costs = WorstFrameCosts(x, interpolation)
+    for k in (3, 4, 5):
+        brute = min(
+            value(costs, np.array((0, *inner, 15))) for inner in itertools.combinations(range(1, 15), k - 2)
+        )
+        keys, worst = solve(costs, k, 15)
+        assert len(keys) == k and keys[0] == 0 and keys[-1] == 15
+        assert worst == pytest.approx(brute, rel=1e-9) and value(costs, keys) == pytest.approx(
+            worst, rel=1e-9
+        )
+        held, _ = solve(costs, k, 15, pins=(7,))  # the optimum with a pin held
+        assert 7 in held
+
+
+def test_the_windows_lower_the_worst_segment_and_never_raise_it():
+    motion = chain_motion(n_frames=900, n_joints=6, seed=2)
+    costs = segment_objective(motion.selection_points().reshape(motion.n_frames, -1), "slerp", "worst")
+    seed = np.round(np.linspace(0, motion.n_frames - 1, 40)).astype(np.intp)
+    keys, _, worst = refine(costs, seed, pins=(int(seed[7]),))
+    assert worst <= value(costs, seed) and worst == pytest.approx(value(costs, keys))
+    assert int(seed[7]) in keys
+    _, optimum = solve(costs, 40, 200)
+    assert optimum <= worst <= 1.2 * optimum  # near the exact optimum, from a uniform start
+
+
+@pytest.mark.parametrize("interpolation", ["slerp", "hermite"])
+def test_worst_keys_have_a_lower_worst_segment_than_the_mean_keys(interpolation):
+    """On the proxy each objective is built from (what is played differs: docs/benchmarks.md)."""
+    motion = chain_motion(n_frames=600, n_joints=6, seed=4)
+    full = segment_objective(motion.selection_points().reshape(motion.n_frames, -1), interpolation, "worst")
+    for method in ("near-optimal", "optimal"):
+        mean = keyposer.extract(motion, method, count=25, interpolation=interpolation)
+        worst = keyposer.extract(motion, method, count=25, interpolation=interpolation, objective="worst")
+        assert worst.count == 25 and worst.request.objective == "worst"
+        assert value(full, worst.keyframes) < value(full, mean.keyframes), (method, interpolation)
+
+
+def test_worst_with_its_own_count_pins_contacts_and_budgets():
+    motion = chain_motion(n_frames=500, n_joints=5, seed=1)
+    own = keyposer.extract(motion, objective="worst")
+    assert own.count == keyposer.extract(motion).count  # the same own-count rule as the mean objective
+    pinned = keyposer.extract(motion, ratio=0.05, keep=[33, 250], objective="worst")
+    assert {33, 250} <= set(pinned.keyframes.tolist())
+    budget = keyposer.extract(motion, max_error="joint:2%", objective="worst")
+    (joint,) = keyposer.Evaluator(motion).bounded(budget.keyframes, ("joint",))
+    assert joint <= 0.02 * motion.height() * (1 + 1e-9)
+    kept = keyposer.extract(motion, ratio=0.05, contacts="keep", objective="worst")
+    assert kept.count >= 25
+
+
+def test_methods_with_rules_of_their_own_refuse_the_worst_objective():
+    motion = chain_motion(n_frames=100)
+    for method in ("uniform", "isodata", "kmeans", "curve"):
+        with pytest.raises(RequestError, match="needs near-optimal or optimal"):
+            keyposer.extract(motion, method, ratio=0.1, objective="worst")
+    with pytest.raises(RequestError, match="objective must be one of mean, worst"):
+        keyposer.extract(motion, ratio=0.1, objective="median")
+
+
+def test_the_package_has_no_import_cycles():
+    """Every import between keyposer's modules, at the top of a module or inside a function."""
+    root = Path(keyposer.__file__).parent
+    modules = {
+        ".".join(p.relative_to(root.parent).with_suffix("").parts).removesuffix(".__init__"): p
+        for p in root.rglob("*.py")
+    }
+    graph: dict[str, set[str]] = {name: set() for name in modules}
+    for name, path in modules.items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        for node in ast.walk(ast.parse(path.read_text())):
+            targets = []
+            if isinstance(node, ast.ImportFrom):
+                base = package.split(".")
+                if node.level:
+                    base = base[: len(base) - node.level + 1]
+                    target = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    target = node.module or ""
+                targets = [target] + [f"{target}.{alias.name}" for alias in node.names]
+            elif isinstance(node, ast.Import):
+                targets = [alias.name for alias in node.names]
+            graph[name] |= {t for t in targets if t in modules and t != name}
+    # a package's __init__ importing its own modules is how a package is made, not a cycle
+    edges = {
+        n: {t for t in ts if not (modules[n].name == "__init__.py" and t.startswith(n + "."))}
+        for n, ts in graph.items()
+    }
+    seen: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(node: str) -> None:
+        seen[node] = 1
+        stack.append(node)
+        for nxt in sorted(edges[node]):
+            if seen.get(nxt) == 1:
+                raise AssertionError("import cycle: " + " -> ".join(stack[stack.index(nxt) :] + [nxt]))
+            if nxt not in seen:
+                visit(nxt)
+        stack.pop()
+        seen[node] = 2
+
+    for node in sorted(edges):
+        if node not in seen:
+            visit(node)
