@@ -311,7 +311,7 @@ def sections(report: BenchReport, tables: CorpusTables) -> str:
             )
         w(
             "\n`near-optimal --set polish=1` (one sweep of key moves judged by the played error, "
-            "`methods/played_polish.py`) against no polish at the same count; time against unpolished slerp "
+            "`solvers/polish.py`) against no polish at the same count; time against unpolished slerp "
             "near-optimal's (one run each, median over files):\n\n"
             "| keys | files | slerp: polished / not | slerp polished: time | hermite (hermite keys): polished / not "
             "| hermite polished / slerp near-optimal | hermite polished: time |\n|---|---|---|---|---|---|---|\n"

@@ -624,41 +624,43 @@ def bench_constraints() -> list[Table]:
 def bench_objectives(every: int = 1) -> list[Table]:
     """``--objective worst`` on the corpus (every ``every``-th file) at 2, 5 and 10% keys: near-optimal's
     worst segment (on the full positions' proxy) against the exact min-max optimum (`optimal`),
-    its played worst frame (slerp) against the mean objective's keys', and its selection time."""
+    its played worst frame (slerp) against the mean objective's keys', and its selection time;
+    without and with one sweep of the played-error polish."""
     from keyposer.api import measure
     from keyposer.objectives import segment_objective, value
 
     table = Table(
-        "The worst-frame objective (--objective worst): near-optimal against the exact min-max optimum",
-        ["keys", "files", "worst proxy / exact optimum (geomean)", "played worst frame below mean keys'",
-         "played worst / mean keys' (geomean)", "time / mean objective's (median)"],
+        "The worst-frame objective (--objective worst): near-optimal against the exact min-max optimum "
+        "of its proxy, and its played worst frame (slerp, mean point error of the worst frame)",
+        ["keys", "near-optimal --objective worst", "files", "worst proxy / exact optimum (geomean)",
+         "played worst frame below the mean keys'", "played worst / mean keys' (geomean)",
+         "selection time / mean objective's (median)"],
     )  # fmt: skip
     files = motion_files(data_dir())[::every]
     for ratio in RATIOS:
-        gaps, lower, played, times = [], 0, [], []
+        rows: dict[int, list[tuple[float, float, float]]] = {0: [], 1: []}
         for f in files:
             motion = _load(f)
+            evaluator = keyposer.Evaluator(motion)
             mean = keyposer.extract(motion, ratio=ratio)
-            worst = keyposer.extract(motion, ratio=ratio, objective="worst")
+            played_mean = measure(evaluator, mean).max_frame_position_error
+            if played_mean <= 0:  # every frame a key: nothing to lower
+                continue
             exact = keyposer.extract(motion, "optimal", ratio=ratio, objective="worst")
             full = segment_objective(motion.selection_points().reshape(motion.n_frames, -1), "slerp", "worst")
             optimum = value(full, exact.keyframes)
-            if optimum > 0:
-                gaps.append(value(full, worst.keyframes) / optimum)
-            ev = keyposer.Evaluator(motion)
-            a, b = (measure(ev, r).max_frame_position_error for r in (mean, worst))
-            lower += b < a
-            if a > 0 and b > 0:
-                played.append(b / a)
-            times.append(worst.seconds / max(mean.seconds, 1e-9))
-        table.add(
-            f"{ratio:.0%}",
-            len(files),
-            geomean(gaps),
-            f"{lower}/{len(files)}",
-            geomean(played),
-            float(np.median(times)),
-        )
+            for sweeps in rows:
+                worst = keyposer.extract(motion, ratio=ratio, objective="worst", options={"polish": sweeps})
+                gap = value(full, worst.keyframes) / optimum if optimum > 0 else 1.0
+                played = measure(evaluator, worst).max_frame_position_error / played_mean
+                rows[sweeps].append((gap, played, worst.seconds / max(mean.seconds, 1e-9)))
+        for sweeps, found in rows.items():
+            gaps, played, times = (np.array(c) for c in zip(*found, strict=True))
+            table.add(
+                f"{ratio:.0%}", f"--set polish={sweeps}", len(found), geomean(gaps),
+                f"{int((played < 1).sum())}/{len(found)} ({(played < 1).mean():.0%})", geomean(played),
+                float(np.median(times)),
+            )  # fmt: skip
     return [table]
 
 
@@ -826,13 +828,22 @@ def bench_corpus(docs: Path | None, speed_tables: list[Table]) -> None:
     )
     command = "make bench  (python benchmarks/run.py --docs docs/benchmarks.md)"
     text = markdown(report, command, sections(report, tables))
+    # the headline results first (one screen: the summary), the tables of each file on their own page
+    head, _, per_file = text.partition("## Per file")
+    per_file_name = "benchmarks-per-file.md"
+    head += f"## Per file\n\nEvery file's table: [{per_file_name}]({per_file_name}).\n"
     if speed_tables:
-        text += "\n## Speed (this machine)\n\n" + "\n".join(t.markdown() for t in speed_tables)
+        head += "\n## Speed (this machine)\n\n" + "\n".join(t.markdown() for t in speed_tables)
     if docs:
-        docs.write_text(text, encoding="utf-8")
-        print(f"\nwrote {docs}")
+        docs.write_text(head, encoding="utf-8")
+        (docs.parent / per_file_name).write_text(
+            f"# Benchmarks per file\n\nMade by `{command}` with [benchmarks.md](benchmarks.md), whose "
+            "summary and notes these tables follow.\n\n## Per file" + per_file,
+            encoding="utf-8",
+        )
+        print(f"\nwrote {docs} and {docs.parent / per_file_name}")
     else:
-        print(text.split("## Per file")[0])
+        print(head.split("## Per file")[0])
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -161,3 +161,24 @@ def test_bench_command_writes_markdown(data, tmp_path):
     text = out.read_text()
     assert "| 5% | optimal |" in text and "walk01.bvh" in text
     assert len((tmp_path / "b.csv").read_text().splitlines()) == 1 + 2 * len(keyposer.METHODS)
+
+
+def test_docs_usage_describes_every_command_and_flag_of_the_help():
+    """docs/usage.md is the full reference: every command and every flag ``--help`` shows is in it."""
+    from pathlib import Path
+
+    import click
+
+    from keyposer.cli import main
+
+    usage = (Path(__file__).resolve().parent.parent / "docs" / "usage.md").read_text(encoding="utf-8")
+    missing = []
+    for name, command in main.commands.items():
+        if f"keyposer {name}" not in usage:
+            missing.append(f"keyposer {name}")
+        for param in command.params:
+            if isinstance(param, click.Option) and not param.hidden:
+                flag = max(param.opts, key=len)
+                if flag not in ("--help",) and flag not in usage:
+                    missing.append(f"keyposer {name} {flag}")
+    assert not missing, f"docs/usage.md does not describe: {', '.join(missing)}"

@@ -139,3 +139,37 @@ def test_the_package_has_no_import_cycles():
     for node in sorted(edges):
         if node not in seen:
             visit(node)
+
+
+def test_the_polish_on_the_played_worst_frame_never_raises_it():
+    from keyposer.solvers.polish import polish
+
+    motion = chain_motion(n_frames=400, n_joints=6, seed=8)
+    evaluator = keyposer.Evaluator(motion)
+    keys = keyposer.extract(motion, count=20, objective="worst").keyframes
+    before = float(evaluator.frame_errors(keys).max())
+    moved, plays = polish(evaluator, keys, "slerp", 3, pins=(int(keys[4]),), combine="max")
+    assert len(moved) == len(keys) and int(keys[4]) in moved and plays > 1
+    assert float(evaluator.frame_errors(moved).max()) <= before
+
+
+def test_the_command_line_takes_the_objective_and_the_key_file_records_it(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from keyposer.cli import main
+    from keyposer.io import save_bvh
+
+    source = tmp_path / "chain.bvh"
+    save_bvh(chain_motion(n_frames=200, n_joints=5, seed=2), source)
+    out = tmp_path / "keys.json"
+    run = CliRunner().invoke(
+        main, ["extract", str(source), "--ratio", "0.05", "--objective", "worst", "-o", str(out)]
+    )
+    assert run.exit_code == 0, run.output
+    assert json.loads(out.read_text())["request"]["objective"] == "worst"
+    bad = CliRunner().invoke(
+        main, ["extract", str(source), "--method", "uniform", "--ratio", "0.05", "--objective", "worst"]
+    )
+    assert bad.exit_code == 2 and "needs near-optimal or optimal" in bad.output

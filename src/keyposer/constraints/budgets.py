@@ -68,7 +68,7 @@ def smallest_count_within(
     ``select_at(k, near)``: the keys at ``k``, ``near`` those of the count tried nearest ``k`` (None
     for the first; a method that warm-starts starts from them, ``MethodSpec.warm_starts``). ``figures``
     measures the key sets (its kinds those of ``limits``; each slerp segment played once for the
-    whole search: ``segment_figures.py``). ``keeps``: what else keys with added frames must still
+    whole search: ``budget_figures.py``). ``keeps``: what else keys with added frames must still
     do (``--contacts keep``: planted feet planted).
 
     The search runs on the worst ratio of figure to bound, ``max_i e_i(k) / b_i``, against 1.

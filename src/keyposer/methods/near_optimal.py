@@ -57,7 +57,7 @@ import numpy as np
 from ..choices import OBJECTIVE_NAMES
 from ..metrics import Evaluator
 from ..motion import AnyMotion
-from ..objectives import SegmentObjective, segment_objective, value
+from ..objectives import OBJECTIVES, SegmentObjective, segment_objective, value
 from ..objectives.hermite_curve import HermiteSegmentCosts
 from ..objectives.positions import prepared
 from ..solvers.dynamic import gap_bound, solve
@@ -195,14 +195,14 @@ def _select(
             seed = reseed(costs, near, k, pins)
         else:
             seed = pinned_seed(costs, k, pins) if pins else density_seed(costs, k)
-        diag.seed_objective = value(costs, seed)
         full = lambda: segment_objective(pts.reshape(n, -1), interpolation, objective_name)  # noqa: E731
         keys, objective, passes = _window_keys(costs, full, seed, k, n, options, pins, diag)
     diag.objective, diag.refine_passes = objective, passes
     if options.polish:  # judged by the played error
         # the error points are the selection points unless weights scale those
         evaluator = Evaluator(motion, points=pts if motion.point_weights is None else None)
-        keys, diag.polish_playbacks = polish(evaluator, keys, interpolation, options.polish, pins)
+        combine = OBJECTIVES[objective_name].combine
+        keys, diag.polish_playbacks = polish(evaluator, keys, interpolation, options.polish, pins, combine)
     diag.keys_per_second = len(keys) / motion.duration if motion.duration > 0 else None
     return Selection(keys, diag)
 
@@ -228,8 +228,9 @@ def _window_keys(
         gap = gap_bound(full, k)
         if k * n * gap + full.table_work(gap) <= EXACT_BUDGET:
             keys, objective = solve(full, k, max(gap, int(np.diff(seed).max())), pins)
-            diag.exact = True
+            diag.exact, diag.seed_objective = True, value(costs, seed)
             return keys, objective, 0
+    diag.seed_objective = value(costs, seed)
     keys, passes, objective = refine(costs, seed, options.max_passes, pins)
     diag.exact = False
     return keys, objective, passes

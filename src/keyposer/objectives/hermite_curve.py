@@ -36,7 +36,7 @@ and adding the segment to key ``j + 1`` gives, with ``A = alpha + G11`` and
 and at the last key ``cost = gamma - |beta|^2 / alpha``
 (:meth:`HermiteSegmentCosts.shared_cost`). This *is* the played model's own fit of
 the tangents, on the positions instead of the rotation channels; ``near-optimal``
-refines its keys on it (``shared_tangents.py``), the free-tangent ``cost`` being
+refines its keys on it (``solvers/shared_tangents.py``), the free-tangent ``cost`` being
 what the exact programme of ``optimal`` and the own count can afford.
 """
 
@@ -313,7 +313,7 @@ class HermiteSegmentCosts:
 
     def shared_cost(self, keys: np.ndarray) -> float:
         """The total cost of ``keys`` with one tangent per key shared by its two segments
-        (module docs, "Shared tangents"): the readable reference of ``shared_tangents.py``."""
+        (module docs, "Shared tangents"): the readable reference of ``solvers/shared_tangents.py``."""
         keys = np.asarray(keys, dtype=np.intp)
         if len(keys) < 2:
             return 0.0
@@ -354,7 +354,7 @@ class HermiteSegmentCosts:
 
     def pair_costs(self, cand: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """The windowed solver's pair costs (free tangents; the shared-tangent windows of
-        ``shared_tangents.py`` are what near-optimal refines hermite keys with)."""
+        ``solvers/shared_tangents.py`` are what near-optimal refines hermite keys with)."""
         return layer_costs_reference(self, cand, rows)
 
     def table_work(self, max_gap: int) -> float:

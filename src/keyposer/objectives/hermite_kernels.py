@@ -1,7 +1,7 @@
 """The hermite curve's hand-optimised kernel, beside the plain version it must agree with.
 
 ``hermite_window_terms`` computes the per-pair terms of the shared-tangent windows
-(``shared_tangents.py``) for :class:`~keyposer.objectives.hermite_curve.HermiteSegmentCosts`;
+(``solvers/shared_tangents.py``) for :class:`~keyposer.objectives.hermite_curve.HermiteSegmentCosts`;
 ``tests/test_kernels.py`` checks it against ``hermite_window_terms_reference`` on random and
 real inputs.
 """

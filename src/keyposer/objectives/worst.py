@@ -13,7 +13,8 @@ the curve's tangents, like ``HermiteSegmentCosts``). ``X`` are the error points'
 near-optimal, their principal components), so a frame's error is the squared distance summed over
 its points: the worst frame of ``max_frame_position_error``, by its RMS over points rather than
 its mean. Exact: each pair's frames are played and the largest kept, ``O(L D)`` a pair, batched by
-segment length (every pair of one length shares its interpolation weights). Key sets of the same
+segment length (every pair of one length shares its interpolation weights); under slerp ``O(L)`` a
+pair from the band of the Gram matrix (:meth:`WorstFrameCosts._linear_worst`). Key sets of the same
 worst segment are ordered by the ``mean`` objective's sum (``tie_break``), so the keys away from
 the worst segment still go where they rebuild the motion best.
 """
@@ -41,6 +42,13 @@ class WorstFrameCosts:
         )
         self.x, self.n = self.tie_break.x, self.tie_break.n  # detrended: no frame's error changes
         self.hermite = interpolation == "hermite"
+        self._band = np.zeros((self.n, 1))  # g[a, d] = x_a . x_{a+d}, widened as segments need
+
+    def _gram(self, width: int) -> np.ndarray:
+        """The band of the Gram matrix up to ``width`` frames apart (``O(N width D)``, kept)."""
+        if self._band.shape[1] <= width:
+            self._band = band_gram(self.x, max(width, 2 * (self._band.shape[1] - 1)))
+        return self._band
 
     def cost(self, a: np.ndarray | int, b: np.ndarray | int) -> np.ndarray:
         """The worst frame's squared error of each segment ``(a[i], b[i])`` (``a < b``)."""
@@ -51,8 +59,15 @@ class WorstFrameCosts:
         order = np.argsort(lengths, kind="stable")
         values, starts = np.unique(lengths[order], return_index=True)
         ends = np.append(starts[1:], len(order))
+        if not self.hermite and len(values):
+            self._gram(int(values[-1]))
         for length, lo, hi in zip(values, starts, ends, strict=True):
             if length < (4 if self.hermite else 2):  # no frame between, or the free tangents fit them
+                continue
+            if not self.hermite:
+                for c in range(lo, hi, max(1, CHUNK // int(length))):
+                    pick = order[c : min(hi, c + max(1, CHUNK // int(length)))]
+                    out[pick] = self._linear_worst(a[pick], int(length))
                 continue
             weights, projection = self._playback(int(length))
             per_chunk = max(1, CHUNK // (int(length) * self.x.shape[1]))
@@ -82,6 +97,24 @@ class WorstFrameCosts:
             d -= np.matmul(design, np.matmul(inverse, d))
         return np.einsum("pud,pud->pu", d, d).max(axis=1)
 
+    def _linear_worst(self, a: np.ndarray, length: int) -> np.ndarray:
+        """The worst frame of segments ``(a, a + L)`` under linear interpolation, from the Gram band
+        (``O(L)`` a segment, no ``D``): with ``s = o / L`` the error of frame ``a + o`` is
+        ``|x_{a+o}|^2 + (1-s)^2 |x_a|^2 + s^2 |x_b|^2 - 2 (1-s) g[a, o] - 2 s g[a+o, L-o]
+        + 2 s (1-s) g[a, L]``."""
+        g, sq = self._band, self.tie_break.sq
+        o = np.arange(1, length)
+        s = o / length
+        rows = a[:, None] + o  # the frames between
+        e = sq[rows]
+        e -= (2 * (1 - s)) * g[a[:, None], o]
+        e -= (2 * s) * g[rows, length - o]
+        # the ends' part: per pair three numbers, per frame three weights
+        ends = np.stack([sq[a], sq[a + length], g[a, length]], axis=1)  # (P, 3)
+        weights = np.stack([(1 - s) ** 2, s**2, 2 * s * (1 - s)])  # (3, L-1)
+        e += ends @ weights
+        return np.maximum(e.max(axis=1), 0.0)
+
     def frame_errors(self, a: int, b: int) -> np.ndarray:
         """Squared error of each frame ``a..b`` (zero at the ends): the tie-break's, frame by frame."""
         return self.tie_break.frame_errors(a, b)
@@ -90,15 +123,13 @@ class WorstFrameCosts:
         return layer_costs_reference(self, cand, rows)
 
     def table_work(self, max_gap: int) -> float:
-        """Every frame of every segment: ``N G^2 / 2`` (slerp, from the Gram band), times ``D`` under
-        hermite (each frame played)."""
-        work = self.n * max_gap**2 / 2
+        """Every frame of every segment, ``N G^2``, at about 2.5 of the programme's steps a frame (from
+        the Gram band; under hermite each frame is played, ``D`` times that)."""
+        work = 2.5 * self.n * max_gap**2
         return work * self.x.shape[1] if self.hermite else work
 
     def table(self, max_gap: int) -> np.ndarray:
         """``c[a, L-1] = cost(a, a + L)`` for ``L = 1..max_gap``; ``inf`` past the end."""
-        if not self.hermite:
-            return self._linear_table(int(max_gap))
         n, G = self.n, int(max_gap)
         a = np.repeat(np.arange(n), G)
         b = a + np.tile(np.arange(1, G + 1), n)
@@ -106,29 +137,3 @@ class WorstFrameCosts:
         valid = b < n
         out[valid] = self.cost(a[valid], b[valid])
         return out.reshape(n, G)
-
-    def _linear_table(self, G: int) -> np.ndarray:
-        """:meth:`table` under slerp from the band of the Gram matrix, ``g[a, d] = x_a . x_{a+d}``
-        (``O(N G D)`` once, then ``O(N G^2)``): with ``s = o / L`` the error of frame ``a + o`` is
-        ``|x_{a+o}|^2 + (1-s)^2 |x_a|^2 + s^2 |x_b|^2 - 2 (1-s) g[a, o] - 2 s g[a+o, L-o]
-        + 2 s (1-s) g[a, L]`` for ``b = a + L``."""
-        n = self.n
-        g = band_gram(self.x, G)
-        sq = self.tie_break.sq
-        out = np.full((n, G), np.inf)
-        out[:, 0] = 0.0
-        for L in range(2, min(G, n - 1) + 1):
-            a = np.arange(n - L)[:, None]
-            o = np.arange(1, L)[None, :]
-            s = o / L
-            e = (
-                sq[a + o]
-                + (1 - s) ** 2 * sq[a]
-                + s**2 * sq[a + L]
-                - 2 * (1 - s) * g[a, o]
-                - 2 * s * g[a + o, L - o]
-                + 2 * s * (1 - s) * g[a, L]
-            )
-            out[: n - L, L - 1] = np.maximum(e.max(axis=1), 0.0)
-        out[n - 1 :, 0] = np.inf  # no segment starts at the last frame
-        return out

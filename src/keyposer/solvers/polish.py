@@ -1,6 +1,6 @@
 """Key moves judged by the played error: the error keyposer reports, not a proxy of it.
 
-`near-optimal` and `optimal` optimise a segment proxy (``segments.py``,
+`near-optimal` and `optimal` optimise a segment proxy (``objectives/slerp_proxy.py``,
 ``objectives/hermite_curve.py``); what users are shown is the mean position error of
 the motion *played* from the keys (``metrics.py``). This polish moves keys to
 lower the played error itself, in sweeps:
@@ -23,6 +23,11 @@ playbacks of the whole motion (two trials and one to confirm per half-sweep).
 Under hermite the fitted tangents couple neighbouring windows a little, so the
 total is measured after each half-sweep and a half-sweep that raised it is
 undone: the result is never worse than its start under either model.
+
+For an objective combined by max (``--objective worst``), ``E_i(d)`` is the window's worst
+frame (its sum breaking ties): the windows of a half-sweep cover every frame between the keys
+held, so the worst frame of the motion never rises, and each moved key lowers the worst of its
+own window, which is what lets the next sweep move the keys of the worst window further.
 """
 
 from __future__ import annotations
@@ -40,17 +45,54 @@ def _window_sums(errors: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarr
     return cum[hi] - cum[lo + 1]
 
 
+def _window_worst(errors: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``max_{lo < u < hi} errors_u`` for each window (0 for a window with no frame inside)."""
+    e = np.nan_to_num(errors)
+    out = np.zeros(len(lo))
+    inside = hi > lo + 1
+    if inside.any():
+        # windows of one half-sweep are disjoint and in order: one reduceat over their starts
+        starts = np.stack([lo[inside] + 1, hi[inside]], axis=1).ravel()
+        out[inside] = np.maximum.reduceat(np.append(e, 0.0), starts)[::2]
+    return out
+
+
+def _score(errors: np.ndarray, lo: np.ndarray, hi: np.ndarray, combine: str) -> np.ndarray:
+    """Each window's objective, ordered as one number: the sum, or for ``max`` the worst frame
+    with the sum breaking ties (the sum scaled below the worst's last digits)."""
+    sums = _window_sums(errors, lo, hi)
+    if combine != "max":
+        return sums
+    worst = _window_worst(errors, lo, hi)
+    return worst + 1e-9 * worst.max(initial=0.0) * sums / max(float(sums.max(initial=0.0)), 1e-300)
+
+
+def _total(errors: np.ndarray, combine: str) -> float:
+    """The played objective: the sum of the frames' errors, or the worst frame's."""
+    return float(np.nanmax(errors, initial=0.0)) if combine == "max" else float(np.nansum(errors))
+
+
+def _kept(new: float, old: float, combine: str) -> bool:
+    """Whether a half-sweep is kept: it lowered the sum; for ``max``, it did not raise the worst
+    frame (every moved window lowered its own worst: the lower maxima are what the next moves of
+    the worst window need)."""
+    return new <= old if combine == "max" else new < old
+
+
 def polish(
     evaluator: Evaluator,
     keyframes: np.ndarray,
     interpolation: str,
     sweeps: int,
     pins: tuple[int, ...] = (),
+    combine: str = "sum",
 ) -> tuple[np.ndarray, int]:
-    """``keyframes`` after up to ``sweeps`` sweeps (module docs); (keys, playbacks run)."""
+    """``keyframes`` after up to ``sweeps`` sweeps (module docs); (keys, playbacks run). ``combine``:
+    ``max`` lowers the worst played frame instead of the sum (each window's worst, its sum
+    breaking ties)."""
     keys = np.array(keyframes, dtype=np.intp)
     base = evaluator.frame_errors(keys, interpolation)
-    total, plays = float(np.nansum(base)), 1
+    total, plays = _total(base, combine), 1
     movable = ~np.isin(keys, np.asarray(pins, dtype=np.intp))
     gap = (keys[-1] - keys[0]) / max(len(keys) - 1, 1)
     step = max(1, int(gap * STEP))
@@ -62,7 +104,7 @@ def polish(
             if not len(idx):
                 continue
             lo, hi = keys[idx - 1], keys[idx + 1]
-            best = _window_sums(base, lo, hi)
+            best = _score(base, lo, hi, combine)
             shift = np.zeros(len(idx), dtype=np.intp)
             for d in (-step, step):
                 new = keys[idx] + d
@@ -71,7 +113,7 @@ def polish(
                     continue
                 trial = keys.copy()
                 trial[idx[ok]] = new[ok]
-                local = _window_sums(evaluator.frame_errors(trial, interpolation), lo, hi)
+                local = _score(evaluator.frame_errors(trial, interpolation), lo, hi, combine)
                 plays += 1
                 better = ok & (local < best)
                 best, shift = np.where(better, local, best), np.where(better, d, shift)
@@ -81,8 +123,8 @@ def polish(
             trial[idx] += shift
             errors = evaluator.frame_errors(trial, interpolation)
             plays += 1
-            if float(np.nansum(errors)) < total:  # always under slerp; checked for hermite's tangents
-                keys, base, total, moved = trial, errors, float(np.nansum(errors)), True
+            if _kept(_total(errors, combine), total, combine):  # always under slerp; checked for hermite
+                keys, base, total, moved = trial, errors, _total(errors, combine), True
         if not moved:
             if step == 1:
                 break

@@ -13,7 +13,7 @@ Coarse windows first (``+-1.5`` average gaps in steps of a quarter gap), which m
 where the motion needs them, then fine ones (single frames, ``+-`` one coarse step). Each pass
 costs ``O(k W^2 d)`` with about 13 candidates ``W`` per key: linear in the length of the motion
 for a fixed key ratio. The hermite curve's shared tangents are no sum of pair costs and have
-windows of their own (``objectives/shared_tangents.py``), built from the same pieces.
+windows of their own (``shared_tangents.py``), built from the same pieces.
 """
 
 from __future__ import annotations
