@@ -20,7 +20,8 @@ export UV_PYTHON_DOWNLOADS := never
 COMPILE = $(UV) pip compile --quiet pyproject.toml $(BUILD_REQUIRES) $(foreach extra,$(subst $(comma), ,$(EXTRAS)),--extra $(extra)) \
 	--universal --python-version 3.11 --generate-hashes --no-emit-index-url --no-annotate --custom-compile-command "make lock"
 
-.PHONY: setup lock lock-check test test-corpus test-latest lint wheel-check pytest demo bench golden clean
+.PHONY: setup lock lock-check test test-corpus test-latest lint wheel-check pytest demo bench golden clean \
+	blender-extension blender-venvs lock-blender test-blender
 
 setup: $(STAMP)
 
@@ -54,9 +55,37 @@ lock-check: $(BUILD_REQUIRES) | $(UV)
 		|| (echo "$(LOCK) is stale against pyproject.toml: run 'make lock' and commit it" >&2; exit 1)
 	@echo "$(LOCK) matches pyproject.toml"
 
+# The Blender extension (blender/): its zip with keyposer and scipy bundled as wheels, and the
+# real Blenders its tests run in: Blender 4.2 LTS and 5.0 as Python modules (bpy from PyPI), each
+# in its own venv with the NumPy that Blender bundles (1.26.4), locked in requirements/bpy-*.lock.
+BPY_VERSIONS := 4.2 5.0
+EXTENSION := build/blender/keyposer_reduce-$(shell sed -n 's/^__version__ = "\(.*\)"/\1/p' src/keyposer/__init__.py).zip
+
+blender-extension: $(EXTENSION)
+
+$(EXTENSION): $(STAMP) $(wildcard blender/keyposer_reduce/*.py) blender/build_extension.py $(shell find src -name '*.py')
+	build/tools/bin/python blender/build_extension.py --uv $(UV)
+
+build/bpy-%/.installed: requirements/bpy-%.lock | $(UV)
+	rm -rf build/bpy-$*
+	$(UV) venv --quiet --python $(PYTHON) build/bpy-$*
+	$(UV) pip sync --quiet --python build/bpy-$*/bin/python requirements/bpy-$*.lock
+	touch $@
+
+blender-venvs: $(foreach v,$(BPY_VERSIONS),build/bpy-$(v)/.installed)
+
+lock-blender: | $(UV)
+	$(foreach v,$(BPY_VERSIONS),$(UV) pip compile --quiet requirements/bpy-$(v).in --python-version 3.11 \
+		--python-platform x86_64-manylinux_2_28 --generate-hashes --no-emit-index-url --no-annotate \
+		--custom-compile-command "make lock-blender" -o requirements/bpy-$(v).lock;)
+
+# The extension in Blender 4.2 and 5.0 (installed from its zip, as an animator would): mandatory here
+test-blender: setup blender-venvs blender-extension
+	KEYPOSER_REQUIRE_BPY=1 $(BIN)/python -m pytest tests/test_blender_extension.py
+
 lint: setup
-	$(BIN)/ruff check src tests benchmarks
-	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks blender
+	$(BIN)/ruff format --check src tests benchmarks blender
 	$(BIN)/mypy
 
 # Build the wheel and install it into a brand-new venv: proves the package

@@ -307,3 +307,17 @@ def test_passes_in_blocks_return_the_exact_cost_of_their_keys_and_hold_pins_and_
         assert np.all(np.diff(moved) > 0) and np.all(np.abs(moved - keys) <= 6)
         keys, total = moved, new_total
     assert np.sum(keys != start) > 20 and total < 0.99 * costs.shared_cost(start)
+
+
+def test_curve_tangents_are_the_models_fit_on_any_curves():
+    """``fit_curve_tangents`` / ``play_curves`` (the Blender extension's F-curves) are the model's own
+    fit and playback on the channels given."""
+    from keyposer.hermite import channels, fit_curve_tangents, fit_tangents, play, play_curves
+
+    motion = chain_motion(n_frames=120, n_joints=4, seed=5)
+    keys = np.array([0, 9, 30, 31, 70, 119])
+    tangents = fit_curve_tangents(channels(motion), keys, motion.fps)
+    assert np.array_equal(tangents, fit_tangents(motion, keys))
+    assert np.array_equal(
+        play_curves(channels(motion), keys, tangents, motion.fps), play(motion, keys, tangents)
+    )

@@ -93,6 +93,17 @@ def play(motion: AnyMotion, keyframes: np.ndarray, tangents: np.ndarray) -> np.n
     return _play(channels(motion), np.asarray(keyframes, dtype=np.intp), tangents, motion.fps)
 
 
+def fit_curve_tangents(values: np.ndarray, keyframes: np.ndarray, fps: float) -> np.ndarray:
+    """Least-squares tangents ``(K, C)`` (value per second) of any dense curves ``values`` ``(N, C)``
+    at ``keyframes``: the fit of the module docs on channels of the caller's (a Blender F-curve's)."""
+    return _fit(np.asarray(values, dtype=np.float64), np.asarray(keyframes, dtype=np.intp), fps)
+
+
+def play_curves(values: np.ndarray, keyframes: np.ndarray, tangents: np.ndarray, fps: float) -> np.ndarray:
+    """``(N, C)`` the curves ``values`` played from their keys and ``tangents`` (module docs)."""
+    return _play(np.asarray(values, dtype=np.float64), np.asarray(keyframes, dtype=np.intp), tangents, fps)
+
+
 def reconstruct_hermite(
     motion: AnyMotion, keyframes: np.ndarray, tangents: np.ndarray | None = None
 ) -> AnyMotion:
@@ -148,4 +159,4 @@ def _play(y: np.ndarray, keys: np.ndarray, tangents: np.ndarray, fps: float) -> 
     return out
 
 
-__all__ = ["channels", "fit_tangents", "play", "reconstruct_hermite"]
+__all__ = ["channels", "fit_curve_tangents", "fit_tangents", "play", "play_curves", "reconstruct_hermite"]

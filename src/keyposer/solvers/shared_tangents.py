@@ -58,6 +58,11 @@ from ..objectives.hermite_curve import RIDGE, HermiteSegmentCosts
 from ..objectives.hermite_kernels import hermite_window_terms
 from .windows import passes_until_no_gain, window_candidates, worst_of
 
+# np.vecdot is NumPy 2's; Blender bundles NumPy 1.26 (the extension runs keyposer there)
+_vecdot = getattr(np, "vecdot", None) or (
+    lambda a, b: np.einsum("...d,...d->...", *np.broadcast_arrays(a, b))
+)
+
 PAIR_CHUNK = 4096  # pairs whose terms are computed at once (a few (pairs, 6, D) arrays)
 SMALL = 512  # pairs in all below which a pass computes them all again rather than move them over
 BLOCK = 8  # segments per block of the greedy programme, about (module docs, "Blocks")
@@ -152,7 +157,7 @@ class SharedTangentWindows:
         values[:, 0] = np.where(allowed & (b > a), quadratic[:, 0], np.inf)  # not allowed: never chosen
         values[:, 1:4] = quadratic[:, 1:]
         g1, g2 = g[..., 0, :], g[..., 1, :]
-        values[:, 4], values[:, 5], values[:, 6] = np.vecdot(g1, g1), 2 * np.vecdot(g1, g2), np.vecdot(g2, g2)
+        values[:, 4], values[:, 5], values[:, 6] = _vecdot(g1, g1), 2 * _vecdot(g1, g2), _vecdot(g2, g2)
         return g, values
 
     def current(self, keys: np.ndarray) -> Path:
@@ -205,7 +210,7 @@ class SharedTangentWindows:
         first = steps[0]
         alpha = np.repeat(f.alpha[first][:, None], width, axis=1)  # (B, W)
         beta = np.repeat(f.beta[first][:, None, :], width, axis=1)  # (B, W, D)
-        beta_sq = np.vecdot(beta, beta)
+        beta_sq = _vecdot(beta, beta)
         gamma = np.full((blocks, width), np.inf)
         gamma[:, centre] = f.gamma[first]  # a block's first key stays
         back = np.empty((span, blocks, width), dtype=np.intp)
@@ -251,11 +256,11 @@ class SharedTangentWindows:
             else:  # a block's last key: the current keys' state from the far end added, the tangent
                 # minimised out (at the motion's last key that state is nothing: the ridge alone)
                 u = w.beta[far]  # (B, D)
-                g_u = np.vecdot(g, u[:, None, None, None, :])
-                beta2_u = g_u[..., 1] - r * (np.vecdot(beta, u[:, None, :])[:, :, None] + g_u[..., 0])
+                g_u = _vecdot(g, u[:, None, None, None, :])
+                beta2_u = g_u[..., 1] - r * (_vecdot(beta, u[:, None, :])[:, :, None] + g_u[..., 0])
                 g12_twice, g22 = all_scalars[t, :, 5:].transpose(1, 0, 2, 3)
                 beta2_sq = g22 + r * (r * b_sq - 2 * bg[..., 1] - g12_twice)  # |beta'|^2
-                u_sq = np.vecdot(u, u)[:, None, None]
+                u_sq = _vecdot(u, u)[:, None, None]
                 beyond = w.gamma[far][:, None, None] - (beta2_sq + 2 * beta2_u + u_sq) / (
                     alpha2 + w.alpha[far][:, None, None]
                 )
@@ -268,7 +273,7 @@ class SharedTangentWindows:
             alpha, gamma, r_chosen = layer.reshape(3, blocks, -1)[:, rows, flat]
             chosen = g.reshape(blocks, width * width, 2, dims)[rows, flat]  # (B, W, 2, D)
             beta = chosen[..., 1, :] - r_chosen[..., None] * (beta[rows, i] + chosen[..., 0, :])
-            beta_sq = np.vecdot(beta, beta)
+            beta_sq = _vecdot(beta, beta)
         total = value.min(axis=1)[:, centre]  # each block's path with the current keys elsewhere
         out: list[np.ndarray | None] = []
         for b in range(blocks):  # back from each block's last key, at its centre

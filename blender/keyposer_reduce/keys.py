@@ -1,0 +1,89 @@
+"""The reduced action: every animated curve keyed at the chosen frames, as Bezier curves that play
+the fitted cubic Hermite curve of each channel.
+
+Between keys ``a < b`` (``h = b - a`` frames) with values ``y_a, y_b`` and tangents ``m_a, m_b``
+(value per frame), a Bezier segment with control points ``(a, y_a)``, ``(a + h/3, y_a + m_a h/3)``,
+``(b - h/3, y_b - m_b h/3)``, ``(b, y_b)`` has its time linear in the curve's parameter, so it *is*
+the cubic Hermite curve of those values and tangents. The handles are ``FREE`` (Blender would
+recompute ``AUTO`` ones). The tangents are fitted by least squares to the dense channel itself
+(``keyposer.hermite.fit_curve_tangents``): quaternion components, Euler angles in the bone's order,
+locations, each as its F-curve holds it. Every key is a ``KEYFRAME`` (keyposer does not tell
+breakdowns from extremes).
+"""
+
+from __future__ import annotations
+
+import bpy
+import numpy as np
+
+from .rig import Take, action_fcurves
+
+DENSE_PROPERTY = "keyposer_dense"  # on a reduced action: the name of the dense action it reduces
+
+
+def new_action(obj: bpy.types.Object, name: str):
+    """A new action for ``obj`` and a function that adds an F-curve to it: legacy ``action.fcurves``
+    (Blender 4.2, 4.3), else a layer, a keyframe strip and the object's slot's channelbag (4.4+)."""
+    action = bpy.data.actions.new(name)
+    if not hasattr(action, "slots"):
+        return (
+            action,
+            None,
+            lambda path, index, group: action.fcurves.new(path, index=index, action_group=group or ""),
+        )
+    slot = action.slots.new(id_type="OBJECT", name=obj.name)
+    strip = action.layers.new("Layer").strips.new(type="KEYFRAME")
+    bag = strip.channelbag(slot, ensure=True)
+    return action, slot, lambda path, index, group: bag.fcurves.new(path, index=index, group_name=group or "")
+
+
+def write_keys(obj: bpy.types.Object, take: Take, keys: np.ndarray, fps: float, name: str):
+    """The reduced action (module docs), assigned to ``obj``; the curves the take did not read
+    (properties that are not bone channels) are copied as they are."""
+    from keyposer.hermite import fit_curve_tangents
+
+    dense = obj.animation_data.action
+    kept = [
+        fc
+        for fc in action_fcurves(obj)
+        if (fc.data_path, fc.array_index) not in {(c.data_path, c.index) for c in take.curves}
+    ]
+    action, slot, add_curve = new_action(obj, name)
+    frames = take.frames[keys].astype(np.float64)
+    tangents = fit_curve_tangents(take.values, keys, fps) / fps  # per frame
+    gaps = np.diff(frames)
+    before = np.concatenate([[gaps[0]], gaps]) / 3  # handle lengths in frames
+    after = np.concatenate([gaps, [gaps[-1]]]) / 3
+    for c, curve in enumerate(take.curves):
+        y, m = take.values[keys, c], tangents[:, c]
+        points = add_curve(curve.data_path, curve.index, curve.group).keyframe_points
+        points.add(len(frames))
+        points.foreach_set("co", np.column_stack([frames, y]).ravel())
+        points.foreach_set("handle_left", np.column_stack([frames - before, y - m * before]).ravel())
+        points.foreach_set("handle_right", np.column_stack([frames + after, y + m * after]).ravel())
+        for p in points:
+            p.interpolation = "BEZIER"
+            p.handle_left_type = p.handle_right_type = "FREE"
+            p.type = "KEYFRAME"
+    for fc in kept:  # copied as they are
+        points = add_curve(fc.data_path, fc.array_index, fc.group.name if fc.group else None).keyframe_points
+        n = len(fc.keyframe_points)
+        points.add(n)
+        for prop in ("co", "handle_left", "handle_right"):
+            buf = np.empty(2 * n)
+            fc.keyframe_points.foreach_get(prop, buf)
+            points.foreach_set(prop, buf)
+        for new, old in zip(points, fc.keyframe_points, strict=True):
+            new.interpolation, new.handle_left_type, new.handle_right_type = (
+                old.interpolation,
+                old.handle_left_type,
+                old.handle_right_type,
+            )
+    action[DENSE_PROPERTY] = dense.name
+    obj.animation_data.action = action
+    if slot is not None:
+        obj.animation_data.action_slot = slot
+    return action
+
+
+__all__ = ["DENSE_PROPERTY", "new_action", "write_keys"]

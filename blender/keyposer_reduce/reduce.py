@@ -1,0 +1,127 @@
+"""Reduce the active armature's action in place: read the rig, choose keys with keyposer, write them
+as a new action, and measure what Blender plays.
+
+The dense action is kept (a fake user: it survives saving with no user) and named on the new one
+(``<name>.keys``, :data:`keys.DENSE_PROPERTY`); reducing a reduced action is refused, so errors never
+compound. The keys are chosen by keyposer on the rig's skeleton, played by hermite (the curves
+Blender plays), and the figures reported are Blender's own: every bone's head and every leaf
+bone's tail, evaluated by Blender at every frame, against the dense action's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import bpy
+import numpy as np
+
+from .keys import DENSE_PROPERTY, write_keys
+from .rig import RigError, armature_points, frame_span, read_take
+
+LAST: list[Outcome] = []  # the last reduction's outcome (the redo panel shows it; tests read it)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What the animator asked (the operator's properties)."""
+
+    count: int | None = None
+    ratio: float | None = None
+    max_error: str | None = None
+    method: str = "near-optimal"
+    objective: str = "mean"
+    contacts: bool = False
+    keep_selected: bool = False
+    frame_range: str = "ACTION"  # ACTION | SCENE | PREVIEW
+
+
+@dataclass
+class Outcome:
+    """What the reduction did, in Blender's own measure."""
+
+    dense: str  # the dense action's name (kept)
+    reduced: str  # the new action's name
+    keys: int
+    frames: int
+    mean_mm: float  # mean over frames of the mean over points of the distance, in mm
+    worst_mm: float  # the worst point at any frame, in mm
+    worst_point: str
+    notes: list[str] = field(default_factory=list)
+
+    def summary(self) -> str:
+        return (
+            f"keyposer: {self.keys} keys of {self.frames} frames; error {self.mean_mm:.2f} mm mean, "
+            f"{self.worst_mm:.2f} mm worst ({self.worst_point}); dense action kept as {self.dense}"
+        )
+
+
+def selected_frames(obj: bpy.types.Object, frames: np.ndarray) -> list[int]:
+    """The frames (indices into ``frames``) at which the dense action has selected keys."""
+    from .rig import action_fcurves
+
+    chosen: set[int] = set()
+    for fc in action_fcurves(obj):
+        for p in fc.keyframe_points:
+            if p.select_control_point:
+                chosen.add(round(p.co[0]))
+    first = int(frames[0])
+    return sorted(f - first for f in chosen if first <= f <= int(frames[-1]))
+
+
+def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
+    """Reduce the active armature's action (module docs); a :class:`RigError` says why not."""
+    import keyposer
+
+    obj = context.active_object
+    if obj is None or obj.type != "ARMATURE":
+        raise RigError("select an armature: the active object is not one")
+    dense = obj.animation_data.action if obj.animation_data else None
+    if dense is None:
+        raise RigError(f"armature {obj.name} has no action to reduce")
+    if DENSE_PROPERTY in dense:
+        raise RigError(
+            f"{dense.name} is already keyposer's reduction of {dense[DENSE_PROPERTY]}: assign that "
+            "action again to reduce it with other settings"
+        )
+    given = [n for n in ("count", "ratio", "max_error") if getattr(settings, n)]
+    if len(given) > 1:
+        raise RigError(f"give one of count, ratio or max error, not {' and '.join(given)}")
+    scene = context.scene
+    fps = scene.render.fps / scene.render.fps_base
+    take = read_take(
+        obj, frame_span(scene, dense, settings.frame_range), fps, 1000.0 * scene.unit_settings.scale_length
+    )
+    motion = take.motion
+    pins = selected_frames(obj, take.frames) if settings.keep_selected else []
+    try:
+        result = keyposer.extract(
+            motion,
+            settings.method,
+            count=settings.count or None,
+            ratio=settings.ratio or None,
+            max_error=settings.max_error or None,
+            interpolation="hermite",
+            keep=pins,
+            contacts="keep" if settings.contacts else "ignore",
+            objective=settings.objective,
+        )
+    except ValueError as e:  # a RequestError or a MotionFileError: the request does not fit the take
+        raise RigError(
+            str(e).split(": ", 1)[-1] if str(e).startswith(str(motion.source)) else str(e)
+        ) from None
+    original = armature_points(obj, take.frames)
+    reduced = write_keys(obj, take, result.keyframes, fps, f"{dense.name}.keys")
+    dense.use_fake_user = True
+    played = armature_points(obj, take.frames)
+    dist = np.linalg.norm(played - original, axis=-1) * motion.mm_per_unit  # (N, P) in mm
+    worst = np.unravel_index(int(np.argmax(dist)), dist.shape)
+    names = take.bone_names + [f"{take.bone_names[i]} (tail)" for i in motion.end_sites]
+    outcome = Outcome(
+        dense.name, reduced.name, len(result.keyframes), len(take.frames),
+        float(dist.mean(axis=1).mean()), float(dist.max()), names[worst[1]], take.notes + list(result.notes),
+    )  # fmt: skip
+    LAST[:] = [outcome]
+    return outcome
+
+
+__all__ = ["LAST", "Outcome", "Settings", "reduce_action", "selected_frames"]

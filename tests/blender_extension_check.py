@@ -1,0 +1,143 @@
+"""Run inside Blender (a bpy venv, ``tests/test_blender_extension.py``): install the extension from
+its zip as an animator would, import shared BVH files with Blender's own importer, reduce them with
+the operator, and measure what Blender plays. Prints one line ``KEYPOSER_RESULT {json}``.
+
+Argument: JSON ``{"zip": PATH, "cases": [{"bvh": PATH, "rotate_mode": "NATIVE" | "QUATERNION",
+"ratio": R}, ...]}``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import sys
+
+import bpy
+import numpy as np
+
+
+def clear() -> None:
+    """An empty scene (``read_factory_settings`` would disable the extension again)."""
+    for obj in list(bpy.data.objects):
+        bpy.data.objects.remove(obj)
+    for action in list(bpy.data.actions):
+        bpy.data.actions.remove(action)
+    for arm in list(bpy.data.armatures):
+        bpy.data.armatures.remove(arm)
+
+
+def played(rig, obj, action, frames) -> np.ndarray:
+    """Blender's own evaluation of ``action`` on ``obj`` (heads and leaf tails, every frame)."""
+    ad = obj.animation_data
+    ad.action = action
+    if hasattr(action, "slots") and len(action.slots):
+        ad.action_slot = action.slots[0]
+    return rig.armature_points(obj, frames)
+
+
+def keyed_frames(rig, obj) -> list[list[float]]:
+    return [sorted({round(p.co[0], 3) for p in fc.keyframe_points}) for fc in rig.action_fcurves(obj)]
+
+
+def run_case(case: dict, ext: str) -> dict:
+    import keyposer
+
+    rig = importlib.import_module(f"{ext}.rig")
+    reduce = importlib.import_module(f"{ext}.reduce")
+    clear()
+    bpy.ops.import_anim.bvh(filepath=case["bvh"], rotate_mode=case["rotate_mode"])
+    obj = bpy.context.active_object
+    scene = bpy.context.scene
+    dense = obj.animation_data.action
+    out: dict = {"rotation_modes": sorted({pb.rotation_mode for pb in obj.pose.bones})}
+    out["slotted"] = hasattr(dense, "slots")
+
+    # the motion the extension reads, against keyposer's reading of the same BVH file
+    span = rig.frame_span(scene, dense, "ACTION")
+    take = rig.read_take(obj, span, scene.render.fps)
+    ours = take.motion.points()
+    reference = keyposer.load(case["bvh"])
+    ref = reference.fk()
+    joints = [take.bone_names.index(name) for name in reference.joint_names]
+    ref_z_up = np.stack([ref[..., 0], -ref[..., 2], ref[..., 1]], axis=-1)  # the importer's Y-up to Z-up
+    n = min(len(ref_z_up), len(ours))
+    out["fk_vs_bvh"] = float(np.abs(ref_z_up[:n] - ours[:n, joints]).max() / reference.height())
+    dense_played = played(rig, obj, dense, take.frames)
+    out["fk_vs_blender"] = float(np.abs(dense_played - ours).max() / take.motion.height())
+    out["height"] = take.motion.height()
+    out["frames"] = len(take.frames)
+
+    # the operator, and Blender's own measure of what it wrote
+    result = bpy.ops.anim.keyposer_reduce(ratio=case["ratio"])
+    outcome = reduce.LAST[0]
+    reduced = obj.animation_data.action
+    out["result"] = sorted(result)
+    out["actions"] = sorted(a.name for a in bpy.data.actions)
+    out["assigned"] = reduced.name
+    out["dense_fake_user"] = bool(dense.use_fake_user)
+    frames = keyed_frames(rig, obj)
+    out["curves"] = len(frames)
+    out["same_frames_on_every_curve"] = all(f == frames[0] for f in frames)
+    out["keys"] = len(frames[0])
+    out["handle_types"] = sorted(
+        {
+            t
+            for fc in rig.action_fcurves(obj)
+            for p in fc.keyframe_points
+            for t in (p.handle_left_type, p.handle_right_type)
+        }
+    )
+    out["interpolations"] = sorted(
+        {p.interpolation for fc in rig.action_fcurves(obj) for p in fc.keyframe_points}
+    )
+    reduced_played = played(rig, obj, reduced, take.frames)
+    dist = np.linalg.norm(reduced_played - dense_played, axis=-1)
+    out["blender_mean"] = float(dist.mean(axis=1).mean())  # Blender units
+    out["reported_mean_mm"] = outcome.mean_mm
+    out["reported_worst_mm"] = outcome.worst_mm
+    out["blender_worst"] = float(dist.max())
+    # keyposer's own hermite figure for the same keys, on the motion it read
+    keys = np.asarray([round(f) - span[0] for f in frames[0]])
+    evaluator = keyposer.Evaluator(take.motion)
+    out["keyposer_hermite_mean"] = float(evaluator.evaluate(keys, "hermite").mean_position_error)
+
+    # again on the reduced action: refused, nothing changed
+    try:
+        bpy.ops.anim.keyposer_reduce(ratio=case["ratio"])
+        out["again"] = "ran"
+    except RuntimeError as e:
+        out["again"] = str(e)
+    out["actions_after_again"] = sorted(a.name for a in bpy.data.actions)
+
+    # selected keys stay keys: select three keys of the dense action, reduce it again
+    obj.animation_data.action = dense
+    if hasattr(dense, "slots"):
+        obj.animation_data.action_slot = dense.slots[0]
+    pins = [span[0] + 101, span[0] + 333, span[0] + 517]
+    for fc in rig.action_fcurves(obj):
+        for p in fc.keyframe_points:
+            p.select_control_point = round(p.co[0]) in pins
+    bpy.data.actions.remove(reduced)
+    bpy.ops.anim.keyposer_reduce(ratio=case["ratio"], keep_selected=True)
+    kept = {round(f) for f in keyed_frames(rig, obj)[0]}
+    out["pins_kept"] = all(p in kept for p in pins)
+    return out
+
+
+def main() -> None:
+    args = json.loads(sys.argv[-1])
+    bpy.ops.extensions.package_install_files(
+        filepath=args["zip"], repo="user_default", enable_on_install=True
+    )
+    ext = "bl_ext.user_default.keyposer_reduce"
+    importlib.import_module(ext)
+    import keyposer
+
+    out = {"blender": bpy.app.version_string, "numpy": np.__version__, "keyposer": keyposer.__file__}
+    out["operator"] = hasattr(bpy.ops.anim, "keyposer_reduce")
+    out["cases"] = [run_case(case, ext) for case in args["cases"]]
+    print("KEYPOSER_RESULT " + json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,126 @@
+"""The Blender extension in real Blenders: 4.2 LTS and 5.0 as Python modules (bpy from PyPI), each in
+its own venv with the NumPy Blender bundles (``make blender-venvs``), the extension installed from
+its zip (``make blender-extension``) as an animator would, with keyposer and scipy from its wheels.
+
+Mandatory where ``KEYPOSER_REQUIRE_BPY=1`` (``make test-blender``, run by ``.ci/run``); elsewhere
+skipped, with the reason, when the venvs or the zip have not been built.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from corpus import data_dir
+
+ROOT = Path(__file__).resolve().parent.parent
+CHECK = Path(__file__).resolve().parent / "blender_extension_check.py"
+EXTENSIONS = sorted((ROOT / "build" / "blender").glob("keyposer_reduce-*.zip"))
+BLENDERS = {"4.2": "4.2.23", "5.0": "5.0.1"}
+NUMPY = "1.26.4"  # what Blender 4.2 to 5.0 bundle (Blender's build configuration; bpy 5.0 requires <2)
+CASES = [  # an Euler rig (the BVH importer's default) and a quaternion rig
+    ("cmu_bvh__yuki-koyama_bvh11/131_01.bvh", "NATIVE"),
+    ("cmu_bvh__SheffieldML_GPmat/10_01.bvh", "QUATERNION"),
+]
+RATIO = 0.05
+
+
+def _python(version: str) -> Path:
+    return ROOT / "build" / f"bpy-{version}" / "bin" / "python"
+
+
+def _missing(version: str) -> str | None:
+    if not _python(version).exists():
+        return f"no Blender {version} venv: make blender-venvs"
+    if not EXTENSIONS:
+        return "no extension zip: make blender-extension"
+    return None
+
+
+@pytest.fixture(scope="module", params=sorted(BLENDERS))
+def blender_run(request, tmp_path_factory):
+    version = request.param
+    reason = _missing(version)
+    if reason:
+        if os.environ.get("KEYPOSER_REQUIRE_BPY") == "1":
+            pytest.fail(reason)
+        pytest.skip(reason)
+    home = tmp_path_factory.mktemp(f"blender-{version}")  # Blender's config and extensions go here
+    cases = [{"bvh": str(data_dir() / f), "rotate_mode": mode, "ratio": RATIO} for f, mode in CASES]
+    done = subprocess.run(
+        [str(_python(version)), str(CHECK), json.dumps({"zip": str(EXTENSIONS[-1]), "cases": cases})],
+        capture_output=True, text=True, timeout=900, env={**os.environ, "HOME": str(home)}, cwd=home,
+    )  # fmt: skip
+    lines = [line for line in done.stdout.splitlines() if line.startswith("KEYPOSER_RESULT ")]
+    assert done.returncode == 0 and lines, done.stdout[-3000:] + done.stderr[-3000:]
+    return version, json.loads(lines[-1].removeprefix("KEYPOSER_RESULT "))
+
+
+def test_the_extension_installs_from_its_zip_and_runs_on_blenders_own_numpy(blender_run):
+    version, run = blender_run
+    assert run["blender"].startswith(BLENDERS[version])
+    assert run["numpy"] == NUMPY
+    assert "/extensions/" in run["keyposer"]  # keyposer from the extension's bundled wheel
+    assert run["operator"]
+
+
+def test_the_motion_read_from_the_rig_is_keyposers_reading_of_the_bvh(blender_run):
+    version, run = blender_run
+    for case in run["cases"]:
+        assert case["fk_vs_bvh"] < 1e-5  # of body height, the importer's Y-up to Z-up aside
+        assert case["fk_vs_blender"] < 1e-5  # the rig as keyposer reads it plays as Blender plays it
+    modes = [set(c["rotation_modes"]) for c in run["cases"]]
+    assert modes[1] == {"QUATERNION"} and "QUATERNION" not in modes[0]  # Euler and quaternion rigs
+    assert all(c["slotted"] == (version >= "4.4") for c in run["cases"])  # legacy and slotted actions
+
+
+def test_the_keys_go_to_a_new_action_as_bezier_curves_and_the_dense_one_is_kept(blender_run):
+    _, run = blender_run
+    for case in run["cases"]:
+        assert case["result"] == ["FINISHED"]
+        dense = case["actions"][0]
+        assert case["actions"] == [dense, dense + ".keys"] and case["assigned"] == dense + ".keys"
+        assert case["dense_fake_user"]
+        assert case["same_frames_on_every_curve"]  # whole poses
+        assert case["keys"] == round(RATIO * case["frames"])
+        assert case["handle_types"] == ["FREE"] and case["interpolations"] == ["BEZIER"]
+
+
+def test_the_reported_error_is_what_blender_plays(blender_run):
+    _, run = blender_run
+    for case in run["cases"]:
+        # the operator reports mm of the scene's unit (1 unit = 1 m here); Blender evaluated apart
+        assert abs(case["reported_mean_mm"] / 1000 - case["blender_mean"]) <= 1e-4 * case["height"]
+        assert case["reported_worst_mm"] / 1000 == pytest.approx(case["blender_worst"], rel=1e-9)
+        # and close to keyposer's own hermite figure for the same keys: the quaternion rig plays
+        # keyposer's model (channel by channel, normalised), the Euler rig its Euler angles' curves
+        assert case["blender_mean"] <= 1.3 * case["keyposer_hermite_mean"], case
+
+
+def test_a_reduced_action_is_not_reduced_again_and_selected_keys_stay_keys(blender_run):
+    _, run = blender_run
+    for case in run["cases"]:
+        assert "already keyposer's reduction" in case["again"]
+        assert case["actions_after_again"] == case["actions"]  # nothing written
+        assert case["pins_kept"]
+
+
+@pytest.mark.parametrize("version", sorted(BLENDERS))
+def test_blenders_own_validator_accepts_the_manifest(version):
+    reason = _missing(version)
+    if reason:
+        if os.environ.get("KEYPOSER_REQUIRE_BPY") == "1":
+            pytest.fail(reason)
+        pytest.skip(reason)
+    site = _python(version).parent.parent / "lib" / "python3.11" / "site-packages" / "bpy"
+    validator = next(site.glob("*/scripts/addons_core/bl_pkg/cli/blender_ext.py"))
+    done = subprocess.run(
+        [str(_python(version)), str(validator), "validate", str(EXTENSIONS[-1])],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0 and "Success" in done.stdout, done.stdout + done.stderr
