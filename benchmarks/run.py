@@ -7,7 +7,7 @@ several runs on this machine; they are indicative, never asserted in tests.
 
     python benchmarks/run.py                  # everything, tables to stdout
     python benchmarks/run.py --docs docs/benchmarks.md
-    python benchmarks/run.py --only readers   # readers | methods | wide | budget | constraints | long | objectives | gltf | batch | corpus
+    python benchmarks/run.py --only readers   # readers | methods | wide | budget | constraints | long | objectives | blender | gltf | batch | corpus
     python benchmarks/run.py --only long --tables long-takes.md   # one part's tables, also written as Markdown
 """
 
@@ -664,6 +664,75 @@ def bench_objectives(every: int = 1) -> list[Table]:
     return [table]
 
 
+BLENDER_FILES = (  # the five files of issue 25's comparison
+    "cmu_bvh__facebookresearch_fairmotion/01_01.bvh",
+    "cmu_bvh__assimp_via_keenon_nimblephysics/01_03.bvh",
+    "cmu_bvh__yuki-koyama_bvh11/131_01.bvh",
+    "bandai_namco__BandaiNamcoResearchInc_Bandai-Namco-Research-Motiondataset/dataset-1_dance-short_normal_001.bvh",
+    "cmu_bvh__SheffieldML_GPmat/10_01.bvh",
+)
+
+
+def bench_blender() -> list[Table]:
+    """The Blender extension against Blender's Decimate at the same key count, in Blender 4.2 and 5.0
+    (``benchmarks/blender_decimate.py`` in the venvs of ``make blender-venvs``, on the zip of
+    ``make blender-extension``), both as Blender plays them."""
+    import json
+    import subprocess
+    import tempfile
+
+    root = Path(__file__).resolve().parent.parent
+    zips = sorted((root / "build" / "blender").glob("keyposer_reduce-*.zip"))
+    script = Path(__file__).resolve().parent / "blender_decimate.py"
+    tables = []
+    for version in ("4.2", "5.0"):
+        python = root / "build" / f"bpy-{version}" / "bin" / "python"
+        if not python.exists() or not zips:
+            print(f"no Blender {version} venv or extension zip: make blender-venvs blender-extension")
+            continue
+        with tempfile.TemporaryDirectory() as home:
+            files = [str(data_dir() / f) for f in BLENDER_FILES]
+            done = subprocess.run(
+                [str(python), str(script), json.dumps({"zip": str(zips[-1]), "files": files})],
+                capture_output=True, text=True, env={**os.environ, "HOME": home}, cwd=home, timeout=3600,
+            )  # fmt: skip
+        line = next(x for x in done.stdout.splitlines() if x.startswith("KEYPOSER_RESULT "))
+        result = json.loads(line.removeprefix("KEYPOSER_RESULT "))
+        table = Table(
+            f"Blender {result['blender']}: the extension against Decimate at the same keys (5% of the frames), "
+            "mean position error / body height as Blender plays each",
+            ["file", "rig", "frames x bones", "keys", "Decimate", "extension", "extension / Decimate",
+             "extension / keyposer's hermite", "Decimate s", "extension s", "extension s / keyposer's s",
+             "extension s / keyposer extract (command line) s"],
+        )  # fmt: skip
+        ratios: dict[str, list[float]] = {"Euler": [], "quaternion": []}
+        cli: dict[tuple[str, int], float] = {}  # the command line's wall time, best of 3
+        for r in result["rows"]:
+            key = (r["file"], r["keys"])
+            if key not in cli:
+                command = [str(root / ".venv" / "bin" / "keyposer"), "extract", r["file"], "--count", str(r["keys"]),
+                           "--interpolation", "hermite", "-o", os.devnull]  # fmt: skip
+                cli[key] = interleaved_best_of(
+                    [lambda c=command: subprocess.run(c, check=True, capture_output=True)], 3
+                )[0]
+            r["cli_s"] = cli[key]
+        for r in result["rows"]:
+            ratio = r["extension"] / r["decimate"]
+            ratios[r["rig"]].append(ratio)
+            table.add(
+                Path(r["file"]).name, r["rig"], f"{r['frames']} x {r['bones']}", r["keys"], f"{r['decimate']:.3e}",
+                f"{r['extension']:.3e}", verdict(ratio, ratio <= 0.7), r["extension"] / r["keyposer_hermite"],
+                r["decimate_s"], r["extension_s"], r["extension_s"] / r["keyposer_s"], r["extension_s"] / r["cli_s"],
+            )  # fmt: skip
+        every = ratios["Euler"] + ratios["quaternion"]
+        table.add(
+            "geometric mean", "both", "", "", "", "", verdict(geomean(every), geomean(every) <= 0.5),
+            "", "", "", "", "",
+        )  # fmt: skip
+        tables.append(table)
+    return tables
+
+
 def bench_methods() -> list[Table]:
     m5 = concatenated(5000)
     m50 = concatenated(50000)
@@ -859,6 +928,7 @@ def main(argv: list[str] | None = None) -> int:
             "constraints",
             "long",
             "objectives",
+            "blender",
             "gltf",
             "batch",
             "corpus",
@@ -882,6 +952,8 @@ def main(argv: list[str] | None = None) -> int:
         tables += bench_long_takes()
     if args.only in (None, "objectives"):
         tables += bench_objectives()
+    if args.only in (None, "blender"):
+        tables += bench_blender()
     if args.only in (None, "gltf"):
         tables += bench_gltf_round_trip()
     if args.only in (None, "batch"):

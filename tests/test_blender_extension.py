@@ -93,9 +93,10 @@ def test_the_keys_go_to_a_new_action_as_bezier_curves_and_the_dense_one_is_kept(
 def test_the_reported_error_is_what_blender_plays(blender_run):
     _, run = blender_run
     for case in run["cases"]:
-        # the operator reports mm of the scene's unit (1 unit = 1 m here); Blender evaluated apart
+        # the operator reports mm of the scene's unit (1 unit = 1 m here); Blender evaluated apart,
+        # the reduced action and the dense one both (the operator reads the dense poses from the rig)
         assert abs(case["reported_mean_mm"] / 1000 - case["blender_mean"]) <= 1e-4 * case["height"]
-        assert case["reported_worst_mm"] / 1000 == pytest.approx(case["blender_worst"], rel=1e-9)
+        assert abs(case["reported_worst_mm"] / 1000 - case["blender_worst"]) <= 1e-4 * case["height"]
         # and close to keyposer's own hermite figure for the same keys: the quaternion rig plays
         # keyposer's model (channel by channel, normalised), the Euler rig its Euler angles' curves
         assert case["blender_mean"] <= 1.3 * case["keyposer_hermite_mean"], case

@@ -5,7 +5,8 @@ The dense action is kept (a fake user: it survives saving with no user) and name
 (``<name>.keys``, :data:`keys.DENSE_PROPERTY`); reducing a reduced action is refused, so errors never
 compound. The keys are chosen by keyposer on the rig's skeleton, played by hermite (the curves
 Blender plays), and the figures reported are Blender's own: every bone's head and every leaf
-bone's tail, evaluated by Blender at every frame, against the dense action's.
+bone's tail, evaluated by Blender at every frame, against the dense action's (whose poses keyposer
+reads as Blender plays them).
 """
 
 from __future__ import annotations
@@ -109,7 +110,9 @@ def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
         raise RigError(
             str(e).split(": ", 1)[-1] if str(e).startswith(str(motion.source)) else str(e)
         ) from None
-    original = armature_points(obj, take.frames)
+    # the dense action's poses: the rig as read plays them as Blender does (to 1e-6 of body height,
+    # tests/test_blender_extension.py), so only the reduced action is played by Blender here
+    original = motion.points()
     reduced = write_keys(obj, take, result.keyframes, fps, f"{dense.name}.keys")
     dense.use_fake_user = True
     played = armature_points(obj, take.frames)

@@ -105,7 +105,7 @@ def read_take(obj: bpy.types.Object, span: tuple[int, int], fps: float, mm_per_u
             skipped.add(fc.data_path)
             continue
         curves.append(Curve(fc.data_path, fc.array_index, bone, prop, fc.group.name if fc.group else None))
-        columns.append([fc.evaluate(float(f)) for f in frames])
+        columns.append(_values(fc, frames))
     if not curves:
         raise RigError(f"action {obj.animation_data.action.name} animates no bone of {obj.name}")
     if skipped:
@@ -117,6 +117,20 @@ def read_take(obj: bpy.types.Object, span: tuple[int, int], fps: float, mm_per_u
     _make_continuous(obj, curves, values)
     motion = _motion(obj, bones, index, curves, values, fps, mm_per_unit)
     return Take(motion, frames, curves, values, names, notes)
+
+
+def _values(fc: bpy.types.FCurve, frames: np.ndarray) -> np.ndarray:
+    """The curve at every frame: its keys' values where it has one key on each of the frames (a
+    mocap take as imported), else Blender's evaluation frame by frame."""
+    points = fc.keyframe_points
+    if len(points) >= len(frames) and not fc.modifiers:
+        co = np.empty(2 * len(points))
+        points.foreach_get("co", co)
+        x, y = co[0::2], co[1::2]
+        at = np.searchsorted(x, frames)
+        if at[-1] < len(x) and np.array_equal(x[np.minimum(at, len(x) - 1)], frames):
+            return y[at]
+    return np.array([fc.evaluate(float(f)) for f in frames])
 
 
 def _bone_channel(path: str) -> tuple[str | None, str]:
