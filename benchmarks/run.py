@@ -710,8 +710,11 @@ def bench_blender() -> list[Table]:
         for r in result["rows"]:
             key = (r["file"], r["keys"])
             if key not in cli:
+                out = (
+                    Path(tempfile.gettempdir()) / "keyposer-bench-keys.json"
+                )  # (no device: keyposer refuses one)
                 command = [str(root / ".venv" / "bin" / "keyposer"), "extract", r["file"], "--count", str(r["keys"]),
-                           "--interpolation", "hermite", "-o", os.devnull]  # fmt: skip
+                           "--interpolation", "hermite", "-o", str(out)]  # fmt: skip
                 cli[key] = interleaved_best_of(
                     [lambda c=command: subprocess.run(c, check=True, capture_output=True)], 3
                 )[0]
