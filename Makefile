@@ -59,7 +59,7 @@ lock-check: $(BUILD_REQUIRES) | $(UV)
 # real Blenders its tests run in: Blender 4.2 LTS and 5.0 as Python modules (bpy from PyPI), each
 # in its own venv with the NumPy that Blender bundles (1.26.4), locked in requirements/bpy-*.lock.
 BPY_VERSIONS := 4.2 5.0
-EXTENSION := build/blender/keyposer_reduce-$(shell sed -n 's/^__version__ = "\(.*\)"/\1/p' src/keyposer/__init__.py).zip
+EXTENSION := build/blender/keyposer_reduce-$(shell sed -n 's/^__version__ = "\([^"]*\)".*/\1/p' src/keyposer/__init__.py).zip
 
 blender-extension: $(EXTENSION)
 
