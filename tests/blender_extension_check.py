@@ -96,6 +96,17 @@ def run_case(case: dict, ext: str) -> dict:
     out["reported_mean_mm"] = outcome.mean_mm
     out["reported_worst_mm"] = outcome.worst_mm
     out["blender_worst"] = float(dist.max())
+    out["slide_ratio"], out["slide_absent"] = outcome.slide_ratio, outcome.slide_absent
+    out["summary"] = outcome.summary()
+    # with contacts kept: planted feet within 1.5x the original's speed, as Blender plays them
+    assign = obj.animation_data
+    assign.action = dense
+    if hasattr(dense, "slots"):
+        assign.action_slot = dense.slots[0]
+    bpy.data.actions.remove(reduced)
+    bpy.ops.anim.keyposer_reduce(ratio=case["ratio"], contacts=True)
+    out["contacts_slide_ratio"] = reduce.LAST[0].slide_ratio
+    reduced = obj.animation_data.action
     # keyposer's own hermite figure for the same keys, on the motion it read
     keys = np.asarray([round(f) - span[0] for f in frames[0]])
     evaluator = keyposer.Evaluator(take.motion)

@@ -102,6 +102,14 @@ def test_the_reported_error_is_what_blender_plays(blender_run):
         assert case["blender_mean"] <= 1.3 * case["keyposer_hermite_mean"], case
 
 
+def test_planted_feet_are_measured_as_blender_plays_them_and_kept_with_contacts(blender_run):
+    _, run = blender_run
+    for case in run["cases"]:
+        assert case["slide_ratio"] is not None, case["slide_absent"]  # both takes have foot contacts
+        assert "foot slide" in case["summary"]
+        assert case["contacts_slide_ratio"] <= 1.5 * 1.05, case  # keyposer's limit, as Blender plays it
+
+
 def test_a_reduced_action_is_not_reduced_again_and_selected_keys_stay_keys(blender_run):
     _, run = blender_run
     for case in run["cases"]:

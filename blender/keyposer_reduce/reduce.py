@@ -47,12 +47,20 @@ class Outcome:
     mean_mm: float  # mean over frames of the mean over points of the distance, in mm
     worst_mm: float  # the worst point at any frame, in mm
     worst_point: str
+    # planted feet: the 95th percentile of the contact points' speed, over the original's own
+    slide_ratio: float | None = None
+    slide_absent: str | None = None  # why there is no slide figure
     notes: list[str] = field(default_factory=list)
 
     def summary(self) -> str:
+        slide = (
+            f"foot slide {self.slide_ratio:.2f}x the original's"
+            if self.slide_ratio is not None
+            else (f"foot slide not measured: {self.slide_absent}")
+        )
         return (
             f"keyposer: {self.keys} keys of {self.frames} frames; error {self.mean_mm:.2f} mm mean, "
-            f"{self.worst_mm:.2f} mm worst ({self.worst_point}); dense action kept as {self.dense}"
+            f"{self.worst_mm:.2f} mm worst ({self.worst_point}); {slide}; dense action kept as {self.dense}"
         )
 
 
@@ -119,9 +127,16 @@ def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
     dist = np.linalg.norm(played - original, axis=-1) * motion.mm_per_unit  # (N, P) in mm
     worst = np.unravel_index(int(np.argmax(dist)), dist.shape)
     names = take.bone_names + [f"{take.bone_names[i]} (tail)" for i in motion.end_sites]
+    slide, absent = keyposer.Evaluator(motion).foot_slide(played)  # planted feet, as Blender plays them
+    ratio = None
+    if slide is not None and slide.original_speed_p95 > 0:
+        ratio = slide.speed_p95 / slide.original_speed_p95
+    elif slide is not None:
+        absent = "the original's planted feet do not move at all"
     outcome = Outcome(
         dense.name, reduced.name, len(result.keyframes), len(take.frames),
-        float(dist.mean(axis=1).mean()), float(dist.max()), names[worst[1]], take.notes + list(result.notes),
+        float(dist.mean(axis=1).mean()), float(dist.max()), names[worst[1]], ratio, absent,
+        take.notes + list(result.notes),
     )  # fmt: skip
     LAST[:] = [outcome]
     return outcome

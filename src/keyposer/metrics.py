@@ -185,7 +185,9 @@ class Evaluator:
             self._contacts = detect_contacts(self.motion, self.contact_rule, self.points)
         return self._contacts
 
-    def _slide(self, rec_points: np.ndarray) -> tuple[FootSlide | None, str | None]:
+    def foot_slide(self, rec_points: np.ndarray) -> tuple[FootSlide | None, str | None]:
+        """How far the points ``rec_points`` ``(N, P, 3)`` (a playback of the error points, from
+        keyposer or another tool) slide the original's planted feet; or None and the reason."""
         contacts = self.contacts
         if not contacts.point_index:
             return (
@@ -293,7 +295,7 @@ class Evaluator:
             angles = np.degrees(quat_angle(rec.rotations, m.rotations))  # (N, J)
             angle = float(angles.mean())
         per_point = self._per_point(dist, angles)
-        slide, slide_absent = self._slide(rec_points)
+        slide, slide_absent = self.foot_slide(rec_points)
         return Metrics(
             key_count=len(keys),
             frames=m.n_frames,
