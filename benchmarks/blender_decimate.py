@@ -16,26 +16,15 @@ import importlib
 import json
 import sys
 import time
+from pathlib import Path
 
 import bpy
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))  # the scene helpers
+from blender_extension_check import clear
+
 RATIO = 0.05
-
-
-def clear() -> None:
-    for obj in list(bpy.data.objects):
-        bpy.data.objects.remove(obj)
-    for action in list(bpy.data.actions):
-        bpy.data.actions.remove(action)
-    for arm in list(bpy.data.armatures):
-        bpy.data.armatures.remove(arm)
-
-
-def assign(obj, action) -> None:
-    obj.animation_data.action = action
-    if hasattr(action, "slots") and len(action.slots):
-        obj.animation_data.action_slot = action.slots[0]
 
 
 def decimate(obj) -> float:
@@ -70,12 +59,12 @@ def run_file(path: str, mode: str, ext: str) -> dict:
     original = rig.armature_points(obj, take.frames)
 
     copy = dense.copy()
-    assign(obj, copy)
+    rig.assign_action(obj, copy)
     decimate_s = decimate(obj)
     counts = [len(fc.keyframe_points) for fc in rig.action_fcurves(obj)]
     decimated = rig.armature_points(obj, take.frames)
     decimate_error = float(np.linalg.norm(decimated - original, axis=-1).mean() / height)
-    assign(obj, dense)
+    rig.assign_action(obj, dense)
     bpy.data.actions.remove(copy)
 
     count = int(np.median(counts))

@@ -918,49 +918,31 @@ def bench_corpus(docs: Path | None, speed_tables: list[Table]) -> None:
         print(head.split("## Per file")[0])
 
 
+# The speed parts of make bench, in the order their tables print (then the corpus benchmark)
+PARTS: dict[str, Callable[[], list[Table]]] = {
+    "readers": bench_readers,
+    "methods": bench_methods,
+    "wide": bench_wide,
+    "budget": bench_budget,
+    "constraints": bench_constraints,
+    "long": bench_long_takes,
+    "objectives": bench_objectives,
+    "blender": bench_blender,
+    "gltf": bench_gltf_round_trip,
+    "batch": bench_batch,
+}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--docs", type=Path, help="write the Markdown report here (docs/benchmarks.md)")
-    ap.add_argument(
-        "--only",
-        choices=[
-            "readers",
-            "methods",
-            "wide",
-            "budget",
-            "constraints",
-            "long",
-            "objectives",
-            "blender",
-            "gltf",
-            "batch",
-            "corpus",
-        ],
-        help="run one part",
-    )
+    ap.add_argument("--only", choices=[*PARTS, "corpus"], help="run one part")
     ap.add_argument("--tables", type=Path, help="also write the tables of the parts run here, as Markdown")
     args = ap.parse_args(argv)
     tables: list[Table] = []
-    if args.only in (None, "readers"):
-        tables += bench_readers()
-    if args.only in (None, "methods"):
-        tables += bench_methods()
-    if args.only in (None, "wide"):
-        tables += bench_wide()
-    if args.only in (None, "budget"):
-        tables += bench_budget()
-    if args.only in (None, "constraints"):
-        tables += bench_constraints()
-    if args.only in (None, "long"):
-        tables += bench_long_takes()
-    if args.only in (None, "objectives"):
-        tables += bench_objectives()
-    if args.only in (None, "blender"):
-        tables += bench_blender()
-    if args.only in (None, "gltf"):
-        tables += bench_gltf_round_trip()
-    if args.only in (None, "batch"):
-        tables += bench_batch()
+    for name, part in PARTS.items():
+        if args.only in (None, name):
+            tables += part()
     for t in tables:
         t.print()
     sys.stdout.flush()

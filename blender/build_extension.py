@@ -55,26 +55,19 @@ def keyposer_version() -> str:
 
 def download(package: str, version: str, tags: list[str], into: Path) -> Path | None:
     """The wheel of ``package==version`` for one platform (``tags``), or None where there is none."""
-    before = set(into.glob("*.whl"))
     cmd = [sys.executable, "-m", "pip", "download", "--quiet", "--disable-pip-version-check", "--no-deps",
            "--only-binary=:all:", "--python-version", "3.11", "--implementation", "cp", "-d", str(into)]  # fmt: skip
     for tag in tags:
         cmd += ["--platform", tag]
-    done = subprocess.run([*cmd, f"{package}=={version}"], capture_output=True, text=True)
-    new = set(into.glob("*.whl")) - before
-    if done.returncode != 0 and not new:
-        return None
-    found = [w for w in into.glob(f"{package.replace('-', '_')}-{version}-*.whl") if _fits(w.name, tags)]
-    return found[0] if found else None
+    subprocess.run([*cmd, f"{package}=={version}"], capture_output=True)  # no wheel: pip fails, none found
+    name = package.replace("-", "_")
+    return next((w for w in sorted(into.glob(f"{name}-{version}-*.whl")) if _fits(w.name, tags)), None)
 
 
 def _fits(wheel: str, tags: list[str]) -> bool:
-    platform = wheel[:-4].split("-")[-1]
-    return (
-        platform == "any"
-        or any(tag in platform.split(".") for tag in tags)
-        or any(platform.startswith(tag.split("_")[0]) and tag.split("_")[-1] in platform for tag in tags)
-    )
+    """Whether the wheel file runs on one of ``tags`` (its platform tags, or ``any``)."""
+    platforms = wheel[:-4].split("-")[-1].split(".")
+    return platforms == ["any"] or any(tag in platforms for tag in tags)
 
 
 def build(out: Path, platforms: list[str], uv: Path) -> Path:

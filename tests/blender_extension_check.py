@@ -28,10 +28,7 @@ def clear() -> None:
 
 def played(rig, obj, action, frames) -> np.ndarray:
     """Blender's own evaluation of ``action`` on ``obj`` (heads and leaf tails, every frame)."""
-    ad = obj.animation_data
-    ad.action = action
-    if hasattr(action, "slots") and len(action.slots):
-        ad.action_slot = action.slots[0]
+    rig.assign_action(obj, action)
     return rig.armature_points(obj, frames)
 
 
@@ -99,10 +96,7 @@ def run_case(case: dict, ext: str) -> dict:
     out["slide_ratio"], out["slide_absent"] = outcome.slide_ratio, outcome.slide_absent
     out["summary"] = outcome.summary()
     # with contacts kept: planted feet within 1.5x the original's speed, as Blender plays them
-    assign = obj.animation_data
-    assign.action = dense
-    if hasattr(dense, "slots"):
-        assign.action_slot = dense.slots[0]
+    rig.assign_action(obj, dense)
     bpy.data.actions.remove(reduced)
     bpy.ops.anim.keyposer_reduce(ratio=case["ratio"], contacts=True)
     out["contacts_slide_ratio"] = reduce.LAST[0].slide_ratio
@@ -121,9 +115,7 @@ def run_case(case: dict, ext: str) -> dict:
     out["actions_after_again"] = sorted(a.name for a in bpy.data.actions)
 
     # selected keys stay keys: select three keys of the dense action, reduce it again
-    obj.animation_data.action = dense
-    if hasattr(dense, "slots"):
-        obj.animation_data.action_slot = dense.slots[0]
+    rig.assign_action(obj, dense)
     pins = [span[0] + 101, span[0] + 333, span[0] + 517]
     for fc in rig.action_fcurves(obj):
         for p in fc.keyframe_points:

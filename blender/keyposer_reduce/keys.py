@@ -16,7 +16,7 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-from .rig import Take, action_fcurves
+from .rig import Take, action_fcurves, assign_action
 
 DENSE_PROPERTY = "keyposer_dense"  # on a reduced action: the name of the dense action it reduces
 
@@ -26,15 +26,13 @@ def new_action(obj: bpy.types.Object, name: str):
     (Blender 4.2, 4.3), else a layer, a keyframe strip and the object's slot's channelbag (4.4+)."""
     action = bpy.data.actions.new(name)
     if not hasattr(action, "slots"):
-        return (
-            action,
-            None,
-            lambda path, index, group: action.fcurves.new(path, index=index, action_group=group or ""),
+        return action, lambda path, index, group: action.fcurves.new(
+            path, index=index, action_group=group or ""
         )
     slot = action.slots.new(id_type="OBJECT", name=obj.name)
     strip = action.layers.new("Layer").strips.new(type="KEYFRAME")
     bag = strip.channelbag(slot, ensure=True)
-    return action, slot, lambda path, index, group: bag.fcurves.new(path, index=index, group_name=group or "")
+    return action, lambda path, index, group: bag.fcurves.new(path, index=index, group_name=group or "")
 
 
 def write_keys(obj: bpy.types.Object, take: Take, keys: np.ndarray, fps: float, name: str):
@@ -43,12 +41,9 @@ def write_keys(obj: bpy.types.Object, take: Take, keys: np.ndarray, fps: float, 
     from keyposer.hermite import fit_curve_tangents
 
     dense = obj.animation_data.action
-    kept = [
-        fc
-        for fc in action_fcurves(obj)
-        if (fc.data_path, fc.array_index) not in {(c.data_path, c.index) for c in take.curves}
-    ]
-    action, slot, add_curve = new_action(obj, name)
+    read = {(c.data_path, c.index) for c in take.curves}
+    kept = [fc for fc in action_fcurves(obj) if (fc.data_path, fc.array_index) not in read]
+    action, add_curve = new_action(obj, name)
     frames = take.frames[keys].astype(np.float64)
     tangents = fit_curve_tangents(take.values, keys, fps) / fps  # per frame
     gaps = np.diff(frames)
@@ -80,9 +75,7 @@ def write_keys(obj: bpy.types.Object, take: Take, keys: np.ndarray, fps: float, 
                 old.handle_right_type,
             )
     action[DENSE_PROPERTY] = dense.name
-    obj.animation_data.action = action
-    if slot is not None:
-        obj.animation_data.action_slot = slot
+    assign_action(obj, action)
     return action
 
 

@@ -80,6 +80,7 @@ def selected_frames(obj: bpy.types.Object, frames: np.ndarray) -> list[int]:
 def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
     """Reduce the active armature's action (module docs); a :class:`RigError` says why not."""
     import keyposer
+    from keyposer.errors import MotionFileError, RequestError
 
     obj = context.active_object
     if obj is None or obj.type != "ARMATURE":
@@ -114,10 +115,10 @@ def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
             contacts="keep" if settings.contacts else "ignore",
             objective=settings.objective,
         )
-    except ValueError as e:  # a RequestError or a MotionFileError: the request does not fit the take
-        raise RigError(
-            str(e).split(": ", 1)[-1] if str(e).startswith(str(motion.source)) else str(e)
-        ) from None
+    except MotionFileError as e:  # the request does not fit the take (the take is named by the report)
+        raise RigError(e.without_path()) from None
+    except RequestError as e:
+        raise RigError(str(e)) from None
     # the dense action's poses: the rig as read plays them as Blender does (to 1e-6 of body height,
     # tests/test_blender_extension.py), so only the reduced action is played by Blender here
     original = motion.points()
@@ -127,7 +128,9 @@ def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
     dist = np.linalg.norm(played - original, axis=-1) * motion.mm_per_unit  # (N, P) in mm
     worst = np.unravel_index(int(np.argmax(dist)), dist.shape)
     names = take.bone_names + [f"{take.bone_names[i]} (tail)" for i in motion.end_sites]
-    slide, absent = keyposer.Evaluator(motion).foot_slide(played)  # planted feet, as Blender plays them
+    slide, absent = keyposer.Evaluator(motion, points=original).foot_slide(
+        played
+    )  # planted feet, as Blender plays them
     ratio = None
     if slide is not None and slide.original_speed_p95 > 0:
         ratio = slide.speed_p95 / slide.original_speed_p95

@@ -49,6 +49,14 @@ def action_fcurves(obj: bpy.types.Object, action: bpy.types.Action | None = None
     return list(action.fcurves)
 
 
+def assign_action(obj: bpy.types.Object, action: bpy.types.Action) -> None:
+    """``action`` played by ``obj``: assigned, and on a slotted action (4.4 and later) its first slot
+    (the one keyposer's actions have; the importer's too)."""
+    obj.animation_data.action = action
+    if hasattr(action, "slots") and len(action.slots):
+        obj.animation_data.action_slot = action.slots[0]
+
+
 @dataclass
 class Curve:
     """One animated channel: its F-curve's address and where it sits in the bone's channels."""
@@ -274,4 +282,13 @@ def armature_points(obj: bpy.types.Object, frames: np.ndarray) -> np.ndarray:
     return out
 
 
-__all__ = ["Curve", "RigError", "Take", "action_fcurves", "armature_points", "frame_span", "read_take"]
+__all__ = [
+    "Curve",
+    "RigError",
+    "Take",
+    "action_fcurves",
+    "armature_points",
+    "assign_action",
+    "frame_span",
+    "read_take",
+]

@@ -72,7 +72,12 @@ def combined(objective: SegmentObjective, keys: np.ndarray) -> float | tuple[flo
     return float(costs.sum())
 
 
+def as_number(total: float | tuple[float, float]) -> float:
+    """An objective's value (:func:`combined`) as one number: the sum, or the worst segment's cost
+    (its tie-break left out)."""
+    return total[0] if isinstance(total, tuple) else float(total)
+
+
 def value(objective: SegmentObjective, keys: np.ndarray) -> float:
     """The objective of ``keys`` as one number: the sum, or the worst segment's cost."""
-    total = combined(objective, keys)
-    return total[0] if isinstance(total, tuple) else total
+    return as_number(combined(objective, keys))

@@ -47,6 +47,7 @@ from functools import cached_property, lru_cache, reduce
 
 import numpy as np
 
+from .positions import detrended
 from .prefix_sums import prefix_sums
 from .slerp_kernels import layer_costs_reference
 
@@ -172,15 +173,8 @@ class HermiteSegmentCosts:
     tie_break = None
 
     def __init__(self, x: np.ndarray):
-        x = np.array(x, dtype=np.float64)
-        n = len(x)
-        t = np.arange(n, dtype=np.float64)
-        if n:  # a linear trend is played exactly by a cubic Hermite curve: removing it changes no cost
-            x -= x.mean(axis=0)
-            tc = t - t.mean()
-            if n > 1:
-                x -= np.outer(tc, (tc @ x) / (tc @ tc))
-        self.x, self.n = x, n
+        x = detrended(x)  # a linear trend is played exactly by a cubic Hermite curve: no cost changes
+        self.x, self.n = x, len(x)
         self.sq = np.einsum("nd,nd->n", x, x)
         self._block_cache: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 

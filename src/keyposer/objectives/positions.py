@@ -13,6 +13,25 @@ from ..motion import AnyMotion
 PCA_KEEP = 1.0 - 1e-6  # variance kept by the projection
 
 
+def detrended(x: np.ndarray) -> np.ndarray:
+    """A copy of ``(N, D)`` positions less their least-squares linear trend over time.
+
+    Linear interpolation (and a cubic Hermite curve) reproduces a linear trend exactly, so no
+    segment's cost changes, but the prefix sums of a cost stay small (a walk's root drifts metres)
+    and lose no precision. The basis ``(1, t - mean t)`` is orthogonal, so the fit is a mean and one
+    matrix-vector product.
+    """
+    x = np.array(x, dtype=np.float64)  # a copy: detrended in place
+    n = len(x)
+    if n:
+        x -= x.mean(axis=0)
+        t = np.arange(n, dtype=np.float64)
+        tc = t - t.mean()
+        if n > 1:
+            x -= np.outer(tc, (tc @ x) / (tc @ tc))
+    return x
+
+
 def reduced_positions(motion: AnyMotion, pts: np.ndarray | None = None) -> tuple[np.ndarray, int, int]:
     """Positions of the error points (``motion.selection_points()``, unless given) on their
     principal components; (x, dims, points)."""

@@ -21,6 +21,7 @@ import numpy as np
 from numpy.lib.stride_tricks import as_strided
 
 from ..motion import AnyMotion
+from .positions import detrended
 from .prefix_sums import prefix_sums
 from .slerp_kernels import layer_costs
 
@@ -52,19 +53,9 @@ class SegmentCosts:
     tie_break = None
 
     def __init__(self, x: np.ndarray):
-        x = np.array(x, dtype=np.float64)  # a copy: detrended in place below
+        x = detrended(x)  # no cost changes; the prefix sums below stay small
         n = len(x)
-        # Remove the least-squares linear trend over time: linear interpolation
-        # reproduces it exactly, so no cost changes, but the prefix sums below
-        # stay small (a walk's root drifts metres) and lose no precision. The
-        # basis (1, t - mean t) is orthogonal, so the fit is a mean and one
-        # matrix-vector product.
         t = np.arange(n, dtype=np.float64)
-        if n:
-            x -= x.mean(axis=0)
-            tc = t - t.mean()
-            if n > 1:
-                x -= np.outer(tc, (tc @ x) / (tc @ tc))
         self.x = x
         self.n = n
         self.sq = np.einsum("nd,nd->n", x, x)

@@ -19,6 +19,8 @@ keys) forbid the segments that pass over them: the optimum with the pins held.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from ..objectives.base import SegmentObjective
@@ -73,15 +75,24 @@ def solve(
     for m in range(1, k):
         np.add(layers[m - 1][a_idx], shifted, out=buf)
         layers[m] = buf.min(axis=1)
+    return _backtrack(
+        layers, a_idx, G, lambda m, end: int(np.argmin(layers[m - 1][a_idx[end]] + shifted[end]))
+    )
+
+
+def _backtrack(
+    layers: np.ndarray, a_idx: np.ndarray, G: int, column: Callable[[int, int], int]
+) -> tuple[np.ndarray, float]:
+    """The keys of the best path through ``layers`` (``layers[m, b]``: the best objective of ``m + 1``
+    keys ending at ``b``) and its objective; ``column(m, end)``: the predecessor's column of ``end``
+    at layer ``m``, recomputed only along the path."""
+    k, n = layers.shape
     total = float(layers[k - 1, n - 1])
     if not np.isfinite(total):
         raise ValueError(f"no selection of {k} key-frames with gaps of at most {G} frames")
-    # backtrack, recomputing each step's argmin only along the path
     keys = [n - 1]
     for m in range(k - 1, 0, -1):
-        end = keys[-1]
-        cand = layers[m - 1][a_idx[end]] + shifted[end]
-        keys.append(int(a_idx[end, int(np.argmin(cand))]))
+        keys.append(int(a_idx[keys[-1], column(m, keys[-1])]))
     return np.array(keys[::-1], dtype=np.intp), total
 
 
@@ -107,12 +118,4 @@ def _solve_min_max(
 
     for m in range(1, k):
         layers[m], sums[m], _ = step(m, slice(None))
-    total = float(layers[k - 1, n - 1])
-    if not np.isfinite(total):
-        raise ValueError(f"no selection of {k} key-frames with gaps of at most {G} frames")
-    keys = [n - 1]
-    for m in range(k - 1, 0, -1):
-        end = keys[-1]
-        col = int(step(m, rows[end : end + 1])[2][0])
-        keys.append(int(a_idx[end, col]))
-    return np.array(keys[::-1], dtype=np.intp), total
+    return _backtrack(layers, a_idx, G, lambda m, end: int(step(m, rows[end : end + 1])[2][0]))

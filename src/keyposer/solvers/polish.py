@@ -57,14 +57,14 @@ def _window_worst(errors: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndar
     return out
 
 
-def _score(errors: np.ndarray, lo: np.ndarray, hi: np.ndarray, combine: str) -> np.ndarray:
-    """Each window's objective, ordered as one number: the sum, or for ``max`` the worst frame
-    with the sum breaking ties (the sum scaled below the worst's last digits)."""
+def _scores(
+    errors: np.ndarray, lo: np.ndarray, hi: np.ndarray, combine: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each window's objective, compared in order: its sum; for ``max`` its worst frame, then its sum."""
     sums = _window_sums(errors, lo, hi)
     if combine != "max":
-        return sums
-    worst = _window_worst(errors, lo, hi)
-    return worst + 1e-9 * worst.max(initial=0.0) * sums / max(float(sums.max(initial=0.0)), 1e-300)
+        return sums, np.zeros_like(sums)
+    return _window_worst(errors, lo, hi), sums
 
 
 def _total(errors: np.ndarray, combine: str) -> float:
@@ -104,7 +104,7 @@ def polish(
             if not len(idx):
                 continue
             lo, hi = keys[idx - 1], keys[idx + 1]
-            best = _score(base, lo, hi, combine)
+            best, best_tie = _scores(base, lo, hi, combine)
             shift = np.zeros(len(idx), dtype=np.intp)
             for d in (-step, step):
                 new = keys[idx] + d
@@ -113,10 +113,11 @@ def polish(
                     continue
                 trial = keys.copy()
                 trial[idx[ok]] = new[ok]
-                local = _score(evaluator.frame_errors(trial, interpolation), lo, hi, combine)
+                local, local_tie = _scores(evaluator.frame_errors(trial, interpolation), lo, hi, combine)
                 plays += 1
-                better = ok & (local < best)
-                best, shift = np.where(better, local, best), np.where(better, d, shift)
+                better = ok & ((local < best) | ((local == best) & (local_tie < best_tie)))
+                best, best_tie = np.where(better, local, best), np.where(better, local_tie, best_tie)
+                shift = np.where(better, d, shift)
             if not shift.any():
                 continue
             trial = keys.copy()

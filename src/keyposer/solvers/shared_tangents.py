@@ -54,9 +54,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg.lapack import dptsv, dtbtrs
 
+from ..objectives.base import as_number
 from ..objectives.hermite_curve import RIDGE, HermiteSegmentCosts
 from ..objectives.hermite_kernels import hermite_window_terms
-from .windows import passes_until_no_gain, window_candidates, worst_of
+from .windows import passes_until_no_gain, window_candidates
 
 # np.vecdot is NumPy 2's; Blender bundles NumPy 1.26 (the extension runs keyposer there)
 _vecdot = getattr(np, "vecdot", None) or (
@@ -397,4 +398,4 @@ def refine_shared(
         fine = SharedTangentWindows(costs, math.ceil(step / 2), 1, pins)
         keys, reached, more = passes_until_no_gain(fine.best, keys, reached, max_passes)
         passes += more
-    return keys, passes, worst_of(reached), start
+    return keys, passes, as_number(reached), start

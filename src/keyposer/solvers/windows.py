@@ -25,7 +25,7 @@ from typing import Protocol
 import numpy as np
 
 from ..motion import AnyMotion
-from ..objectives.base import SegmentObjective, combined
+from ..objectives.base import SegmentObjective, as_number, combined
 from ..objectives.positions import prepared
 from ..objectives.slerp_proxy import SegmentCosts
 
@@ -224,9 +224,9 @@ def refine(
         raise ValueError("an extra segment cost adds only to an objective combined by sum")
     total = combined(costs, keys)
     if term is not None and k > 1:
-        total = worst_of(total) + float(term.cost(keys[:-1], keys[1:]).sum())
+        total = as_number(total) + float(term.cost(keys[:-1], keys[1:]).sum())
     if k < 3:
-        return keys, 0, worst_of(total)
+        return keys, 0, as_number(total)
     gap = max(2, math.ceil((costs.n - 1) / (k - 1)))
     step = max(1, gap // steps_per_gap)
     reach = math.ceil(coarse_reach * gap / step)
@@ -234,12 +234,7 @@ def refine(
     fine = 0
     if step > 1:
         keys, total, fine = _passes(costs, keys, total, step, 1, max_passes, pins, term)
-    return keys, coarse + fine, worst_of(total)
-
-
-def worst_of(total: Total) -> float:
-    """The objective's value: a sum, or a max objective's worst segment (its tie-break left out)."""
-    return total[0] if isinstance(total, tuple) else float(total)
+    return keys, coarse + fine, as_number(total)
 
 
 class Refiner:
