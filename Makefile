@@ -53,7 +53,11 @@ lock-check: $(BUILD_REQUIRES) | $(UV)
 	@grep -E '^[a-z0-9]' $(LOCK) > build/lock/pins.old; grep -E '^[a-z0-9]' build/lock/check.lock > build/lock/pins.new
 	@diff -u build/lock/pins.old build/lock/pins.new \
 		|| (echo "$(LOCK) is stale against pyproject.toml: run 'make lock' and commit it" >&2; exit 1)
-	@echo "$(LOCK) matches pyproject.toml"
+	cp $(BLENDER_EXTRA_LOCK) build/lock/blender-check.lock
+	$(COMPILE_BLENDER_EXTRA) -o build/lock/blender-check.lock
+	@diff -u $(BLENDER_EXTRA_LOCK) build/lock/blender-check.lock \
+		|| (echo "$(BLENDER_EXTRA_LOCK) is stale against pyproject.toml: run 'make lock-blender' and commit it" >&2; exit 1)
+	@echo "$(LOCK) and $(BLENDER_EXTRA_LOCK) match pyproject.toml"
 
 # The Blender extension (blender/): its zip with keyposer and scipy bundled as wheels, and the
 # real Blenders its tests run in: Blender 4.2 LTS and 5.0 as Python modules (bpy from PyPI), each
@@ -72,16 +76,32 @@ build/bpy-%/.installed: requirements/bpy-%.lock | $(UV)
 	$(UV) pip sync --quiet --python build/bpy-$*/bin/python requirements/bpy-$*.lock
 	touch $@
 
-blender-venvs: $(foreach v,$(BPY_VERSIONS),build/bpy-$(v)/.installed)
+# keyposer[blender]: the command line reading .fbx, .glb and .gltf through Blender's importers, as a
+# user installs it (pip install 'keyposer[blender]': bpy from PyPI, the NumPy it allows), locked in
+# requirements/blender-extra.lock (compiled from pyproject.toml: make lock-blender), keyposer editable.
+BLENDER_EXTRA := build/keyposer-blender
+BLENDER_EXTRA_LOCK := requirements/blender-extra.lock
+COMPILE_BLENDER_EXTRA = $(UV) pip compile --quiet pyproject.toml $(BUILD_REQUIRES) --extra blender --python-version 3.11 \
+	--python-platform x86_64-manylinux_2_28 -c requirements/blender-extra.in --generate-hashes --no-emit-index-url --no-annotate --custom-compile-command "make lock-blender"
 
-lock-blender: | $(UV)
+$(BLENDER_EXTRA)/.installed: $(BLENDER_EXTRA_LOCK) pyproject.toml | $(UV)
+	rm -rf $(BLENDER_EXTRA)
+	$(UV) venv --quiet --python $(PYTHON) $(BLENDER_EXTRA)
+	$(UV) pip sync --quiet --python $(BLENDER_EXTRA)/bin/python $(BLENDER_EXTRA_LOCK)
+	$(UV) pip install --quiet --python $(BLENDER_EXTRA)/bin/python --no-deps --no-build-isolation -e .
+	touch $@
+
+blender-venvs: $(foreach v,$(BPY_VERSIONS),build/bpy-$(v)/.installed) $(BLENDER_EXTRA)/.installed
+
+lock-blender: $(BUILD_REQUIRES) | $(UV)
 	$(foreach v,$(BPY_VERSIONS),$(UV) pip compile --quiet requirements/bpy-$(v).in --python-version 3.11 \
 		--python-platform x86_64-manylinux_2_28 --generate-hashes --no-emit-index-url --no-annotate \
 		--custom-compile-command "make lock-blender" -o requirements/bpy-$(v).lock;)
+	$(COMPILE_BLENDER_EXTRA) --upgrade -o $(BLENDER_EXTRA_LOCK)
 
 # The extension in Blender 4.2 and 5.0 (installed from its zip, as an animator would): mandatory here
 test-blender: setup blender-venvs blender-extension
-	KEYPOSER_REQUIRE_BPY=1 $(BIN)/python -m pytest tests/test_blender_extension.py
+	KEYPOSER_REQUIRE_BPY=1 $(BIN)/python -m pytest tests/test_blender_extension.py tests/test_blender_files.py
 
 lint: setup
 	$(BIN)/ruff check src tests benchmarks blender

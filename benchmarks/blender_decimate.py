@@ -4,7 +4,7 @@ Blender's own F-curve Decimate at the same key count, both measured as Blender p
 For each BVH file and rig (Euler: the importer's default; quaternion): Decimate (RATIO, 5% of the
 keys of every curve) on a copy of the dense action, then the extension with that key count, each
 played by Blender at every frame against the dense action (mean over frames of the mean point
-distance, bone heads and leaf tails, over body height); keyposer's own hermite figure for the
+distance at the bone heads, over body height); keyposer's own hermite figure for the
 extension's keys; and the times: Decimate's, the extension's (reading, choosing, writing and
 measuring) and keyposer's own for the same request on the BVH file (reading it and choosing).
 Prints one line ``KEYPOSER_RESULT {json}``; argument: JSON ``{"zip": PATH, "files": [PATH, ...]}``.
@@ -45,8 +45,8 @@ def decimate(obj) -> float:
 
 def run_file(path: str, mode: str, ext: str) -> dict:
     import keyposer
+    from keyposer.io import blender_scene as rig  # from the extension's wheel
 
-    rig = importlib.import_module(f"{ext}.rig")
     reduce = importlib.import_module(f"{ext}.reduce")
     clear()
     bpy.ops.import_anim.bvh(filepath=path, rotate_mode=mode)
@@ -54,6 +54,7 @@ def run_file(path: str, mode: str, ext: str) -> dict:
     scene = bpy.context.scene
     dense = obj.animation_data.action
     span = rig.frame_span(scene, dense, "ACTION")
+    first = int(span[0])
     take = rig.read_take(obj, span, scene.render.fps)
     height = take.motion.height()
     original = rig.armature_points(obj, take.frames)
@@ -73,7 +74,7 @@ def run_file(path: str, mode: str, ext: str) -> dict:
     extension_s = time.perf_counter() - start
     outcome = reduce.LAST[0]
     extension_error = outcome.mean_mm / 1000 / height  # the scene's unit is the metre here
-    keys = np.asarray([round(p.co[0]) - span[0] for p in rig.action_fcurves(obj)[0].keyframe_points])
+    keys = np.asarray([round(p.co[0]) - first for p in rig.action_fcurves(obj)[0].keyframe_points])
     own = keyposer.Evaluator(take.motion).evaluate(keys, "hermite").mean_position_error / height
 
     start = time.perf_counter()  # keyposer on the BVH file: read it, choose the same count

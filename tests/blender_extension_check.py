@@ -27,7 +27,7 @@ def clear() -> None:
 
 
 def played(rig, obj, action, frames) -> np.ndarray:
-    """Blender's own evaluation of ``action`` on ``obj`` (heads and leaf tails, every frame)."""
+    """Blender's own evaluation of ``action`` on ``obj`` (bone heads, every frame)."""
     rig.assign_action(obj, action)
     return rig.armature_points(obj, frames)
 
@@ -38,8 +38,8 @@ def keyed_frames(rig, obj) -> list[list[float]]:
 
 def run_case(case: dict, ext: str) -> dict:
     import keyposer
+    from keyposer.io import blender_scene as rig  # from the extension's wheel
 
-    rig = importlib.import_module(f"{ext}.rig")
     reduce = importlib.import_module(f"{ext}.reduce")
     clear()
     bpy.ops.import_anim.bvh(filepath=case["bvh"], rotate_mode=case["rotate_mode"])
@@ -51,14 +51,15 @@ def run_case(case: dict, ext: str) -> dict:
 
     # the motion the extension reads, against keyposer's reading of the same BVH file
     span = rig.frame_span(scene, dense, "ACTION")
+    first = int(span[0])
     take = rig.read_take(obj, span, scene.render.fps)
     ours = take.motion.points()
     reference = keyposer.load(case["bvh"])
     ref = reference.fk()
     joints = [take.bone_names.index(name) for name in reference.joint_names]
-    ref_z_up = np.stack([ref[..., 0], -ref[..., 2], ref[..., 1]], axis=-1)  # the importer's Y-up to Z-up
-    n = min(len(ref_z_up), len(ours))
-    out["fk_vs_bvh"] = float(np.abs(ref_z_up[:n] - ours[:n, joints]).max() / reference.height())
+    n = min(len(ref), len(ours))  # both Y up: keyposer reads Blender's world (Z up) as BVH's axes
+    out["fk_vs_bvh"] = float(np.abs(ref[:n] - ours[:n, joints]).max() / reference.height())
+    out["height_vs_bvh"] = abs(take.motion.height() / reference.height() - 1)
     dense_played = played(rig, obj, dense, take.frames)
     out["fk_vs_blender"] = float(np.abs(dense_played - ours).max() / take.motion.height())
     out["height"] = take.motion.height()
@@ -102,7 +103,7 @@ def run_case(case: dict, ext: str) -> dict:
     out["contacts_slide_ratio"] = reduce.LAST[0].slide_ratio
     reduced = obj.animation_data.action
     # keyposer's own hermite figure for the same keys, on the motion it read
-    keys = np.asarray([round(f) - span[0] for f in frames[0]])
+    keys = np.asarray([round(f) - first for f in frames[0]])
     evaluator = keyposer.Evaluator(take.motion)
     out["keyposer_hermite_mean"] = float(evaluator.evaluate(keys, "hermite").mean_position_error)
 
@@ -116,7 +117,7 @@ def run_case(case: dict, ext: str) -> dict:
 
     # selected keys stay keys: select three keys of the dense action, reduce it again
     rig.assign_action(obj, dense)
-    pins = [span[0] + 101, span[0] + 333, span[0] + 517]
+    pins = [first + 101, first + 333, first + 517]
     for fc in rig.action_fcurves(obj):
         for p in fc.keyframe_points:
             p.select_control_point = round(p.co[0]) in pins
@@ -124,6 +125,19 @@ def run_case(case: dict, ext: str) -> dict:
     bpy.ops.anim.keyposer_reduce(ratio=case["ratio"], keep_selected=True)
     kept = {round(f) for f in keyed_frames(rig, obj)[0]}
     out["pins_kept"] = all(p in kept for p in pins)
+
+    # an error budget holds in what Blender plays, not only in keyposer's own playback
+    bpy.data.actions.remove(obj.animation_data.action)
+    rig.assign_action(obj, dense)
+    bpy.ops.anim.keyposer_reduce(max_error=case["budget"])
+    dist = np.linalg.norm(played(rig, obj, obj.animation_data.action, take.frames) - dense_played, axis=-1)
+    height = take.motion.height()
+    out["budget"] = {
+        "keys": reduce.LAST[0].keys,
+        "mean": float(dist.mean(axis=1).mean() / height),
+        "joint": float(dist.max() / height),
+        "notes": reduce.LAST[0].notes,
+    }
     return out
 
 

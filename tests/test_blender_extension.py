@@ -27,6 +27,7 @@ CASES = [  # an Euler rig (the BVH importer's default) and a quaternion rig
     ("cmu_bvh__SheffieldML_GPmat/10_01.bvh", "QUATERNION"),
 ]
 RATIO = 0.05
+BUDGET = "mean:0.3%,joint:2%"  # of body height
 
 
 def _python(version: str) -> Path:
@@ -50,7 +51,10 @@ def blender_run(request, tmp_path_factory):
             pytest.fail(reason)
         pytest.skip(reason)
     home = tmp_path_factory.mktemp(f"blender-{version}")  # Blender's config and extensions go here
-    cases = [{"bvh": str(data_dir() / f), "rotate_mode": mode, "ratio": RATIO} for f, mode in CASES]
+    cases = [
+        {"bvh": str(data_dir() / f), "rotate_mode": mode, "ratio": RATIO, "budget": BUDGET}
+        for f, mode in CASES
+    ]
     done = subprocess.run(
         [str(_python(version)), str(CHECK), json.dumps({"zip": str(EXTENSIONS[-1]), "cases": cases})],
         capture_output=True, text=True, timeout=900, env={**os.environ, "HOME": str(home)}, cwd=home,
@@ -71,7 +75,8 @@ def test_the_extension_installs_from_its_zip_and_runs_on_blenders_own_numpy(blen
 def test_the_motion_read_from_the_rig_is_keyposers_reading_of_the_bvh(blender_run):
     version, run = blender_run
     for case in run["cases"]:
-        assert case["fk_vs_bvh"] < 1e-5  # of body height, the importer's Y-up to Z-up aside
+        assert case["fk_vs_bvh"] < 1e-5  # of body height, in keyposer's axes (Y up) for both
+        assert case["height_vs_bvh"] < 1e-5  # the same up axis: the same body height
         assert case["fk_vs_blender"] < 1e-5  # the rig as keyposer reads it plays as Blender plays it
     modes = [set(c["rotation_modes"]) for c in run["cases"]]
     assert modes[1] == {"QUATERNION"} and "QUATERNION" not in modes[0]  # Euler and quaternion rigs
@@ -133,3 +138,11 @@ def test_blenders_own_validator_accepts_the_manifest(version):
         text=True,
     )
     assert done.returncode == 0 and "Success" in done.stdout, done.stdout + done.stderr
+
+
+def test_an_error_budget_holds_in_what_blender_plays(blender_run):
+    _, run = blender_run
+    for case in run["cases"]:
+        budget = case["budget"]
+        assert budget["mean"] <= 0.003 and budget["joint"] <= 0.02, budget  # as Blender plays the keys
+        assert 2 < budget["keys"] < case["frames"]

@@ -82,9 +82,11 @@ def test_methods_lists_every_method_and_every_declared_option():
 
 def test_info_on_a_folder_and_unknown_formats_say_what_is_wrong(tmp_path):
     one_line_error(keyposer("info", tmp_path), "is a folder")
-    odd = tmp_path / "x.fbx"
+    odd = tmp_path / "x.mb"
     odd.write_text("x")
-    one_line_error(keyposer("info", odd), ".bvh, .amc (with .asf) and .c3d")
+    one_line_error(
+        keyposer("info", odd), ".bvh, .amc (with .asf), .c3d, and .fbx, .glb, .gltf through Blender"
+    )
 
 
 def test_dash_means_stdout_for_one_document(data, tmp_path):

@@ -3,16 +3,17 @@
 One operator, ``anim.keyposer_reduce`` (Dope Sheet, Graph Editor and Pose mode's Animation
 menus, and F3 search): the dense action is kept, the keys go to a new action ``<name>.keys``
 assigned to the armature, and the status bar and the redo panel say how many keys were kept and
-the error Blender plays, in mm. ``reduce.py`` does the work; ``rig.py`` reads the rig, ``keys.py``
-writes the keys.
+the error Blender plays, in mm. ``reduce.py`` does the work; keyposer's ``io.blender_scene`` reads the rig (as
+the command line reads FBX and glTF files), ``keys.py`` writes the keys.
 """
 
 from __future__ import annotations
 
 import bpy
 
+from keyposer.io.blender_scene import RigError
+
 from .reduce import LAST, Settings, reduce_action
-from .rig import RigError
 
 _METHODS = ("near-optimal", "optimal", "uniform", "curve", "isodata", "kmeans")
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import bpy
 import numpy as np
 
-from .rig import Take, action_fcurves, assign_action
+from keyposer.io.blender_scene import Take, action_fcurves, assign_action
 
 DENSE_PROPERTY = "keyposer_dense"  # on a reduced action: the name of the dense action it reduces
 

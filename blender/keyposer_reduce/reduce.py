@@ -4,8 +4,8 @@ as a new action, and measure what Blender plays.
 The dense action is kept (a fake user: it survives saving with no user) and named on the new one
 (``<name>.keys``, :data:`keys.DENSE_PROPERTY`); reducing a reduced action is refused, so errors never
 compound. The keys are chosen by keyposer on the rig's skeleton, played by hermite (the curves
-Blender plays), and the figures reported are Blender's own: every bone's head and every leaf
-bone's tail, evaluated by Blender at every frame, against the dense action's (whose poses keyposer
+Blender plays), and the figures reported are Blender's own: every bone's head, evaluated by
+Blender at every frame, against the dense action's (whose poses keyposer
 reads as Blender plays them).
 """
 
@@ -16,8 +16,16 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
+from keyposer.io.blender_scene import (
+    RigError,
+    action_fcurves,
+    armature_points,
+    assign_action,
+    frame_span,
+    read_take,
+)
+
 from .keys import DENSE_PROPERTY, write_keys
-from .rig import RigError, armature_points, frame_span, read_take
 
 LAST: list[Outcome] = []  # the last reduction's outcome (the redo panel shows it; tests read it)
 
@@ -66,8 +74,6 @@ class Outcome:
 
 def selected_frames(obj: bpy.types.Object, frames: np.ndarray) -> list[int]:
     """The frames (indices into ``frames``) at which the dense action has selected keys."""
-    from .rig import action_fcurves
-
     chosen: set[int] = set()
     for fc in action_fcurves(obj):
         for p in fc.keyframe_points:
@@ -80,7 +86,6 @@ def selected_frames(obj: bpy.types.Object, frames: np.ndarray) -> list[int]:
 def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
     """Reduce the active armature's action (module docs); a :class:`RigError` says why not."""
     import keyposer
-    from keyposer.errors import MotionFileError, RequestError
 
     obj = context.active_object
     if obj is None or obj.type != "ARMATURE":
@@ -103,31 +108,21 @@ def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
     )
     motion = take.motion
     pins = selected_frames(obj, take.frames) if settings.keep_selected else []
-    try:
-        result = keyposer.extract(
-            motion,
-            settings.method,
-            count=settings.count or None,
-            ratio=settings.ratio or None,
-            max_error=settings.max_error or None,
-            interpolation="hermite",
-            keep=pins,
-            contacts="keep" if settings.contacts else "ignore",
-            objective=settings.objective,
-        )
-    except MotionFileError as e:  # the request does not fit the take (the take is named by the report)
-        raise RigError(e.without_path()) from None
-    except RequestError as e:
-        raise RigError(str(e)) from None
+    result = _choose(motion, settings, pins)
     # the dense action's poses: the rig as read plays them as Blender does (to 1e-6 of body height,
     # tests/test_blender_extension.py), so only the reduced action is played by Blender here
     original = motion.points()
-    reduced = write_keys(obj, take, result.keyframes, fps, f"{dense.name}.keys")
     dense.use_fake_user = True
-    played = armature_points(obj, take.frames)
-    dist = np.linalg.norm(played - original, axis=-1) * motion.mm_per_unit  # (N, P) in mm
-    worst = np.unravel_index(int(np.argmax(dist)), dist.shape)
-    names = take.bone_names + [f"{take.bone_names[i]} (tail)" for i in motion.end_sites]
+    reduced, dist, played = _written(obj, take, result.keyframes, fps, dense, original)
+    notes = take.notes + list(result.notes)
+    if settings.max_error:  # the budget as Blender plays the keys, not only as keyposer plays them
+        result, reduced, dist, played, note = _within_played_budget(
+            obj, take, settings, pins, fps, dense, original, result, (reduced, dist, played)
+        )
+        notes += [note] if note else []
+    dist_mm = dist * motion.mm_per_unit  # (N, P) in mm
+    worst = np.unravel_index(int(np.argmax(dist_mm)), dist_mm.shape)
+    names = take.bone_names
     slide, absent = keyposer.Evaluator(motion, points=original).foot_slide(
         played
     )  # planted feet, as Blender plays them
@@ -138,11 +133,91 @@ def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
         absent = "the original's planted feet do not move at all"
     outcome = Outcome(
         dense.name, reduced.name, len(result.keyframes), len(take.frames),
-        float(dist.mean(axis=1).mean()), float(dist.max()), names[worst[1]], ratio, absent,
-        take.notes + list(result.notes),
+        float(dist_mm.mean(axis=1).mean()), float(dist_mm.max()), names[worst[1]], ratio, absent, notes,
     )  # fmt: skip
     LAST[:] = [outcome]
     return outcome
+
+
+def _choose(motion, settings: Settings, pins: list[int], count: int | None = None):
+    """keyposer's keys for the request (at ``count`` keys instead, when given), played by hermite."""
+    import keyposer
+    from keyposer.errors import MotionFileError, RequestError
+
+    try:
+        return keyposer.extract(
+            motion,
+            settings.method,
+            count=count or settings.count or None,
+            ratio=None if count else settings.ratio or None,
+            max_error=None if count else settings.max_error or None,
+            interpolation="hermite",
+            keep=pins,
+            contacts="keep" if settings.contacts else "ignore",
+            objective=settings.objective,
+        )
+    except MotionFileError as e:  # the request does not fit the take (the take is named by the report)
+        raise RigError(e.without_path()) from None
+    except RequestError as e:
+        raise RigError(str(e)) from None
+
+
+def _written(obj, take, keys, fps: float, dense, original: np.ndarray):
+    """The keys written as the new action ``<dense>.keys`` (assigned), and ``(N, P)`` the distance of
+    what Blender plays from the dense poses at every frame and point (Blender units), and what it
+    plays."""
+    assign_action(obj, dense)  # write_keys reads the curves it does not key from the dense action
+    reduced = write_keys(obj, take, keys, fps, f"{dense.name}.keys")
+    played = armature_points(obj, take.frames)
+    return reduced, np.linalg.norm(played - original, axis=-1), played
+
+
+def _over(limits, motion, dist: np.ndarray) -> list[str]:
+    """The position limits (``mean``, ``joint``) that what Blender plays exceeds."""
+    figures = {"mean": float(dist.mean(axis=1).mean()), "joint": float(dist.max())}
+    return [
+        str(lim)
+        for lim in limits
+        if lim.kind in figures and figures[lim.kind] > lim.in_measured_units(motion)
+    ]
+
+
+def _within_played_budget(obj, take, settings, pins, fps, dense, original, result, written):
+    """The fewest keys (keyposer's choice at each count) whose Blender playback meets the budget's
+    position limits (``mean:``, ``joint:``; ``angle:`` and ``slide:`` stay keyposer's own measure):
+    keyposer's keys when it does, else 1.25x the keys until Blender's playback meets them, then
+    the count bisected to within 2% of the fewest that do. Each trial is written and played."""
+    from keyposer.request import Budget
+
+    limits = Budget.parse(settings.max_error).limits
+    motion, n = take.motion, len(take.frames)
+    if not _over(limits, motion, written[1]):
+        return result, *written, None
+    bpy.data.actions.remove(written[0])
+
+    def meets(count: int):
+        attempt = _choose(motion, settings, pins, count)
+        trial, trial_dist, _ = _written(obj, take, attempt.keyframes, fps, dense, original)
+        bpy.data.actions.remove(trial)
+        return attempt if not _over(limits, motion, trial_dist) else None
+
+    first = low = high = len(result.keyframes)  # keyposer's count: over the budget in Blender
+    chosen = None
+    while chosen is None and high < n:
+        low, high = high, min(n, int(np.ceil(high * 1.25)) + 1)
+        chosen = meets(high)
+    if chosen is None:
+        raise RigError(f"no key count meets {settings.max_error} as Blender plays the keys")
+    while high - low > max(1, high // 50):
+        mid = (low + high) // 2
+        attempt = meets(mid)
+        low, high, chosen = (low, mid, attempt) if attempt is not None else (mid, high, chosen)
+    written = _written(obj, take, chosen.keyframes, fps, dense, original)
+    note = (
+        f"{settings.max_error} as Blender plays the keys: {len(chosen.keyframes)} keys "
+        f"(keyposer's own playback met it with {first})"
+    )
+    return chosen, *written, note
 
 
 __all__ = ["LAST", "Outcome", "Settings", "reduce_action", "selected_frames"]

@@ -568,7 +568,7 @@ def run_batch(
     out_dir = Path(out_dir)
     paths = expand_inputs(inputs, out_dir)
     if not paths:
-        raise BatchError("no motion files (.bvh, .amc, .c3d) in the inputs")
+        raise BatchError("no motion files (.bvh, .amc, .c3d, .fbx, .glb, .gltf) in the inputs")
     tasks = make_tasks(
         paths, out_dir, request=request, reading=reading, reduce=reduce, report=report, timeout=timeout
     )

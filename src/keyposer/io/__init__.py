@@ -15,7 +15,9 @@ from .asfamc import find_asf, read_asf, read_asfamc
 from .bvh import read_bvh, write_bvh
 from .plausible import check_fps, check_motion, with_guessed_unit
 
-MOTION_SUFFIXES = (".bvh", ".amc", ".c3d")
+BLENDER_SUFFIXES = (".fbx", ".glb", ".gltf")  # read through Blender's importers (blender_scene.py)
+
+MOTION_SUFFIXES = (".bvh", ".amc", ".c3d", *BLENDER_SUFFIXES)
 
 
 def load(
@@ -28,10 +30,12 @@ def load(
 
     Args:
         path: a ``.bvh`` file, an ``.amc`` file (its ASF skeleton is found
-            beside it unless ``asf`` is given) or a ``.c3d`` marker file.
+            beside it unless ``asf`` is given), a ``.c3d`` marker file, or an ``.fbx``,
+            ``.glb`` or ``.gltf`` file's animated armature, read through Blender's own
+            importers (``keyposer[blender]``: ``io/blender_scene.py``).
         asf: the ASF skeleton for an AMC file.
-        fps: frame rate; overrides the BVH ``Frame Time``, and sets the AMC rate
-            (AMC files carry none; the default is CMU's 120 Hz).
+        fps: frame rate; overrides the BVH ``Frame Time`` and an FBX or glTF file's own, and
+            sets the AMC rate (AMC files carry none; the default is CMU's 120 Hz).
         unit: the length unit of a BVH file (``"cm"``, ``"mm"``, ``"m"``,
             ``"inch"``), which BVH does not record; ``"auto"``: the one unit in which the
             body height is a person's (``plausible.with_guessed_unit``; a file that gives its
@@ -55,7 +59,7 @@ def load(
         motion, note = with_guessed_unit(load(path, asf=asf, fps=fps))
         motion.warnings.append(note)
         return motion
-    if unit is not None and suffix in (".amc", ".c3d"):
+    if unit is not None and suffix in (".amc", ".c3d", *BLENDER_SUFFIXES):
         raise MotionFileError(path, f"--unit is for BVH files, which do not say theirs; {suffix} files do")
     if suffix == ".bvh":
         return check_motion(read_bvh(path, fps=fps, unit=unit))
@@ -65,16 +69,20 @@ def load(
         from .c3d import read_c3d
 
         return check_motion(read_c3d(path, fps=fps))
+    if suffix in BLENDER_SUFFIXES:
+        from .blender_scene import read_blender_file
+
+        return check_motion(read_blender_file(path, fps=fps))
     if suffix == ".asf":
         raise MotionFileError(path, "an ASF file is a skeleton without motion: give its .amc file")
     raise MotionFileError(
         path,
-        f"unknown motion format {suffix or '(no extension)'!r}: keyposer reads .bvh, .amc (with .asf) and .c3d",
+        f"unknown motion format {suffix or '(no extension)'!r}: keyposer reads .bvh, .amc (with .asf), .c3d, and .fbx, .glb, .gltf through Blender",
     )
 
 
 def find_motion_files(folders: Iterable[str | Path]) -> list[Path]:
-    """Every motion file (.bvh, .amc, .c3d) below ``folders``, recursively, in a stable order.
+    """Every motion file (.bvh, .amc, .c3d, .fbx, .glb, .gltf) below ``folders``, recursively, in a stable order.
 
     ASF files are skeletons, not motions: they are found with their AMC files
     when those are read.

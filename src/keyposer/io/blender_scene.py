@@ -1,0 +1,515 @@
+"""An armature and its action in Blender (``bpy``) as a keyposer :class:`~keyposer.Motion`: the rig
+the Blender extension reduces, and the ``.fbx``, ``.glb`` and ``.gltf`` files the command line
+reads through Blender's own importers (``pip install 'keyposer[blender]'``).
+
+Blender plays a pose bone as ``matrix = parent.matrix @ rest_rel @ basis`` (armature space), with
+``rest_rel = parent.bone.matrix_local^-1 @ bone.matrix_local`` (the rest pose, roll included) and
+``basis = T(location) R(rotation) S(scale)`` from the bone's channels. keyposer's skeleton plays
+``R_j = R_parent q_j`` and ``p_j = p_parent + R_parent offset_j`` with every joint's frame the world's
+in the rest pose, as BVH has it. With ``W_j`` the bone's rest orientation in the armature
+(``bone.matrix_local``), the bone's world rotation ``G_j = G_parent rest_rel basis`` is ``W_j`` at rest;
+``G_j W_j^-1`` is keyposer's ``R_j``, so a bone becomes a joint with ``q_j = W_j q_basis W_j^-1``,
+``offset_j = head_j - head_parent`` (rest heads in the armature) plus ``W_j location`` where it has
+location keys (animated offsets where a bone other than the root has them), and each leaf bone's
+tail an end site ``tail_j - head_j``. keyposer's rest pose (every ``q_j`` the identity) is the
+armature's rest pose, its body height the rest pose's. The error points are the bone heads (the
+joints, as keyposer measures a BVH file, whose end sites are the leaf bones' tails here).
+
+Positions are in the scene's world, Y up as keyposer (and BVH) has it: a world point ``(x, y, z)``
+(Blender: Z up) is keyposer's ``(x, z, -y)``; the object's own transform (location, rotation and a
+uniform scale) is applied to the root, so floors, heights and foot contacts are the scene's.
+
+The channels are read as the F-curves hold them (``location``, ``rotation_quaternion``,
+``rotation_euler`` in the bone's order, ``rotation_axis_angle``), one value per frame read, and
+made continuous first: one quaternion hemisphere from frame to frame, Euler triples made
+compatible frame to frame (of the two Euler triples of each rotation, the one nearest the frame
+before, with no 2 pi jumps: ``Matrix.to_euler(order, previous)``, as Blender's Euler filter), so
+that a sparse curve does not interpolate across a flip that every frame being keyed hid. Legacy
+actions (Blender 4.2, 4.3) and slotted actions (4.4 and later) are read through one function,
+:func:`action_fcurves`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import MotionFileError
+from ..motion import Motion
+from ..rotations import euler_to_quat, quat_conj, quat_mul, rotate_components
+
+ROTATION_PATHS = ("rotation_quaternion", "rotation_euler", "rotation_axis_angle")
+SUPPORTED_PATHS = ("location", *ROTATION_PATHS, "scale")
+# Blender's world (Z up) in keyposer's axes (Y up): (x, y, z) -> (x, z, -y)
+Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+
+
+class RigError(ValueError):
+    """The rig or its action cannot be read (the message says why)."""
+
+
+def action_fcurves(obj: Any, action: Any = None) -> list[Any]:
+    """The F-curves ``obj`` plays from ``action`` (its assigned one by default): a slotted action's
+    channelbag for the object's slot (4.4 and later), else the legacy ``action.fcurves``."""
+    action = action or obj.animation_data.action
+    if hasattr(action, "slots"):
+        from bpy_extras import anim_utils
+
+        slot = obj.animation_data.action_slot if action == obj.animation_data.action else None
+        if slot is None and len(action.slots):
+            slot = action.slots[0]
+        bag = anim_utils.action_get_channelbag_for_slot(action, slot) if slot is not None else None
+        return list(bag.fcurves) if bag is not None else []
+    return list(action.fcurves)
+
+
+def assign_action(obj: Any, action: Any) -> None:
+    """``action`` played by ``obj``: assigned, and on a slotted action (4.4 and later) its first slot
+    (the one keyposer's actions have; the importers' too)."""
+    obj.animation_data.action = action
+    if hasattr(action, "slots") and len(action.slots):
+        obj.animation_data.action_slot = action.slots[0]
+
+
+@dataclass
+class Curve:
+    """One animated channel: its F-curve's address and where it sits in the bone's channels."""
+
+    data_path: str
+    index: int
+    bone: str
+    prop: str  # location | rotation_quaternion | rotation_euler | rotation_axis_angle | scale
+    group: str | None
+
+
+@dataclass
+class Take:
+    """What keyposer reads of the rig: the skeleton and its motion, and the curves behind them."""
+
+    motion: Motion
+    frames: np.ndarray  # (N,) the scene frames read
+    curves: list[Curve]
+    values: np.ndarray  # (N, C) every curve at every frame, continuous
+    bone_names: list[str]
+    notes: list[str] = field(default_factory=list)
+
+
+def frame_span(scene: Any, action: Any, which: str) -> np.ndarray:
+    """The frames to reduce: the action's (``ACTION``), the scene's or its preview range."""
+    if which == "SCENE":
+        start, end = scene.frame_start, scene.frame_end
+    elif which == "PREVIEW":
+        if not scene.use_preview_range:
+            raise RigError("the scene has no preview range: choose the scene's or the action's frames")
+        start, end = scene.frame_preview_start, scene.frame_preview_end
+    else:
+        first, last = action.frame_range
+        start, end = math.floor(first), math.ceil(last)
+    return np.arange(start, end + 1, dtype=np.float64)
+
+
+def read_take(obj: Any, frames: np.ndarray, fps: float, mm_per_unit: float = 1000.0) -> Take:
+    """The armature ``obj``'s action at the scene frames ``frames`` (module docs); lengths in
+    Blender units (``mm_per_unit``: the scene's, 1000 times its unit scale)."""
+    if obj is None or obj.type != "ARMATURE":
+        raise RigError("select an armature: the active object is not one")
+    if obj.animation_data is None or obj.animation_data.action is None:
+        raise RigError(f"armature {obj.name} has no action to reduce")
+    if len(frames) < 3:
+        raise RigError(f"frames {frames[0]:g} to {frames[-1]:g}: at least three frames are needed")
+    bones = list(obj.data.bones)  # parents come before their children
+    names = [b.name for b in bones]
+    index = {name: i for i, name in enumerate(names)}
+    curves, columns, notes = [], [], []
+    skipped: set[str] = set()
+    for fc in action_fcurves(obj):
+        bone, prop = _bone_channel(fc.data_path)
+        if bone is None or bone not in index or prop not in SUPPORTED_PATHS:
+            skipped.add(fc.data_path)
+            continue
+        curves.append(Curve(fc.data_path, fc.array_index, bone, prop, fc.group.name if fc.group else None))
+        columns.append(_values(fc, frames))
+    if not curves:
+        raise RigError(f"action {obj.animation_data.action.name} animates no bone of {obj.name}")
+    for b in bones:
+        if b.parent is not None and not (b.use_inherit_rotation and b.use_local_location):
+            raise RigError(
+                f"bone {b.name} does not inherit its parent's rotation or has its location in the parent's "
+                "space (Bone > Relations): keyposer reads rigs whose bones inherit rotation and keep local locations"
+            )
+    if skipped:
+        notes.append(f"{len(skipped)} animated properties that are not bone channels are left as they are")
+    values = np.array(columns, dtype=np.float64).T  # (N, C)
+    constrained = [pb.name for pb in obj.pose.bones if len(pb.constraints)]
+    if constrained:
+        notes.append(f"bones with constraints (read without them): {', '.join(constrained[:5])}")
+    _make_continuous(obj, curves, values)
+    motion = _motion(obj, bones, index, curves, values, fps, mm_per_unit)
+    return Take(motion, frames, curves, values, names, notes)
+
+
+def _values(fc: Any, frames: np.ndarray) -> np.ndarray:
+    """The curve at every frame: its keys' values where it has a key on each of the frames (a
+    mocap take as imported), else Blender's evaluation frame by frame."""
+    points = fc.keyframe_points
+    if len(points) >= len(frames) and not fc.modifiers:
+        co = np.empty(2 * len(points))
+        points.foreach_get("co", co)
+        x, y = co[0::2], co[1::2]
+        at = np.minimum(np.searchsorted(x, frames - 1e-4), len(x) - 1)
+        if np.abs(x[at] - frames).max() < 1e-4:
+            return y[at]
+    return np.array([fc.evaluate(float(f)) for f in frames])
+
+
+def _bone_channel(path: str) -> tuple[str | None, str]:
+    if not path.startswith('pose.bones["'):
+        return None, ""
+    end = path.index('"]')
+    return path[len('pose.bones["') : end], path[end + 3 :]
+
+
+def _columns(curves: list[Curve], bone: str, prop: str) -> dict[int, int]:
+    return {c.index: i for i, c in enumerate(curves) if c.bone == bone and c.prop == prop}
+
+
+def _make_continuous(obj: Any, curves: list[Curve], values: np.ndarray) -> None:
+    """Quaternions in one hemisphere from frame to frame, Euler triples compatible frame to frame."""
+    from mathutils import Euler
+
+    for pb in obj.pose.bones:
+        quat = _columns(curves, pb.name, "rotation_quaternion")
+        if len(quat) == 4:
+            cols = [quat[i] for i in range(4)]
+            q = values[:, cols]
+            flips = np.cumsum(np.concatenate([[0], (np.einsum("nd,nd->n", q[1:], q[:-1]) < 0)])) % 2
+            values[:, cols] = np.where(flips[:, None] == 1, -q, q)
+        euler = _columns(curves, pb.name, "rotation_euler")
+        if euler and pb.rotation_mode not in ("QUATERNION", "AXIS_ANGLE"):
+            ecols = [euler.get(i) for i in range(3)]
+            rest = list(pb.rotation_euler)
+            order = pb.rotation_mode
+            prev = None
+            for n in range(len(values)):
+                e = Euler([values[n, c] if c is not None else rest[i] for i, c in enumerate(ecols)], order)
+                if prev is not None:  # of the two triples of this rotation, the one nearest the last
+                    e = e.to_matrix().to_euler(order, prev)
+                for i, c in enumerate(ecols):
+                    if c is not None:
+                        values[n, c] = e[i]
+                prev = e
+
+
+def _channel(values: np.ndarray, cols: dict[int, int], size: int, rest: list[float]) -> np.ndarray:
+    """``(N, size)`` a bone's property per frame: its curves, or the pose's value where none is keyed."""
+    out = np.empty((len(values), size))
+    for i in range(size):
+        out[:, i] = values[:, cols[i]] if i in cols else rest[i]
+    return out
+
+
+def basis_quaternions(pb: Any, curves: list[Curve], values: np.ndarray) -> np.ndarray:
+    """``(N, 4)`` the bone's basis rotation per frame, from its rotation mode's curves, in keyposer's
+    layout (scalar last: ``x, y, z, w``; Blender's is ``w, x, y, z``)."""
+    mode = pb.rotation_mode
+    if mode == "QUATERNION":
+        q = _channel(
+            values, _columns(curves, pb.name, "rotation_quaternion"), 4, list(pb.rotation_quaternion)
+        )
+        return q[:, [1, 2, 3, 0]] / np.linalg.norm(q, axis=1, keepdims=True)
+    if mode == "AXIS_ANGLE":
+        aa = _channel(
+            values, _columns(curves, pb.name, "rotation_axis_angle"), 4, list(pb.rotation_axis_angle)
+        )
+        axis = aa[:, 1:] / np.maximum(np.linalg.norm(aa[:, 1:], axis=1, keepdims=True), 1e-300)
+        half = aa[:, :1] / 2
+        return np.concatenate([np.sin(half) * axis, np.cos(half)], axis=1)
+    e = _channel(values, _columns(curves, pb.name, "rotation_euler"), 3, list(pb.rotation_euler))
+    # Blender's 'XYZ' turns about X first: R = Rz Ry Rx, keyposer's intrinsic order "ZYX"
+    order = mode[::-1]
+    angles = np.degrees(e[:, ["XYZ".index(a) for a in order]])
+    return euler_to_quat(angles, order)
+
+
+def world_transform(obj: Any) -> tuple[np.ndarray, float, np.ndarray]:
+    """The object's world transform in keyposer's axes: ``p_keyposer = R @ p_armature * s + t``
+    (``R`` a rotation, ``s`` its uniform scale, ``t`` its location)."""
+    loc, rot, scale = obj.matrix_world.decompose()
+    s = np.array(scale)
+    if np.abs(s - s[0]).max() > 1e-6 * abs(s[0]) or s[0] <= 0:
+        raise RigError(f"armature {obj.name} has a non-uniform or negative object scale {tuple(s)}")
+    r = Z_UP_TO_Y_UP @ np.array(rot.to_matrix())
+    return r, float(s[0]), Z_UP_TO_Y_UP @ np.array(loc)
+
+
+def _motion(obj, bones, index, curves, values, fps, mm_per_unit) -> Motion:
+    from mathutils import Matrix
+
+    n, j = len(values), len(bones)
+    parents = np.array([index[b.parent.name] if b.parent else -1 for b in bones])
+    rest_q = np.zeros((j, 4))  # W_j: each bone's rest orientation in the armature
+    heads = np.array([b.head_local for b in bones], dtype=np.float64).reshape(j, 3)
+    for i, b in enumerate(bones):
+        w, x, y, z = b.matrix_local.to_quaternion().normalized()
+        rest_q[i] = (x, y, z, w)
+    offsets = heads - np.where(parents[:, None] >= 0, heads[np.maximum(parents, 0)], 0.0)
+    rotations = np.empty((n, j, 4))
+    translations = np.broadcast_to(offsets, (n, j, 3)).copy()
+    moved = False
+    for i, b in enumerate(bones):
+        pb = obj.pose.bones[b.name]
+        if _columns(curves, b.name, "scale"):
+            scale = _channel(values, _columns(curves, b.name, "scale"), 3, list(pb.scale))
+            if np.abs(scale - 1).max() > 1e-6:
+                raise RigError(f"bone {b.name} has animated scale; keyposer reads rotations and locations")
+        w_i = np.broadcast_to(rest_q[i], (n, 4))
+        rotations[:, i] = quat_mul(quat_mul(w_i, basis_quaternions(pb, curves, values)), quat_conj(w_i))
+        loc_cols = _columns(curves, b.name, "location")
+        if loc_cols:
+            loc = _channel(values, loc_cols, 3, list(pb.location))
+            translations[:, i] = offsets[i] + rotate_components(rest_q[i][:, None], loc.T).T
+            moved = moved or i > 0
+    # the object in the world, Y up (A = its rotation then Z up to Y up, s its scale): every joint
+    # frame turned by A (q -> A q A^-1, vectors -> s A v), the root placed at A s p + t
+    r, s, t = world_transform(obj)
+    w, x, y, z = Matrix(r.tolist()).to_quaternion()
+    a = np.broadcast_to([x, y, z, w], (n, j, 4))
+    if int((parents < 0).sum()) > 1:
+        raise RigError(
+            f"armature {obj.name} has {int((parents < 0).sum())} root bones; keyposer reads one skeleton"
+        )
+    rotations = quat_mul(quat_mul(a, rotations), quat_conj(a))
+    translations = s * translations @ r.T
+    offsets = s * offsets @ r.T
+    translations[:, 0] += t
+    offsets[0] += t
+    leaves = [i for i in range(j) if not bones[i].children]
+    tips = s * (np.array([b.tail_local for b in bones], dtype=np.float64).reshape(j, 3) - heads)[leaves] @ r.T
+    return Motion(
+        joint_names=[b.name for b in bones],
+        parents=parents,
+        offsets=offsets,
+        rotations=rotations,
+        root_translation=translations[:, 0].copy(),
+        fps=fps,
+        end_sites=np.array(leaves, dtype=np.intp),
+        end_offsets=tips,
+        translations=translations if moved else None,
+        unit="m",
+        mm_per_unit=mm_per_unit,
+        source=f"{obj.name} ({obj.animation_data.action.name})",
+        format="blender",
+    )
+
+
+def armature_points(obj: Any, frames: np.ndarray) -> np.ndarray:
+    """``(N, J, 3)`` what Blender plays: every bone's head (the error points), evaluated by Blender
+    at each frame (``scene.frame_set``), in the world as keyposer reads it (module docs)."""
+    import bpy
+
+    scene = bpy.context.scene
+    pose_order = {pb.name: i for i, pb in enumerate(obj.pose.bones)}
+    order = np.array([pose_order[b.name] for b in obj.data.bones])  # the armature's bone order
+    out = np.empty((len(frames), len(order), 3))
+    current = scene.frame_current
+    heads = np.empty(len(order) * 3)
+    for n, f in enumerate(frames):
+        whole = math.floor(f)
+        scene.frame_set(whole, subframe=float(f - whole))
+        obj.pose.bones.foreach_get("head", heads)
+        out[n] = heads.reshape(-1, 3)[order]
+    scene.frame_set(current)
+    r, s, t = world_transform(obj)
+    return out @ (s * r.T) + t
+
+
+# ----------------------------------------------------------------------------------------------
+# Files through Blender's importers (the command line's .fbx, .glb, .gltf)
+
+
+def read_blender_file(path: Path, fps: float | None = None) -> Motion:
+    """The animated armature of an ``.fbx``, ``.glb`` or ``.gltf`` file, imported by Blender's own
+    importer into an empty scene and read as the extension reads a rig (module docs).
+
+    The armature read is the one with the most animated bone channels (the others are named in
+    the motion's warnings), its action the one assigned (else its first NLA strip's), at the
+    frames its curves are keyed on when every curve is keyed on the same frames (a take as
+    exported: baked), else at every whole frame of the action's range. ``fps`` overrides the
+    file's frame rate (the scene's rate after import: FBX records its own; glTF records times in
+    seconds, read at the rate of its first animation's samples).
+    """
+    bpy = _import_bpy(path)
+    suffix = path.suffix.lower()
+    with _quiet() as log:
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        scene = bpy.context.scene
+        if suffix != ".fbx":
+            scene.render.fps, scene.render.fps_base = _gltf_rate(path, fps)
+        try:
+            if suffix == ".fbx":
+                done = bpy.ops.import_scene.fbx(filepath=str(path), ignore_leaf_bones=True)
+            else:
+                done = bpy.ops.import_scene.gltf(filepath=str(path))
+        except (RuntimeError, ValueError, KeyError, IndexError, TypeError, AttributeError) as e:
+            raise MotionFileError(path, f"Blender's importer failed: {_exception_line(str(e))}") from None
+    if "FINISHED" not in done:
+        raise MotionFileError(path, f"Blender's importer: {_log_error(log) or 'the file was not read'}")
+    obj, action, others = _animated_armature(bpy, path)
+    obj.animation_data.action = action
+    frames = _sampled_frames(obj)
+    rate = scene.render.fps / scene.render.fps_base
+    rate = float(round(rate)) if abs(rate - round(rate)) < 1e-4 * rate else rate  # FBX's time base
+    try:
+        take = read_take(obj, frames, fps or rate, 1000.0 * scene.unit_settings.scale_length)
+    except RigError as e:
+        raise MotionFileError(path, str(e)) from None
+    motion = take.motion
+    motion.source = str(path)
+    motion.format = suffix.lstrip(".")
+    version = ".".join(str(v) for v in bpy.app.version)
+    motion.warnings.append(
+        f"read armature {obj.name!r} and its action {action.name!r} ({len(frames)} frames, "
+        f"{len(obj.data.bones)} bones) through Blender {version}'s importer"
+        + (f"; other armatures not read: {', '.join(others)}" if others else "")
+    )
+    motion.warnings.extend(take.notes)
+    return motion
+
+
+def _import_bpy(path: Path) -> Any:
+    try:
+        with _quiet():
+            import bpy
+    except ImportError:
+        raise MotionFileError(
+            path,
+            f"reading {path.suffix.lower()} files needs Blender as a Python module: pip install 'keyposer[blender]' (Python 3.11)",
+        ) from None
+    return bpy
+
+
+def _animated_armature(bpy: Any, path: Path) -> tuple[Any, Any, list[str]]:
+    """The armature with the most animated bone channels, its action, the other armatures' names."""
+    found = []
+    for obj in bpy.context.scene.objects:
+        if obj.type != "ARMATURE" or obj.animation_data is None:
+            continue
+        action = obj.animation_data.action
+        if action is None:
+            strips = [s for t in obj.animation_data.nla_tracks for s in t.strips if s.action]
+            action = strips[0].action if strips else None
+        if action is None:
+            continue
+        channels = sum(1 for fc in action_fcurves(obj, action) if fc.data_path.startswith("pose.bones["))
+        found.append((channels, obj.name, obj, action))
+    armatures = [o.name for o in bpy.context.scene.objects if o.type == "ARMATURE"]
+    if not found or max(f[0] for f in found) == 0:
+        what = f"armatures {', '.join(armatures)} have no animation" if armatures else "it has no armature"
+        raise MotionFileError(path, f"no animated armature to read: {what}")
+    found.sort(key=lambda f: (-f[0], f[1]))
+    return found[0][2], found[0][3], [f[1] for f in found[1:]]
+
+
+def _sampled_frames(obj: Any) -> np.ndarray:
+    """The frames a take was sampled at: those of its most-keyed bone curve when every other bone
+    curve's keys lie within them (a baked take; a constant channel may keep only its ends), else
+    every whole frame from the first key to the last."""
+    keys = []
+    for fc in action_fcurves(obj):
+        if fc.data_path.startswith("pose.bones[") and len(fc.keyframe_points):
+            co = np.empty(2 * len(fc.keyframe_points))
+            fc.keyframe_points.foreach_get("co", co)
+            keys.append(co[0::2])
+    densest = max(keys, key=len)
+    first, last = min(k[0] for k in keys), max(k[-1] for k in keys)
+    if len(densest) >= 3 and densest[0] - 1e-4 <= first and last <= densest[-1] + 1e-4:
+        return densest.astype(np.float64)
+    return np.arange(math.floor(first), math.ceil(last) + 1, dtype=np.float64)
+
+
+def _gltf_rate(path: Path, fps: float | None) -> tuple[int, float]:
+    """The scene rate (``fps``, ``fps_base``) to import a glTF file at: ``fps``, else the rate of the
+    first animation's first sampler (its samples over its time span), else 24."""
+    import pygltflib
+
+    rate = fps
+    if rate is None:
+        try:
+            doc = pygltflib.GLTF2().load(str(path))
+        except Exception as e:  # pygltflib raises what its parser meets (JSON, struct, KeyError...)
+            raise MotionFileError(path, f"not a glTF file keyposer can read: {_first_line(str(e))}") from None
+        inputs = [s.input for a in (doc.animations if doc else []) for s in a.samplers]
+        for accessor in (doc.accessors[i] for i in inputs if i is not None and i < len(doc.accessors)):
+            span = float(accessor.max[0]) - float(accessor.min[0]) if accessor.max and accessor.min else 0.0
+            if accessor.count > 2 and span > 0:
+                rate = (accessor.count - 1) / span
+                break
+    rate = rate or 24.0
+    whole = max(1, round(rate))
+    return whole, whole / rate
+
+
+@contextmanager
+def _quiet() -> Iterator[Any]:
+    """Blender's importers print to the process's stdout and stderr (from C and from Python): to a
+    log file while they run, so that keyposer's own output stays its own."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = os.dup(1), os.dup(2)
+    with tempfile.TemporaryFile(mode="w+", encoding="utf-8", errors="replace") as log:
+        os.dup2(log.fileno(), 1)
+        os.dup2(log.fileno(), 2)
+        try:
+            yield log
+        finally:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+
+
+def _log_error(log: Any) -> str | None:
+    log.seek(0)
+    lines = [line.strip() for line in log.read().splitlines() if line.strip()]
+    errors = [line for line in lines if line.lower().startswith("error")]
+    return _first_line(errors[-1]) if errors else None
+
+
+def _exception_line(text: str) -> str:
+    """What an importer's error says: the exception of a Python traceback Blender passes on (its
+    last line before Blender's ``Location:``), else the message's first line."""
+    lines = [line.strip() for line in text.splitlines() if line.strip() and not line.startswith("Location:")]
+    if any("Traceback" in line for line in lines):
+        return lines[-1]
+    return _first_line(text).removeprefix("Error: ")
+
+
+def _first_line(text: str) -> str:
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    return lines[0] if lines else "failed"
+
+
+__all__ = [
+    "Curve",
+    "RigError",
+    "Take",
+    "action_fcurves",
+    "armature_points",
+    "assign_action",
+    "basis_quaternions",
+    "frame_span",
+    "read_blender_file",
+    "read_take",
+    "world_transform",
+]

@@ -1,0 +1,138 @@
+"""keyposer[blender]: ``.fbx``, ``.glb`` and ``.gltf`` read through Blender's own importers, on the
+command line and in the library, in a venv made as a user makes one (``pip install
+'keyposer[blender]'``: Blender 5.0 from PyPI, locked in requirements/blender-extra.lock;
+``make blender-venvs``). The FBX and glTF files are written by Blender's own exporters from shared
+BVH and ASF/AMC files into a temporary folder, never committed.
+
+Mandatory where ``KEYPOSER_REQUIRE_BPY=1`` (``make test-blender``, run by ``.ci/run``); elsewhere
+skipped, with the reason, when the venv has not been built. Without Blender installed, reading an
+FBX file is a one-line error naming the extra (tested in every run).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from corpus import data_dir
+
+ROOT = Path(__file__).resolve().parent.parent
+CHECK = Path(__file__).resolve().parent / "blender_files_check.py"
+VENV = ROOT / "build" / "keyposer-blender"
+SOURCES = [  # Euler BVH at 120 fps, 43 bones; ASF/AMC (written as BVH by keyposer first); 30 fps
+    "cmu_bvh__SheffieldML_GPmat/10_01.bvh",
+    "cmu_asfamc__Visdoom_mocapPlayer/07_01-walk.amc",
+    "bandai_namco__BandaiNamcoResearchInc_Bandai-Namco-Research-Motiondataset/dataset-1_walk_normal_001.bvh",
+]
+RATIOS = [0.02, 0.05, 0.1]
+
+
+def _venv() -> Path:
+    python = VENV / "bin" / "python"
+    if not python.exists():
+        reason = "no keyposer[blender] venv: make blender-venvs"
+        if os.environ.get("KEYPOSER_REQUIRE_BPY") == "1":
+            pytest.fail(reason)
+        pytest.skip(reason)
+    return VENV / "bin"
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    bin_dir = _venv()
+    out = tmp_path_factory.mktemp("blender-files")
+    cases = [{"source": str(data_dir() / s)} for s in SOURCES]
+    done = subprocess.run(
+        [str(bin_dir / "python"), str(CHECK), json.dumps({"out": str(out), "cases": cases, "ratios": RATIOS})],
+        capture_output=True, text=True, timeout=900, cwd=out,
+    )  # fmt: skip
+    lines = [line for line in done.stdout.splitlines() if line.startswith("KEYPOSER_RESULT ")]
+    assert done.returncode == 0 and lines, done.stdout[-3000:] + done.stderr[-3000:]
+    return bin_dir, out, json.loads(lines[-1].removeprefix("KEYPOSER_RESULT "))
+
+
+def test_fbx_and_gltf_read_as_blender_plays_them_and_as_the_bvh_they_came_from(files):
+    _, _, run = files
+    assert run["blender"].startswith("5.0")
+    for case in run["cases"]:
+        for kind in ("fbx", "glb"):
+            read = case[kind]
+            assert read["frames"] == case["frames"] and read["joints"]  # the same take, bone for bone
+            assert read["fps"] in (120.0, 30.0)
+            assert read["vs_blender"] < 1e-5  # of body height: keyposer reads what Blender plays
+            # against keyposer's reading of the BVH: glTF to 1e-5; Blender's FBX exporter itself
+            # moves the take by up to 3.5e-4 of body height (its own round trip, measured in Blender)
+            assert read["vs_bvh"] < (1e-5 if kind == "glb" else 1e-3)
+            assert any("through Blender 5.0" in w and "armature" in w for w in read["warnings"])
+
+
+def test_fbx_and_gltf_give_the_key_frames_of_the_bvh_they_came_from(files):
+    _, _, run = files
+    for case in run["cases"]:
+        for kind in ("fbx", "glb"):
+            for request in case[kind]["keyframes"]:
+                if request["interpolation"] == "slerp" or request["ratio"] < 0.1:
+                    assert request["same"], (case["source"], kind, request)
+                else:  # hermite at 10%: near-ties between neighbouring frames may tip (see the docs)
+                    assert request["differ"] <= 0.1 * request["keys"], (case["source"], kind, request)
+
+
+def test_the_command_line_reads_fbx_and_names_what_it_read(files):
+    bin_dir, out, _ = files
+    fbx = out / "10_01.fbx"
+    done = subprocess.run(
+        [str(bin_dir / "keyposer"), "info", str(fbx), "--json"], capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr
+    facts = json.loads(done.stdout)  # Blender's importer printed nothing into keyposer's output
+    assert facts["format"] == "fbx" and facts["frames"] == 802
+    assert any("armature '10_01'" in w for w in facts["warnings"])
+    keys = out / "keys.json"
+    done = subprocess.run(
+        [str(bin_dir / "keyposer"), "extract", str(fbx), "--ratio", "0.05", "-o", str(keys)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert len(json.loads(keys.read_text())["keyframes"]) == 40
+
+
+def test_bad_fbx_and_gltf_files_are_one_line_errors(files, tmp_path):
+    bin_dir, _, _ = files
+    garbage = tmp_path / "garbage.fbx"
+    garbage.write_bytes(b"Kaydara FBX Binary  \x00\x1a\x00" + b"\xff" * 64)
+    not_gltf = tmp_path / "broken.glb"
+    not_gltf.write_text("not a glb")
+    still = tmp_path / "still.fbx"  # an armature-less file: Blender's default cube, exported
+    script = (
+        "import bpy; bpy.ops.wm.read_factory_settings(use_empty=True); bpy.ops.mesh.primitive_cube_add(); "
+        f"bpy.ops.export_scene.fbx(filepath={str(still)!r})"
+    )
+    subprocess.run([str(bin_dir / "python"), "-c", script], check=True, capture_output=True)
+    for path, what in [
+        (garbage, "Blender's importer failed"),
+        (not_gltf, "glTF"),
+        (still, "no animated armature"),
+    ]:
+        done = subprocess.run([str(bin_dir / "keyposer"), "info", str(path)], capture_output=True, text=True)
+        assert done.returncode == 2, (path, done.stdout, done.stderr)
+        assert len(done.stderr.strip().splitlines()) == 1 and str(path) in done.stderr and what in done.stderr
+        assert "Traceback" not in done.stdout + done.stderr
+
+
+def test_without_blender_an_fbx_file_names_the_extra_to_install(tmp_path):
+    fbx = tmp_path / "take.fbx"
+    fbx.write_bytes(b"Kaydara FBX Binary  \x00")
+    keyposer = Path(sys.executable).parent / "keyposer"
+    done = subprocess.run([str(keyposer), "info", str(fbx)], capture_output=True, text=True)
+    try:
+        import bpy  # noqa: F401
+    except ImportError:
+        assert done.returncode == 2
+        assert done.stderr.strip().count("\n") == 0 and "pip install 'keyposer[blender]'" in done.stderr
+    else:  # pragma: no cover - the dev venv has no Blender
+        pytest.fail("the everyday venv is not meant to have bpy")
