@@ -85,10 +85,16 @@ def run_case(case: dict, ext: str) -> dict:
             for t in (p.handle_left_type, p.handle_right_type)
         }
     )
+    types = [[p.type for p in fc.keyframe_points] for fc in rig.action_fcurves(obj)]
+    out["key_types"] = types[0]
+    out["same_types_on_every_curve"] = all(t == types[0] for t in types)
     out["interpolations"] = sorted(
         {p.interpolation for fc in rig.action_fcurves(obj) for p in fc.keyframe_points}
     )
     reduced_played = played(rig, obj, reduced, take.frames)
+    written = np.asarray([round(f) - first for f in frames[0]])
+    emulated = rig.played_motion(take, written).points()  # Blender's F-curves, played without it
+    out["emulated_vs_blender"] = float(np.abs(emulated - reduced_played).max() / take.motion.height())
     dist = np.linalg.norm(reduced_played - dense_played, axis=-1)
     out["blender_mean"] = float(dist.mean(axis=1).mean())  # Blender units
     out["reported_mean_mm"] = outcome.mean_mm

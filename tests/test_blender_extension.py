@@ -140,6 +140,20 @@ def test_blenders_own_validator_accepts_the_manifest(version):
     assert done.returncode == 0 and "Success" in done.stdout, done.stdout + done.stderr
 
 
+def test_extremes_are_keyframes_and_in_betweens_breakdowns(blender_run):
+    _, run = blender_run
+    for case in run["cases"]:
+        types = case["key_types"]
+        assert case["same_types_on_every_curve"]  # a key's type is the pose's, on every curve
+        assert types[0] == types[-1] == "KEYFRAME" and set(types) == {"KEYFRAME", "BREAKDOWN"}
+
+
+def test_the_f_curves_played_without_blender_are_what_blender_plays(blender_run):
+    _, run = blender_run
+    for case in run["cases"]:  # io.blender_scene.played_motion: what the Euler polish judges keys by
+        assert case["emulated_vs_blender"] < 1e-5  # of body height
+
+
 def test_an_error_budget_holds_in_what_blender_plays(blender_run):
     _, run = blender_run
     for case in run["cases"]:

@@ -148,7 +148,9 @@ def test_the_polish_on_the_played_worst_frame_never_raises_it():
     evaluator = keyposer.Evaluator(motion)
     keys = keyposer.extract(motion, count=20, objective="worst").keyframes
     before = float(evaluator.frame_errors(keys).max())
-    moved, plays = polish(evaluator, keys, "slerp", 3, pins=(int(keys[4]),), combine="max")
+    moved, plays = polish(
+        lambda k: evaluator.frame_errors(k, "slerp"), keys, 3, pins=(int(keys[4]),), combine="max"
+    )
     assert len(moved) == len(keys) and int(keys[4]) in moved and plays > 1
     assert float(evaluator.frame_errors(moved).max()) <= before
 

@@ -7,8 +7,13 @@ Between keys ``a < b`` (``h = b - a`` frames) with values ``y_a, y_b`` and tange
 the cubic Hermite curve of those values and tangents. The handles are ``FREE`` (Blender would
 recompute ``AUTO`` ones). The tangents are fitted by least squares to the dense channel itself
 (``keyposer.hermite.fit_curve_tangents``): quaternion components, Euler angles in the bone's order,
-locations, each as its F-curve holds it. Every key is a ``KEYFRAME`` (keyposer does not tell
-breakdowns from extremes).
+locations, each as its F-curve holds it.
+
+Key types (:func:`key_types`): a key is a ``KEYFRAME`` (an extreme) where the motion turns back at
+it, a ``BREAKDOWN`` where it only shapes the way between its neighbours. With ``p`` the error
+points at keys ``k_{i-1} < k_i < k_{i+1}``, ``a = p(k_i) - p(k_{i-1})`` and ``b = p(k_{i+1}) - p(k_i)``:
+key ``i`` is an extreme when, for some point that moves at least 2% of body height into or out of
+it, ``a . b < 0`` (the point reverses); the first and last keys are extremes.
 """
 
 from __future__ import annotations
@@ -35,6 +40,19 @@ def new_action(obj: bpy.types.Object, name: str):
     return action, lambda path, index, group: bag.fcurves.new(path, index=index, group_name=group or "")
 
 
+EXTREME_MOVE = 0.02  # of body height: a point that moves less is not a turn of the motion
+
+
+def key_types(points: np.ndarray, keys: np.ndarray, height: float) -> list[str]:
+    """``KEYFRAME`` or ``BREAKDOWN`` for each key (module docs); ``points`` ``(N, P, 3)``."""
+    at = points[keys]  # (K, P, 3)
+    into, out = at[1:-1] - at[:-2], at[2:] - at[1:-1]
+    moving = np.maximum(np.linalg.norm(into, axis=-1), np.linalg.norm(out, axis=-1)) >= EXTREME_MOVE * height
+    turns = (np.einsum("kpd,kpd->kp", into, out) < 0) & moving
+    inner = ["KEYFRAME" if t else "BREAKDOWN" for t in turns.any(axis=1)]
+    return ["KEYFRAME", *inner, "KEYFRAME"] if len(keys) > 1 else ["KEYFRAME"] * len(keys)
+
+
 def write_keys(obj: bpy.types.Object, take: Take, keys: np.ndarray, fps: float, name: str):
     """The reduced action (module docs), assigned to ``obj``; the curves the take did not read
     (properties that are not bone channels) are copied as they are."""
@@ -46,6 +64,7 @@ def write_keys(obj: bpy.types.Object, take: Take, keys: np.ndarray, fps: float, 
     action, add_curve = new_action(obj, name)
     frames = take.frames[keys].astype(np.float64)
     tangents = fit_curve_tangents(take.values, keys, fps) / fps  # per frame
+    types = key_types(take.motion.points(), keys, take.motion.height())
     gaps = np.diff(frames)
     before = np.concatenate([[gaps[0]], gaps]) / 3  # handle lengths in frames
     after = np.concatenate([gaps, [gaps[-1]]]) / 3
@@ -56,10 +75,10 @@ def write_keys(obj: bpy.types.Object, take: Take, keys: np.ndarray, fps: float, 
         points.foreach_set("co", np.column_stack([frames, y]).ravel())
         points.foreach_set("handle_left", np.column_stack([frames - before, y - m * before]).ravel())
         points.foreach_set("handle_right", np.column_stack([frames + after, y + m * after]).ravel())
-        for p in points:
+        for p, kind in zip(points, types, strict=True):
             p.interpolation = "BEZIER"
             p.handle_left_type = p.handle_right_type = "FREE"
-            p.type = "KEYFRAME"
+            p.type = kind
     for fc in kept:  # copied as they are
         points = add_curve(fc.data_path, fc.array_index, fc.group.name if fc.group else None).keyframe_points
         n = len(fc.keyframe_points)

@@ -11,7 +11,7 @@ reads as Blender plays them).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import bpy
 import numpy as np
@@ -108,16 +108,17 @@ def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
     )
     motion = take.motion
     pins = selected_frames(obj, take.frames) if settings.keep_selected else []
-    result = _choose(motion, settings, pins)
     # the dense action's poses: the rig as read plays them as Blender does (to 1e-6 of body height,
     # tests/test_blender_extension.py), so only the reduced action is played by Blender here
     original = motion.points()
+    choose = _for_curves(obj, take, settings, pins, original)
+    result = choose(None)
     dense.use_fake_user = True
     reduced, dist, played = _written(obj, take, result.keyframes, fps, dense, original)
     notes = take.notes + list(result.notes)
     if settings.max_error:  # the budget as Blender plays the keys, not only as keyposer plays them
         result, reduced, dist, played, note = _within_played_budget(
-            obj, take, settings, pins, fps, dense, original, result, (reduced, dist, played)
+            obj, take, settings, choose, fps, dense, original, result, (reduced, dist, played)
         )
         notes += [note] if note else []
     dist_mm = dist * motion.mm_per_unit  # (N, P) in mm
@@ -162,6 +163,45 @@ def _choose(motion, settings: Settings, pins: list[int], count: int | None = Non
         raise RigError(str(e)) from None
 
 
+# keys for an Euler rig's own curves: move sweeps (each about 6 playbacks of the take), exchanges
+# (each about 3), then a move sweep again: about 45 playbacks of the take in all
+EULER_SWEEPS, EULER_EXCHANGES, EULER_FINAL_SWEEPS = 3, 6, 1
+
+
+def _for_curves(obj, take, settings: Settings, pins: list[int], original: np.ndarray):
+    """``choose(count)``: keyposer's keys for the request (at ``count`` keys when given), chosen for
+    the curves Blender plays. On a rig with Euler bones those are Euler-angle curves, not keyposer's
+    quaternion hermite: the keys are then moved on that playback itself (``solvers.polish``: sweeps
+    of key moves that lower the played error, exchanges of a key from where it is needed least to
+    the worst segment, sweeps again; all judged on ``played_motion``, the rig's F-curves played
+    without Blender), pins held; with planted feet kept they are not moved (a move could undo a
+    key the feet needed)."""
+    from keyposer.io.blender_scene import played_motion
+    from keyposer.objectives import OBJECTIVES
+    from keyposer.solvers.polish import exchange, polish
+
+    euler = any(c.prop == "rotation_euler" for c in take.curves) and any(
+        len(pb.rotation_mode) == 3 for pb in obj.pose.bones
+    )
+    combine = OBJECTIVES[settings.objective].combine
+
+    def errors(keys: np.ndarray) -> np.ndarray:
+        return np.linalg.norm(played_motion(take, keys).points() - original, axis=-1).mean(axis=1)
+
+    def choose(count: int | None):
+        result = _choose(take.motion, settings, pins, count)
+        if euler and not settings.contacts:
+            keys, _ = polish(errors, result.keyframes, EULER_SWEEPS, tuple(pins), combine)
+            if combine == "sum":
+                keys, _ = exchange(errors, keys, EULER_EXCHANGES, tuple(pins))
+                keys, _ = polish(errors, keys, EULER_FINAL_SWEEPS, tuple(pins), combine)
+            note = "keys moved for the rig's Euler-angle curves, as Blender plays them"
+            result = replace(result, keyframes=keys, tangents=None, notes=(*result.notes, note))
+        return result
+
+    return choose
+
+
 def _written(obj, take, keys, fps: float, dense, original: np.ndarray):
     """The keys written as the new action ``<dense>.keys`` (assigned), and ``(N, P)`` the distance of
     what Blender plays from the dense poses at every frame and point (Blender units), and what it
@@ -182,7 +222,7 @@ def _over(limits, motion, dist: np.ndarray) -> list[str]:
     ]
 
 
-def _within_played_budget(obj, take, settings, pins, fps, dense, original, result, written):
+def _within_played_budget(obj, take, settings, choose, fps, dense, original, result, written):
     """The fewest keys (keyposer's choice at each count) whose Blender playback meets the budget's
     position limits (``mean:``, ``joint:``; ``angle:`` and ``slide:`` stay keyposer's own measure):
     keyposer's keys when it does, else 1.25x the keys until Blender's playback meets them, then
@@ -196,7 +236,7 @@ def _within_played_budget(obj, take, settings, pins, fps, dense, original, resul
     bpy.data.actions.remove(written[0])
 
     def meets(count: int):
-        attempt = _choose(motion, settings, pins, count)
+        attempt = choose(count)
         trial, trial_dist, _ = _written(obj, take, attempt.keyframes, fps, dense, original)
         bpy.data.actions.remove(trial)
         return attempt if not _over(limits, motion, trial_dist) else None

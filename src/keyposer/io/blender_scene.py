@@ -100,7 +100,35 @@ class Take:
     curves: list[Curve]
     values: np.ndarray  # (N, C) every curve at every frame, continuous
     bone_names: list[str]
+    layout: RigLayout
     notes: list[str] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class BoneChannels:
+    """Where one bone's channels sit among the curves, and its pose values where none is keyed."""
+
+    mode: str  # QUATERNION | AXIS_ANGLE | an Euler order such as XYZ
+    rotation: dict[int, int]  # component -> column, for the mode's property
+    rotation_rest: tuple[float, ...]
+    location: dict[int, int]
+    location_rest: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class RigLayout:
+    """What of the rig does not change from frame to frame, read from Blender once: the rest pose,
+    the object's place in the world and each bone's channels. :func:`motion_of` turns curve
+    values into a :class:`Motion` with NumPy alone."""
+
+    names: list[str]
+    parents: np.ndarray  # (J,)
+    heads: np.ndarray  # (J, 3) rest heads in the armature
+    tails: np.ndarray  # (J, 3) rest tails in the armature
+    rest_q: np.ndarray  # (J, 4) W_j, each bone's rest orientation in the armature
+    bones: list[BoneChannels]
+    world: tuple[np.ndarray, float, np.ndarray]  # world_transform: R, s, t
+    world_q: np.ndarray  # (4,) R as a quaternion
 
 
 def frame_span(scene: Any, action: Any, which: str) -> np.ndarray:
@@ -153,8 +181,27 @@ def read_take(obj: Any, frames: np.ndarray, fps: float, mm_per_unit: float = 100
     if constrained:
         notes.append(f"bones with constraints (read without them): {', '.join(constrained[:5])}")
     _make_continuous(obj, curves, values)
-    motion = _motion(obj, bones, index, curves, values, fps, mm_per_unit)
-    return Take(motion, frames, curves, values, names, notes)
+    for b in bones:
+        scale = _columns(curves, b.name, "scale")
+        if scale and np.abs(_channel(values, scale, 3, list(obj.pose.bones[b.name].scale)) - 1).max() > 1e-6:
+            raise RigError(f"bone {b.name} has animated scale; keyposer reads rotations and locations")
+    layout = rig_layout(obj, curves)
+    motion = motion_of(layout, values, fps, mm_per_unit, f"{obj.name} ({obj.animation_data.action.name})")
+    return Take(motion, frames, curves, values, names, layout, notes)
+
+
+def played_motion(take: Take, keyframes: np.ndarray) -> Motion:
+    """The motion Blender plays from keys written as the extension writes them (every F-curve the
+    cubic Hermite curve of its channel through the keys, with least-squares tangents: Bezier
+    handles at thirds are that curve), computed here without Blender: the channels played by
+    ``keyposer.hermite.play_curves`` and read as the rig's (Euler angles as Euler angles, so this is
+    what an Euler rig plays, not keyposer's quaternion hermite)."""
+    from ..hermite import fit_curve_tangents, play_curves
+
+    fps = take.motion.fps
+    keys = np.asarray(keyframes, dtype=np.intp)
+    values = play_curves(take.values, keys, fit_curve_tangents(take.values, keys, fps), fps)
+    return motion_of(take.layout, values, fps, take.motion.mm_per_unit, take.motion.source)
 
 
 def _values(fc: Any, frames: np.ndarray) -> np.ndarray:
@@ -217,27 +264,31 @@ def _channel(values: np.ndarray, cols: dict[int, int], size: int, rest: list[flo
     return out
 
 
-def basis_quaternions(pb: Any, curves: list[Curve], values: np.ndarray) -> np.ndarray:
-    """``(N, 4)`` the bone's basis rotation per frame, from its rotation mode's curves, in keyposer's
-    layout (scalar last: ``x, y, z, w``; Blender's is ``w, x, y, z``)."""
-    mode = pb.rotation_mode
-    if mode == "QUATERNION":
-        q = _channel(
-            values, _columns(curves, pb.name, "rotation_quaternion"), 4, list(pb.rotation_quaternion)
-        )
-        return q[:, [1, 2, 3, 0]] / np.linalg.norm(q, axis=1, keepdims=True)
-    if mode == "AXIS_ANGLE":
-        aa = _channel(
-            values, _columns(curves, pb.name, "rotation_axis_angle"), 4, list(pb.rotation_axis_angle)
-        )
-        axis = aa[:, 1:] / np.maximum(np.linalg.norm(aa[:, 1:], axis=1, keepdims=True), 1e-300)
-        half = aa[:, :1] / 2
-        return np.concatenate([np.sin(half) * axis, np.cos(half)], axis=1)
-    e = _channel(values, _columns(curves, pb.name, "rotation_euler"), 3, list(pb.rotation_euler))
-    # Blender's 'XYZ' turns about X first: R = Rz Ry Rx, keyposer's intrinsic order "ZYX"
-    order = mode[::-1]
-    angles = np.degrees(e[:, ["XYZ".index(a) for a in order]])
-    return euler_to_quat(angles, order)
+def basis_quaternions(layout: RigLayout, values: np.ndarray) -> np.ndarray:
+    """``(N, J, 4)`` every bone's basis rotation per frame, from its rotation mode's curves, in
+    keyposer's layout (scalar last: ``x, y, z, w``; Blender's is ``w, x, y, z``); the Euler bones
+    of one order converted together."""
+    n = len(values)
+    out = np.empty((n, len(layout.bones), 4))
+    euler: dict[str, list[tuple[int, np.ndarray]]] = {}
+    for i, bone in enumerate(layout.bones):
+        size = 3 if len(bone.mode) == 3 else 4
+        channel = _channel(values, bone.rotation, size, list(bone.rotation_rest))
+        if bone.mode == "QUATERNION":
+            out[:, i] = channel[:, [1, 2, 3, 0]] / np.linalg.norm(channel, axis=1, keepdims=True)
+        elif bone.mode == "AXIS_ANGLE":
+            axis = channel[:, 1:] / np.maximum(np.linalg.norm(channel[:, 1:], axis=1, keepdims=True), 1e-300)
+            half = channel[:, :1] / 2
+            out[:, i] = np.concatenate([np.sin(half) * axis, np.cos(half)], axis=1)
+        else:
+            euler.setdefault(bone.mode, []).append((i, channel))
+    for mode, items in euler.items():
+        # Blender's 'XYZ' turns about X first: R = Rz Ry Rx, keyposer's intrinsic order "ZYX"
+        order = mode[::-1]
+        angles = np.degrees(np.stack([e for _, e in items], axis=1)[..., ["XYZ".index(a) for a in order]])
+        quats = euler_to_quat(angles.reshape(-1, 3), order).reshape(n, len(items), 4)
+        out[:, [i for i, _ in items]] = quats
+    return out
 
 
 def world_transform(obj: Any) -> tuple[np.ndarray, float, np.ndarray]:
@@ -251,51 +302,72 @@ def world_transform(obj: Any) -> tuple[np.ndarray, float, np.ndarray]:
     return r, float(s[0]), Z_UP_TO_Y_UP @ np.array(loc)
 
 
-def _motion(obj, bones, index, curves, values, fps, mm_per_unit) -> Motion:
+def rig_layout(obj: Any, curves: list[Curve]) -> RigLayout:
+    """The rig's :class:`RigLayout` (read from Blender: the armature's bones and the object)."""
     from mathutils import Matrix
 
-    n, j = len(values), len(bones)
+    bones = list(obj.data.bones)  # parents come before their children
+    index = {b.name: i for i, b in enumerate(bones)}
     parents = np.array([index[b.parent.name] if b.parent else -1 for b in bones])
-    rest_q = np.zeros((j, 4))  # W_j: each bone's rest orientation in the armature
-    heads = np.array([b.head_local for b in bones], dtype=np.float64).reshape(j, 3)
-    for i, b in enumerate(bones):
-        w, x, y, z = b.matrix_local.to_quaternion().normalized()
-        rest_q[i] = (x, y, z, w)
-    offsets = heads - np.where(parents[:, None] >= 0, heads[np.maximum(parents, 0)], 0.0)
-    rotations = np.empty((n, j, 4))
-    translations = np.broadcast_to(offsets, (n, j, 3)).copy()
-    moved = False
-    for i, b in enumerate(bones):
-        pb = obj.pose.bones[b.name]
-        if _columns(curves, b.name, "scale"):
-            scale = _channel(values, _columns(curves, b.name, "scale"), 3, list(pb.scale))
-            if np.abs(scale - 1).max() > 1e-6:
-                raise RigError(f"bone {b.name} has animated scale; keyposer reads rotations and locations")
-        w_i = np.broadcast_to(rest_q[i], (n, 4))
-        rotations[:, i] = quat_mul(quat_mul(w_i, basis_quaternions(pb, curves, values)), quat_conj(w_i))
-        loc_cols = _columns(curves, b.name, "location")
-        if loc_cols:
-            loc = _channel(values, loc_cols, 3, list(pb.location))
-            translations[:, i] = offsets[i] + rotate_components(rest_q[i][:, None], loc.T).T
-            moved = moved or i > 0
-    # the object in the world, Y up (A = its rotation then Z up to Y up, s its scale): every joint
-    # frame turned by A (q -> A q A^-1, vectors -> s A v), the root placed at A s p + t
-    r, s, t = world_transform(obj)
-    w, x, y, z = Matrix(r.tolist()).to_quaternion()
-    a = np.broadcast_to([x, y, z, w], (n, j, 4))
     if int((parents < 0).sum()) > 1:
         raise RigError(
             f"armature {obj.name} has {int((parents < 0).sum())} root bones; keyposer reads one skeleton"
         )
-    rotations = quat_mul(quat_mul(a, rotations), quat_conj(a))
+    rest_q = np.zeros((len(bones), 4))
+    channels = []
+    for i, b in enumerate(bones):
+        w, x, y, z = b.matrix_local.to_quaternion().normalized()
+        rest_q[i] = (x, y, z, w)
+        pb = obj.pose.bones[b.name]
+        mode = pb.rotation_mode
+        prop = {"QUATERNION": "rotation_quaternion", "AXIS_ANGLE": "rotation_axis_angle"}.get(
+            mode, "rotation_euler"
+        )
+        rotation = _columns(curves, b.name, prop)
+        location = _columns(curves, b.name, "location")
+        channels.append(BoneChannels(mode, rotation, tuple(getattr(pb, prop)), location, tuple(pb.location)))
+    r, s, t = world_transform(obj)
+    w, x, y, z = Matrix(r.tolist()).to_quaternion()
+    return RigLayout(
+        names=[b.name for b in bones],
+        parents=parents,
+        heads=np.array([b.head_local for b in bones], dtype=np.float64).reshape(-1, 3),
+        tails=np.array([b.tail_local for b in bones], dtype=np.float64).reshape(-1, 3),
+        rest_q=rest_q,
+        bones=channels,
+        world=(r, s, t),
+        world_q=np.array([x, y, z, w]),
+    )
+
+
+def motion_of(
+    layout: RigLayout, values: np.ndarray, fps: float, mm_per_unit: float | None, source: str | None
+) -> Motion:
+    """The :class:`Motion` the rig plays from its curves' ``values`` ``(N, C)`` (module docs)."""
+    n, j = len(values), len(layout.names)
+    parents, heads, rest_q = layout.parents, layout.heads, layout.rest_q
+    offsets = heads - np.where(parents[:, None] >= 0, heads[np.maximum(parents, 0)], 0.0)
+    translations = np.broadcast_to(offsets, (n, j, 3)).copy()
+    moved = False
+    for i, bone in enumerate(layout.bones):
+        if bone.location:
+            loc = _channel(values, bone.location, 3, list(bone.location_rest))
+            translations[:, i] = offsets[i] + rotate_components(rest_q[i][:, None], loc.T).T
+            moved = moved or i > 0
+    # the object in the world, Y up (A = its rotation then Z up to Y up, s its scale): every joint
+    # frame turned by A (q -> A q A^-1, vectors -> s A v), the root placed at A s p + t; with the
+    # rest orientations, each joint's rotation is (A W_j) basis_j (A W_j)^-1
+    r, s, t = layout.world
+    turn = np.broadcast_to(quat_mul(np.broadcast_to(layout.world_q, (j, 4)), rest_q), (n, j, 4))
+    rotations = quat_mul(quat_mul(turn, basis_quaternions(layout, values)), quat_conj(turn))
     translations = s * translations @ r.T
     offsets = s * offsets @ r.T
     translations[:, 0] += t
     offsets[0] += t
-    leaves = [i for i in range(j) if not bones[i].children]
-    tips = s * (np.array([b.tail_local for b in bones], dtype=np.float64).reshape(j, 3) - heads)[leaves] @ r.T
+    leaves = [i for i in range(j) if i not in set(parents.tolist())]
+    tips = s * (layout.tails - heads)[leaves] @ r.T
     return Motion(
-        joint_names=[b.name for b in bones],
+        joint_names=list(layout.names),
         parents=parents,
         offsets=offsets,
         rotations=rotations,
@@ -306,7 +378,7 @@ def _motion(obj, bones, index, curves, values, fps, mm_per_unit) -> Motion:
         translations=translations if moved else None,
         unit="m",
         mm_per_unit=mm_per_unit,
-        source=f"{obj.name} ({obj.animation_data.action.name})",
+        source=source,
         format="blender",
     )
 
@@ -501,15 +573,20 @@ def _first_line(text: str) -> str:
 
 
 __all__ = [
+    "BoneChannels",
     "Curve",
     "RigError",
+    "RigLayout",
     "Take",
     "action_fcurves",
     "armature_points",
     "assign_action",
     "basis_quaternions",
     "frame_span",
+    "motion_of",
+    "played_motion",
     "read_blender_file",
     "read_take",
+    "rig_layout",
     "world_transform",
 ]

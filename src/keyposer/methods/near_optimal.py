@@ -202,7 +202,8 @@ def _select(
         # the error points are the selection points unless weights scale those
         evaluator = Evaluator(motion, points=pts if motion.point_weights is None else None)
         combine = OBJECTIVES[objective_name].combine
-        keys, diag.polish_playbacks = polish(evaluator, keys, interpolation, options.polish, pins, combine)
+        played = lambda k: evaluator.frame_errors(k, interpolation)  # noqa: E731
+        keys, diag.polish_playbacks = polish(played, keys, options.polish, pins, combine)
     diag.keys_per_second = len(keys) / motion.duration if motion.duration > 0 else None
     return Selection(keys, diag)
 

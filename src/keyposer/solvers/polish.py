@@ -20,8 +20,8 @@ most, independently of the others, and the total falls with every half-sweep.
 The step ``s`` starts at an eighth of the average gap between keys and halves
 whenever a sweep moves no key, down to single frames. A sweep costs about 6
 playbacks of the whole motion (two trials and one to confirm per half-sweep).
-Under hermite the fitted tangents couple neighbouring windows a little, so the
-total is measured after each half-sweep and a half-sweep that raised it is
+Under hermite (and any player with fitted tangents: the Blender extension's F-curves) the
+fitted tangents couple neighbouring windows a little, so the total is measured after each half-sweep and a half-sweep that raised it is
 undone: the result is never worse than its start under either model.
 
 For an objective combined by max (``--objective worst``), ``E_i(d)`` is the window's worst
@@ -32,11 +32,12 @@ own window, which is what lets the next sweep move the keys of the worst window 
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
-from ..metrics import Evaluator
-
 STEP = 1 / 8  # the first moves, in average gaps between keys; halved until single frames
+TRIES = 4  # removals tried for one exchange before the search ends
 
 
 def _window_sums(errors: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -55,6 +56,14 @@ def _window_worst(errors: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndar
         starts = np.stack([lo[inside] + 1, hi[inside]], axis=1).ravel()
         out[inside] = np.maximum.reduceat(np.append(e, 0.0), starts)[::2]
     return out
+
+
+def _half_sweep(keys: np.ndarray, movable: np.ndarray, parity: int) -> tuple[np.ndarray, ...]:
+    """The movable interior keys of one parity (1: odd, 2: even; their windows are disjoint):
+    their indices and their windows ``(k_{i-1}, k_{i+1})``."""
+    idx = np.arange(parity, len(keys) - 1, 2)
+    idx = idx[movable[idx]]
+    return idx, keys[idx - 1], keys[idx + 1]
 
 
 def _scores(
@@ -80,30 +89,29 @@ def _kept(new: float, old: float, combine: str) -> bool:
 
 
 def polish(
-    evaluator: Evaluator,
+    frame_errors: Callable[[np.ndarray], np.ndarray],
     keyframes: np.ndarray,
-    interpolation: str,
     sweeps: int,
     pins: tuple[int, ...] = (),
     combine: str = "sum",
 ) -> tuple[np.ndarray, int]:
-    """``keyframes`` after up to ``sweeps`` sweeps (module docs); (keys, playbacks run). ``combine``:
-    ``max`` lowers the worst played frame instead of the sum (each window's worst, its sum
-    breaking ties)."""
+    """``keyframes`` after up to ``sweeps`` sweeps (module docs); (keys, playbacks run).
+    ``frame_errors(keys)`` plays the motion from ``keys`` and gives ``(N,)`` each frame's error
+    (``Evaluator.frame_errors`` under an interpolation, or another player's: the Blender
+    extension's F-curves). ``combine``: ``max`` lowers the worst played frame instead of the sum
+    (each window's worst, its sum breaking ties)."""
     keys = np.array(keyframes, dtype=np.intp)
-    base = evaluator.frame_errors(keys, interpolation)
+    base = frame_errors(keys)
     total, plays = _total(base, combine), 1
     movable = ~np.isin(keys, np.asarray(pins, dtype=np.intp))
     gap = (keys[-1] - keys[0]) / max(len(keys) - 1, 1)
     step = max(1, int(gap * STEP))
     for _ in range(sweeps):
         moved = False
-        for parity in (1, 2):
-            idx = np.arange(parity, len(keys) - 1, 2)
-            idx = idx[movable[idx]]
+        for parity in (1, 2):  # the second half-sweep starts from the keys the first left
+            idx, lo, hi = _half_sweep(keys, movable, parity)
             if not len(idx):
                 continue
-            lo, hi = keys[idx - 1], keys[idx + 1]
             best, best_tie = _scores(base, lo, hi, combine)
             shift = np.zeros(len(idx), dtype=np.intp)
             for d in (-step, step):
@@ -113,7 +121,7 @@ def polish(
                     continue
                 trial = keys.copy()
                 trial[idx[ok]] = new[ok]
-                local, local_tie = _scores(evaluator.frame_errors(trial, interpolation), lo, hi, combine)
+                local, local_tie = _scores(frame_errors(trial), lo, hi, combine)
                 plays += 1
                 better = ok & ((local < best) | ((local == best) & (local_tie < best_tie)))
                 best, best_tie = np.where(better, local, best), np.where(better, local_tie, best_tie)
@@ -122,12 +130,69 @@ def polish(
                 continue
             trial = keys.copy()
             trial[idx] += shift
-            errors = evaluator.frame_errors(trial, interpolation)
+            errors = frame_errors(trial)
             plays += 1
-            if _kept(_total(errors, combine), total, combine):  # always under slerp; checked for hermite
+            if _kept(_total(errors, combine), total, combine):  # always under slerp; checked for others
                 keys, base, total, moved = trial, errors, _total(errors, combine), True
         if not moved:
             if step == 1:
                 break
             step //= 2  # finer moves once the coarse ones stop paying
+    return keys, plays
+
+
+def exchange(
+    frame_errors: Callable[[np.ndarray], np.ndarray],
+    keyframes: np.ndarray,
+    rounds: int,
+    pins: tuple[int, ...] = (),
+) -> tuple[np.ndarray, int]:
+    """``keyframes`` after up to ``rounds`` exchanges of a key from where the played error needs it
+    least to where it is largest, the count unchanged; (keys, playbacks run). Moves alone
+    (:func:`polish`) keep each key between its neighbours; an exchange lets keys gather where a
+    player is worst (an Euler rig's curves near gimbal lock).
+
+    With ``e_u`` the played error of frame ``u`` and ``W_i = (k_{i-1}, k_{i+1})``, the cost of
+    removing interior key ``i`` is ``r_i = sum_{u in W_i} (e'_u - e_u)``, ``e'`` played without it:
+    the interior keys of one parity have disjoint windows, so two playbacks give every ``r_i``
+    (exactly under slerp; an estimate where fitted tangents couple neighbours). The key added goes
+    to the worst frame of the segment ``(k_j, k_{j+1})`` with the largest ``sum e_u``, the key
+    removed is the cheapest one not bounding that segment (pins are never removed), and the
+    exchange is kept only when the played sum falls (else the next cheapest, up to ``TRIES``); an
+    exchange that no removal makes pay ends the search.
+    """
+    keys = np.array(keyframes, dtype=np.intp)
+    base = frame_errors(keys)
+    total, plays = _total(base, "sum"), 1
+    for _ in range(rounds):
+        movable = ~np.isin(keys, np.asarray(pins, dtype=np.intp))
+        cost = np.full(len(keys), np.inf)
+        for parity in (1, 2):
+            idx, lo, hi = _half_sweep(keys, movable, parity)
+            if not len(idx):
+                continue
+            after = frame_errors(np.delete(keys, idx))
+            plays += 1
+            cost[idx] = _window_sums(after, lo, hi) - _window_sums(base, lo, hi)
+        lo, hi = keys[:-1], keys[1:]
+        sums = np.where(hi - lo > 1, _window_sums(base, lo, hi), -np.inf)
+        seg = int(np.argmax(sums))
+        if not np.isfinite(sums[seg]):
+            break
+        inside = np.nan_to_num(base[lo[seg] + 1 : hi[seg]])
+        added = lo[seg] + 1 + int(np.argmax(inside))
+        cost[[seg, seg + 1]] = np.inf  # the keys bounding the segment stay
+        for removed in np.argsort(cost)[:TRIES]:  # the estimate can mislead: the next cheapest too
+            if not np.isfinite(cost[removed]):
+                break
+            trial = np.sort(np.append(np.delete(keys, removed), added))
+            errors = frame_errors(trial)
+            plays += 1
+            if _total(errors, "sum") < total:
+                keys, base, total = trial, errors, _total(errors, "sum")
+                break
+        else:
+            break
+        if keys is not trial:
+            break
     return keys, plays
