@@ -16,7 +16,7 @@ import bpy
 import numpy as np
 
 import keyposer
-from keyposer.io import blender_scene, save_bvh
+from keyposer.io import blender_files, blender_scene, save_bvh
 
 
 def export(source: Path, out: Path) -> dict[str, str]:
@@ -44,7 +44,7 @@ def read(path: str) -> tuple[keyposer.Motion, float]:
     """keyposer's reading of ``path`` and how far it is from what Blender plays (of body height)."""
     motion = keyposer.load(path)
     obj = next(o for o in bpy.context.scene.objects if o.type == "ARMATURE")
-    played = blender_scene.armature_points(obj, blender_scene._sampled_frames(obj))
+    played = blender_scene.armature_points(obj, blender_files.sampled_frames(obj))
     return motion, float(np.abs(played - motion.points()).max() / motion.height())
 
 

@@ -15,7 +15,7 @@ from .asfamc import find_asf, read_asf, read_asfamc
 from .bvh import read_bvh, write_bvh
 from .plausible import check_fps, check_motion, with_guessed_unit
 
-BLENDER_SUFFIXES = (".fbx", ".glb", ".gltf")  # read through Blender's importers (blender_scene.py)
+BLENDER_SUFFIXES = (".fbx", ".glb", ".gltf")  # read through Blender's importers (blender_files.py)
 
 MOTION_SUFFIXES = (".bvh", ".amc", ".c3d", *BLENDER_SUFFIXES)
 
@@ -32,7 +32,7 @@ def load(
         path: a ``.bvh`` file, an ``.amc`` file (its ASF skeleton is found
             beside it unless ``asf`` is given), a ``.c3d`` marker file, or an ``.fbx``,
             ``.glb`` or ``.gltf`` file's animated armature, read through Blender's own
-            importers (``keyposer[blender]``: ``io/blender_scene.py``).
+            importers (``keyposer[blender]``: ``io/blender_files.py``).
         asf: the ASF skeleton for an AMC file.
         fps: frame rate; overrides the BVH ``Frame Time`` and an FBX or glTF file's own, and
             sets the AMC rate (AMC files carry none; the default is CMU's 120 Hz).
@@ -70,7 +70,7 @@ def load(
 
         return check_motion(read_c3d(path, fps=fps))
     if suffix in BLENDER_SUFFIXES:
-        from .blender_scene import read_blender_file
+        from .blender_files import read_blender_file
 
         return check_motion(read_blender_file(path, fps=fps))
     if suffix == ".asf":
