@@ -56,7 +56,7 @@ def run_case(case: dict, ext: str) -> dict:
     ours = take.motion.points()
     reference = keyposer.load(case["bvh"])
     ref = reference.fk()
-    joints = [take.bone_names.index(name) for name in reference.joint_names]
+    joints = [take.layout.names.index(name) for name in reference.joint_names]
     n = min(len(ref), len(ours))  # both Y up: keyposer reads Blender's world (Z up) as BVH's axes
     out["fk_vs_bvh"] = float(np.abs(ref[:n] - ours[:n, joints]).max() / reference.height())
     out["height_vs_bvh"] = abs(take.motion.height() / reference.height() - 1)

@@ -16,14 +16,7 @@ from dataclasses import dataclass, field, replace
 import bpy
 import numpy as np
 
-from keyposer.io.blender_scene import (
-    RigError,
-    action_fcurves,
-    armature_points,
-    assign_action,
-    frame_span,
-    read_take,
-)
+from keyposer.io.blender_scene import RigError, action_fcurves, armature_points, frame_span, read_take
 
 from .keys import DENSE_PROPERTY, write_keys
 
@@ -111,19 +104,17 @@ def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
     # the dense action's poses: the rig as read plays them as Blender does (to 1e-6 of body height,
     # tests/test_blender_extension.py), so only the reduced action is played by Blender here
     original = motion.points()
-    choose = _for_curves(obj, take, settings, pins, original)
+    choose = _for_curves(take, settings, pins, original)
     result = choose(None)
-    dense.use_fake_user = True
-    reduced, dist, played = _written(obj, take, result.keyframes, fps, dense, original)
     notes = take.notes + list(result.notes)
     if settings.max_error:  # the budget as Blender plays the keys, not only as keyposer plays them
-        result, reduced, dist, played, note = _within_played_budget(
-            obj, take, settings, choose, fps, dense, original, result, (reduced, dist, played)
-        )
+        result, note = _within_played_budget(take, settings, choose, original, result)
         notes += [note] if note else []
-    dist_mm = dist * motion.mm_per_unit  # (N, P) in mm
+    dense.use_fake_user = True
+    reduced = write_keys(obj, take, result.keyframes, fps, f"{dense.name}.keys")
+    played = armature_points(obj, take.frames)
+    dist_mm = np.linalg.norm(played - original, axis=-1) * motion.mm_per_unit  # (N, P) in mm
     worst = np.unravel_index(int(np.argmax(dist_mm)), dist_mm.shape)
-    names = take.bone_names
     slide, absent = keyposer.Evaluator(motion, points=original).foot_slide(
         played
     )  # planted feet, as Blender plays them
@@ -134,7 +125,8 @@ def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
         absent = "the original's planted feet do not move at all"
     outcome = Outcome(
         dense.name, reduced.name, len(result.keyframes), len(take.frames),
-        float(dist_mm.mean(axis=1).mean()), float(dist_mm.max()), names[worst[1]], ratio, absent, notes,
+        float(dist_mm.mean(axis=1).mean()), float(dist_mm.max()), take.layout.names[worst[1]], ratio, absent,
+        notes,
     )  # fmt: skip
     LAST[:] = [outcome]
     return outcome
@@ -168,25 +160,30 @@ def _choose(motion, settings: Settings, pins: list[int], count: int | None = Non
 EULER_SWEEPS, EULER_EXCHANGES, EULER_FINAL_SWEEPS = 3, 6, 1
 
 
-def _for_curves(obj, take, settings: Settings, pins: list[int], original: np.ndarray):
+def _played_distances(take, keys: np.ndarray, original: np.ndarray) -> np.ndarray:
+    """``(N, P)`` how far what Blender plays from ``keys`` (written by ``keys.py``) is from the dense
+    poses, in Blender units: the rig's F-curves played without Blender (``played_motion``, equal to
+    Blender's own evaluation to 1e-5 of body height: tests/test_blender_extension.py)."""
+    from keyposer.io.blender_scene import played_motion
+
+    return np.linalg.norm(played_motion(take, keys).points() - original, axis=-1)
+
+
+def _for_curves(take, settings: Settings, pins: list[int], original: np.ndarray):
     """``choose(count)``: keyposer's keys for the request (at ``count`` keys when given), chosen for
     the curves Blender plays. On a rig with Euler bones those are Euler-angle curves, not keyposer's
     quaternion hermite: the keys are then moved on that playback itself (``solvers.polish``: sweeps
     of key moves that lower the played error, exchanges of a key from where it is needed least to
-    the worst segment, sweeps again; all judged on ``played_motion``, the rig's F-curves played
-    without Blender), pins held; with planted feet kept they are not moved (a move could undo a
-    key the feet needed)."""
-    from keyposer.io.blender_scene import played_motion
+    the worst segment, sweeps again; all judged on :func:`_played_distances`), pins held; with
+    planted feet kept they are not moved (a move could undo a key the feet needed)."""
     from keyposer.objectives import OBJECTIVES
     from keyposer.solvers.polish import exchange, polish
 
-    euler = any(c.prop == "rotation_euler" for c in take.curves) and any(
-        len(pb.rotation_mode) == 3 for pb in obj.pose.bones
-    )
+    euler = any(len(bone.mode) == 3 and bone.rotation for bone in take.layout.bones)
     combine = OBJECTIVES[settings.objective].combine
 
     def errors(keys: np.ndarray) -> np.ndarray:
-        return np.linalg.norm(played_motion(take, keys).points() - original, axis=-1).mean(axis=1)
+        return _played_distances(take, keys, original).mean(axis=1)
 
     def choose(count: int | None):
         result = _choose(take.motion, settings, pins, count)
@@ -202,62 +199,41 @@ def _for_curves(obj, take, settings: Settings, pins: list[int], original: np.nda
     return choose
 
 
-def _written(obj, take, keys, fps: float, dense, original: np.ndarray):
-    """The keys written as the new action ``<dense>.keys`` (assigned), and ``(N, P)`` the distance of
-    what Blender plays from the dense poses at every frame and point (Blender units), and what it
-    plays."""
-    assign_action(obj, dense)  # write_keys reads the curves it does not key from the dense action
-    reduced = write_keys(obj, take, keys, fps, f"{dense.name}.keys")
-    played = armature_points(obj, take.frames)
-    return reduced, np.linalg.norm(played - original, axis=-1), played
-
-
-def _over(limits, motion, dist: np.ndarray) -> list[str]:
-    """The position limits (``mean``, ``joint``) that what Blender plays exceeds."""
-    figures = {"mean": float(dist.mean(axis=1).mean()), "joint": float(dist.max())}
-    return [
-        str(lim)
-        for lim in limits
-        if lim.kind in figures and figures[lim.kind] > lim.in_measured_units(motion)
-    ]
-
-
-def _within_played_budget(obj, take, settings, choose, fps, dense, original, result, written):
+def _within_played_budget(take, settings: Settings, choose, original: np.ndarray, result):
     """The fewest keys (keyposer's choice at each count) whose Blender playback meets the budget's
-    position limits (``mean:``, ``joint:``; ``angle:`` and ``slide:`` stay keyposer's own measure):
-    keyposer's keys when it does, else 1.25x the keys until Blender's playback meets them, then
-    the count bisected to within 2% of the fewest that do. Each trial is written and played."""
+    position limits (``mean:``, ``joint:``; ``angle:`` and ``slide:`` stay keyposer's own measure),
+    and a note when that is more than keyposer's own playback needed: keyposer's keys when they
+    meet them, else 1.25x the keys until they do, then the count bisected to within 2% of the
+    fewest that do. Each trial is judged on :func:`_played_distances`."""
     from keyposer.request import Budget
 
-    limits = Budget.parse(settings.max_error).limits
+    limits = [lim for lim in Budget.parse(settings.max_error).limits if lim.kind in ("mean", "joint")]
     motion, n = take.motion, len(take.frames)
-    if not _over(limits, motion, written[1]):
-        return result, *written, None
-    bpy.data.actions.remove(written[0])
 
-    def meets(count: int):
-        attempt = choose(count)
-        trial, trial_dist, _ = _written(obj, take, attempt.keyframes, fps, dense, original)
-        bpy.data.actions.remove(trial)
-        return attempt if not _over(limits, motion, trial_dist) else None
+    def meets(selection) -> bool:
+        dist = _played_distances(take, selection.keyframes, original)
+        figures = {"mean": float(dist.mean(axis=1).mean()), "joint": float(dist.max())}
+        return all(figures[lim.kind] <= lim.in_measured_units(motion) for lim in limits)
 
+    if meets(result):
+        return result, None
     first = low = high = len(result.keyframes)  # keyposer's count: over the budget in Blender
     chosen = None
     while chosen is None and high < n:
         low, high = high, min(n, int(np.ceil(high * 1.25)) + 1)
-        chosen = meets(high)
+        attempt = choose(high)
+        chosen = attempt if meets(attempt) else None
     if chosen is None:
         raise RigError(f"no key count meets {settings.max_error} as Blender plays the keys")
     while high - low > max(1, high // 50):
         mid = (low + high) // 2
-        attempt = meets(mid)
-        low, high, chosen = (low, mid, attempt) if attempt is not None else (mid, high, chosen)
-    written = _written(obj, take, chosen.keyframes, fps, dense, original)
+        attempt = choose(mid)
+        low, high, chosen = (low, mid, attempt) if meets(attempt) else (mid, high, chosen)
     note = (
         f"{settings.max_error} as Blender plays the keys: {len(chosen.keyframes)} keys "
         f"(keyposer's own playback met it with {first})"
     )
-    return chosen, *written, note
+    return chosen, note
 
 
 __all__ = ["LAST", "Outcome", "Settings", "reduce_action", "selected_frames"]

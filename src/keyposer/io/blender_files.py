@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import MotionFileError
 from ..motion import Motion
-from .blender_scene import RigError, action_fcurves, read_take
+from .blender_scene import RigError, action_fcurves, assign_action, read_take
 
 
 def read_blender_file(path: Path, fps: float | None = None) -> Motion:
@@ -47,7 +47,7 @@ def read_blender_file(path: Path, fps: float | None = None) -> Motion:
     if "FINISHED" not in done:
         raise MotionFileError(path, f"Blender's importer: {_log_error(log) or 'the file was not read'}")
     obj, action, others = _animated_armature(bpy, path)
-    obj.animation_data.action = action
+    assign_action(obj, action)
     frames = sampled_frames(obj)
     rate = scene.render.fps / scene.render.fps_base
     rate = float(round(rate)) if abs(rate - round(rate)) < 1e-4 * rate else rate  # FBX's time base
@@ -121,7 +121,7 @@ def sampled_frames(obj: Any) -> np.ndarray:
 
 def _gltf_rate(path: Path, fps: float | None) -> tuple[int, float]:
     """The scene rate (``fps``, ``fps_base``) to import a glTF file at: ``fps``, else the rate of the
-    first animation's first sampler (its samples over its time span), else 24."""
+    animation input with the most samples (its samples over its time span), else 24."""
     import pygltflib
 
     rate = fps
@@ -130,12 +130,16 @@ def _gltf_rate(path: Path, fps: float | None) -> tuple[int, float]:
             doc = pygltflib.GLTF2().load(str(path))
         except Exception as e:  # pygltflib raises what its parser meets (JSON, struct, KeyError...)
             raise MotionFileError(path, f"not a glTF file keyposer can read: {_first_line(str(e))}") from None
-        inputs = [s.input for a in (doc.animations if doc else []) for s in a.samplers]
-        for accessor in (doc.accessors[i] for i in inputs if i is not None and i < len(doc.accessors)):
-            span = float(accessor.max[0]) - float(accessor.min[0]) if accessor.max and accessor.min else 0.0
-            if accessor.count > 2 and span > 0:
-                rate = (accessor.count - 1) / span
-                break
+        inputs = {s.input for a in (doc.animations if doc else []) for s in a.samplers}
+        timed = [
+            doc.accessors[i]
+            for i in inputs
+            if i is not None and i < len(doc.accessors) and doc.accessors[i].max
+        ]
+        spans = [(a.count, float(a.max[0]) - float(a.min[0])) for a in timed if a.min]
+        count, span = max(spans, default=(0, 0.0))
+        if count > 2 and span > 0:
+            rate = (count - 1) / span
     rate = rate or 24.0
     whole = max(1, round(rate))
     return whole, whole / rate
@@ -166,7 +170,7 @@ def _log_error(log: Any) -> str | None:
     log.seek(0)
     lines = [line.strip() for line in log.read().splitlines() if line.strip()]
     errors = [line for line in lines if line.lower().startswith("error")]
-    return _first_line(errors[-1]) if errors else None
+    return errors[-1] if errors else None
 
 
 def _exception_line(text: str) -> str:

@@ -92,8 +92,7 @@ class Take:
     frames: np.ndarray  # (N,) the scene frames read
     curves: list[Curve]
     values: np.ndarray  # (N, C) every curve at every frame, continuous
-    bone_names: list[str]
-    layout: RigLayout
+    layout: RigLayout  # the rest pose, the world and each bone's channels (layout.names: the bones)
     notes: list[str] = field(default_factory=list)
 
 
@@ -148,8 +147,7 @@ def read_take(obj: Any, frames: np.ndarray, fps: float, mm_per_unit: float = 100
     if len(frames) < 3:
         raise RigError(f"frames {frames[0]:g} to {frames[-1]:g}: at least three frames are needed")
     bones = list(obj.data.bones)  # parents come before their children
-    names = [b.name for b in bones]
-    index = {name: i for i, name in enumerate(names)}
+    index = {b.name: i for i, b in enumerate(bones)}
     curves, columns, notes = [], [], []
     skipped: set[str] = set()
     for fc in action_fcurves(obj):
@@ -180,7 +178,7 @@ def read_take(obj: Any, frames: np.ndarray, fps: float, mm_per_unit: float = 100
             raise RigError(f"bone {b.name} has animated scale; keyposer reads rotations and locations")
     layout = rig_layout(obj, curves)
     motion = motion_of(layout, values, fps, mm_per_unit, f"{obj.name} ({obj.animation_data.action.name})")
-    return Take(motion, frames, curves, values, names, layout, notes)
+    return Take(motion, frames, curves, values, layout, notes)
 
 
 def played_motion(take: Take, keyframes: np.ndarray) -> Motion:

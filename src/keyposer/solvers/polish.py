@@ -182,6 +182,7 @@ def exchange(
         inside = np.nan_to_num(base[lo[seg] + 1 : hi[seg]])
         added = lo[seg] + 1 + int(np.argmax(inside))
         cost[[seg, seg + 1]] = np.inf  # the keys bounding the segment stay
+        accepted = None
         for removed in np.argsort(cost)[:TRIES]:  # the estimate can mislead: the next cheapest too
             if not np.isfinite(cost[removed]):
                 break
@@ -189,10 +190,10 @@ def exchange(
             errors = frame_errors(trial)
             plays += 1
             if _total(errors, "sum") < total:
-                keys, base, total = trial, errors, _total(errors, "sum")
+                accepted = trial, errors
                 break
-        else:
+        if accepted is None:
             break
-        if keys is not trial:
-            break
+        keys, base = accepted
+        total = _total(base, "sum")
     return keys, plays
