@@ -227,11 +227,11 @@ def test_every_budget_kind_is_met_and_the_count_below_is_not(spec):
         limits = r.budget_search.limits
         figures = dict(r.budget_search.tried)
         ok = {c for c in figures if all(f <= b for f, b in zip(figures[c], limits, strict=True))}
-        assert ok and budget.kinds == tuple(r.request.max_error.kinds)
-        if (
-            r.budget_search.added_at_worst_frames
-        ):  # keys added to a smaller selection: fewer than any count met
-            assert r.count < min(ok)
+        assert budget.kinds == tuple(r.request.max_error.kinds)
+        if r.budget_search.added_at_worst_frames:
+            # keys added to a smaller selection: fewer than any count met (worst points and angles
+            # under slerp: no count need have met, keys were added from the first)
+            assert (not ok and "mean" not in budget.kinds) or r.count < min(ok)
         else:
             assert r.count in ok
             if r.count - 1 in figures:  # the count below fails some limit

@@ -51,7 +51,15 @@ PROBES_BELOW = (0.85, 0.7, 0.55)  # worst-case budgets: counts tried below the a
 # worst-case budgets: the counts are settled to within this fraction (the keys added at the worst
 # frames, from the lowest probe, are what finds the fewest keys: those trials would be spent for nothing)
 WORST_CASE_SETTLE = 0.05
-SLOPE = 1.7  # error ~ k^-SLOPE: the first steps of a budget search, before two trials measure it
+# a mean budget: to within this fraction (exact below 200 keys; on long takes the figure is rough
+# from one count to the next, and each trial a selection)
+MEAN_SETTLE = 0.005
+SLOPE = 1.4  # error ~ k^-SLOPE: the first steps of a budget search (the mean error's median slope from 2% to
+# 4% keys over the shared corpus: 1.42; 2 is smooth motion's), before two trials measure it
+# worst points and angles under slerp: probes of keys added piece by piece, each from this share of
+# the best probe's keys (the fewest keys come from selections of about 0.6 to 0.8 of the answer)
+PROBE_SHARE, PROBES = 0.7, 2
+PLAIN_NEAR = 1.25  # and plain counts are searched too where one probed came within this of the bounds
 
 
 def smallest_count_within(
@@ -75,12 +83,15 @@ def smallest_count_within(
 
     A root search on the count, each trial a full selection and evaluation.
     The error of interpolating between ``k`` keys falls roughly as a power of
-    ``k`` (``k^-2`` for smooth motion), so each next count is where the line
+    ``k`` (``k^-2`` for smooth motion, ``k^-1.4`` for the median mocap take), so
+    the first steps follow :data:`SLOPE` and each next count is where the line
     through the last two trials crosses the budget in log-log coordinates
     (regula falsi, with a bisection whenever the same end moves twice): a
     handful of trials from a first guess (``start``, else 2% of the frames)
-    instead of the dozen of doubling and bisecting. The answer ``k`` meets the budget and
-    ``k - 1`` (when tried, as it is unless ``k`` is 1 or 2) does not. Where a
+    instead of the dozen of doubling and bisecting. The answer ``k`` meets the
+    budget and ``k - s`` does not, for a step ``s`` of one key below 200 keys
+    and :data:`MEAN_SETTLE` of ``k`` above (a long take's figure is rough from
+    one count to the next, and every trial is a selection). Where a
     figure is not monotone in ``k`` the count still meets the budget but may
     not be the smallest; worst-case figures (``joint``, ``angle``, ``slide``) are
     the least monotone, so for them three counts below the answer
@@ -95,6 +106,14 @@ def smallest_count_within(
     answer by far the most often, which is why the counts need not settle further,
     and why it is tried first, from the first count that meets the budget, before
     any settling (the probes and the settling run only where that fails).
+
+    Worst points and angles under slerp (independent pieces) whose first count
+    fails start there instead (:func:`_probes_with_keys_added`): keys added
+    piece by piece to the first count's selection, then to selections at
+    :data:`PROBE_SHARE` of the fewest keys so far; the plain counts are searched
+    as above (below those keys) only where a count probed came within
+    :data:`PLAIN_NEAR` of the bounds. Far over them (a long take at 2% keys) no
+    plain count beats keys added, and the walk up to one that meets is what cost most.
     """
     from tqdm import tqdm
 
@@ -119,11 +138,27 @@ def smallest_count_within(
     first = start if start is not None else round(0.02 * n)
     low, high = fewest - 1, min(n, max(fewest, first))  # low fails (or is below fewest), high meets
     k = high
-    while error_at(k) > budget and k < n:  # walk up along the power law until the budget is met
-        low = k
-        k = min(n, max(k + 1, math.ceil(k * (error_at(k) / budget) ** (1 / SLOPE))))
-    high = k
     worst_case = any(kind != "mean" for kind in kinds)
+    probed: tuple[Selection, int] | None = None
+    most = n  # the walk up stops here
+    if worst_case and figures.pieces_independent and keeps is None and error_at(high) > budget:
+        # worst points and angles under slerp, the first count over: keys added piece by piece from
+        # a few counts; plain counts are searched below their fewest keys only where a count probed
+        # came near the budget (far over it, on long takes, no plain count does better)
+        probed = _probes_with_keys_added(high, fewest, bounds, figures, error_at, cache)
+        most = len(probed[0].keyframes) - 1
+        if most <= high or min(e for _, e in cache.values()) > PLAIN_NEAR:
+            bar.close()
+            return probed[0], tried, probed[1]
+    while error_at(k) > budget and k < most:  # walk up along the power law until the budget is met
+        # a mean's power law as the last two trials measure it (worst-case figures are too rough)
+        slope = _measured_slope(low, k, error_at) if low >= fewest and not worst_case else SLOPE
+        low = k
+        k = min(most, max(k + 1, math.ceil(k * (error_at(k) / budget) ** (1 / slope))))
+    if probed is not None and error_at(k) > budget:  # no plain count below the probes' keys met
+        bar.close()
+        return probed[0], tried, probed[1]
+    high = k
 
     def keys_added(high: int) -> tuple[Selection | None, int]:
         """The selection at the lowest probe below ``high`` with keys added where the figure
@@ -154,12 +189,12 @@ def smallest_count_within(
         else:
             high = k
 
-    close_enough = WORST_CASE_SETTLE if worst_case else 0.0
+    close_enough = WORST_CASE_SETTLE if worst_case else MEAN_SETTLE
 
     def settle(low: int, high: int) -> int:
         """Regula falsi in log-log (bisection when one end sticks, and for worst-case figures)."""
         same_end, last = 0, ""
-        while high - low > max(1, math.floor(close_enough * high)):
+        while high - low > (step := max(1, math.floor(close_enough * high))):
             e_low, e_high = error_at(low), error_at(high)
             guess = (low + high) / 2
             if not worst_case and same_end < 2 and e_low > budget >= e_high > 0:
@@ -167,6 +202,8 @@ def smallest_count_within(
                 if slope < 0:
                     guess = math.exp(math.log(low) + math.log(budget / e_low) / slope)
             k = min(high - 1, max(low + 1, math.ceil(guess)))
+            if high - k < step:  # a guess just below the answer: try where a failure ends the search
+                k = max(low + 1, high - step)
             end = "high" if error_at(k) <= budget else "low"
             same_end, last = (same_end + 1 if end == last else 0), end
             if end == "high":
@@ -188,7 +225,49 @@ def smallest_count_within(
         # and a key at the worst frame often fixes a count that fails by one bad frame
         answer, added = keys_added(high)
     bar.close()
-    return (answer if answer is not None else cache[high][0]), tried, added
+    if answer is None:
+        answer = cache[high][0]
+    if probed is not None and len(probed[0].keyframes) < len(answer.keyframes):
+        answer, added = probed
+    return answer, tried, added
+
+
+def _probes_with_keys_added(
+    first: int,
+    fewest: int,
+    bounds: np.ndarray,
+    figures: SegmentFigures,
+    error_at: Callable[[int], float],
+    cache: dict[int, tuple[Selection, float]],
+) -> tuple[Selection, int]:
+    """The fewest keys of a few probes, each a count's selection with keys added piece by piece
+    until the budget holds (``SegmentFigures.keys_within``): from ``first``, then from
+    :data:`PROBE_SHARE` of the best probe's keys, :data:`PROBES` in all; (keys, keys added)."""
+    best: tuple[Selection, int] | None = None
+    count = first
+    for _ in range(PROBES):
+        if count in cache and best is not None:
+            break
+        error_at(count)  # selects at the count, and measures it, once
+        base = cache[count][0]
+        within = figures.keys_within(np.asarray(base.keyframes, dtype=np.intp), bounds, figures.n)
+        if within is not None and (best is None or len(within) < len(best[0].keyframes)):
+            best = Selection(within, base.diagnostics), len(within) - len(base.keyframes)
+        if best is None:
+            break
+        count = max(fewest, math.floor(PROBE_SHARE * len(best[0].keyframes)))
+    if best is None:  # no frame left to add a key at: the first count's keys, every frame
+        return Selection(np.arange(figures.n), cache[first][0].diagnostics), figures.n - first
+    return best
+
+
+def _measured_slope(low: int, high: int, error_at: Callable[[int], float]) -> float:
+    """The power law's exponent through two trials that both fail (``error ~ k^-slope``), within
+    ``[1, 2 SLOPE]``; :data:`SLOPE` where the figure did not fall."""
+    e_low, e_high = error_at(low), error_at(high)
+    if not (e_low > e_high > 0) or high <= low:
+        return SLOPE
+    return min(2 * SLOPE, max(1.0, math.log(e_low / e_high) / math.log(high / low)))
 
 
 def _keys_added_at_worst_frames(
