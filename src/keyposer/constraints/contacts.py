@@ -16,7 +16,11 @@ refinement on
 
     sum over segments of  cost(a, b) + lambda slide(a, b),
 
-its own proxy plus the planted samples over ``s`` (``objectives/slide.py``). The
+its own proxy plus the planted samples over ``s`` (``objectives/slide.py``), with
+only the keys of the segments that slide most moving (the fewest segments that
+hold :data:`SLIDE_SHARE` times the samples over ``s`` that must go; the other keys
+stay, where the method put them and no foot slid: a long take costs the segments
+its feet slide in, not its length in windows). The
 weight ``lambda`` runs over powers of 4 times the proxy per planted sample
 (from where the last count succeeded); the smallest that meets the goal is
 kept, as it costs the rest of the motion least. With a count asked for, that is
@@ -52,12 +56,17 @@ import numpy as np
 from ..metrics import Evaluator
 from ..motion import AnyMotion
 from ..objectives.slide import SlideCosts
+from .budget_figures import SegmentFigures
 
 SLIDE_RATIO = 1.5  # the reconstruction's planted-foot speed (p95) may be this much above the original's
 WEIGHTS = 4.0 ** np.arange(-3, 9)  # lambda, in units of the proxy per planted sample
 FIRST_WEIGHT = 5  # index into WEIGHTS of the first tried (4^2: where most walks succeed)
 COUNT_STEPS = (1.1, 1.25, 1.5, 2.0)  # own count: key counts tried above it (fractions of it), then bisected
 ERROR_ALLOWANCE = 1.05  # own count: the mean error may be this much above the unconstrained keys'
+# the keys that move with the slide in the objective: those of the segments that slide most, until
+# they hold this many times the samples over the limit that must go (the 5% allowed aside)...
+SLIDE_SHARE = 3.0
+SLIDE_REACH = 0  # ...and this many keys either side of each
 
 
 class _Weighted:
@@ -107,10 +116,28 @@ class ContactGoal:
         """The slerp segments' slide costs (``objectives/slide.py``), each segment played once."""
         return SlideCosts(self.motion, self.contacts, [(g.planted, g.limit) for g in self.limits])
 
+    @cached_property
+    def chain(self) -> AnyMotion:
+        """The motion at its contact points alone, with the joints that carry them (less to play;
+        the same positions to the last bit)."""
+        return self.motion.only_points(list(self.contacts.point_index))
+
     def speeds(self, keys: np.ndarray, interpolation: str) -> np.ndarray:
+        """``(N, C)`` the horizontal speed of each contact point played from ``keys``."""
+        from ..contacts import horizontal_speed
         from ..playback import reconstruct
 
-        return self.contacts.speeds(reconstruct(self.motion, keys, interpolation).points())
+        points = reconstruct(self.chain, keys, interpolation).points()
+        return horizontal_speed(points, self.contacts.up_axis, self.contacts.fps)
+
+    @cached_property
+    def _segment_means(self) -> SegmentFigures:
+        return SegmentFigures(self.evaluator, ("mean",))
+
+    def mean_error(self, keys: np.ndarray) -> float:
+        """The mean position error of ``keys`` played by slerp (``Evaluator.mean_error``, to the last
+        bit), each segment played once for every key set of the request."""
+        return self._segment_means.bounded_at(keys)[0][0]
 
     def excess(self, keys: np.ndarray, interpolation: str) -> float:
         """The largest ratio of a definition's 95th-percentile speed to its limit (met: at most 1)."""
@@ -153,7 +180,7 @@ def keep_contacts(
             return keys, note
     elif refiner is not None:  # hermite: two starts for the added keys, the fewer kept
         weight = WEIGHTS[FIRST_WEIGHT] * refiner.objective(keys) / goal.slide.samples
-        moved = refiner.refine(keys, _Weighted(goal.slide, weight))
+        moved = refiner.refine(keys, _Weighted(goal.slide, weight), _away_from_slides(goal.slide, keys))
         keys, added = _add_keys(goal, keys, interpolation)
         from_moved, added_to_moved = _add_keys(goal, moved, interpolation)
         if len(from_moved) < len(keys):
@@ -184,13 +211,13 @@ def _slide_in_objective(
             found, i = _lightest_weight(goal, slide, refiner, seed, scale, start[0])
             if i is not None:
                 start[0] = i
-            tried[k] = (found, i is not None, goal.evaluator.mean_error(found))
+            tried[k] = (found, i is not None, goal.mean_error(found))
         return tried[k]
 
     keys, met, _ = at(k0)
     if select_at is None:  # a count was asked for: that count or nothing
         return keys, met, f"--contacts keep: the slide in the objective at {len(keys)} key-frames"
-    limit = ERROR_ALLOWANCE * goal.evaluator.mean_error(keys0)
+    limit = ERROR_ALLOWANCE * goal.mean_error(keys0)
 
     def good(k: int) -> bool:
         _, ok, error = at(k)
@@ -233,10 +260,11 @@ def _lightest_weight(
     """The keys refined from ``seed`` with the smallest weight of :data:`WEIGHTS` (searched from
     index ``first``) that meets the goal, and that index; else the keys that slid least, and None."""
     results: dict[int, tuple[np.ndarray, float]] = {}
+    hold = _away_from_slides(slide, seed)
 
     def run(i: int) -> bool:
         if i not in results:
-            keys = refiner.refine(seed, _Weighted(slide, WEIGHTS[i] * scale))
+            keys = refiner.refine(seed, _Weighted(slide, WEIGHTS[i] * scale), hold)
             results[i] = (keys, goal.excess(keys, "slerp"))
         return results[i][1] <= 1.0
 
@@ -253,6 +281,25 @@ def _lightest_weight(
             break
     least = min(results.values(), key=lambda r: r[1])
     return least[0], None
+
+
+def _away_from_slides(slide: SlideCosts, keys: np.ndarray) -> tuple[int, ...]:
+    """The keys that stay where they are when the slide joins the objective: all but the two of
+    each of the segments that slide most (the fewest, from the worst, that hold
+    :data:`SLIDE_SHARE` times the planted samples over their limits that must go), and
+    :data:`SLIDE_REACH` keys either side."""
+    cost = slide.cost(keys[:-1], keys[1:])  # segments i: keys i and i + 1
+    if not (cost > 0).any():  # the slide is at the keys themselves: every key may move
+        return ()
+    need = cost.sum() - 0.05 * slide.samples
+    order = np.argsort(-cost, kind="stable")
+    cum = np.cumsum(cost[order])
+    take = int(np.searchsorted(cum, min(cum[-1], SLIDE_SHARE * max(need, 1.0)))) + 1
+    over = order[:take][cost[order[:take]] > 0]
+    near = over[:, None] + np.arange(-SLIDE_REACH, SLIDE_REACH + 2)[None, :]
+    movable = np.zeros(len(keys), dtype=bool)
+    movable[near[(near >= 0) & (near < len(keys))]] = True
+    return tuple(int(k) for k in keys[~movable])
 
 
 def _add_keys(goal: ContactGoal, keys: np.ndarray, interpolation: str) -> tuple[np.ndarray, int]:

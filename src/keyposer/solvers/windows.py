@@ -251,13 +251,14 @@ class Refiner:
         """The proxy of ``objectives/slerp_proxy.py`` summed over the segments of ``keys``."""
         return float(self.costs.cost(keys[:-1], keys[1:]).sum()) if len(keys) > 1 else 0.0
 
-    def refine(self, keys: np.ndarray, term: PairTerm) -> np.ndarray:
-        """``keys`` moved (coarse, then fine windows) to lower the objective plus ``term``."""
+    def refine(self, keys: np.ndarray, term: PairTerm, hold: tuple[int, ...] = ()) -> np.ndarray:
+        """``keys`` moved (coarse, then fine windows) to lower the objective plus ``term``; the
+        keys in ``hold`` stay where they are, as the pins do."""
         return refine(
             self.costs,
             keys,
             self.max_passes,
-            self.pins,
+            tuple(sorted(set(self.pins) | set(hold))),
             coarse_reach=CONTACT_REACH,
             steps_per_gap=CONTACT_STEPS,
             term=term,
