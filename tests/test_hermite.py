@@ -321,3 +321,57 @@ def test_curve_tangents_are_the_models_fit_on_any_curves():
     assert np.array_equal(
         play_curves(channels(motion), keys, tangents, motion.fps), play(motion, keys, tangents)
     )
+
+
+def test_metric_tangents_minimise_the_weighted_error_and_are_the_plain_fit_with_the_identity():
+    """``fit_metric_tangents`` (a bone's Euler angles fitted together on the rotation they play):
+    with the identity metric it is ``fit_curve_tangents``; with any metric its weighted error is
+    the least (no small change of the tangents lowers it) and below the plain fit's."""
+    from keyposer.hermite import fit_curve_tangents, fit_metric_tangents, play_curves
+
+    rng = np.random.default_rng(3)
+    n, groups, fps = 240, 3, 30.0
+    values = np.cumsum(rng.normal(size=(n, groups, 3)), axis=0) * 0.05
+    keys = np.array([0, 17, 40, 41, 100, 160, 239])
+    identity = np.broadcast_to(np.eye(3), (n, groups, 3, 3))
+    plain = fit_curve_tangents(values.reshape(n, -1), keys, fps).reshape(len(keys), groups, 3)
+    assert np.allclose(fit_metric_tangents(values, keys, fps, identity), plain, atol=1e-12)
+
+    jac = rng.normal(size=(n, groups, 3, 3)) * np.array([1.0, 0.05, 1.0])  # one direction barely counts
+    metric = np.einsum("ngki,ngkj->ngij", jac, jac)
+
+    def weighted_error(tangents: np.ndarray) -> float:
+        flat = tangents.reshape(len(keys), -1)
+        r = (play_curves(values.reshape(n, -1), keys, flat, fps) - values.reshape(n, -1)).reshape(
+            n, groups, 3
+        )
+        return float(np.einsum("ngi,ngij,ngj->", r, metric, r))
+
+    best = fit_metric_tangents(values, keys, fps, metric)
+    assert weighted_error(best) < weighted_error(plain)
+    for _ in range(20):
+        nudge = rng.normal(size=best.shape) * 1e-3
+        assert weighted_error(best + nudge) >= weighted_error(best)
+
+
+def test_the_euler_metric_is_the_rotation_a_small_change_of_the_angles_makes():
+    """``io.blender_scene.euler_metric``: ``d^T M d`` is the squared angle between the rotations of
+    the angles and of the angles changed by ``d`` (small ``d``), in every Euler order, gimbal
+    lock included (where two angles turn about one axis: one combination of them costs nothing)."""
+    from keyposer.io.blender_scene import euler_metric
+    from keyposer.rotations import euler_to_quat, quat_angle
+
+    rng = np.random.default_rng(8)
+    angles = rng.uniform(-np.pi, np.pi, size=(50, 3))
+    for mode in ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"):
+        order = mode[::-1]
+        pick = ["XYZ".index(a) for a in order]
+        metric = euler_metric(angles, mode)
+        change = rng.normal(size=(50, 3)) * 1e-4
+        q0 = euler_to_quat(np.degrees(angles[:, pick]), order)
+        q1 = euler_to_quat(np.degrees((angles + change)[:, pick]), order)
+        predicted = np.sqrt(np.einsum("ni,nij,nj->n", change, metric, change))
+        assert np.allclose(quat_angle(q0, q1), predicted, rtol=1e-3, atol=1e-10)
+    locked = np.array([[0.3, np.pi / 2, -0.2]])  # XYZ with Y at 90 degrees: X and Z turn about one axis
+    m = euler_metric(locked, "XYZ")[0]
+    assert abs(np.linalg.det(m)) < 1e-8 and m[0, 0] > 0.5

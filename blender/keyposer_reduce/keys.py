@@ -5,9 +5,10 @@ Between keys ``a < b`` (``h = b - a`` frames) with values ``y_a, y_b`` and tange
 (value per frame), a Bezier segment with control points ``(a, y_a)``, ``(a + h/3, y_a + m_a h/3)``,
 ``(b - h/3, y_b - m_b h/3)``, ``(b, y_b)`` has its time linear in the curve's parameter, so it *is*
 the cubic Hermite curve of those values and tangents. The handles are ``FREE`` (Blender would
-recompute ``AUTO`` ones). The tangents are fitted by least squares to the dense channel itself
-(``keyposer.hermite.fit_curve_tangents``): quaternion components, Euler angles in the bone's order,
-locations, each as its F-curve holds it.
+recompute ``AUTO`` ones). The tangents are fitted by least squares to the dense channels
+themselves, as the F-curves hold them (``keyposer.io.blender_scene.curve_tangents``): quaternion
+components and locations each on its own, a bone's Euler angles together on the rotation they
+play (near gimbal lock two angles turn about one axis, and only one combination of them need fit).
 
 Key types (:func:`key_types`): a key is a ``KEYFRAME`` (an extreme) where the motion turns back at
 it, a ``BREAKDOWN`` where it only shapes the way between its neighbours. With ``p`` the error
@@ -56,14 +57,14 @@ def key_types(points: np.ndarray, keys: np.ndarray, height: float) -> list[str]:
 def write_keys(obj: bpy.types.Object, take: Take, keys: np.ndarray, fps: float, name: str):
     """The reduced action (module docs), assigned to ``obj``; the curves the take did not read
     (properties that are not bone channels) are copied as they are."""
-    from keyposer.hermite import fit_curve_tangents
+    from keyposer.io.blender_scene import curve_tangents
 
     dense = obj.animation_data.action
     read = {(c.data_path, c.index) for c in take.curves}
     kept = [fc for fc in action_fcurves(obj) if (fc.data_path, fc.array_index) not in read]
     action, add_curve = new_action(obj, name)
     frames = take.frames[keys].astype(np.float64)
-    tangents = fit_curve_tangents(take.values, keys, fps) / fps  # per frame
+    tangents = curve_tangents(take, keys) / fps  # per frame
     types = key_types(take.motion.points(), keys, take.motion.height())
     gaps = np.diff(frames)
     before = np.concatenate([[gaps[0]], gaps]) / 3  # handle lengths in frames

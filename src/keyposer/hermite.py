@@ -99,6 +99,63 @@ def fit_curve_tangents(values: np.ndarray, keyframes: np.ndarray, fps: float) ->
     return _fit(np.asarray(values, dtype=np.float64), np.asarray(keyframes, dtype=np.intp), fps)
 
 
+def fit_metric_tangents(
+    values: np.ndarray, keyframes: np.ndarray, fps: float, metric: np.ndarray
+) -> np.ndarray:
+    """Tangents ``(K, G, C)`` of ``G`` groups of ``C`` curves ``values`` ``(N, G, C)``, each group
+    playing one quantity together (a bone's Euler angles), fitted where the error of that quantity
+    is what matters: with ``r_t`` a group's residuals at frame ``t`` and ``M_t`` its positive
+    semi-definite ``(C, C)`` ``metric`` (``(N, G, C, C)``),
+
+        minimise  sum_t  r_t^T M_t r_t        (each group on its own).
+
+    For Euler angles ``M_t = J_t^T J_t``, ``J_t`` the angular velocity per unit change of each
+    angle: near gimbal lock two angles turn about nearly one axis, and only one combination of
+    them need fit.
+    ``r_t`` is linear in the tangents and each frame involves its segment's two keys, so the normal
+    equations are block tridiagonal (``C x C`` blocks) within a group and the groups independent:
+    one banded solve for all, ``O(N G C^2)``. The ridge is :func:`fit_curve_tangents`'s; with
+    ``M_t`` the identity this is that fit."""
+    y = np.asarray(values, dtype=np.float64)
+    keys = np.asarray(keyframes, dtype=np.intp)
+    k, (g, c) = len(keys), y.shape[1:]
+    if k < 2:
+        return np.zeros((k, g, c))
+    key_values = y[keys]
+    frames, seg, s, dt = _segments(keys, fps)
+    h00, h10, h01, h11 = _basis(s)
+    d = dt[seg]
+    a0, a1 = (d * h10)[:, None, None], (d * h11)[:, None, None]
+    target = y[frames] - h00[:, None, None] * key_values[seg] - h01[:, None, None] * key_values[seg + 1]
+    m = metric if len(frames) == len(metric) else metric[frames]
+    starts = np.searchsorted(seg, np.arange(k - 1))  # frames come in segment order
+
+    def by_segment(x: np.ndarray) -> np.ndarray:
+        return np.add.reduceat(x, starts, axis=0)
+
+    diag = np.zeros((k, g, c, c))
+    diag[:-1] = by_segment((a0 * a0)[..., None] * m)
+    diag[1:] += by_segment((a1 * a1)[..., None] * m)
+    off = by_segment((a0 * a1)[..., None] * m)  # (K - 1, G, C, C): keys k and k + 1
+    weighted = np.einsum("tgij,tgj->tgi", m, target)
+    rhs = np.zeros((k, g, c))
+    rhs[:-1] = by_segment(a0 * weighted)
+    rhs[1:] += by_segment(a1 * weighted)
+    ridge = RIDGE * max(float(np.einsum("kgii->kgi", diag).max()), 1e-300)
+    guess = finite_difference_tangents(keys, key_values.reshape(k, -1), fps).reshape(k, g, c)
+    # unknowns group by group, key by key: the groups' blocks never meet, the band is 2 C - 1
+    u = 2 * c - 1
+    banded = np.zeros((u + 1, g * k * c))
+    at = (k * c * np.arange(g))[None, :] + (c * np.arange(k))[:, None]  # (K, G) each block's first
+    for i in range(c):
+        for j in range(c):
+            if i <= j:  # the diagonal blocks' upper triangle
+                banded[u + i - j, at + j] = diag[:, :, i, j] + (ridge if i == j else 0.0)
+            banded[u + i - j - c, at[1:] + j] = off[:, :, i, j]  # row (k, i), column (k + 1, j)
+    solution = solveh_banded(banded, (rhs + ridge * guess).transpose(1, 0, 2).ravel())
+    return solution.reshape(g, k, c).transpose(1, 0, 2)
+
+
 def play_curves(values: np.ndarray, keyframes: np.ndarray, tangents: np.ndarray, fps: float) -> np.ndarray:
     """``(N, C)`` the curves ``values`` played from their keys and ``tangents`` (module docs)."""
     return _play(np.asarray(values, dtype=np.float64), np.asarray(keyframes, dtype=np.intp), tangents, fps)
@@ -159,4 +216,12 @@ def _play(y: np.ndarray, keys: np.ndarray, tangents: np.ndarray, fps: float) -> 
     return out
 
 
-__all__ = ["channels", "fit_curve_tangents", "fit_tangents", "play", "play_curves", "reconstruct_hermite"]
+__all__ = [
+    "channels",
+    "fit_curve_tangents",
+    "fit_metric_tangents",
+    "fit_tangents",
+    "play",
+    "play_curves",
+    "reconstruct_hermite",
+]

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -94,6 +95,21 @@ class Take:
     values: np.ndarray  # (N, C) every curve at every frame, continuous
     layout: RigLayout  # the rest pose, the world and each bone's channels (layout.names: the bones)
     notes: list[str] = field(default_factory=list)
+
+    @cached_property
+    def euler_metrics(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        """The Euler bones' rotation curves by how many of their angles are keyed ``C``: their
+        columns ``(G, C)`` and metrics ``(N, G, C, C)`` (:func:`euler_metric` at the dense angles)."""
+        groups: dict[int, tuple[list[list[int]], list[np.ndarray]]] = {}
+        for bone in self.layout.bones:
+            if len(bone.mode) == 3 and bone.rotation:
+                axes = sorted(bone.rotation)
+                angles = _channel(self.values, bone.rotation, 3, list(bone.rotation_rest))
+                full = euler_metric(angles, bone.mode)
+                columns, metrics = groups.setdefault(len(axes), ([], []))
+                columns.append([bone.rotation[a] for a in axes])
+                metrics.append(full[:, axes][:, :, axes])
+        return {c: (np.array(cols), np.stack(ms, axis=1)) for c, (cols, ms) in groups.items()}
 
 
 @dataclass(frozen=True)
@@ -181,17 +197,58 @@ def read_take(obj: Any, frames: np.ndarray, fps: float, mm_per_unit: float = 100
     return Take(motion, frames, curves, values, layout, notes)
 
 
-def played_motion(take: Take, keyframes: np.ndarray) -> Motion:
-    """The motion Blender plays from keys written as the extension writes them (every F-curve the
-    cubic Hermite curve of its channel through the keys, with least-squares tangents: Bezier
-    handles at thirds are that curve), computed here without Blender: the channels played by
-    ``keyposer.hermite.play_curves`` and read as the rig's (Euler angles as Euler angles, so this is
-    what an Euler rig plays, not keyposer's quaternion hermite)."""
-    from ..hermite import fit_curve_tangents, play_curves
+def euler_metric(angles: np.ndarray, mode: str, step: float = 1e-5) -> np.ndarray:
+    """``(N, 3, 3)`` ``J^T J`` of a bone's Euler ``angles`` ``(N, 3)`` (radians, X Y Z, Blender's
+    ``mode``): ``J`` turns small changes of the angles into the rotation they make (its columns
+    the angular velocity per unit change of each angle, by central differences of the rotations
+    :func:`basis_quaternions` gives), so ``d^T J^T J d`` is the squared angle of the rotation error
+    a change ``d`` of the angles makes (module docs of ``hermite.fit_metric_tangents``)."""
+    order = mode[::-1]  # as basis_quaternions reads Blender's order
+    pick = ["XYZ".index(a) for a in order]
+
+    def rotation(e: np.ndarray) -> np.ndarray:
+        return euler_to_quat(np.degrees(e[:, pick]), order)
+
+    inverse = quat_conj(rotation(angles))
+    columns = []
+    for axis in range(3):
+        shift = np.zeros(3)
+        shift[axis] = step
+        ahead = quat_mul(inverse, rotation(angles + shift))
+        behind = quat_mul(inverse, rotation(angles - shift))
+        # rotation vectors of the two small rotations (2 vec q, the hemisphere of w > 0)
+        rates = (np.sign(ahead[:, 3:]) * ahead[:, :3] - np.sign(behind[:, 3:]) * behind[:, :3]) / step
+        columns.append(rates)
+    jac = np.stack(columns, axis=2)
+    return np.einsum("nki,nkj->nij", jac, jac)
+
+
+def curve_tangents(take: Take, keyframes: np.ndarray) -> np.ndarray:
+    """``(K, C)`` the tangents (value per second) the extension writes at ``keyframes``: least
+    squares on each curve (``hermite.fit_curve_tangents``), an Euler bone's curves fitted together
+    on the rotation they play (``hermite.fit_metric_tangents`` with :func:`euler_metric`: near
+    gimbal lock only one combination of two angles need fit, not each angle)."""
+    from ..hermite import fit_curve_tangents, fit_metric_tangents
 
     fps = take.motion.fps
     keys = np.asarray(keyframes, dtype=np.intp)
-    values = play_curves(take.values, keys, fit_curve_tangents(take.values, keys, fps), fps)
+    tangents = fit_curve_tangents(take.values, keys, fps)
+    for columns, metric in take.euler_metrics.values():  # every Euler bone with C angles keyed at once
+        tangents[:, columns] = fit_metric_tangents(take.values[:, columns], keys, fps, metric)
+    return tangents
+
+
+def played_motion(take: Take, keyframes: np.ndarray) -> Motion:
+    """The motion Blender plays from keys written as the extension writes them (every F-curve the
+    cubic Hermite curve of its channel through the keys, with the tangents of
+    :func:`curve_tangents`: Bezier handles at thirds are that curve), computed here without
+    Blender: the channels played by ``keyposer.hermite.play_curves`` and read as the rig's (Euler
+    angles as Euler angles, so this is what an Euler rig plays, not keyposer's quaternion hermite)."""
+    from ..hermite import play_curves
+
+    fps = take.motion.fps
+    keys = np.asarray(keyframes, dtype=np.intp)
+    values = play_curves(take.values, keys, curve_tangents(take, keys), fps)
     return motion_of(take.layout, values, fps, take.motion.mm_per_unit, take.motion.source)
 
 
@@ -405,6 +462,8 @@ __all__ = [
     "armature_points",
     "assign_action",
     "basis_quaternions",
+    "curve_tangents",
+    "euler_metric",
     "frame_span",
     "motion_of",
     "played_motion",
