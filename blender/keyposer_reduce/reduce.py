@@ -156,8 +156,9 @@ def _choose(motion, settings: Settings, pins: list[int], count: int | None = Non
 
 
 # keys for an Euler rig's own curves: move sweeps (each about 6 playbacks of the take), exchanges
-# (each about 3), then a move sweep again: about 45 playbacks of the take in all
-EULER_SWEEPS, EULER_EXCHANGES, EULER_FINAL_SWEEPS = 3, 6, 1
+# (each about 3), then a move sweep again: about 30 playbacks of the take in all (3 sweeps and 6
+# exchanges, 45, gave 1% less error on 01_01's Euler rig and nothing on the others measured)
+EULER_SWEEPS, EULER_EXCHANGES, EULER_FINAL_SWEEPS = 2, 4, 1
 
 
 def _played_distances(take, keys: np.ndarray, original: np.ndarray) -> np.ndarray:

@@ -232,8 +232,13 @@ def curve_tangents(take: Take, keyframes: np.ndarray) -> np.ndarray:
 
     fps = take.motion.fps
     keys = np.asarray(keyframes, dtype=np.intp)
-    tangents = fit_curve_tangents(take.values, keys, fps)
-    for columns, metric in take.euler_metrics.values():  # every Euler bone with C angles keyed at once
+    tangents = np.empty((len(keys), take.values.shape[1]))
+    euler = take.euler_metrics
+    together = [c for cols, _ in euler.values() for c in cols.ravel()]
+    alone = np.setdiff1d(np.arange(take.values.shape[1]), together)
+    if len(alone):
+        tangents[:, alone] = fit_curve_tangents(take.values[:, alone], keys, fps)
+    for columns, metric in euler.values():  # every Euler bone with C angles keyed at once
         tangents[:, columns] = fit_metric_tangents(take.values[:, columns], keys, fps, metric)
     return tangents
 
