@@ -59,6 +59,13 @@ class SegmentFigures:
         keys = check_keyframes(keyframes, self.n)
         if self.interpolation != "slerp" or len(keys) < 2:
             return self.evaluator.bounded_at(keys, self.kinds, self.interpolation)
+        return self._reduce(self.curves_at(keys))
+
+    def curves_at(self, keyframes: np.ndarray | list[int]) -> list[np.ndarray]:
+        """The whole-motion curves of ``keyframes`` (slerp, at least two keys): each kind's per frame
+        (``Evaluator.budget_curves``), then, with ``slide``, the rebuilt contact points ``(N, C, 3)``.
+        The arrays are reused by the next call: copy what must outlive it."""
+        keys = check_keyframes(keyframes, self.n)
         pieces = _pieces(keys, self.n)
         self._play([p for p in dict.fromkeys(pieces) if p not in self._pieces])
         if self._curves is None:
@@ -71,7 +78,7 @@ class SegmentFigures:
             for curve, part in zip(self._curves, self._pieces[piece], strict=True):
                 curve[first:end] = part
         self._current = set(pieces)
-        return self._reduce(self._curves)
+        return self._curves
 
     @property
     def pieces_independent(self) -> bool:

@@ -64,8 +64,10 @@ FIRST_WEIGHT = 5  # index into WEIGHTS of the first tried (4^2: where most walks
 COUNT_STEPS = (1.1, 1.25, 1.5, 2.0)  # own count: key counts tried above it (fractions of it), then bisected
 ERROR_ALLOWANCE = 1.05  # own count: the mean error may be this much above the unconstrained keys'
 # the keys that move with the slide in the objective: those of the segments that slide most, until
-# they hold this many times the samples over the limit that must go (the 5% allowed aside)...
-SLIDE_SHARE = 3.0
+# they hold this many times the samples over the limit that must go (the 5% allowed aside; 3 was
+# 10% slower on a 21,816-frame take, with the same contact figures on the shared walks and their
+# mean error 1% lower)...
+SLIDE_SHARE = 2.0
 SLIDE_REACH = 0  # ...and this many keys either side of each
 
 
@@ -122,22 +124,29 @@ class ContactGoal:
         the same positions to the last bit)."""
         return self.motion.only_points(list(self.contacts.point_index))
 
+    @cached_property
+    def _pieces(self) -> SegmentFigures:
+        """Slerp's pieces of the motion (``budget_figures.py``), each played once for every key set
+        of the request: their mean error per frame and their contact points."""
+        return SegmentFigures(self.evaluator, ("mean", "slide"))
+
     def speeds(self, keys: np.ndarray, interpolation: str) -> np.ndarray:
-        """``(N, C)`` the horizontal speed of each contact point played from ``keys``."""
+        """``(N, C)`` the horizontal speed of each contact point played from ``keys`` (under slerp
+        from the pieces played so far; the same numbers as a whole playback, to the last bit)."""
         from ..contacts import horizontal_speed
         from ..playback import reconstruct
 
-        points = reconstruct(self.chain, keys, interpolation).points()
+        keys = np.asarray(keys, dtype=np.intp)
+        if interpolation == "slerp" and len(keys) >= 2:
+            points = self._pieces.curves_at(keys)[-1]
+        else:
+            points = reconstruct(self.chain, keys, interpolation).points()
         return horizontal_speed(points, self.contacts.up_axis, self.contacts.fps)
-
-    @cached_property
-    def _segment_means(self) -> SegmentFigures:
-        return SegmentFigures(self.evaluator, ("mean",))
 
     def mean_error(self, keys: np.ndarray) -> float:
         """The mean position error of ``keys`` played by slerp (``Evaluator.mean_error``, to the last
-        bit), each segment played once for every key set of the request."""
-        return self._segment_means.bounded_at(keys)[0][0]
+        bit), from the pieces played so far."""
+        return float(np.nanmean(self._pieces.curves_at(keys)[0]))
 
     def excess(self, keys: np.ndarray, interpolation: str) -> float:
         """The largest ratio of a definition's 95th-percentile speed to its limit (met: at most 1)."""

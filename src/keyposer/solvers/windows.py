@@ -126,6 +126,20 @@ class _Windows:
         else:
             moved = keys != self.keys
             todo = np.flatnonzero(moved[:-1] | moved[1:])
+        # a layer between two keys that stay has one pair: its cost alone (the same for every path
+        # through it, so the keys found are those of the full table's)
+        held = ok.sum(axis=1) == 1
+        centre = int(np.flatnonzero(self.offs == 0)[0])
+        fixed = todo[held[todo] & held[todo + 1]]
+        todo = todo[~(held[todo] & held[todo + 1])]
+        if len(fixed):
+            a, b = cand[fixed, centre], cand[fixed + 1, centre]
+            extra = self.term.cost(a, b) if self.term is not None else 0.0
+            for objective, pair in zip(self.tables, self.pairs, strict=True):
+                pair[fixed] = np.inf
+                pair[fixed, centre, centre] = objective.cost(a, b) + (
+                    extra if objective is self.costs else 0.0
+                )
         for lo in range(0, len(todo), LAYER_CHUNK):
             rows = todo[lo : lo + LAYER_CHUNK]
             for objective, pair in zip(self.tables, self.pairs, strict=True):
