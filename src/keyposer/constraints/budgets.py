@@ -110,7 +110,8 @@ def smallest_count_within(
     Worst points and angles under slerp (independent pieces) whose first count
     fails start there instead (:func:`_probes_with_keys_added`): keys added
     piece by piece to the first count's selection, then to selections at
-    :data:`PROBE_SHARE` of the fewest keys so far; the plain counts are searched
+    :data:`PROBE_SHARE` of the fewest keys so far (where no key can be added, the
+    search runs as above); the plain counts are searched
     as above (below those keys) only where a count probed came within
     :data:`PLAIN_NEAR` of the bounds. Far over them (a long take at 2% keys) no
     plain count beats keys added, and the walk up to one that meets is what cost most.
@@ -146,10 +147,11 @@ def smallest_count_within(
         # a few counts; plain counts are searched below their fewest keys only where a count probed
         # came near the budget (far over it, on long takes, no plain count does better)
         probed = _probes_with_keys_added(high, fewest, bounds, figures, error_at, cache)
-        most = len(probed[0].keyframes) - 1
-        if most <= high or min(e for _, e in cache.values()) > PLAIN_NEAR:
-            bar.close()
-            return probed[0], tried, probed[1]
+        if probed is not None:
+            most = len(probed[0].keyframes) - 1
+            if most <= high or min(e for _, e in cache.values()) > PLAIN_NEAR:
+                bar.close()
+                return probed[0], tried, probed[1]
     while error_at(k) > budget and k < most:  # walk up along the power law until the budget is met
         # a mean's power law as the last two trials measure it (worst-case figures are too rough)
         slope = _measured_slope(low, k, error_at) if low >= fewest and not worst_case else SLOPE
@@ -239,10 +241,11 @@ def _probes_with_keys_added(
     figures: SegmentFigures,
     error_at: Callable[[int], float],
     cache: dict[int, tuple[Selection, float]],
-) -> tuple[Selection, int]:
+) -> tuple[Selection, int] | None:
     """The fewest keys of a few probes, each a count's selection with keys added piece by piece
     until the budget holds (``SegmentFigures.keys_within``): from ``first``, then from
-    :data:`PROBE_SHARE` of the best probe's keys, :data:`PROBES` in all; (keys, keys added)."""
+    :data:`PROBE_SHARE` of the best probe's keys, :data:`PROBES` in all; (keys, keys added), or
+    None where no key could be added (a piece whose worst frame is a key already)."""
     best: tuple[Selection, int] | None = None
     count = first
     for _ in range(PROBES):
@@ -256,8 +259,6 @@ def _probes_with_keys_added(
         if best is None:
             break
         count = max(fewest, math.floor(PROBE_SHARE * len(best[0].keyframes)))
-    if best is None:  # no frame left to add a key at: the first count's keys, every frame
-        return Selection(np.arange(figures.n), cache[first][0].diagnostics), figures.n - first
     return best
 
 
