@@ -30,6 +30,7 @@ SOURCES = [  # Euler BVH at 120 fps, 43 bones; ASF/AMC (written as BVH by keypos
     "bandai_namco__BandaiNamcoResearchInc_Bandai-Namco-Research-Motiondataset/dataset-1_walk_normal_001.bvh",
 ]
 RATIOS = [0.02, 0.05, 0.1]
+HOME = ROOT / "build" / "blender-files-home"  # no extension installed there (see _run)
 
 
 def _venv() -> Path:
@@ -42,12 +43,20 @@ def _venv() -> Path:
     return VENV / "bin"
 
 
+def _run(command: list[str], **kwargs) -> subprocess.CompletedProcess:
+    """``command`` with a home of its own: Blender adds the user's extensions (their bundled
+    wheels, keyposer's among them where the extension is installed) to the path of every ``bpy``,
+    and these tests are of the venv's keyposer, as a user without the extension has it."""
+    return subprocess.run(command, env={**os.environ, "HOME": str(HOME)}, **kwargs)
+
+
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
     bin_dir = _venv()
     out = tmp_path_factory.mktemp("blender-files")
+    HOME.mkdir(parents=True, exist_ok=True)
     cases = [{"source": str(data_dir() / s)} for s in SOURCES]
-    done = subprocess.run(
+    done = _run(
         [str(bin_dir / "python"), str(CHECK), json.dumps({"out": str(out), "cases": cases, "ratios": RATIOS})],
         capture_output=True, text=True, timeout=900, cwd=out,
     )  # fmt: skip
@@ -85,15 +94,13 @@ def test_fbx_and_gltf_give_the_key_frames_of_the_bvh_they_came_from(files):
 def test_the_command_line_reads_fbx_and_names_what_it_read(files):
     bin_dir, out, _ = files
     fbx = out / "10_01.fbx"
-    done = subprocess.run(
-        [str(bin_dir / "keyposer"), "info", str(fbx), "--json"], capture_output=True, text=True
-    )
+    done = _run([str(bin_dir / "keyposer"), "info", str(fbx), "--json"], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     facts = json.loads(done.stdout)  # Blender's importer printed nothing into keyposer's output
     assert facts["format"] == "fbx" and facts["frames"] == 802
     assert any("armature '10_01'" in w for w in facts["warnings"])
     keys = out / "keys.json"
-    done = subprocess.run(
+    done = _run(
         [str(bin_dir / "keyposer"), "extract", str(fbx), "--ratio", "0.05", "-o", str(keys)],
         capture_output=True, text=True,
     )  # fmt: skip
@@ -112,13 +119,13 @@ def test_bad_fbx_and_gltf_files_are_one_line_errors(files, tmp_path):
         "import bpy; bpy.ops.wm.read_factory_settings(use_empty=True); bpy.ops.mesh.primitive_cube_add(); "
         f"bpy.ops.export_scene.fbx(filepath={str(still)!r})"
     )
-    subprocess.run([str(bin_dir / "python"), "-c", script], check=True, capture_output=True)
+    _run([str(bin_dir / "python"), "-c", script], check=True, capture_output=True)
     for path, what in [
         (garbage, "Blender's importer failed"),
         (not_gltf, "glTF"),
         (still, "no animated armature"),
     ]:
-        done = subprocess.run([str(bin_dir / "keyposer"), "info", str(path)], capture_output=True, text=True)
+        done = _run([str(bin_dir / "keyposer"), "info", str(path)], capture_output=True, text=True)
         assert done.returncode == 2, (path, done.stdout, done.stderr)
         assert len(done.stderr.strip().splitlines()) == 1 and str(path) in done.stderr and what in done.stderr
         assert "Traceback" not in done.stdout + done.stderr
