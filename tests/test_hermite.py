@@ -375,3 +375,35 @@ def test_the_euler_metric_is_the_rotation_a_small_change_of_the_angles_makes():
     locked = np.array([[0.3, np.pi / 2, -0.2]])  # XYZ with Y at 90 degrees: X and Z turn about one axis
     m = euler_metric(locked, "XYZ")[0]
     assert abs(np.linalg.det(m)) < 1e-8 and m[0, 0] > 0.5
+
+
+def test_an_euler_bones_metric_is_how_far_a_small_change_of_its_angles_moves_what_hangs_from_it():
+    """``io.blender_scene.euler_bone_metric``: with the bone's frame in the world ``R`` and arms
+    ``r_p`` to the points below it, ``d^T W d`` is (to first order, besides its isotropic share)
+    the squared distance a change ``d`` of the angles moves those points, each turned about the
+    bone's head by the change of the bone's basis, ``R B(e + d) B(e)^T R^T``."""
+    from keyposer.io.blender_scene import ISOTROPIC, euler_bone_metric, euler_metric
+    from keyposer.rotations import euler_to_quat, quat_matrix
+
+    rng = np.random.default_rng(4)
+    n, mode = 40, "ZXY"
+    order, pick = mode[::-1], ["XYZ".index(a) for a in mode[::-1]]  # as the rig reader reads it
+    angles = rng.uniform(-1.5, 1.5, size=(n, 3))
+    to_world = quat_matrix(euler_to_quat(rng.uniform(-180, 180, size=(n, 3)), "XYZ"))
+    arms = rng.normal(size=(n, 5, 3))
+
+    def basis(e: np.ndarray) -> np.ndarray:
+        return quat_matrix(euler_to_quat(np.degrees(e[:, pick]), order))
+
+    change = rng.normal(size=(n, 3)) * 1e-6
+    turn = to_world @ basis(angles + change) @ np.transpose(basis(angles), (0, 2, 1))
+    turn = turn @ np.transpose(to_world, (0, 2, 1))
+    actual = ((np.einsum("nij,npj->npi", turn, arms) - arms) ** 2).sum(axis=(1, 2))
+
+    inertia = np.einsum("npk,npk->n", arms, arms)[:, None, None] * np.eye(3)
+    inertia -= np.einsum("npi,npj->nij", arms, arms)
+    scale = np.einsum("nij,nij->n", to_world, np.einsum("nik,nkj->nij", inertia, to_world)).mean()
+    isotropic = ISOTROPIC * scale / 3 * euler_metric(angles, mode)
+    metric = euler_bone_metric(angles, mode, to_world, arms, height=1.0) - isotropic
+    predicted = np.einsum("ni,nij,nj->n", change, metric, change)
+    assert np.allclose(actual, predicted, rtol=1e-4)

@@ -110,8 +110,9 @@ def fit_metric_tangents(
         minimise  sum_t  r_t^T M_t r_t        (each group on its own).
 
     For Euler angles ``M_t = J_t^T J_t``, ``J_t`` the angular velocity per unit change of each
-    angle: near gimbal lock two angles turn about nearly one axis, and only one combination of
-    them need fit.
+    angle, measures the rotation's error: near gimbal lock two angles turn about nearly one axis,
+    and only one combination of them need fit (the Blender extension weighs the rotation further
+    by how far it moves the body: ``io.blender_scene.euler_bone_metric``).
     ``r_t`` is linear in the tangents and each frame involves its segment's two keys, so the normal
     equations are block tridiagonal (``C x C`` blocks) within a group and the groups independent:
     one banded solve for all, ``O(N G C^2)``. The ridge is :func:`fit_curve_tangents`'s; with

@@ -39,12 +39,16 @@ from typing import Any
 import numpy as np
 
 from ..motion import Motion
-from ..rotations import euler_to_quat, quat_conj, quat_mul, rotate_components
+from ..rotations import euler_to_quat, quat_conj, quat_matrix, quat_mul, rotate_components
 
 ROTATION_PATHS = ("rotation_quaternion", "rotation_euler", "rotation_axis_angle")
 SUPPORTED_PATHS = ("location", *ROTATION_PATHS, "scale")
 # Blender's world (Z up) in keyposer's axes (Y up): (x, y, z) -> (x, z, -y)
 Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+# an Euler bone's curves are fitted on the movement they make of what hangs from the bone, plus
+# this share of that in plain rotation (0.3 against 0.01, 1 and 3 on three of the issue's rigs: the
+# least played error, after the extension's moves, on all three)
+ISOTROPIC = 0.3
 
 
 class RigError(ValueError):
@@ -99,17 +103,38 @@ class Take:
     @cached_property
     def euler_metrics(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
         """The Euler bones' rotation curves by how many of their angles are keyed ``C``: their
-        columns ``(G, C)`` and metrics ``(N, G, C, C)`` (:func:`euler_metric` at the dense angles)."""
+        columns ``(G, C)`` and metrics ``(N, G, C, C)`` (:func:`euler_bone_metric` at the dense
+        pose), each bone's angles weighed by how far they move what hangs from it."""
+        glob_q = np.moveaxis(self.motion.fk_global()[0], 0, -1)  # (J, N, 4)
+        points = self.motion.fk(end_sites=True)  # (N, J + E, 3): the heads, then the leaves' tails
+        below = _below(self.motion)
+        turn = quat_mul(np.broadcast_to(self.layout.world_q, self.layout.rest_q.shape), self.layout.rest_q)
         groups: dict[int, tuple[list[list[int]], list[np.ndarray]]] = {}
-        for bone in self.layout.bones:
+        for i, bone in enumerate(self.layout.bones):
             if len(bone.mode) == 3 and bone.rotation:
                 axes = sorted(bone.rotation)
                 angles = _channel(self.values, bone.rotation, 3, list(bone.rotation_rest))
-                full = euler_metric(angles, bone.mode)
+                # the bone's basis in the world: G_i T_i (motion_of: q_i = T_i basis T_i^-1)
+                to_world = quat_matrix(glob_q[i]) @ quat_matrix(turn[i])
+                arms = points[:, below[i]] - points[:, [i]]
+                full = euler_bone_metric(angles, bone.mode, to_world, arms, self.motion.height())
                 columns, metrics = groups.setdefault(len(axes), ([], []))
                 columns.append([bone.rotation[a] for a in axes])
                 metrics.append(full[:, axes][:, :, axes])
         return {c: (np.array(cols), np.stack(ms, axis=1)) for c, (cols, ms) in groups.items()}
+
+
+def _below(motion: Motion) -> list[list[int]]:
+    """For each joint, the points that hang from it: its descendants' heads and the tails of the
+    leaves among itself and them (indices into ``fk(end_sites=True)``)."""
+    out: list[list[int]] = [[] for _ in range(motion.n_joints)]
+    ends = [(int(j), motion.n_joints + e) for e, j in enumerate(motion.end_sites)]
+    for k, point in [(k, k) for k in range(motion.n_joints)] + ends:
+        j = int(motion.parents[k]) if point == k else k  # a head hangs from its parent, a tail from its bone
+        while j >= 0:
+            out[j].append(point)
+            j = int(motion.parents[j])
+    return out
 
 
 @dataclass(frozen=True)
@@ -197,12 +222,10 @@ def read_take(obj: Any, frames: np.ndarray, fps: float, mm_per_unit: float = 100
     return Take(motion, frames, curves, values, layout, notes)
 
 
-def euler_metric(angles: np.ndarray, mode: str, step: float = 1e-5) -> np.ndarray:
-    """``(N, 3, 3)`` ``J^T J`` of a bone's Euler ``angles`` ``(N, 3)`` (radians, X Y Z, Blender's
-    ``mode``): ``J`` turns small changes of the angles into the rotation they make (its columns
-    the angular velocity per unit change of each angle, by central differences of the rotations
-    :func:`basis_quaternions` gives), so ``d^T J^T J d`` is the squared angle of the rotation error
-    a change ``d`` of the angles makes (module docs of ``hermite.fit_metric_tangents``)."""
+def euler_jacobian(angles: np.ndarray, mode: str, step: float = 1e-5) -> np.ndarray:
+    """``(N, 3, 3)`` ``J`` of a bone's Euler ``angles`` ``(N, 3)`` (radians, X Y Z, Blender's
+    ``mode``): its columns the rotation (a rotation vector, in the bone's own frame) per unit
+    change of each angle, by central differences of the rotations :func:`basis_quaternions` gives."""
     order = mode[::-1]  # as basis_quaternions reads Blender's order
     pick = ["XYZ".index(a) for a in order]
 
@@ -219,15 +242,42 @@ def euler_metric(angles: np.ndarray, mode: str, step: float = 1e-5) -> np.ndarra
         # rotation vectors of the two small rotations (2 vec q, the hemisphere of w > 0)
         rates = (np.sign(ahead[:, 3:]) * ahead[:, :3] - np.sign(behind[:, 3:]) * behind[:, :3]) / step
         columns.append(rates)
-    jac = np.stack(columns, axis=2)
+    return np.stack(columns, axis=2)
+
+
+def euler_metric(angles: np.ndarray, mode: str) -> np.ndarray:
+    """``(N, 3, 3)`` ``J^T J`` (:func:`euler_jacobian`): ``d^T J^T J d`` is the squared angle of the
+    rotation a small change ``d`` of the angles makes."""
+    jac = euler_jacobian(angles, mode)
     return np.einsum("nki,nkj->nij", jac, jac)
+
+
+def euler_bone_metric(
+    angles: np.ndarray, mode: str, to_world: np.ndarray, arms: np.ndarray, height: float
+) -> np.ndarray:
+    """``(N, 3, 3)`` the metric a bone's Euler curves are fitted in (``hermite.fit_metric_tangents``):
+    ``J^T (B + ISOTROPIC (tr B) / 3 I) J`` with ``J`` :func:`euler_jacobian` and ``B = R^T M R``:
+    ``R`` ``(N, 3, 3)`` the bone's own frame in the world (``to_world``), ``M = sum_p (|r_p|^2 I -
+    r_p r_p^T)`` over the ``arms`` ``r_p`` ``(N, P, 3)`` from the bone's head to every point that hangs
+    from it. To first order a change ``d`` of the angles moves those points by ``sum_p |r_p x J d|^2
+    = d^T J^T B J d`` (squared distance): the angles are fitted where they move the body, a twist
+    about a limb's own axis least. The isotropic part (a share of the average ``tr B``, or of the
+    body height squared for a bone with nothing below it) keeps every angle fitted a little."""
+    jac = euler_jacobian(angles, mode)
+    inertia = np.einsum("npk,npk->n", arms, arms)[:, None, None] * np.eye(3)
+    inertia -= np.einsum("npi,npj->nij", arms, arms)
+    body = np.einsum("nki,nkl,nlj->nij", to_world, inertia, to_world)
+    scale = float(np.einsum("nii->n", body).mean()) if arms.shape[1] else height**2
+    body += ISOTROPIC * max(scale, 1e-300) / 3 * np.eye(3)
+    return np.einsum("nki,nkl,nlj->nij", jac, body, jac)
 
 
 def curve_tangents(take: Take, keyframes: np.ndarray) -> np.ndarray:
     """``(K, C)`` the tangents (value per second) the extension writes at ``keyframes``: least
     squares on each curve (``hermite.fit_curve_tangents``), an Euler bone's curves fitted together
-    on the rotation they play (``hermite.fit_metric_tangents`` with :func:`euler_metric`: near
-    gimbal lock only one combination of two angles need fit, not each angle)."""
+    on the movement they make of the body (``hermite.fit_metric_tangents`` with
+    :func:`euler_bone_metric`: near gimbal lock only one combination of two angles need fit, and a
+    twist about a limb's axis moves little)."""
     from ..hermite import fit_curve_tangents, fit_metric_tangents
 
     fps = take.motion.fps
@@ -468,6 +518,8 @@ __all__ = [
     "assign_action",
     "basis_quaternions",
     "curve_tangents",
+    "euler_bone_metric",
+    "euler_jacobian",
     "euler_metric",
     "frame_span",
     "motion_of",
