@@ -7,8 +7,9 @@ Between keys ``a < b`` (``h = b - a`` frames) with values ``y_a, y_b`` and tange
 the cubic Hermite curve of those values and tangents. The handles are ``FREE`` (Blender would
 recompute ``AUTO`` ones). The tangents are fitted by least squares to the dense channels
 themselves, as the F-curves hold them (``keyposer.io.blender_scene.curve_tangents``): quaternion
-components and locations each on its own, a bone's Euler angles together on the rotation they
-play (near gimbal lock two angles turn about one axis, and only one combination of them need fit).
+components and locations each on its own, a bone's Euler angles together on the movement they
+make of what hangs from the bone (near gimbal lock two angles turn about one axis, and only one
+combination of them need fit; a twist about a limb's axis moves little).
 
 Key types (:func:`key_types`): a key is a ``KEYFRAME`` (an extreme) where the motion turns back at
 it, a ``BREAKDOWN`` where it only shapes the way between its neighbours. With ``p`` the error
