@@ -354,12 +354,17 @@ def test_metric_tangents_minimise_the_weighted_error_and_are_the_plain_fit_with_
         assert weighted_error(best + nudge) >= weighted_error(best)
 
 
-def test_the_euler_metric_is_the_rotation_a_small_change_of_the_angles_makes():
-    """``io.blender_scene.euler_metric``: ``d^T M d`` is the squared angle between the rotations of
-    the angles and of the angles changed by ``d`` (small ``d``), in every Euler order, gimbal
-    lock included (where two angles turn about one axis: one combination of them costs nothing)."""
-    from keyposer.io.blender_scene import euler_metric
+def test_the_euler_jacobian_is_the_rotation_a_small_change_of_the_angles_makes():
+    """``io.blender_scene.euler_jacobian``: with ``M = J^T J``, ``d^T M d`` is the squared angle
+    between the rotations of the angles and of the angles changed by ``d`` (small ``d``), in every
+    Euler order, gimbal lock included (where two angles turn about one axis: one combination of
+    them costs nothing)."""
+    from keyposer.io.blender_scene import euler_jacobian
     from keyposer.rotations import euler_to_quat, quat_angle
+
+    def euler_metric(angles: np.ndarray, mode: str) -> np.ndarray:
+        jac = euler_jacobian(angles, mode)
+        return np.einsum("nki,nkj->nij", jac, jac)
 
     rng = np.random.default_rng(8)
     angles = rng.uniform(-np.pi, np.pi, size=(50, 3))
@@ -382,8 +387,13 @@ def test_an_euler_bones_metric_is_how_far_a_small_change_of_its_angles_moves_wha
     ``r_p`` to the points below it, ``d^T W d`` is (to first order, besides its isotropic share)
     the squared distance a change ``d`` of the angles moves those points, each turned about the
     bone's head by the change of the bone's basis, ``R B(e + d) B(e)^T R^T``."""
-    from keyposer.io.blender_scene import ISOTROPIC, euler_bone_metric, euler_metric
-    from keyposer.rotations import euler_to_quat, quat_matrix
+    from scipy.spatial.transform import Rotation
+
+    from keyposer.io.blender_scene import ISOTROPIC, euler_bone_metric, euler_jacobian
+    from keyposer.rotations import euler_to_quat
+
+    def quat_matrix(q: np.ndarray) -> np.ndarray:
+        return Rotation.from_quat(q).as_matrix()
 
     rng = np.random.default_rng(4)
     n, mode = 40, "ZXY"
@@ -403,7 +413,8 @@ def test_an_euler_bones_metric_is_how_far_a_small_change_of_its_angles_moves_wha
     inertia = np.einsum("npk,npk->n", arms, arms)[:, None, None] * np.eye(3)
     inertia -= np.einsum("npi,npj->nij", arms, arms)
     scale = np.einsum("nij,nij->n", to_world, np.einsum("nik,nkj->nij", inertia, to_world)).mean()
-    isotropic = ISOTROPIC * scale / 3 * euler_metric(angles, mode)
-    metric = euler_bone_metric(angles, mode, to_world, arms, height=1.0) - isotropic
+    jac = euler_jacobian(angles, mode)
+    isotropic = ISOTROPIC * scale / 3 * np.einsum("nki,nkj->nij", jac, jac)
+    metric = euler_bone_metric(angles, mode, to_world, arms) - isotropic
     predicted = np.einsum("ni,nij,nj->n", change, metric, change)
     assert np.allclose(actual, predicted, rtol=1e-4)

@@ -187,17 +187,6 @@ def slerp_between_keys(keys: np.ndarray, segment: np.ndarray, t: np.ndarray) -> 
     return out
 
 
-def quat_matrix(q: np.ndarray) -> np.ndarray:
-    """``(..., 3, 3)`` rotation matrices of unit quaternions ``(..., 4)`` (``x, y, z, w``)."""
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    rows = [
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ]
-    return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
-
-
 def quat_angle(q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
     """Geodesic angle (radians) between rotations, sign-independent."""
     dot = np.abs(np.sum(q0 * q1, axis=-1))

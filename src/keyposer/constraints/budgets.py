@@ -242,10 +242,11 @@ def _probes_with_keys_added(
     error_at: Callable[[int], float],
     cache: dict[int, tuple[Selection, float]],
 ) -> tuple[Selection, int] | None:
-    """The fewest keys of a few probes, each a count's selection with keys added piece by piece
-    until the budget holds (``SegmentFigures.keys_within``): from ``first``, then from
-    :data:`PROBE_SHARE` of the best probe's keys, :data:`PROBES` in all; (keys, keys added), or
-    None where no key could be added (a piece whose worst frame is a key already)."""
+    """The fewest keys of a few probes, each a count's selection with keys added where the figures
+    peak until the budget holds (:func:`_keys_added_at_worst_frames`: piece by piece here): from
+    ``first``, then from :data:`PROBE_SHARE` of the best probe's keys, :data:`PROBES` in all;
+    (keys, keys added), or None where no key could be added (a piece whose worst frame is a key
+    already)."""
     best: tuple[Selection, int] | None = None
     count = first
     for _ in range(PROBES):
@@ -253,9 +254,9 @@ def _probes_with_keys_added(
             break
         error_at(count)  # selects at the count, and measures it, once
         base = cache[count][0]
-        within = figures.keys_within(np.asarray(base.keyframes, dtype=np.intp), bounds, figures.n)
-        if within is not None and (best is None or len(within) < len(best[0].keyframes)):
-            best = Selection(within, base.diagnostics), len(within) - len(base.keyframes)
+        within = _keys_added_at_worst_frames(base, figures.n, bounds, figures)
+        if within is not None and (best is None or len(within.keyframes) < len(best[0].keyframes)):
+            best = within, len(within.keyframes) - len(base.keyframes)
         if best is None:
             break
         count = max(fewest, math.floor(PROBE_SHARE * len(best[0].keyframes)))

@@ -63,12 +63,11 @@ WEIGHTS = 4.0 ** np.arange(-3, 9)  # lambda, in units of the proxy per planted s
 FIRST_WEIGHT = 5  # index into WEIGHTS of the first tried (4^2: where most walks succeed)
 COUNT_STEPS = (1.1, 1.25, 1.5, 2.0)  # own count: key counts tried above it (fractions of it), then bisected
 ERROR_ALLOWANCE = 1.05  # own count: the mean error may be this much above the unconstrained keys'
-# the keys that move with the slide in the objective: those of the segments that slide most, until
-# they hold this many times the samples over the limit that must go (the 5% allowed aside; 3 was
-# 10% slower on a 21,816-frame take, with the same contact figures on the shared walks and their
-# mean error 1% lower)...
+# the keys that move with the slide in the objective: the two of each of the segments that slide
+# most, until they hold this many times the samples over the limit that must go (the 5% allowed
+# aside; 3 was 10% slower on a 21,816-frame take, with the same contact figures on the shared walks
+# and their mean error 1% lower; moving their neighbours too was slower for the same figures)
 SLIDE_SHARE = 2.0
-SLIDE_REACH = 0  # ...and this many keys either side of each
 
 
 class _Weighted:
@@ -295,8 +294,7 @@ def _lightest_weight(
 def _away_from_slides(slide: SlideCosts, keys: np.ndarray) -> tuple[int, ...]:
     """The keys that stay where they are when the slide joins the objective: all but the two of
     each of the segments that slide most (the fewest, from the worst, that hold
-    :data:`SLIDE_SHARE` times the planted samples over their limits that must go), and
-    :data:`SLIDE_REACH` keys either side."""
+    :data:`SLIDE_SHARE` times the planted samples over their limits that must go)."""
     cost = slide.cost(keys[:-1], keys[1:])  # segments i: keys i and i + 1
     if not (cost > 0).any():  # the slide is at the keys themselves: every key may move
         return ()
@@ -305,9 +303,8 @@ def _away_from_slides(slide: SlideCosts, keys: np.ndarray) -> tuple[int, ...]:
     cum = np.cumsum(cost[order])
     take = int(np.searchsorted(cum, min(cum[-1], SLIDE_SHARE * max(need, 1.0)))) + 1
     over = order[:take][cost[order[:take]] > 0]
-    near = over[:, None] + np.arange(-SLIDE_REACH, SLIDE_REACH + 2)[None, :]
     movable = np.zeros(len(keys), dtype=bool)
-    movable[near[(near >= 0) & (near < len(keys))]] = True
+    movable[over] = movable[over + 1] = True  # segment i's keys: i and i + 1
     return tuple(int(k) for k in keys[~movable])
 
 

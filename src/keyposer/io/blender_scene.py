@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from ..motion import Motion
-from ..rotations import euler_to_quat, quat_conj, quat_matrix, quat_mul, rotate_components
+from ..rotations import euler_to_quat, quat_conj, quat_mul, rotate_components
 
 ROTATION_PATHS = ("rotation_quaternion", "rotation_euler", "rotation_axis_angle")
 SUPPORTED_PATHS = ("location", *ROTATION_PATHS, "scale")
@@ -105,6 +105,8 @@ class Take:
         """The Euler bones' rotation curves by how many of their angles are keyed ``C``: their
         columns ``(G, C)`` and metrics ``(N, G, C, C)`` (:func:`euler_bone_metric` at the dense
         pose), each bone's angles weighed by how far they move what hangs from it."""
+        from scipy.spatial.transform import Rotation
+
         glob_q = np.moveaxis(self.motion.fk_global()[0], 0, -1)  # (J, N, 4)
         points = self.motion.fk(end_sites=True)  # (N, J + E, 3): the heads, then the leaves' tails
         below = _below(self.motion)
@@ -115,9 +117,9 @@ class Take:
                 axes = sorted(bone.rotation)
                 angles = _channel(self.values, bone.rotation, 3, list(bone.rotation_rest))
                 # the bone's basis in the world: G_i T_i (motion_of: q_i = T_i basis T_i^-1)
-                to_world = quat_matrix(glob_q[i]) @ quat_matrix(turn[i])
+                to_world = (Rotation.from_quat(glob_q[i]) * Rotation.from_quat(turn[i])).as_matrix()
                 arms = points[:, below[i]] - points[:, [i]]
-                full = euler_bone_metric(angles, bone.mode, to_world, arms, self.motion.height())
+                full = euler_bone_metric(angles, bone.mode, to_world, arms)
                 columns, metrics = groups.setdefault(len(axes), ([], []))
                 columns.append([bone.rotation[a] for a in axes])
                 metrics.append(full[:, axes][:, :, axes])
@@ -225,7 +227,8 @@ def read_take(obj: Any, frames: np.ndarray, fps: float, mm_per_unit: float = 100
 def euler_jacobian(angles: np.ndarray, mode: str, step: float = 1e-5) -> np.ndarray:
     """``(N, 3, 3)`` ``J`` of a bone's Euler ``angles`` ``(N, 3)`` (radians, X Y Z, Blender's
     ``mode``): its columns the rotation (a rotation vector, in the bone's own frame) per unit
-    change of each angle, by central differences of the rotations :func:`basis_quaternions` gives."""
+    change of each angle, by central differences of the rotations :func:`basis_quaternions` gives;
+    ``|J d|`` is the angle of the rotation a small change ``d`` of the angles makes."""
     order = mode[::-1]  # as basis_quaternions reads Blender's order
     pick = ["XYZ".index(a) for a in order]
 
@@ -245,30 +248,20 @@ def euler_jacobian(angles: np.ndarray, mode: str, step: float = 1e-5) -> np.ndar
     return np.stack(columns, axis=2)
 
 
-def euler_metric(angles: np.ndarray, mode: str) -> np.ndarray:
-    """``(N, 3, 3)`` ``J^T J`` (:func:`euler_jacobian`): ``d^T J^T J d`` is the squared angle of the
-    rotation a small change ``d`` of the angles makes."""
-    jac = euler_jacobian(angles, mode)
-    return np.einsum("nki,nkj->nij", jac, jac)
-
-
-def euler_bone_metric(
-    angles: np.ndarray, mode: str, to_world: np.ndarray, arms: np.ndarray, height: float
-) -> np.ndarray:
+def euler_bone_metric(angles: np.ndarray, mode: str, to_world: np.ndarray, arms: np.ndarray) -> np.ndarray:
     """``(N, 3, 3)`` the metric a bone's Euler curves are fitted in (``hermite.fit_metric_tangents``):
     ``J^T (B + ISOTROPIC (tr B) / 3 I) J`` with ``J`` :func:`euler_jacobian` and ``B = R^T M R``:
     ``R`` ``(N, 3, 3)`` the bone's own frame in the world (``to_world``), ``M = sum_p (|r_p|^2 I -
     r_p r_p^T)`` over the ``arms`` ``r_p`` ``(N, P, 3)`` from the bone's head to every point that hangs
     from it. To first order a change ``d`` of the angles moves those points by ``sum_p |r_p x J d|^2
     = d^T J^T B J d`` (squared distance): the angles are fitted where they move the body, a twist
-    about a limb's own axis least. The isotropic part (a share of the average ``tr B``, or of the
-    body height squared for a bone with nothing below it) keeps every angle fitted a little."""
+    about a limb's own axis least. The isotropic part (a share of the average ``tr B``; every bone
+    has at least its own tail below it) keeps every angle fitted a little."""
     jac = euler_jacobian(angles, mode)
     inertia = np.einsum("npk,npk->n", arms, arms)[:, None, None] * np.eye(3)
     inertia -= np.einsum("npi,npj->nij", arms, arms)
     body = np.einsum("nki,nkl,nlj->nij", to_world, inertia, to_world)
-    scale = float(np.einsum("nii->n", body).mean()) if arms.shape[1] else height**2
-    body += ISOTROPIC * max(scale, 1e-300) / 3 * np.eye(3)
+    body += ISOTROPIC * max(float(np.einsum("nii->n", body).mean()), 1e-300) / 3 * np.eye(3)
     return np.einsum("nki,nkl,nlj->nij", jac, body, jac)
 
 
@@ -520,7 +513,6 @@ __all__ = [
     "curve_tangents",
     "euler_bone_metric",
     "euler_jacobian",
-    "euler_metric",
     "frame_span",
     "motion_of",
     "played_motion",
