@@ -624,8 +624,9 @@ def bench_constraints() -> list[Table]:
 def bench_objectives(every: int = 1) -> list[Table]:
     """``--objective worst`` on the corpus (every ``every``-th file) at 2, 5 and 10% keys: near-optimal's
     worst segment (on the full positions' proxy) against the exact min-max optimum (`optimal`),
-    its played worst frame (slerp) against the mean objective's keys', and its selection time;
-    without and with one sweep of the played-error polish."""
+    its played worst frame (slerp) against the mean objective's keys' (and the exact optimum's, the
+    most a solver of this proxy can give), and its selection time (each the best of three,
+    interleaved); without and with one sweep of the played-error polish."""
     from keyposer.api import measure
     from keyposer.objectives import segment_objective, value
 
@@ -634,11 +635,12 @@ def bench_objectives(every: int = 1) -> list[Table]:
         "of its proxy, and its played worst frame (slerp, mean point error of the worst frame)",
         ["keys", "near-optimal --objective worst", "files", "worst proxy / exact optimum (geomean)",
          "played worst frame below the mean keys'", "played worst / mean keys' (geomean)",
-         "selection time / mean objective's (median)"],
+         "exact optimum's played worst below the mean keys'", "selection time / mean objective's (median)"],
     )  # fmt: skip
     files = motion_files(data_dir())[::every]
     for ratio in RATIOS:
         rows: dict[int, list[tuple[float, float, float]]] = {0: [], 1: []}
+        exact_played = []
         for f in files:
             motion = _load(f)
             evaluator = keyposer.Evaluator(motion)
@@ -649,17 +651,25 @@ def bench_objectives(every: int = 1) -> list[Table]:
             exact = keyposer.extract(motion, "optimal", ratio=ratio, objective="worst")
             full = segment_objective(motion.selection_points().reshape(motion.n_frames, -1), "slerp", "worst")
             optimum = value(full, exact.keyframes)
+            exact_played.append(measure(evaluator, exact).max_frame_position_error / played_mean)
             for sweeps in rows:
                 worst = keyposer.extract(motion, ratio=ratio, objective="worst", options={"polish": sweeps})
                 gap = value(full, worst.keyframes) / optimum if optimum > 0 else 1.0
                 played = measure(evaluator, worst).max_frame_position_error / played_mean
-                rows[sweeps].append((gap, played, worst.seconds / max(mean.seconds, 1e-9)))
+                mean_s, worst_s = mean.seconds, worst.seconds
+                for _ in range(2):  # the selection times: best of three, interleaved
+                    mean_s = min(mean_s, keyposer.extract(motion, ratio=ratio).seconds)
+                    again = keyposer.extract(
+                        motion, ratio=ratio, objective="worst", options={"polish": sweeps}
+                    )
+                    worst_s = min(worst_s, again.seconds)
+                rows[sweeps].append((gap, played, worst_s / max(mean_s, 1e-9)))
         for sweeps, found in rows.items():
             gaps, played, times = (np.array(c) for c in zip(*found, strict=True))
             table.add(
                 f"{ratio:.0%}", f"--set polish={sweeps}", len(found), geomean(gaps),
                 f"{int((played < 1).sum())}/{len(found)} ({(played < 1).mean():.0%})", geomean(played),
-                float(np.median(times)),
+                f"{np.mean(np.array(exact_played) < 1):.0%}", float(np.median(times)),
             )  # fmt: skip
     return [table]
 

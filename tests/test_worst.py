@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import dataclasses
 import itertools
 from pathlib import Path
 
@@ -14,7 +15,8 @@ from helpers import chain_motion
 from keyposer.errors import RequestError
 from keyposer.objectives import segment_objective, value
 from keyposer.objectives.worst import WorstFrameCosts
-from keyposer.solvers.dynamic import solve
+from keyposer.solvers.dynamic import gap_bound, solve
+from keyposer.solvers.threshold import Reaching
 from keyposer.solvers.windows import refine
 
 
@@ -70,6 +72,91 @@ def test_worst_keys_have_a_lower_worst_segment_than_the_mean_keys(interpolation)
         worst = keyposer.extract(motion, method, count=25, interpolation=interpolation, objective="worst")
         assert worst.count == 25 and worst.request.objective == "worst"
         assert value(full, worst.keyframes) < value(full, mean.keyframes), (method, interpolation)
+
+
+class _LargestBetween:
+    """A max objective whose segments never cost less than one inside them: the largest weight of
+    the frames strictly between the keys (the walk is exact on it)."""
+
+    combine = "max"
+
+    def __init__(self, weights: np.ndarray):
+        self.w, self.n = weights, len(weights)
+        self.tie_break = _Zero(self.n)
+
+    def cost(self, a, b):
+        a, b = np.atleast_1d(a), np.atleast_1d(b)
+        return np.array([self.w[i + 1 : j].max() if j - i > 1 else 0.0 for i, j in zip(a, b, strict=True)])
+
+    def reach(self, a, length):
+        return self.cost(np.full(length, a), a + np.arange(1, length + 1))
+
+    def table(self, max_gap):
+        a = np.repeat(np.arange(self.n), max_gap)
+        b = a + np.tile(np.arange(1, max_gap + 1), self.n)
+        out = np.full(len(a), np.inf)
+        out[b < self.n] = self.cost(a[b < self.n], b[b < self.n])
+        return out.reshape(self.n, max_gap)
+
+
+class _Zero:
+    def __init__(self, n):
+        self.n = n
+
+    def cost(self, a, b):
+        return np.zeros(len(np.atleast_1d(a)))
+
+    def table(self, max_gap):
+        return np.zeros((self.n, max_gap))
+
+
+def test_the_threshold_walk_is_the_min_max_optimum_where_segments_grow_with_their_frames():
+    from keyposer.solvers.threshold import TOLERANCE, walk_keys
+
+    costs = _LargestBetween(np.random.default_rng(11).exponential(size=90))
+    for k, pins in ((4, ()), (9, ()), (15, ()), (9, (20, 61))):
+        _, optimum = solve(costs, k, 89, pins)
+        seed = np.round(np.linspace(0, 89, k)).astype(np.intp)
+        seed = np.unique(np.concatenate([seed[: k - len(pins)], pins, [89]]))
+        keys = walk_keys(costs, k, value(costs, seed), 89, pins)
+        assert keys is not None and len(keys) <= k and keys[0] == 0 and keys[-1] == 89
+        assert set(pins) <= set(keys.tolist())
+        assert optimum <= value(costs, keys) <= optimum * (1 + 2 * TOLERANCE), (k, pins)
+    assert walk_keys(costs, 3, 0.0, 89) is None  # no 3 keys with a worst segment of 0
+
+
+def test_the_walk_reaches_each_segment_from_a_frame_at_once():
+    x = np.cumsum(np.random.default_rng(12).normal(size=(200, 7)), axis=0)
+    costs = segment_objective(x, "slerp", "worst")
+    assert isinstance(costs, Reaching) and not isinstance(segment_objective(x, "hermite", "worst"), Reaching)
+    for a, length in ((0, 1), (0, 2), (5, 40), (150, 49), (60, 120), (3, 17), (0, 199)):
+        each = costs.cost(np.full(length, a), a + np.arange(1, length + 1))
+        assert np.allclose(costs.reach(a, length), each, rtol=1e-9, atol=1e-12), (a, length)
+
+
+def _bursts(n_frames: int, seed: int) -> keyposer.Motion:
+    """A chain that rests and moves in a few quick bursts (its frames a chain motion's, resampled)."""
+    dense = chain_motion(n_frames=8 * n_frames, n_joints=6, seed=seed)
+    rng = np.random.default_rng(seed)
+    t = np.arange(n_frames)
+    centres, widths = rng.uniform(0, n_frames, 5), rng.uniform(5, 30, 5)
+    speed = 0.05 + (6 * np.exp(-0.5 * ((t[:, None] - centres) / widths) ** 2)).sum(axis=1)
+    frames = np.round(np.cumsum(speed) / speed.sum() * (8 * n_frames - 1)).astype(np.intp)
+    return dataclasses.replace(
+        dense, rotations=dense.rotations[frames], root_translation=dense.root_translation[frames]
+    )
+
+
+def test_near_optimal_worst_is_near_the_exact_min_max_optimum():
+    """The walk finds where the keys must be from anywhere in the motion; the windows alone, from the
+    key density of the mean objective, stopped 1.44 to 1.95 times above it on these motions."""
+    for seed in (1, 3, 6):
+        motion = _bursts(600, seed)
+        full = segment_objective(motion.selection_points().reshape(motion.n_frames, -1), "slerp", "worst")
+        _, optimum = solve(full, 30, gap_bound(full, 30))
+        found = keyposer.extract(motion, count=30, objective="worst")
+        assert not found.diagnostics.exact
+        assert value(full, found.keyframes) <= 1.05 * optimum, seed
 
 
 def test_worst_with_its_own_count_pins_contacts_and_budgets():

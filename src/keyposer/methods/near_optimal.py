@@ -23,6 +23,12 @@ key-frames (``objectives/slerp_proxy.py``); with ``objective="worst"`` the worst
    batched matrix products; a pass recomputes only the pairs next to a key
    that moved.
 
+For an objective combined by max (``worst``) the windows start from the threshold walk's keys
+(``solvers/threshold.py``: the least worst segment at which a greedy walk from the first frame
+needs at most ``k`` keys) where those are lower than the density's: the windows move each key
+by at most one and a half gaps, and a min-max optimum can need keys far from the density's
+(a motion that rests, then moves quickly).
+
 Each pass costs ``O(k W^2 d)`` with about 13 candidates ``W`` per key: linear in
 the length of the motion for a fixed key ratio. On a short motion (``k N G``
 at most ``2e7``, with `optimal`'s gap bound ``G``) the exact programme is
@@ -49,6 +55,7 @@ more going on needs more keys to stay within it.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -65,6 +72,7 @@ from ..solvers.greedy import insertion_order
 from ..solvers.polish import polish
 from ..solvers.seeds import density_seed, pinned_seed, reseed
 from ..solvers.shared_tangents import refine_shared
+from ..solvers.threshold import Reaching, walk_keys
 from ..solvers.windows import Refiner, refine
 from .base import Diagnostics, MethodSpec, Selection
 from .options import MethodOptions, integer, number, option
@@ -223,18 +231,36 @@ def _window_keys(
     objective, passes)."""
     # A short motion: the exact programme is the cheaper one, and runs on the full
     # positions, optimal's own objective. (4 (N-1)/(k-1) is a lower bound of
-    # optimal's gap bound G, which costs a greedy run to know.)
-    if k >= 3 and k * n * 4 * (n - 1) / (k - 1) <= EXACT_BUDGET:
+    # optimal's gap bound G, which costs a greedy run to know; the reduced positions'
+    # table costs at most the full ones'.)
+    least = min(n - 1, 4 * (n - 1) / (k - 1)) if k >= 3 else 0
+    if k >= 3 and k * n * least + costs.table_work(math.ceil(least)) <= EXACT_BUDGET:
         full = full_costs()
         gap = gap_bound(full, k)
         if k * n * gap + full.table_work(gap) <= EXACT_BUDGET:
             keys, objective = solve(full, k, max(gap, int(np.diff(seed).max())), pins)
             diag.exact, diag.seed_objective = True, value(costs, seed)
             return keys, objective, 0
+    if costs.combine == "max" and isinstance(costs, Reaching):
+        seed = _walked(costs, seed, k, pins)
     diag.seed_objective = value(costs, seed)
     keys, passes, objective = refine(costs, seed, options.max_passes, pins)
     diag.exact = False
     return keys, objective, passes
+
+
+def _walked(costs: SegmentObjective, seed: np.ndarray, k: int, pins: tuple[int, ...]) -> np.ndarray:
+    """A max objective's start: the threshold walk's keys (``solvers/threshold.py``) below the worst
+    segment of ``seed``, brought to ``k`` keys (the segments of highest cost split), where their
+    worst is lower than ``seed``'s; else ``seed``. The walk costs segments 4 average gaps ahead
+    first (the least of `optimal`'s gap bound), further where they reach."""
+    assert isinstance(costs, Reaching)
+    bound = value(costs, seed)
+    walked = walk_keys(costs, k, bound, int(np.ceil(4 * (costs.n - 1) / (k - 1))), pins)
+    if walked is None:
+        return seed
+    walked = reseed(costs, walked, k, pins)
+    return walked if value(costs, walked) < bound else seed
 
 
 SPEC = MethodSpec(

@@ -29,7 +29,7 @@ from ..choices import OBJECTIVE_NAMES
 from .base import SegmentObjective, combined, value
 from .hermite_curve import HermiteSegmentCosts
 from .slerp_proxy import SegmentCosts
-from .worst import WorstFrameCosts
+from .worst import worst_frame_costs
 
 
 def _mean(x: np.ndarray, interpolation: str) -> SegmentObjective:
@@ -51,7 +51,7 @@ OBJECTIVES: dict[str, ObjectiveKind] = {
     kind.name: kind
     for kind in (
         ObjectiveKind("mean", "the squared error of every frame, summed (the mean error)", "sum", _mean),
-        ObjectiveKind("worst", "the worst frame's squared error (min-max)", "max", WorstFrameCosts),
+        ObjectiveKind("worst", "the worst frame's squared error (min-max)", "max", worst_frame_costs),
     )
 }
 

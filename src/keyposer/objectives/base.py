@@ -18,6 +18,8 @@ What the solvers need of an objective (each solver says which it uses):
 - ``combine``: ``"sum"`` or ``"max"``; a max objective names a sum objective as its ``tie_break``,
   which orders key sets of the same worst segment (so the keys away from it still go where they
   cost least);
+- ``reach(a, L)`` (a max objective, optional): the segments ``(a, a+1) .. (a, a+L)`` at once (the
+  threshold walk, ``solvers/threshold.py``, which near-optimal runs where an objective has it);
 - ``table_work(G)``: the work of ``table(G)`` beyond the programme's own ``N G`` per key, in
   the same units (near-optimal runs the exact programme on a short motion when it is cheap);
 - ``n``: the frames.

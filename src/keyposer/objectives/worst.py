@@ -14,7 +14,8 @@ near-optimal, their principal components), so a frame's error is the squared dis
 its points: the worst frame of ``max_frame_position_error``, by its RMS over points rather than
 its mean. Exact: each pair's frames are played and the largest kept, ``O(L D)`` a pair, batched by
 segment length (every pair of one length shares its interpolation weights); under slerp ``O(L)`` a
-pair from the band of the Gram matrix (:meth:`WorstFrameCosts._linear_worst`). Key sets of the same
+pair from the band of the Gram matrix (:meth:`WorstFrameCosts._linear_worst`; every segment from
+one frame at once for the threshold walk, :meth:`LinearWorstFrameCosts.reach`). Key sets of the same
 worst segment are ordered by the ``mean`` objective's sum (``tie_break``), so the keys away from
 the worst segment still go where they rebuild the motion best.
 """
@@ -43,6 +44,7 @@ class WorstFrameCosts:
         self.x, self.n = self.tie_break.x, self.tie_break.n  # detrended: no frame's error changes
         self.hermite = interpolation == "hermite"
         self._band = np.zeros((self.n, 1))  # g[a, d] = x_a . x_{a+d}, widened as segments need
+        self._weights: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def _gram(self, width: int) -> np.ndarray:
         """The band of the Gram matrix up to ``width`` frames apart (``O(N width D)``, kept)."""
@@ -103,17 +105,23 @@ class WorstFrameCosts:
         ``|x_{a+o}|^2 + (1-s)^2 |x_a|^2 + s^2 |x_b|^2 - 2 (1-s) g[a, o] - 2 s g[a+o, L-o]
         + 2 s (1-s) g[a, L]``."""
         g, sq = self._band, self.tie_break.sq
-        o = np.arange(1, length)
-        s = o / length
+        o, s, ends_weights = self._linear_weights(length)
         rows = a[:, None] + o  # the frames between
         e = sq[rows]
         e -= (2 * (1 - s)) * g[a[:, None], o]
         e -= (2 * s) * g[rows, length - o]
         # the ends' part: per pair three numbers, per frame three weights
-        ends = np.stack([sq[a], sq[a + length], g[a, length]], axis=1)  # (P, 3)
-        weights = np.stack([(1 - s) ** 2, s**2, 2 * s * (1 - s)])  # (3, L-1)
-        e += ends @ weights
+        e += np.stack([sq[a], sq[a + length], g[a, length]], axis=1) @ ends_weights
         return np.maximum(e.max(axis=1), 0.0)
+
+    def _linear_weights(self, length: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The offsets ``o = 1..L-1``, ``s = o / L`` and the end keys' weights ``(1-s)^2, s^2,
+        2 s (1-s)`` ``(3, L-1)`` of :meth:`_linear_worst`, kept per length."""
+        if length not in self._weights:
+            o = np.arange(1, length)
+            s = o / length
+            self._weights[length] = o, s, np.stack([(1 - s) ** 2, s**2, 2 * s * (1 - s)])
+        return self._weights[length]
 
     def frame_errors(self, a: int, b: int) -> np.ndarray:
         """Squared error of each frame ``a..b`` (zero at the ends): the tie-break's, frame by frame."""
@@ -137,3 +145,62 @@ class WorstFrameCosts:
         valid = b < n
         out[valid] = self.cost(a[valid], b[valid])
         return out.reshape(n, G)
+
+
+class LinearWorstFrameCosts(WorstFrameCosts):
+    """:class:`WorstFrameCosts` under slerp (linear interpolation of the positions), with the
+    threshold walk's ``reach``: every segment from one frame at once. (Under hermite each length's
+    free tangents are a fit of their own, ``O(L D)`` a segment: the walk would cost five to fifteen
+    times the windows it seeds, and near-optimal's windows start from the key density there.)"""
+
+    def __init__(self, x: np.ndarray):
+        super().__init__(x, "slerp")
+        self._triangle = _Triangle(1)
+
+    def _rows(self, length: int) -> _Triangle:
+        """The triangle of segments up to ``length`` frames (widened as needed, kept)."""
+        if self._triangle.length < length:
+            self._triangle = _Triangle(max(length, 2 * self._triangle.length))
+        return self._triangle
+
+    def reach(self, a: int, length: int) -> np.ndarray:
+        """``cost(a, a + l)`` for ``l = 1..length`` (``solvers/threshold.py``): every frame of every one of
+        them in one pass over the Gram band (the terms of :meth:`_linear_worst`)."""
+        out = np.zeros(length)
+        if length < 2:
+            return out
+        t, g, sq = self._rows(length), self._gram(length), self.tie_break.sq
+        size = length * (length - 1) // 2  # the pairs (l, o) of l <= length: the triangle's first rows
+        l, o, s = t.l[:size], t.o[:size], t.s[:size]
+        rows = a + o
+        e = sq[rows]
+        e -= (2 * (1 - s)) * g[a, o]
+        e -= (2 * s) * g[rows, l - o]
+        e += t.w_a[:size] * sq[a]
+        e += t.w_b[:size] * sq[a + l]
+        e += t.w_ab[:size] * g[a, l]
+        out[1:] = np.maximum.reduceat(e, t.starts[: length - 1])
+        return np.maximum(out, 0.0)
+
+
+class _Triangle:
+    """The frames of every segment from one frame, up to ``length`` frames long, in one row:
+    ``(l, o)`` for ``l = 2..length``, ``o = 1..l-1`` (``l`` the segment's length, ``o`` the frame's offset),
+    with ``s = o / l`` and the end keys' weights of :meth:`WorstFrameCosts._linear_worst`; ``starts``
+    where each ``l`` begins. The rows of ``l <= L`` are the first ``L (L-1) / 2``: one triangle serves
+    every shorter reach."""
+
+    def __init__(self, length: int):
+        self.length = length
+        lengths = np.arange(2, length + 1)
+        self.l = np.repeat(lengths, lengths - 1)
+        self.starts = np.cumsum(np.concatenate([[0], lengths - 1]))[:-1].astype(np.intp)
+        self.o = np.arange(len(self.l)) - np.repeat(self.starts, lengths - 1) + 1
+        self.s = self.o / self.l
+        self.w_a, self.w_b, self.w_ab = (1 - self.s) ** 2, self.s**2, 2 * self.s * (1 - self.s)
+
+
+def worst_frame_costs(x: np.ndarray, interpolation: str = "slerp") -> WorstFrameCosts:
+    """The worst-frame objective of positions ``x`` played by ``interpolation`` (with the walk's
+    ``reach`` under slerp)."""
+    return LinearWorstFrameCosts(x) if interpolation == "slerp" else WorstFrameCosts(x, interpolation)

@@ -6,6 +6,8 @@ members), and says so in its module docs:
 - ``dynamic.py``: the exact dynamic programme (``table``; sum or max), the optimum at a count;
 - ``windows.py``: near-optimal's windowed refinement (``pair_costs``; sum or max), never worse
   than where it starts;
+- ``threshold.py``: a max objective's keys by bisection on the worst segment and a greedy walk
+  (``reach``): exact where segments grow with their frames, the windows' start for ``worst``;
 - ``shared_tangents.py``: the same windows on the hermite curve's shared-tangent objective
   (``HermiteSegmentCosts``, whose segments do not add up alone);
 - ``greedy.py``: curve simplification's insertion at the worst frame (``frame_errors``);
