@@ -25,9 +25,10 @@ key-frames (``objectives/slerp_proxy.py``); with ``objective="worst"`` the worst
 
 For an objective combined by max (``worst``) the windows start from the threshold walk's keys
 (``solvers/threshold.py``: the least worst segment at which a greedy walk from the first frame
-needs at most ``k`` keys) where those are lower than the density's: the windows move each key
-by at most one and a half gaps, and a min-max optimum can need keys far from the density's
-(a motion that rests, then moves quickly).
+needs at most ``k`` keys) where those are lower than the density's (the density of its tie-break
+sum): the windows move each key by at most one and a half gaps, and a min-max optimum can need
+keys far from the density's (a motion that rests, then moves quickly); from the walk's keys the
+coarse windows reach half a gap (``WALK_REACH``).
 
 Each pass costs ``O(k W^2 d)`` with about 13 candidates ``W`` per key: linear in
 the length of the motion for a fixed key ratio. On a short motion (``k N G``
@@ -73,7 +74,7 @@ from ..solvers.polish import polish
 from ..solvers.seeds import density_seed, pinned_seed, reseed
 from ..solvers.shared_tangents import refine_shared
 from ..solvers.threshold import Reaching, walk_keys
-from ..solvers.windows import Refiner, refine
+from ..solvers.windows import COARSE_REACH, Refiner, refine
 from .base import Diagnostics, MethodSpec, Selection
 from .options import MethodOptions, integer, number, option
 
@@ -88,6 +89,10 @@ HERMITE_PASSES = 4
 # and 10% keys, 2 against 20 changed the hermite objective by 0 / +0.6 / +0.2% (the refinement moves
 # the keys on anyway) and the seed's time by -5 / -18 / -17% (4 passes in all against 5 / 8 / 8)
 SEED_PASSES = 2
+# a max objective's coarse windows after the threshold walk, in average gaps (the walk placed the keys
+# of the worst segments; the windows move the others by the tie-break): on a third of the corpus at 2%
+# keys, 0.5 against 1.5 kept the worst segment (1.0076x the exact optimum) in 0.8x the time
+WALK_REACH = 0.5
 EXACT_BUDGET = 2e7  # below this many k x N x G table entries the exact programme is the cheaper one
 
 
@@ -199,10 +204,12 @@ def _select(
         )
         diag.exact = False
     else:
+        # a max objective's key density: its tie-break sum's (the walk starts from its worst alone)
+        spread = costs.tie_break if costs.combine == "max" and costs.tie_break is not None else costs
         if near is not None:
             seed = reseed(costs, near, k, pins)
         else:
-            seed = pinned_seed(costs, k, pins) if pins else density_seed(costs, k)
+            seed = pinned_seed(spread, k, pins) if pins else density_seed(spread, k)
         full = lambda: segment_objective(pts.reshape(n, -1), interpolation, objective_name)  # noqa: E731
         keys, objective, passes = _window_keys(costs, full, seed, k, n, options, pins, diag)
     diag.objective, diag.refine_passes = objective, passes
@@ -234,6 +241,7 @@ def _window_keys(
     # optimal's gap bound G, which costs a greedy run to know; the reduced positions'
     # table costs at most the full ones'.)
     least = min(n - 1, 4 * (n - 1) / (k - 1)) if k >= 3 else 0
+    walks = costs.combine == "max" and isinstance(costs, Reaching)
     if k >= 3 and k * n * least + costs.table_work(math.ceil(least)) <= EXACT_BUDGET:
         full = full_costs()
         gap = gap_bound(full, k)
@@ -241,10 +249,11 @@ def _window_keys(
             keys, objective = solve(full, k, max(gap, int(np.diff(seed).max())), pins)
             diag.exact, diag.seed_objective = True, value(costs, seed)
             return keys, objective, 0
-    if costs.combine == "max" and isinstance(costs, Reaching):
-        seed = _walked(costs, seed, k, pins)
+    reach = COARSE_REACH
+    if walks:
+        seed, reach = _walked(costs, seed, k, pins), WALK_REACH
     diag.seed_objective = value(costs, seed)
-    keys, passes, objective = refine(costs, seed, options.max_passes, pins)
+    keys, passes, objective = refine(costs, seed, options.max_passes, pins, coarse_reach=reach)
     diag.exact = False
     return keys, objective, passes
 
@@ -252,11 +261,11 @@ def _window_keys(
 def _walked(costs: SegmentObjective, seed: np.ndarray, k: int, pins: tuple[int, ...]) -> np.ndarray:
     """A max objective's start: the threshold walk's keys (``solvers/threshold.py``) below the worst
     segment of ``seed``, brought to ``k`` keys (the segments of highest cost split), where their
-    worst is lower than ``seed``'s; else ``seed``. The walk costs segments 4 average gaps ahead
-    first (the least of `optimal`'s gap bound), further where they reach."""
+    worst is lower than ``seed``'s; else ``seed``. The walk costs segments 2 average gaps ahead
+    first, further where they reach (up to 16: ``threshold.REACH``)."""
     assert isinstance(costs, Reaching)
     bound = value(costs, seed)
-    walked = walk_keys(costs, k, bound, int(np.ceil(4 * (costs.n - 1) / (k - 1))), pins)
+    walked = walk_keys(costs, k, bound, int(np.ceil(2 * (costs.n - 1) / (k - 1))), pins)
     if walked is None:
         return seed
     walked = reseed(costs, walked, k, pins)

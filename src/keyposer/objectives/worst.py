@@ -22,6 +22,8 @@ the worst segment still go where they rebuild the motion best.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from .hermite_curve import HERMITE_BASIS, HermiteSegmentCosts
@@ -44,7 +46,7 @@ class WorstFrameCosts:
         self.x, self.n = self.tie_break.x, self.tie_break.n  # detrended: no frame's error changes
         self.hermite = interpolation == "hermite"
         self._band = np.zeros((self.n, 1))  # g[a, d] = x_a . x_{a+d}, widened as segments need
-        self._weights: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._sq = np.ascontiguousarray(self.tie_break.sq, dtype=np.float64)  # |x_a|^2
 
     def _gram(self, width: int) -> np.ndarray:
         """The band of the Gram matrix up to ``width`` frames apart (``O(N width D)``, kept)."""
@@ -103,25 +105,39 @@ class WorstFrameCosts:
         """The worst frame of segments ``(a, a + L)`` under linear interpolation, from the Gram band
         (``O(L)`` a segment, no ``D``): with ``s = o / L`` the error of frame ``a + o`` is
         ``|x_{a+o}|^2 + (1-s)^2 |x_a|^2 + s^2 |x_b|^2 - 2 (1-s) g[a, o] - 2 s g[a+o, L-o]
-        + 2 s (1-s) g[a, L]``."""
-        g, sq = self._band, self.tie_break.sq
-        o, s, ends_weights = self._linear_weights(length)
-        rows = a[:, None] + o  # the frames between
-        e = sq[rows]
-        e -= (2 * (1 - s)) * g[a[:, None], o]
-        e -= (2 * s) * g[rows, length - o]
+        + 2 s (1-s) g[a, L]``. The three terms of frame ``a + o`` are views of ``|x|^2`` and the band
+        with a row per start frame (:meth:`_by_start`), so a segment's frames are one row of each,
+        and consecutive starts (the exact programme's table) a slice, not a gather."""
+        pick: slice | np.ndarray = a
+        if a[-1] - a[0] == len(a) - 1 and bool((np.diff(a) == 1).all()):
+            pick = slice(int(a[0]), int(a[-1]) + 1)
+        return self._rows_worst(pick, a, length)
+
+    def _rows_worst(self, pick: slice | np.ndarray, a: np.ndarray, length: int) -> np.ndarray:
+        """:meth:`_linear_worst` of the starts ``a``, rows ``pick`` of :meth:`_by_start` (a slice
+        where ``a`` are consecutive)."""
+        s, ends_weights = _linear_weights(length)
+        g, sq = self._band, self._sq
+        at_u, at_start, at_end = self._by_start(length)
+        e = at_start[pick] * (-2 * (1 - s))
+        e += at_u[pick]
+        e -= (2 * s) * at_end[pick]
         # the ends' part: per pair three numbers, per frame three weights
         e += np.stack([sq[a], sq[a + length], g[a, length]], axis=1) @ ends_weights
         return np.maximum(e.max(axis=1), 0.0)
 
-    def _linear_weights(self, length: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The offsets ``o = 1..L-1``, ``s = o / L`` and the end keys' weights ``(1-s)^2, s^2,
-        2 s (1-s)`` ``(3, L-1)`` of :meth:`_linear_worst`, kept per length."""
-        if length not in self._weights:
-            o = np.arange(1, length)
-            s = o / length
-            self._weights[length] = o, s, np.stack([(1 - s) ** 2, s**2, 2 * s * (1 - s)])
-        return self._weights[length]
+    def _by_start(self, length: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(N - L, L - 1)`` views, row ``a``, column ``o - 1``: ``|x_{a+o}|^2``, ``g[a, o]`` and
+        ``g[a+o, L-o]`` (the band's anti-diagonal: one row down is one column left), for every
+        segment ``(a, a + L)`` in the motion; strided views of ``|x|^2`` and the band, no copies."""
+        g, sq = self._band, self._sq
+        rows, s0, s1, step = self.n - length, g.strides[0], g.strides[1], sq.strides[0]
+        shape = (rows, length - 1)
+        return (
+            np.ndarray(shape, np.float64, sq, step, (step, step)),
+            np.ndarray(shape, np.float64, g, s1, (s0, s1)),
+            np.ndarray(shape, np.float64, g, s0 + (length - 1) * s1, (s0, s0 - s1)),
+        )
 
     def frame_errors(self, a: int, b: int) -> np.ndarray:
         """Squared error of each frame ``a..b`` (zero at the ends): the tie-break's, frame by frame."""
@@ -137,14 +153,35 @@ class WorstFrameCosts:
         return work * self.x.shape[1] if self.hermite else work
 
     def table(self, max_gap: int) -> np.ndarray:
-        """``c[a, L-1] = cost(a, a + L)`` for ``L = 1..max_gap``; ``inf`` past the end."""
+        """``c[a, L-1] = cost(a, a + L)`` for ``L = 1..max_gap``; ``inf`` past the end (under slerp each
+        length's starts a slice of :meth:`_by_start`'s views)."""
         n, G = self.n, int(max_gap)
+        if not self.hermite:
+            table = np.full((n, G), np.inf)
+            table[: n - 1, 0] = 0.0  # neighbours: no frame between
+            self._gram(G)
+            for length in range(2, min(G, n - 1) + 1):
+                rows = max(1, CHUNK // length)
+                for lo in range(0, n - length, rows):
+                    hi = min(n - length, lo + rows)
+                    table[lo:hi, length - 1] = self._rows_worst(slice(lo, hi), np.arange(lo, hi), length)
+            return table
         a = np.repeat(np.arange(n), G)
         b = a + np.tile(np.arange(1, G + 1), n)
         out = np.full(n * G, np.inf)
         valid = b < n
         out[valid] = self.cost(a[valid], b[valid])
         return out.reshape(n, G)
+
+
+@functools.lru_cache(maxsize=4096)
+def _linear_weights(length: int) -> tuple[np.ndarray, np.ndarray]:
+    """``s = o / L`` for ``o = 1..L-1`` and the end keys' weights ``(1-s)^2, s^2, 2 s (1-s)`` ``(3, L-1)``
+    of :meth:`WorstFrameCosts._linear_worst` (read-only, kept per length: every motion's are alike)."""
+    s = np.arange(1, length) / length
+    weights = np.stack([(1 - s) ** 2, s**2, 2 * s * (1 - s)])
+    s.flags.writeable = weights.flags.writeable = False
+    return s, weights
 
 
 class LinearWorstFrameCosts(WorstFrameCosts):
@@ -155,49 +192,49 @@ class LinearWorstFrameCosts(WorstFrameCosts):
 
     def __init__(self, x: np.ndarray):
         super().__init__(x, "slerp")
-        self._triangle = _Triangle(1)
-
-    def _rows(self, length: int) -> _Triangle:
-        """The triangle of segments up to ``length`` frames (widened as needed, kept)."""
-        if self._triangle.length < length:
-            self._triangle = _Triangle(max(length, 2 * self._triangle.length))
-        return self._triangle
+        self._square = _Square(1)
 
     def reach(self, a: int, length: int) -> np.ndarray:
-        """``cost(a, a + l)`` for ``l = 1..length`` (``solvers/threshold.py``): every frame of every one of
-        them in one pass over the Gram band (the terms of :meth:`_linear_worst`)."""
+        """``cost(a, a + l)`` for ``l = 1..length`` (``solvers/threshold.py``): the terms of
+        :meth:`_linear_worst` as ``(l, o)`` matrices, ``o < l`` kept, no gathers: ``|x_{a+o}|^2``
+        and ``g[a, o]`` rows, ``|x_{a+l}|^2`` and ``g[a, l]`` columns, and ``g[a+o, l-o]`` a strided
+        view of the band (one more ``l`` is one column right, one more ``o`` one row down and one
+        column left)."""
         out = np.zeros(length)
         if length < 2:
             return out
-        t, g, sq = self._rows(length), self._gram(length), self.tie_break.sq
-        size = length * (length - 1) // 2  # the pairs (l, o) of l <= length: the triangle's first rows
-        l, o, s = t.l[:size], t.o[:size], t.s[:size]
-        rows = a + o
-        e = sq[rows]
-        e -= (2 * (1 - s)) * g[a, o]
-        e -= (2 * s) * g[rows, l - o]
-        e += t.w_a[:size] * sq[a]
-        e += t.w_b[:size] * sq[a + l]
-        e += t.w_ab[:size] * g[a, l]
-        out[1:] = np.maximum.reduceat(e, t.starts[: length - 1])
+        if self._square.length < length:
+            self._square = _Square(max(length, 2 * self._square.length))
+        g, sq, m = self._gram(length), self._sq, self._square
+        L, s0, s1 = length, g.strides[0], g.strides[1]
+        # rows l = 2..L, columns o = 1..L-1: g[a+o, l-o] starts at g[a+1, 1]
+        skew = np.ndarray((L - 1, L - 1), np.float64, g, (a + 1) * s0 + s1, (s1, s0 - s1))
+        e = skew * m.two_s[: L - 1, : L - 1]
+        np.subtract(sq[a + 1 : a + L], e, out=e)
+        e -= m.two_rest[: L - 1, : L - 1] * g[a, 1:L]
+        e += m.w_a[: L - 1, : L - 1] * sq[a]
+        e += m.w_b[: L - 1, : L - 1] * sq[a + 2 : a + L + 1, None]
+        e += m.w_ab[: L - 1, : L - 1] * g[a, 2 : L + 1, None]
+        e += m.outside[: L - 1, : L - 1]  # -inf where o >= l
+        out[1:] = e.max(axis=1)
         return np.maximum(out, 0.0)
 
 
-class _Triangle:
-    """The frames of every segment from one frame, up to ``length`` frames long, in one row:
-    ``(l, o)`` for ``l = 2..length``, ``o = 1..l-1`` (``l`` the segment's length, ``o`` the frame's offset),
-    with ``s = o / l`` and the end keys' weights of :meth:`WorstFrameCosts._linear_worst`; ``starts``
-    where each ``l`` begins. The rows of ``l <= L`` are the first ``L (L-1) / 2``: one triangle serves
-    every shorter reach."""
+class _Square:
+    """The weights of :meth:`LinearWorstFrameCosts.reach` for segments up to ``length`` frames long:
+    ``(length - 1, length - 1)`` matrices over ``l = 2..length`` (rows) and ``o = 1..length-1``
+    (columns), ``s = o / l``: ``2 s``, ``2 (1 - s)``, the end keys' ``(1-s)^2, s^2, 2 s (1-s)`` and
+    ``-inf`` where ``o >= l`` (no such frame). They depend on ``(l, o)`` alone: the top left corner
+    serves every shorter reach."""
 
     def __init__(self, length: int):
         self.length = length
-        lengths = np.arange(2, length + 1)
-        self.l = np.repeat(lengths, lengths - 1)
-        self.starts = np.cumsum(np.concatenate([[0], lengths - 1]))[:-1].astype(np.intp)
-        self.o = np.arange(len(self.l)) - np.repeat(self.starts, lengths - 1) + 1
-        self.s = self.o / self.l
-        self.w_a, self.w_b, self.w_ab = (1 - self.s) ** 2, self.s**2, 2 * self.s * (1 - self.s)
+        lengths = np.arange(2, length + 1)[:, None]
+        offsets = np.arange(1, length)[None, :]
+        s = np.minimum(offsets / lengths, 1.0)
+        self.two_s, self.two_rest = 2 * s, 2 * (1 - s)
+        self.w_a, self.w_b, self.w_ab = (1 - s) ** 2, s**2, 2 * s * (1 - s)
+        self.outside = np.where(offsets < lengths, 0.0, -np.inf)
 
 
 def worst_frame_costs(x: np.ndarray, interpolation: str = "slerp") -> WorstFrameCosts:

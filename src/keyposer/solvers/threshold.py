@@ -7,10 +7,12 @@ most ``e`` reaches, never past a pin::
 
 (a segment between neighbouring frames costs nothing, so the walk always moves on). The segments
 from a key are costed ``G`` frames ahead first, and twice as far each time the furthest of them is
-still within ``e`` (a motion at rest holds segments of many average gaps), up to ``REACH x G``. It takes
+in the second half of those costed (a motion at rest holds segments of many average gaps), up to
+``REACH x G``. It takes
 ``m(e)`` keys; the least ``e`` with ``m(e) <= k`` is found by bisection, from the worst segment of
-keys known to be ``k`` down to ``TOLERANCE`` of it (the walk at that bound itself is not taken: the
-walks of high bounds are the slow ones, their segments the longest). Where no segment costs more than a longer one containing it
+keys known to be ``k`` down to ``TOLERANCE`` of it: a quarter of the bound first, then at the
+geometric mean of the bracket (the walks of high bounds are the slow ones, their segments the
+longest; the walk at the start's own bound is not taken). Where no segment costs more than a longer one containing it
 (``cost(a', b') <= cost(a, b)`` for ``a <= a' < b' <= b``) the walk's keys are an exact min-max
 optimum: by induction its ``j``-th key is at or after that of any selection of worst segment at
 most ``e``, since from there a shorter segment reaches that selection's next key (the argument of
@@ -32,7 +34,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 TOLERANCE = 2e-3  # of the bound: where the bisection stops (the windowed passes go on from there)
-REACH = 4  # the longest segment the walk costs, in G (4 average gaps: 16 average gaps)
+REACH = 8  # the longest segment the walk costs, in G (near-optimal's G, 2 average gaps: 16)
 
 
 @runtime_checkable
@@ -60,7 +62,7 @@ def walk_keys(
         found = reached.get(a)
         room = int(stops[np.searchsorted(stops, a, side="right")]) - a  # to the next pin or the end
         room = min(room, REACH * gap)
-        while found is None or (len(found) < room and found[-1] <= e):
+        while found is None or (len(found) < room and _furthest(found, e) >= len(found) // 2):
             found = costs.reach(a, min(room, gap if found is None else 2 * len(found)))
         reached[a] = found
         return found
@@ -68,7 +70,7 @@ def walk_keys(
     def walk(e: float) -> np.ndarray | None:
         keys, a = [0], 0
         while a < n - 1:
-            a += 1 + int(np.flatnonzero(ahead(a, e) <= e)[-1])
+            a += 1 + _furthest(ahead(a, e), e)
             keys.append(a)
             if len(keys) > k:
                 return None
@@ -77,10 +79,16 @@ def walk_keys(
     best = None
     lo, hi = 0.0, bound
     while hi - lo > TOLERANCE * hi:
-        mid = 0.5 * (lo + hi)
+        # low bounds first: their walks stop within k keys, and their segments are the shortest
+        mid = float(np.sqrt(lo * hi)) if lo > 0 else hi / 4
         found = walk(mid)
         if found is None:
             lo = mid
         else:
             hi, best = mid, found
     return best
+
+
+def _furthest(costs: np.ndarray, e: float) -> int:
+    """The index of the last segment of ``costs`` within ``e`` (the first, between neighbours, is)."""
+    return int(np.flatnonzero(costs <= e)[-1])
