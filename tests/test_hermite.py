@@ -418,3 +418,64 @@ def test_an_euler_bones_metric_is_how_far_a_small_change_of_its_angles_moves_wha
     metric = euler_bone_metric(angles, mode, to_world, arms) - isotropic
     predicted = np.einsum("ni,nij,nj->n", change, metric, change)
     assert np.allclose(actual, predicted, rtol=1e-4)
+
+
+def test_coupled_tangents_are_the_metric_fit_of_one_group_asked_for_by_chunks():
+    """``fit_coupled_tangents`` (every curve of a rig weighed together) is ``fit_metric_tangents``
+    with one group, whatever the chunks the metric is asked for in."""
+    from keyposer.hermite import fit_coupled_tangents, fit_metric_tangents
+
+    rng = np.random.default_rng(8)
+    n, c = 300, 7
+    values = np.cumsum(rng.normal(size=(n, c)), axis=0)
+    rows = rng.normal(size=(n, 12, c))
+    metric = np.matmul(rows.transpose(0, 2, 1), rows)
+    for keys in (np.array([0, 13, 40, 41, 90, 150, 151, 152, 220, 299]), np.array([5, 60, 290])):
+        expected = fit_metric_tangents(values[:, None, :], keys, 30.0, metric[:, None])[:, 0]
+        for chunk in (1, 37, 1000):
+            found = fit_coupled_tangents(values, keys, 30.0, lambda frames: metric[frames], chunk=chunk)
+            assert np.allclose(found, expected, rtol=1e-10, atol=1e-10 * np.abs(expected).max())
+
+
+def test_the_body_metric_is_how_far_a_small_change_of_every_euler_curve_moves_the_points(monkeypatch):
+    """``io.blender_scene.BodyMetric``: on a rig of Euler bones (three orders, one bone with two
+    angles keyed, one with a quaternion), ``d^T M d`` is, to first order, the squared distance a
+    change ``d`` of every Euler curve moves every point, as the rig's own playback moves it."""
+    from scipy.spatial.transform import Rotation
+
+    from keyposer.io import blender_scene as rig
+
+    monkeypatch.setattr(rig, "BODY_ISOTROPIC", 0.0)  # the metric of the points alone
+    rng = np.random.default_rng(9)
+    parents = np.array([-1, 0, 1, 2, 1, 4, 0])
+    heads = rng.normal(size=(7, 3))
+    tails = heads + rng.normal(size=(7, 3))
+    rest_q = Rotation.random(7, random_state=3).as_quat()
+    modes = ["XYZ", "ZXY", "YZX", "XYZ", "QUATERNION", "ZYX", "XZY"]
+    bones, col = [], 0
+    for i, mode in enumerate(modes):
+        size = 4 if mode == "QUATERNION" else (2 if i == 5 else 3)
+        keyed = {a: col + a for a in range(size)}
+        rest = (1.0, 0.0, 0.0, 0.0) if size == 4 else (0.0, 0.0, 0.0)
+        if i == 5:
+            keyed = {0: col, 2: col + 1}  # Y not keyed
+        bones.append(rig.BoneChannels(mode, keyed, rest, {}, (0.0, 0.0, 0.0)))
+        col += size
+    layout = rig.RigLayout(
+        [f"b{i}" for i in range(7)], parents, heads, tails, rest_q, bones,
+        (np.eye(3), 1.0, np.zeros(3)), np.array([0.0, 0.0, 0.0, 1.0]),
+    )  # fmt: skip
+    n = 30
+    values = np.cumsum(rng.normal(scale=0.1, size=(n, col)), axis=0)
+    values[:, 13:17] = Rotation.random(n, random_state=4).as_quat()[:, [3, 0, 1, 2]]  # w x y z
+    take = rig.Take(rig.motion_of(layout, values, 30.0, None, None), np.arange(n), [], values, layout)
+    body = take.body_metric
+    assert body is not None and len(body.columns) == 3 * 5 + 2
+    before = take.motion.fk(end_sites=True)
+    change = np.zeros_like(values)
+    change[:, body.columns] = rng.normal(size=(n, len(body.columns))) * 1e-6
+    after = rig.motion_of(layout, values + change, 30.0, None, None).fk(end_sites=True)
+    actual = ((after - before) ** 2).sum(axis=(1, 2))
+    d = change[:, body.columns]
+    predicted = np.einsum("ni,nij,nj->n", d, body(np.arange(n)), d)
+    assert np.allclose(actual, predicted, rtol=1e-4)

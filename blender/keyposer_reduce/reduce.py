@@ -155,19 +155,23 @@ def _choose(motion, settings: Settings, pins: list[int], count: int | None = Non
         raise RigError(str(e)) from None
 
 
-# keys for an Euler rig's own curves: move sweeps (each about 6 playbacks of the take), exchanges
-# (each about 3), then a move sweep again: about 30 playbacks of the take in all (3 sweeps and 6
-# exchanges, 45, gave 1% less error on 01_01's Euler rig and nothing on the others measured)
-EULER_SWEEPS, EULER_EXCHANGES, EULER_FINAL_SWEEPS = 2, 4, 1
+# keys for an Euler rig's own curves: a move sweep (about 6 playbacks of the take) and two exchanges
+# (about 3 each); the keys written with the body fit. Euler playback over keyposer's hermite of the
+# same keys on 131_01, 01_01 and the dance (5%): no moves 1.037 / 1.012 / 1.062; 1, 0, 0: 1.006 /
+# 1.004 / 1.034; 1, 2, 0: 1.006 / 0.979 / 1.029; 2, 4, 1 (before the body fit's): 1.003 / 0.974 /
+# 1.010 in about twice the time
+EULER_SWEEPS, EULER_EXCHANGES, EULER_FINAL_SWEEPS = 1, 2, 0
 
 
-def _played_distances(take, keys: np.ndarray, original: np.ndarray) -> np.ndarray:
+def _played_distances(take, keys: np.ndarray, original: np.ndarray, fit: str = "body") -> np.ndarray:
     """``(N, P)`` how far what Blender plays from ``keys`` (written by ``keys.py``) is from the dense
     poses, in Blender units: the rig's F-curves played without Blender (``played_motion``, equal to
-    Blender's own evaluation to 1e-5 of body height: tests/test_blender_extension.py)."""
+    Blender's own evaluation to 1e-5 of body height: tests/test_blender_extension.py). ``fit``:
+    ``"body"``, the tangents written; ``"bones"``, each Euler bone's fitted alone (the key moves'
+    quicker judge: ``io.blender_scene.curve_tangents``)."""
     from keyposer.io.blender_scene import played_motion
 
-    return np.linalg.norm(played_motion(take, keys).points() - original, axis=-1)
+    return np.linalg.norm(played_motion(take, keys, fit).points() - original, axis=-1)
 
 
 def _for_curves(take, settings: Settings, pins: list[int], original: np.ndarray):
@@ -175,7 +179,10 @@ def _for_curves(take, settings: Settings, pins: list[int], original: np.ndarray)
     the curves Blender plays. On a rig with Euler bones those are Euler-angle curves, not keyposer's
     quaternion hermite: the keys are then moved on that playback itself (``solvers.polish``: sweeps
     of key moves that lower the played error, exchanges of a key from where it is needed least to
-    the worst segment, sweeps again; all judged on :func:`_played_distances`), pins held; with
+    the worst segment, sweeps again; all judged on :func:`_played_distances` with each bone's
+    curves fitted alone, a fifth of the time of the body fit that is written: on three rigs the
+    moves judged so and written with the body fit played as well as moves judged by the body fit,
+    1.003 / 0.974 / 1.010 against 0.997 / 0.987 / 1.007 times keyposer's hermite), pins held; with
     planted feet kept they are not moved (a move could undo a key the feet needed)."""
     from keyposer.objectives import OBJECTIVES
     from keyposer.solvers.polish import exchange, polish
@@ -184,7 +191,7 @@ def _for_curves(take, settings: Settings, pins: list[int], original: np.ndarray)
     combine = OBJECTIVES[settings.objective].combine
 
     def errors(keys: np.ndarray) -> np.ndarray:
-        return _played_distances(take, keys, original).mean(axis=1)
+        return _played_distances(take, keys, original, "bones").mean(axis=1)
 
     def choose(count: int | None):
         result = _choose(take.motion, settings, pins, count)
@@ -192,7 +199,8 @@ def _for_curves(take, settings: Settings, pins: list[int], original: np.ndarray)
             keys, _ = polish(errors, result.keyframes, EULER_SWEEPS, tuple(pins), combine)
             if combine == "sum":
                 keys, _ = exchange(errors, keys, EULER_EXCHANGES, tuple(pins))
-                keys, _ = polish(errors, keys, EULER_FINAL_SWEEPS, tuple(pins), combine)
+                if EULER_FINAL_SWEEPS:
+                    keys, _ = polish(errors, keys, EULER_FINAL_SWEEPS, tuple(pins), combine)
             note = "keys moved for the rig's Euler-angle curves, as Blender plays them"
             result = replace(result, keyframes=keys, tangents=None, notes=(*result.notes, note))
         return result

@@ -28,6 +28,8 @@ no frame constrains (two adjacent keys with nothing between them) defined.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from scipy.linalg import solveh_banded
 
@@ -155,6 +157,67 @@ def fit_metric_tangents(
             banded[u + i - j - c, at[1:] + j] = off[:, :, i, j]  # row (k, i), column (k + 1, j)
     solution = solveh_banded(banded, (rhs + ridge * guess).transpose(1, 0, 2).ravel())
     return solution.reshape(g, k, c).transpose(1, 0, 2)
+
+
+def fit_coupled_tangents(
+    values: np.ndarray,
+    keyframes: np.ndarray,
+    fps: float,
+    metric: Callable[[np.ndarray], np.ndarray],
+    chunk: int = 256,
+) -> np.ndarray:
+    """Tangents ``(K, C)`` of ``C`` curves ``values`` ``(N, C)`` that together play one quantity (a
+    rig's pose), fitted where the quantity's error is what matters: with ``r_t`` all the curves'
+    residuals at frame ``t`` and ``M_t`` ``(C, C)`` positive semi-definite (``metric(frames)``:
+    ``(n, C, C)`` for those frames; ``J_t^T J_t`` with ``J_t`` how a small change of each curve
+    moves a skeleton's points, say),
+
+        minimise  sum_t r_t^T M_t r_t.
+
+    :func:`fit_metric_tangents` with one group whose metric couples every curve, asked for
+    ``chunk`` frames at a time so that no ``(N, C, C)`` array is held: where one curve's error
+    cancels another's (a shoulder's and an elbow's angles moving a hand), the fit weighs them
+    together. Each segment's sums of ``a^2 M_t`` are one sparse product over the frames; the normal
+    equations are block tridiagonal in ``C x C`` blocks, one banded solve."""
+    from scipy.sparse import csr_matrix
+
+    y = np.asarray(values, dtype=np.float64)
+    keys = np.asarray(keyframes, dtype=np.intp)
+    k, c = len(keys), y.shape[1]
+    if k < 2:
+        return np.zeros((k, c))
+    key_values = y[keys]
+    frames, seg, s, dt = _segments(keys, fps)
+    h00, h10, h01, h11 = _basis(s)
+    d = dt[seg]
+    a0, a1 = d * h10, d * h11
+    target = y[frames] - h00[:, None] * key_values[seg] - h01[:, None] * key_values[seg + 1]
+    diag, off, rhs = np.zeros((k, c * c)), np.zeros((k - 1, c * c)), np.zeros((k, c))
+    for lo in range(0, len(frames), chunk):
+        part = slice(lo, lo + chunk)
+        m = metric(frames[part])  # (n, C, C)
+        n, here, w0, w1 = len(m), seg[part], a0[part], a1[part]
+
+        def by_segment(weights: np.ndarray, rows: np.ndarray, x: np.ndarray, n: int = n) -> np.ndarray:
+            """``sum_t weights_t x_t`` onto row ``rows_t`` of a ``(K, ...)`` array."""
+            return csr_matrix((weights, (rows, np.arange(n))), shape=(k, n)) @ x
+
+        flat = m.reshape(n, c * c)
+        diag += by_segment(w0 * w0, here, flat) + by_segment(w1 * w1, here + 1, flat)
+        off += by_segment(w0 * w1, here, flat)[: k - 1]
+        weighted = np.matmul(m, target[part][:, :, None])[:, :, 0]
+        rhs += by_segment(w0, here, weighted) + by_segment(w1, here + 1, weighted)
+    diag3, off3 = diag.reshape(k, c, c), off.reshape(k - 1, c, c)
+    ridge = RIDGE * max(float(np.einsum("kii->ki", diag3).max()), 1e-300)
+    guess = finite_difference_tangents(keys, key_values, fps)
+    # unknowns key by key (C each): the band reaches the next key's block, 2 C - 1 above the diagonal
+    u = 2 * c - 1
+    banded = np.zeros((u + 1, k * c))
+    i, j = np.triu_indices(c)
+    banded[u + i - j, (c * np.arange(k))[:, None] + j] = diag3[:, i, j] + np.where(i == j, ridge, 0.0)
+    i, j = np.indices((c, c)).reshape(2, -1)
+    banded[u + i - j - c, (c * np.arange(1, k))[:, None] + j] = off3[:, i, j]  # row (k, i), column (k+1, j)
+    return solveh_banded(banded, (rhs + ridge * guess).ravel()).reshape(k, c)
 
 
 def play_curves(values: np.ndarray, keyframes: np.ndarray, tangents: np.ndarray, fps: float) -> np.ndarray:

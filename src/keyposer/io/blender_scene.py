@@ -49,6 +49,11 @@ Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 # this share of that in plain rotation (0.3 against 0.01, 1 and 3 on three of the issue's rigs: the
 # least played error, after the extension's moves, on all three)
 ISOTROPIC = 0.3
+# likewise when every Euler bone is fitted together on the points' movement (curve_tangents' "body"
+# fit): 0.03 against 0.001, 0.01, 0.1 and 0.3 on 131_01, 01_01 and the dance (Euler playback over
+# keyposer's hermite at the same keys after the moves: 0.3 1.10 / -, 0.1 1.05 / -, 0.03 1.00 / 0.99 /
+# 1.01, 0.01 0.98 / 0.96 / 1.04, 0.001 0.98 / - / -)
+BODY_ISOTROPIC = 0.03
 
 
 class RigError(ValueError):
@@ -124,6 +129,120 @@ class Take:
                 columns.append([bone.rotation[a] for a in axes])
                 metrics.append(full[:, axes][:, :, axes])
         return {c: (np.array(cols), np.stack(ms, axis=1)) for c, (cols, ms) in groups.items()}
+
+    @cached_property
+    def body_metric(self) -> BodyMetric | None:
+        """The Euler curves' :class:`BodyMetric` (``None`` on a rig with no Euler bone)."""
+        from scipy.spatial.transform import Rotation
+
+        glob_q = np.moveaxis(self.motion.fk_global()[0], 0, -1)  # (J, N, 4)
+        points = self.motion.fk(end_sites=True)
+        below = _below(self.motion)
+        turn = quat_mul(np.broadcast_to(self.layout.world_q, self.layout.rest_q.shape), self.layout.rest_q)
+        joints = [i for i, bone in enumerate(self.layout.bones) if len(bone.mode) == 3 and bone.rotation]
+        if not joints:
+            return None
+        columns, keyed, axes, spins, sums, squares = [], [], [], [], [], []
+        for b, i in enumerate(joints):
+            bone = self.layout.bones[i]
+            angles = _channel(self.values, bone.rotation, 3, list(bone.rotation_rest))
+            to_world = (Rotation.from_quat(glob_q[i]) * Rotation.from_quat(turn[i])).as_matrix()
+            jac = euler_jacobian(angles, bone.mode)  # (N, 3, 3)
+            hanging = points[:, below[i]]  # (N, q, 3)
+            arms = hanging - points[:, [i]]
+            share = BODY_ISOTROPIC * max(2 * float(np.einsum("npk,npk->n", arms, arms).mean()), 1e-300) / 3
+            for axis in sorted(bone.rotation):
+                columns.append(bone.rotation[axis])
+                keyed.append(3 * b + axis)
+            axes.append(np.einsum("nij,njc->nic", to_world, jac))
+            spins.append(share * np.einsum("nki,nkj->nij", jac, jac))
+            sums.append(hanging.sum(axis=1))
+            squares.append(np.einsum("npi,npj->nij", hanging, hanging))
+        index = {i: b for b, i in enumerate(joints)}
+        pairs = []
+        for b, i in enumerate(joints):  # each Euler bone with itself and every Euler bone above it
+            j = i
+            while j >= 0:
+                if j in index:
+                    pairs.append((index[j], b))
+                j = int(self.motion.parents[j])
+        return BodyMetric(
+            np.array(columns, dtype=np.intp), np.array(keyed, dtype=np.intp), np.array(pairs, dtype=np.intp),
+            np.stack(axes, axis=1), points[:, joints], np.array([len(below[i]) for i in joints], dtype=np.float64),
+            np.stack(sums, axis=1), np.stack(squares, axis=1), np.stack(spins, axis=1),
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class BodyMetric:
+    """How far a small change of every Euler curve of a take moves the rig's points, frame by frame:
+    the metric the curves are fitted in together by ``hermite.fit_coupled_tangents``
+    (:func:`curve_tangents`'s body fit). For Euler bone ``a`` with angle ``i``, ``w_ai`` (its
+    rotation's axis in the world per unit change of the angle: the bone's frame times
+    :func:`euler_jacobian`'s column) moves every point ``p`` below the bone by ``w_ai x (p - h_a)``.
+    Two bones move common points only when one hangs from the other, ``d`` below ``a``, and then
+
+        M[ai, dj] = sum_{p below d} (w_ai x (p - h_a)) . (w_dj x (p - h_d))
+                  = (w_ai . w_dj) tr Q - w_ai^T Q^T w_dj,     Q = sum_{p below d} (p - h_a)(p - h_d)^T
+
+    with ``Q = S2 - S1 h_d^T - h_a S1^T + S0 h_a h_d^T`` from the sums over the points below ``d``
+    (``S0`` their count, ``S1`` of ``p``, ``S2`` of ``p p^T``): ``O(B x depth)`` small blocks a frame,
+    not ``O(P B^2)``. Each bone's own block also gets :data:`BODY_ISOTROPIC` of its average ``tr B``
+    in plain rotation (``J^T J``), as :func:`euler_bone_metric`."""
+
+    columns: np.ndarray  # (C,) the curves (take.values' columns) of the keyed angles, bone by bone
+    keyed: np.ndarray  # (C,) their slots among the 3 B angles
+    pairs: np.ndarray  # (Q, 2) Euler bones (a, d), d = a or below it
+    axes: np.ndarray  # (N, B, 3, 3) w: each bone's angles' axes in the world (columns)
+    heads: np.ndarray  # (N, B, 3)
+    counts: np.ndarray  # (B,) S0
+    sums: np.ndarray  # (N, B, 3) S1
+    squares: np.ndarray  # (N, B, 3, 3) S2
+    spins: np.ndarray  # (N, B, 3, 3) the isotropic share: share J^T J
+
+    def __call__(self, frames: np.ndarray) -> np.ndarray:
+        """``(n, C, C)`` the metric at ``frames`` (class docs)."""
+        a, d = self.pairs[:, 0], self.pairs[:, 1]
+        h = self.heads[frames]
+        ha, hd, s1 = h[:, a], h[:, d], self.sums[frames][:, d]
+        q = (
+            self.squares[frames][:, d]
+            - s1[..., :, None] * hd[..., None, :]
+            - ha[..., :, None] * s1[..., None, :]
+        )
+        q += self.counts[d][None, :, None, None] * ha[..., :, None] * hd[..., None, :]
+        w = self.axes[frames]
+        wa, wd = w[:, a], w[:, d]
+        wa_t = wa.swapaxes(-1, -2)
+        blocks = np.matmul(wa_t, wd) * np.trace(q, axis1=-2, axis2=-1)[..., None, None]
+        blocks -= np.matmul(wa_t, np.matmul(q.swapaxes(-1, -2), wd))
+        c = len(self.columns)
+        m = np.zeros((len(frames), c, c))
+        rows, cols, valid = self._places
+        m[:, rows, cols] = blocks.reshape(len(frames), -1)[:, valid]
+        m[:, cols, rows] = m[:, rows, cols]  # M is symmetric: the blocks below the diagonal
+        own_rows, own_cols, own_valid = self._own_places
+        m[:, own_rows, own_cols] += self.spins[frames].reshape(len(frames), -1)[:, own_valid]
+        return m
+
+    @cached_property
+    def _places(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Where each pair's ``3 x 3`` block goes in the metric of the keyed angles: rows, columns
+        and which of the ``Q x 9`` entries are keyed angles of both bones."""
+        return self._placed(self.pairs[:, 0], self.pairs[:, 1])
+
+    @cached_property
+    def _own_places(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        bones = np.arange(self.axes.shape[1])
+        return self._placed(bones, bones)
+
+    def _placed(self, a: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        column_of = np.full(3 * self.axes.shape[1], -1)
+        column_of[self.keyed] = np.arange(len(self.keyed))
+        rows = column_of[3 * a[:, None, None] + np.arange(3)[None, :, None]] + 0 * np.arange(3)
+        cols = column_of[3 * d[:, None, None] + np.arange(3)[None, None, :]] + 0 * np.arange(3)[:, None]
+        valid = ((rows >= 0) & (cols >= 0)).ravel()
+        return rows.ravel()[valid], cols.ravel()[valid], valid
 
 
 def _below(motion: Motion) -> list[list[int]]:
@@ -265,28 +384,37 @@ def euler_bone_metric(angles: np.ndarray, mode: str, to_world: np.ndarray, arms:
     return np.einsum("nki,nkl,nlj->nij", jac, body, jac)
 
 
-def curve_tangents(take: Take, keyframes: np.ndarray) -> np.ndarray:
+def curve_tangents(take: Take, keyframes: np.ndarray, fit: str = "body") -> np.ndarray:
     """``(K, C)`` the tangents (value per second) the extension writes at ``keyframes``: least
-    squares on each curve (``hermite.fit_curve_tangents``), an Euler bone's curves fitted together
-    on the movement they make of the body (``hermite.fit_metric_tangents`` with
-    :func:`euler_bone_metric`: near gimbal lock only one combination of two angles need fit, and a
-    twist about a limb's axis moves little)."""
-    from ..hermite import fit_curve_tangents, fit_metric_tangents
+    squares on each curve (``hermite.fit_curve_tangents``), the Euler curves fitted on the movement
+    they make of the body. ``fit="body"`` (what the extension writes): every Euler curve of the rig
+    together, on the points' positions (``hermite.fit_jacobian_tangents`` with
+    :attr:`Take.body_metric`: a shoulder's error can cancel an elbow's); ``fit="bones"``: each
+    bone's angles together on what hangs from it (``hermite.fit_metric_tangents`` with
+    :func:`euler_bone_metric`), a fifth of the time or less, which the extension's key moves judge
+    by. Either way, near gimbal lock only one combination of two angles need fit, and a twist about
+    a limb's axis moves little."""
+    from ..hermite import fit_coupled_tangents, fit_curve_tangents, fit_metric_tangents
 
     fps = take.motion.fps
     keys = np.asarray(keyframes, dtype=np.intp)
     tangents = np.empty((len(keys), take.values.shape[1]))
-    euler = take.euler_metrics
-    together = [c for cols, _ in euler.values() for c in cols.ravel()]
+    together = [c for bone in take.layout.bones if len(bone.mode) == 3 for c in bone.rotation.values()]
     alone = np.setdiff1d(np.arange(take.values.shape[1]), together)
     if len(alone):
         tangents[:, alone] = fit_curve_tangents(take.values[:, alone], keys, fps)
-    for columns, metric in euler.values():  # every Euler bone with C angles keyed at once
+    if not together:
+        return tangents
+    body = take.body_metric if fit == "body" else None
+    if body is not None:
+        tangents[:, body.columns] = fit_coupled_tangents(take.values[:, body.columns], keys, fps, body)
+        return tangents
+    for columns, metric in take.euler_metrics.values():  # every Euler bone with C angles keyed at once
         tangents[:, columns] = fit_metric_tangents(take.values[:, columns], keys, fps, metric)
     return tangents
 
 
-def played_motion(take: Take, keyframes: np.ndarray) -> Motion:
+def played_motion(take: Take, keyframes: np.ndarray, fit: str = "body") -> Motion:
     """The motion Blender plays from keys written as the extension writes them (every F-curve the
     cubic Hermite curve of its channel through the keys, with the tangents of
     :func:`curve_tangents`: Bezier handles at thirds are that curve), computed here without
@@ -296,7 +424,7 @@ def played_motion(take: Take, keyframes: np.ndarray) -> Motion:
 
     fps = take.motion.fps
     keys = np.asarray(keyframes, dtype=np.intp)
-    values = play_curves(take.values, keys, curve_tangents(take, keys), fps)
+    values = play_curves(take.values, keys, curve_tangents(take, keys, fit), fps)
     return motion_of(take.layout, values, fps, take.motion.mm_per_unit, take.motion.source)
 
 
