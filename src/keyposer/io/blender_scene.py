@@ -106,71 +106,85 @@ class Take:
     notes: list[str] = field(default_factory=list)
 
     @cached_property
-    def euler_metrics(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-        """The Euler bones' rotation curves by how many of their angles are keyed ``C``: their
-        columns ``(G, C)`` and metrics ``(N, G, C, C)`` (:func:`euler_bone_metric` at the dense
-        pose), each bone's angles weighed by how far they move what hangs from it."""
-        from scipy.spatial.transform import Rotation
-
-        glob_q = np.moveaxis(self.motion.fk_global()[0], 0, -1)  # (J, N, 4)
-        points = self.motion.fk(end_sites=True)  # (N, J + E, 3): the heads, then the leaves' tails
-        below = _below(self.motion)
-        turn = quat_mul(np.broadcast_to(self.layout.world_q, self.layout.rest_q.shape), self.layout.rest_q)
-        groups: dict[int, tuple[list[list[int]], list[np.ndarray]]] = {}
-        for i, bone in enumerate(self.layout.bones):
-            if len(bone.mode) == 3 and bone.rotation:
-                axes = sorted(bone.rotation)
-                angles = _channel(self.values, bone.rotation, 3, list(bone.rotation_rest))
-                # the bone's basis in the world: G_i T_i (motion_of: q_i = T_i basis T_i^-1)
-                to_world = (Rotation.from_quat(glob_q[i]) * Rotation.from_quat(turn[i])).as_matrix()
-                arms = points[:, below[i]] - points[:, [i]]
-                full = euler_bone_metric(angles, bone.mode, to_world, arms)
-                columns, metrics = groups.setdefault(len(axes), ([], []))
-                columns.append([bone.rotation[a] for a in axes])
-                metrics.append(full[:, axes][:, :, axes])
-        return {c: (np.array(cols), np.stack(ms, axis=1)) for c, (cols, ms) in groups.items()}
-
-    @cached_property
-    def body_metric(self) -> BodyMetric | None:
-        """The Euler curves' :class:`BodyMetric` (``None`` on a rig with no Euler bone)."""
+    def _euler_bones(self) -> tuple[np.ndarray, list[EulerBone]]:
+        """The rig's points ``(N, P, 3)`` (the heads, then the leaves' tails) and its Euler bones at
+        the dense pose, computed once for both fits."""
         from scipy.spatial.transform import Rotation
 
         glob_q = np.moveaxis(self.motion.fk_global()[0], 0, -1)  # (J, N, 4)
         points = self.motion.fk(end_sites=True)
         below = _below(self.motion)
         turn = quat_mul(np.broadcast_to(self.layout.world_q, self.layout.rest_q.shape), self.layout.rest_q)
-        joints = [i for i, bone in enumerate(self.layout.bones) if len(bone.mode) == 3 and bone.rotation]
-        if not joints:
+        bones = []
+        for i, bone in enumerate(self.layout.bones):
+            if len(bone.mode) == 3 and bone.rotation:
+                angles = _channel(self.values, bone.rotation, 3, list(bone.rotation_rest))
+                # the bone's basis in the world: G_i T_i (motion_of: q_i = T_i basis T_i^-1)
+                to_world = (Rotation.from_quat(glob_q[i]) * Rotation.from_quat(turn[i])).as_matrix()
+                jac = euler_jacobian(angles, bone.mode)
+                bones.append(EulerBone(i, bone, angles, to_world, jac, below[i]))
+        return points, bones
+
+    @cached_property
+    def euler_metrics(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        """The Euler bones' rotation curves by how many of their angles are keyed ``C``: their
+        columns ``(G, C)`` and metrics ``(N, G, C, C)`` (:func:`euler_bone_metric` at the dense
+        pose), each bone's angles weighed by how far they move what hangs from it."""
+        points, bones = self._euler_bones
+        groups: dict[int, tuple[list[list[int]], list[np.ndarray]]] = {}
+        for e in bones:
+            axes = sorted(e.channels.rotation)
+            arms = points[:, e.below] - points[:, [e.joint]]
+            full = euler_bone_metric(e.angles, e.channels.mode, e.to_world, arms, e.jacobian)
+            columns, metrics = groups.setdefault(len(axes), ([], []))
+            columns.append([e.channels.rotation[a] for a in axes])
+            metrics.append(full[:, axes][:, :, axes])
+        return {c: (np.array(cols), np.stack(ms, axis=1)) for c, (cols, ms) in groups.items()}
+
+    @cached_property
+    def body_metric(self) -> BodyMetric | None:
+        """The Euler curves' :class:`BodyMetric` (``None`` on a rig with no Euler bone)."""
+        points, bones = self._euler_bones
+        if not bones:
             return None
         columns, keyed, axes, spins, sums, squares = [], [], [], [], [], []
-        for b, i in enumerate(joints):
-            bone = self.layout.bones[i]
-            angles = _channel(self.values, bone.rotation, 3, list(bone.rotation_rest))
-            to_world = (Rotation.from_quat(glob_q[i]) * Rotation.from_quat(turn[i])).as_matrix()
-            jac = euler_jacobian(angles, bone.mode)  # (N, 3, 3)
-            hanging = points[:, below[i]]  # (N, q, 3)
-            arms = hanging - points[:, [i]]
+        for b, e in enumerate(bones):
+            hanging = points[:, e.below]  # (N, q, 3)
+            arms = hanging - points[:, [e.joint]]
             share = BODY_ISOTROPIC * max(2 * float(np.einsum("npk,npk->n", arms, arms).mean()), 1e-300) / 3
-            for axis in sorted(bone.rotation):
-                columns.append(bone.rotation[axis])
+            for axis in sorted(e.channels.rotation):
+                columns.append(e.channels.rotation[axis])
                 keyed.append(3 * b + axis)
-            axes.append(np.einsum("nij,njc->nic", to_world, jac))
-            spins.append(share * np.einsum("nki,nkj->nij", jac, jac))
+            axes.append(np.einsum("nij,njc->nic", e.to_world, e.jacobian))
+            spins.append(share * np.einsum("nki,nkj->nij", e.jacobian, e.jacobian))
             sums.append(hanging.sum(axis=1))
             squares.append(np.einsum("npi,npj->nij", hanging, hanging))
-        index = {i: b for b, i in enumerate(joints)}
+        index = {e.joint: b for b, e in enumerate(bones)}
         pairs = []
-        for b, i in enumerate(joints):  # each Euler bone with itself and every Euler bone above it
-            j = i
+        for b, e in enumerate(bones):  # each Euler bone with itself and every Euler bone above it
+            j = e.joint
             while j >= 0:
                 if j in index:
                     pairs.append((index[j], b))
                 j = int(self.motion.parents[j])
+        joints = [e.joint for e in bones]
         return BodyMetric(
             np.array(columns, dtype=np.intp), np.array(keyed, dtype=np.intp), np.array(pairs, dtype=np.intp),
-            np.stack(axes, axis=1), points[:, joints], np.array([len(below[i]) for i in joints], dtype=np.float64),
+            np.stack(axes, axis=1), points[:, joints], np.array([len(e.below) for e in bones], dtype=np.float64),
             np.stack(sums, axis=1), np.stack(squares, axis=1), np.stack(spins, axis=1),
         )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class EulerBone:
+    """One Euler bone of a take at its dense pose."""
+
+    joint: int
+    channels: BoneChannels
+    angles: np.ndarray  # (N, 3) radians, X Y Z
+    to_world: np.ndarray  # (N, 3, 3) the bone's frame in the world
+    jacobian: np.ndarray  # (N, 3, 3) euler_jacobian
+    below: list[int]  # the points that hang from it
 
 
 @dataclass(frozen=True)
@@ -367,7 +381,9 @@ def euler_jacobian(angles: np.ndarray, mode: str, step: float = 1e-5) -> np.ndar
     return np.stack(columns, axis=2)
 
 
-def euler_bone_metric(angles: np.ndarray, mode: str, to_world: np.ndarray, arms: np.ndarray) -> np.ndarray:
+def euler_bone_metric(
+    angles: np.ndarray, mode: str, to_world: np.ndarray, arms: np.ndarray, jac: np.ndarray | None = None
+) -> np.ndarray:
     """``(N, 3, 3)`` the metric a bone's Euler curves are fitted in (``hermite.fit_metric_tangents``):
     ``J^T (B + ISOTROPIC (tr B) / 3 I) J`` with ``J`` :func:`euler_jacobian` and ``B = R^T M R``:
     ``R`` ``(N, 3, 3)`` the bone's own frame in the world (``to_world``), ``M = sum_p (|r_p|^2 I -
@@ -375,8 +391,9 @@ def euler_bone_metric(angles: np.ndarray, mode: str, to_world: np.ndarray, arms:
     from it. To first order a change ``d`` of the angles moves those points by ``sum_p |r_p x J d|^2
     = d^T J^T B J d`` (squared distance): the angles are fitted where they move the body, a twist
     about a limb's own axis least. The isotropic part (a share of the average ``tr B``; every bone
-    has at least its own tail below it) keeps every angle fitted a little."""
-    jac = euler_jacobian(angles, mode)
+    has at least its own tail below it) keeps every angle fitted a little. ``jac``: the angles'
+    :func:`euler_jacobian`, where already known."""
+    jac = euler_jacobian(angles, mode) if jac is None else jac
     inertia = np.einsum("npk,npk->n", arms, arms)[:, None, None] * np.eye(3)
     inertia -= np.einsum("npi,npj->nij", arms, arms)
     body = np.einsum("nki,nkl,nlj->nij", to_world, inertia, to_world)
