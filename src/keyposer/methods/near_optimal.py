@@ -238,11 +238,12 @@ def _window_keys(
     objective, passes)."""
     # A short motion: the exact programme is the cheaper one, and runs on the full
     # positions, optimal's own objective. (4 (N-1)/(k-1) is a lower bound of
-    # optimal's gap bound G, which costs a greedy run to know; the reduced positions'
-    # table costs at most the full ones'.)
-    least = min(n - 1, 4 * (n - 1) / (k - 1)) if k >= 3 else 0
+    # optimal's gap bound G, which costs a greedy run to know, where it is below N - 1;
+    # the reduced positions' table costs at most the full ones'.)
+    least = 4 * (n - 1) / (k - 1) if k >= 3 else 0
     walks = costs.combine == "max" and isinstance(costs, Reaching)
-    if k >= 3 and k * n * least + costs.table_work(math.ceil(least)) <= EXACT_BUDGET:
+    table = costs.table_work(math.ceil(min(n - 1, least)))
+    if k >= 3 and k * n * least + table <= EXACT_BUDGET:
         full = full_costs()
         gap = gap_bound(full, k)
         if k * n * gap + full.table_work(gap) <= EXACT_BUDGET:
