@@ -124,12 +124,8 @@ def fit_metric_tangents(
     k, (g, c) = len(keys), y.shape[1:]
     if k < 2:
         return np.zeros((k, g, c))
-    key_values = y[keys]
-    frames, seg, s, dt = _segments(keys, fps)
-    h00, h10, h01, h11 = _basis(s)
-    d = dt[seg]
-    a0, a1 = (d * h10)[:, None, None], (d * h11)[:, None, None]
-    target = y[frames] - h00[:, None, None] * key_values[seg] - h01[:, None, None] * key_values[seg + 1]
+    frames, seg, a0, a1, target = _residuals(y, keys, fps)
+    a0, a1 = a0[:, None, None], a1[:, None, None]
     m = metric if len(frames) == len(metric) else metric[frames]
     starts = np.searchsorted(seg, np.arange(k - 1))  # frames come in segment order
 
@@ -144,19 +140,8 @@ def fit_metric_tangents(
     rhs = np.zeros((k, g, c))
     rhs[:-1] = by_segment(a0 * weighted)
     rhs[1:] += by_segment(a1 * weighted)
-    ridge = RIDGE * max(float(np.einsum("kgii->kgi", diag).max()), 1e-300)
-    guess = finite_difference_tangents(keys, key_values.reshape(k, -1), fps).reshape(k, g, c)
-    # unknowns group by group, key by key: the groups' blocks never meet, the band is 2 C - 1
-    u = 2 * c - 1
-    banded = np.zeros((u + 1, g * k * c))
-    at = (k * c * np.arange(g))[None, :] + (c * np.arange(k))[:, None]  # (K, G) each block's first
-    for i in range(c):
-        for j in range(c):
-            if i <= j:  # the diagonal blocks' upper triangle
-                banded[u + i - j, at + j] = diag[:, :, i, j] + (ridge if i == j else 0.0)
-            banded[u + i - j - c, at[1:] + j] = off[:, :, i, j]  # row (k, i), column (k + 1, j)
-    solution = solveh_banded(banded, (rhs + ridge * guess).transpose(1, 0, 2).ravel())
-    return solution.reshape(g, k, c).transpose(1, 0, 2)
+    guess = finite_difference_tangents(keys, y[keys].reshape(k, -1), fps).reshape(k, g, c)
+    return _solve_block_tridiagonal(diag, off, rhs, guess)
 
 
 def fit_coupled_tangents(
@@ -186,12 +171,7 @@ def fit_coupled_tangents(
     k, c = len(keys), y.shape[1]
     if k < 2:
         return np.zeros((k, c))
-    key_values = y[keys]
-    frames, seg, s, dt = _segments(keys, fps)
-    h00, h10, h01, h11 = _basis(s)
-    d = dt[seg]
-    a0, a1 = d * h10, d * h11
-    target = y[frames] - h00[:, None] * key_values[seg] - h01[:, None] * key_values[seg + 1]
+    frames, seg, a0, a1, target = _residuals(y, keys, fps)
     diag, off, rhs = np.zeros((k, c * c)), np.zeros((k - 1, c * c)), np.zeros((k, c))
     for lo in range(0, len(frames), chunk):
         part = slice(lo, lo + chunk)
@@ -207,17 +187,9 @@ def fit_coupled_tangents(
         off += by_segment(w0 * w1, here, flat)[: k - 1]
         weighted = np.matmul(m, target[part][:, :, None])[:, :, 0]
         rhs += by_segment(w0, here, weighted) + by_segment(w1, here + 1, weighted)
-    diag3, off3 = diag.reshape(k, c, c), off.reshape(k - 1, c, c)
-    ridge = RIDGE * max(float(np.einsum("kii->ki", diag3).max()), 1e-300)
-    guess = finite_difference_tangents(keys, key_values, fps)
-    # unknowns key by key (C each): the band reaches the next key's block, 2 C - 1 above the diagonal
-    u = 2 * c - 1
-    banded = np.zeros((u + 1, k * c))
-    i, j = np.triu_indices(c)
-    banded[u + i - j, (c * np.arange(k))[:, None] + j] = diag3[:, i, j] + np.where(i == j, ridge, 0.0)
-    i, j = np.indices((c, c)).reshape(2, -1)
-    banded[u + i - j - c, (c * np.arange(1, k))[:, None] + j] = off3[:, i, j]  # row (k, i), column (k+1, j)
-    return solveh_banded(banded, (rhs + ridge * guess).ravel()).reshape(k, c)
+    guess = finite_difference_tangents(keys, y[keys], fps)
+    blocks = (diag.reshape(k, 1, c, c), off.reshape(k - 1, 1, c, c), rhs[:, None], guess[:, None])
+    return _solve_block_tridiagonal(*blocks)[:, 0]
 
 
 def play_curves(values: np.ndarray, keyframes: np.ndarray, tangents: np.ndarray, fps: float) -> np.ndarray:
@@ -237,16 +209,49 @@ def reconstruct_hermite(
     return with_channels(motion, _play(y, keys, tangents, motion.fps))
 
 
+def _residuals(
+    y: np.ndarray, keys: np.ndarray, fps: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """What every fit of the tangents needs, for the frames ``keys[0] .. keys[-1]``: the frames,
+    their segments, the weights ``a0 = dt h10(s)`` and ``a1 = dt h11(s)`` of the segment's two
+    tangents, and ``target`` the curves ``y`` less the keys' values' part (``h00 v_k + h01 v_{k+1}``),
+    which the tangents' part must make up: ``p(t) - y(t) = a0 m_k + a1 m_{k+1} - target``."""
+    values = y[keys]
+    frames, seg, s, dt = _segments(keys, fps)
+    h00, h10, h01, h11 = _basis(s)
+    d = dt[seg]
+    per_frame = (-1,) + (1,) * (y.ndim - 1)  # h00, h01 against the curves' trailing axes
+    target = y[frames] - h00.reshape(per_frame) * values[seg] - h01.reshape(per_frame) * values[seg + 1]
+    return frames, seg, d * h10, d * h11, target
+
+
+def _solve_block_tridiagonal(
+    diag: np.ndarray, off: np.ndarray, rhs: np.ndarray, guess: np.ndarray
+) -> np.ndarray:
+    """The tangents ``(K, G, C)`` of ``G`` independent groups from their normal equations: ``diag``
+    ``(K, G, C, C)`` the blocks of each key, ``off`` ``(K - 1, G, C, C)`` those of keys ``k`` and
+    ``k + 1``, ``rhs`` ``(K, G, C)``; with the ridge towards ``guess`` (the finite-difference
+    tangents). Unknowns group by group, key by key: the groups' blocks never meet, and the band
+    reaches the next key's block, ``2 C - 1`` above the diagonal; one banded solve."""
+    k, g, c = rhs.shape
+    ridge = RIDGE * max(float(np.einsum("kgii->kgi", diag).max()), 1e-300)
+    u = 2 * c - 1
+    banded = np.zeros((u + 1, g * k * c))
+    at = (k * c * np.arange(g))[None, :, None] + (c * np.arange(k))[:, None, None]  # (K, G, 1) blocks' firsts
+    i, j = np.triu_indices(c)  # the diagonal blocks' upper triangle
+    banded[u + i - j, at + j] = diag[:, :, i, j] + np.where(i == j, ridge, 0.0)
+    i, j = np.indices((c, c)).reshape(2, -1)
+    banded[u + i - j - c, at[1:] + j] = off[:, :, i, j]  # row (k, i), column (k + 1, j)
+    solution = solveh_banded(banded, (rhs + ridge * guess).transpose(1, 0, 2).ravel())
+    return solution.reshape(g, k, c).transpose(1, 0, 2)
+
+
 def _fit(y: np.ndarray, keys: np.ndarray, fps: float) -> np.ndarray:
     values = y[keys]
     k = len(keys)
     if k < 2:
         return np.zeros_like(values)
-    frames, seg, s, dt = _segments(keys, fps)
-    h00, h10, h01, h11 = _basis(s)
-    d = dt[seg]
-    a0, a1 = d * h10, d * h11  # the columns of tangents seg and seg + 1
-    target = y[frames] - h00[:, None] * values[seg] - h01[:, None] * values[seg + 1]
+    _, seg, a0, a1, target = _residuals(y, keys, fps)  # a0, a1: tangents seg and seg + 1
     diag = np.bincount(seg, a0 * a0, minlength=k) + np.bincount(seg + 1, a1 * a1, minlength=k)
     off = np.bincount(seg, a0 * a1, minlength=k - 1)[: k - 1]
     # frames come in segment order, each segment a non-empty run: sums over runs, not scattered adds

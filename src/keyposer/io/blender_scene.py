@@ -253,8 +253,9 @@ class BodyMetric:
     def _placed(self, a: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         column_of = np.full(3 * self.axes.shape[1], -1)
         column_of[self.keyed] = np.arange(len(self.keyed))
-        rows = column_of[3 * a[:, None, None] + np.arange(3)[None, :, None]] + 0 * np.arange(3)
-        cols = column_of[3 * d[:, None, None] + np.arange(3)[None, None, :]] + 0 * np.arange(3)[:, None]
+        shape = (len(a), 3, 3)  # (pair, angle of a, angle of d)
+        rows = np.broadcast_to(column_of[3 * a[:, None, None] + np.arange(3)[None, :, None]], shape)
+        cols = np.broadcast_to(column_of[3 * d[:, None, None] + np.arange(3)[None, None, :]], shape)
         valid = ((rows >= 0) & (cols >= 0)).ravel()
         return rows.ravel()[valid], cols.ravel()[valid], valid
 
@@ -405,7 +406,7 @@ def curve_tangents(take: Take, keyframes: np.ndarray, fit: str = "body") -> np.n
     """``(K, C)`` the tangents (value per second) the extension writes at ``keyframes``: least
     squares on each curve (``hermite.fit_curve_tangents``), the Euler curves fitted on the movement
     they make of the body. ``fit="body"`` (what the extension writes): every Euler curve of the rig
-    together, on the points' positions (``hermite.fit_jacobian_tangents`` with
+    together, on the points' positions (``hermite.fit_coupled_tangents`` with
     :attr:`Take.body_metric`: a shoulder's error can cancel an elbow's); ``fit="bones"``: each
     bone's angles together on what hangs from it (``hermite.fit_metric_tangents`` with
     :func:`euler_bone_metric`), a fifth of the time or less, which the extension's key moves judge

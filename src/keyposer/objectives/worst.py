@@ -80,25 +80,23 @@ class WorstFrameCosts:
                 out[pick] = self._worst(a[pick], int(length), weights, projection)
         return out
 
-    def _playback(self, length: int) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]:
-        """The end keys' weights of each frame between (``(2, L-1)``) and, under hermite, the free
-        tangents' least-squares fit: the basis of the tangents ``(L-1, 2)`` and its pseudo-inverse."""
+    def _playback(self, length: int) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+        """Under hermite, the end keys' weights of each frame between (``(2, L-1)``) and the free
+        tangents' least-squares fit: the basis of the tangents ``(L-1, 2)`` and its pseudo-inverse
+        (under slerp, :meth:`_linear_worst` plays the frames)."""
         s = np.arange(1, length) / length
-        if not self.hermite:
-            return np.stack([1 - s, s]), None
         basis = np.stack([np.polyval(h[::-1], s) for h in HERMITE_BASIS])  # (4, L-1): h00 h01 h10 h11
         design = basis[2:].T
         return basis[:2], (design, np.linalg.pinv(design))
 
     def _worst(
-        self, a: np.ndarray, length: int, weights: np.ndarray, fit: tuple[np.ndarray, np.ndarray] | None
+        self, a: np.ndarray, length: int, weights: np.ndarray, fit: tuple[np.ndarray, np.ndarray]
     ) -> np.ndarray:
         d = self.x[a[:, None] + np.arange(1, length)]  # (P, L-1, D): the frames between
         d -= weights[0][None, :, None] * self.x[a][:, None]
         d -= weights[1][None, :, None] * self.x[a + length][:, None]
-        if fit is not None:  # less the tangents' least-squares fit of what the ends leave
-            design, inverse = fit
-            d -= np.matmul(design, np.matmul(inverse, d))
+        design, inverse = fit  # less the tangents' least-squares fit of what the ends leave
+        d -= np.matmul(design, np.matmul(inverse, d))
         return np.einsum("pud,pud->pu", d, d).max(axis=1)
 
     def _linear_worst(self, a: np.ndarray, length: int) -> np.ndarray:

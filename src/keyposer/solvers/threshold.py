@@ -6,21 +6,23 @@ most ``e`` reaches, never past a pin::
     k_0 = 0,    k_{j+1} = max { b : k_j < b <= next pin after k_j, cost(k_j, b) <= e }
 
 (a segment between neighbouring frames costs nothing, so the walk always moves on). The segments
-from a key are costed ``G`` frames ahead first, and twice as far each time the furthest of them is
-in the second half of those costed (a motion at rest holds segments of many average gaps), up to
-``REACH x G``. It takes
-``m(e)`` keys; the least ``e`` with ``m(e) <= k`` is found by bisection, from the worst segment of
-keys known to be ``k`` down to ``TOLERANCE`` of it: a quarter of the bound first, then at the
-geometric mean of the bracket (the walks of high bounds are the slow ones, their segments the
-longest; the walk at the start's own bound is not taken). Where no segment costs more than a longer one containing it
-(``cost(a', b') <= cost(a, b)`` for ``a <= a' < b' <= b``) the walk's keys are an exact min-max
-optimum: by induction its ``j``-th key is at or after that of any selection of worst segment at
-most ``e``, since from there a shorter segment reaches that selection's next key (the argument of
-Imai and Iri's polygonal approximation). The worst-frame objective's segments are close to that
-rule, not bound by it, so the walk lands near the optimum from anywhere in the motion, where the
-windowed solver (``windows.py``) moves keys by at most one and a half gaps from where they are;
-its passes then finish the walk's keys (and place those away from the worst segment by the
-objective's tie-break, which the walk ignores).
+from a key are costed ``G`` frames ahead first, and twice as far each time the furthest of them
+within ``e`` is in the second half of those costed (a motion at rest holds segments of many
+average gaps), up to ``REACH x G``. The walk takes ``m(e)`` keys; the least ``e`` with
+``m(e) <= k`` is found by bisection, from the worst segment of keys known to be ``k`` down to
+``TOLERANCE`` of it: a quarter of the bound first, then the geometric mean of the bracket (the
+walks of high bounds are the slow ones, their segments the longest; the walk at the start's own
+bound is not taken).
+
+Where no segment costs more than a longer one containing it (``cost(a', b') <= cost(a, b)`` for
+``a <= a' < b' <= b``), and the segments are costed as far as they reach, the walk's keys are an
+exact min-max optimum: by induction its ``j``-th key is at or after that of any selection of worst
+segment at most ``e``, since from there a shorter segment reaches that selection's next key (the
+argument of Imai and Iri's polygonal approximation). The worst-frame objective's segments are
+close to that rule, not bound by it, so the walk lands near the optimum from anywhere in the
+motion, where the windowed solver (``windows.py``) moves keys by at most one and a half gaps from
+where they are; its passes then finish the walk's keys (and place those away from the worst
+segment by the objective's tie-break, which the walk ignores).
 
 Needs of the objective: ``combine == "max"`` and ``reach(a, L)``, the costs of the segments
 ``(a, a + 1), ..., (a, a + L)`` at once. ``O(L^2)`` a start frame for its longest segment ``L``,
