@@ -34,11 +34,14 @@ $(BUILD_REQUIRES): pyproject.toml
 	mkdir -p $(dir $@)
 	$(PYTHON) -c "import tomllib; print(*tomllib.load(open('pyproject.toml', 'rb'))['build-system']['requires'], sep='\n')" > $@
 
+# Bytecode compiled at install, as pip does for a user: a command then starts without compiling
+# its sources (which costs a new interpreter 0.2 s where PYTHONDONTWRITEBYTECODE is set).
 $(STAMP): pyproject.toml $(LOCK) | $(UV)
 	rm -rf $(VENV)
 	$(UV) venv --quiet --python $(PYTHON) $(VENV)
-	$(UV) pip sync --quiet --python $(BIN)/python $(LOCK)
+	$(UV) pip sync --quiet --compile-bytecode --python $(BIN)/python $(LOCK)
 	$(UV) pip install --quiet --python $(BIN)/python --no-deps --no-build-isolation -e .
+	$(BIN)/python -m compileall -q src/keyposer
 	touch $(STAMP)
 
 # Refresh the lock: the newest versions pyproject.toml allows (commit the result).

@@ -928,8 +928,43 @@ def bench_corpus(docs: Path | None, speed_tables: list[Table]) -> None:
         print(head.split("## Per file")[0])
 
 
+def bench_start() -> list[Table]:
+    """Issue 23: ``--version``, ``--help`` and ``info`` start in under 0.3 s (a new process each,
+    the installed ``keyposer`` command, its bytecode compiled as an install compiles it)."""
+    import subprocess
+
+    command = str(Path(sys.executable).parent / "keyposer")
+
+    def run(*args: str) -> Callable[[], object]:
+        return lambda: subprocess.run([command, *args], check=True, capture_output=True)
+
+    files = sorted(motion_files(), key=lambda f: f.path.stat().st_size)
+    info = interleaved_best_of(
+        [run("info", str(f.path), *(["--asf", str(f.asf)] if f.asf else [])) for f in files], repeat=3
+    )
+    t = Table(
+        "Command start: wall time of a new `keyposer` process (best of 5; info best of 3 per file)",
+        ["command", "s", "target"],
+    )
+    for args in (["--version"], ["--help"], ["extract", "--help"]):
+        s = interleaved_best_of([run(*args)], repeat=5)[0]
+        t.add(f"keyposer {' '.join(args)}", s, verdict(s / 0.3, s <= 0.3))
+    for label, f, s in (
+        ("median", files[len(files) // 2], float(np.median(info))),
+        ("largest", files[-1], info[-1]),
+    ):
+        size = f.path.stat().st_size / 1e6
+        t.add(
+            f"keyposer info, the {label} file ({f.path.name}, {size:.1f} MB)", s, verdict(s / 0.3, s <= 0.3)
+        )
+    under = sum(s <= 0.3 for s in info)
+    t.add("keyposer info: files within 0.3 s", f"{under} of {len(files)}", f"slowest {max(info):.3f} s")
+    return [t]
+
+
 # The speed parts of make bench, in the order their tables print (then the corpus benchmark)
 PARTS: dict[str, Callable[[], list[Table]]] = {
+    "start": bench_start,
     "readers": bench_readers,
     "methods": bench_methods,
     "wide": bench_wide,
