@@ -3,7 +3,7 @@ its zip as an animator would, import shared BVH files with Blender's own importe
 the operator, and measure what Blender plays. Prints one line ``KEYPOSER_RESULT {json}``.
 
 Argument: JSON ``{"zip": PATH, "cases": [{"bvh": PATH, "rotate_mode": "NATIVE" | "QUATERNION",
-"ratio": R}, ...]}``.
+"ratio": R}, ...], "rigs": [{"fbx": PATH, "count": K}, ...]}`` (rigs: third-party FBX files).
 """
 
 from __future__ import annotations
@@ -147,6 +147,52 @@ def run_case(case: dict, ext: str) -> dict:
     return out
 
 
+def run_rig_case(case: dict, ext: str) -> dict:
+    """A third-party rig (``tests/third_party``): imported by Blender's FBX importer, read, reduced
+    to ``count`` keys, and played by Blender."""
+    from keyposer.io import blender_scene as rig
+
+    reduce = importlib.import_module(f"{ext}.reduce")
+    clear()
+    bpy.ops.import_scene.fbx(filepath=case["fbx"])
+    obj = next(o for o in bpy.context.scene.objects if o.type == "ARMATURE")
+    bpy.context.view_layer.objects.active = obj
+    scene = bpy.context.scene
+    dense = obj.animation_data.action
+    take = rig.read_take(obj, rig.frame_span(scene, dense, "ACTION"), scene.render.fps)
+    height = take.motion.height()
+    dense_played = played(rig, obj, dense, take.frames)
+    out: dict = {"root_bones": sum(b.parent is None for b in obj.data.bones), "notes": take.notes}
+    out["joints"], out["bones"] = take.motion.n_joints, len(obj.data.bones)
+    out["fk_vs_blender"] = float(np.abs(dense_played - take.motion.points()).max() / height)
+    out["result"] = sorted(bpy.ops.anim.keyposer_reduce(count=case["count"]))
+    outcome = reduce.LAST[0]
+    reduced = obj.animation_data.action
+    out["assigned"], out["dense"] = reduced.name, dense.name
+    curves = rig.action_fcurves(obj)
+    bone_curves = [fc for fc in curves if fc.data_path.startswith("pose.bones[")]
+    frames = [sorted({round(p.co[0], 3) for p in fc.keyframe_points}) for fc in bone_curves]
+    out["same_frames_on_every_curve"] = all(f == frames[0] for f in frames)
+    out["keys"] = len(frames[0])
+    out["curves"], out["dense_curves"] = len(curves), len(rig.action_fcurves(obj, dense))
+    # the object's own curves (Maya keys the armature object too): left as they were
+    out["other_curves"] = [
+        [len(fc.keyframe_points), len(dense_fc.keyframe_points)]
+        for fc, dense_fc in zip(curves, rig.action_fcurves(obj, dense), strict=True)
+        if not fc.data_path.startswith("pose.bones[")
+    ]
+    reduced_played = played(rig, obj, reduced, take.frames)
+    written = np.asarray([round(f) - int(take.frames[0]) for f in frames[0]])
+    emulated = rig.played_motion(take, written).points()
+    out["emulated_vs_blender"] = float(np.abs(emulated - reduced_played).max() / height)
+    dist = np.linalg.norm(reduced_played - dense_played, axis=-1)
+    out["blender_mean"], out["blender_worst"] = float(dist.mean(axis=1).mean()), float(dist.max())
+    out["reported_mean_mm"], out["reported_worst_mm"] = outcome.mean_mm, outcome.worst_mm
+    out["mm_per_unit"], out["height"] = take.motion.mm_per_unit, height
+    out["outcome_notes"] = outcome.notes
+    return out
+
+
 def main() -> None:
     args = json.loads(sys.argv[-1])
     bpy.ops.extensions.package_install_files(
@@ -159,6 +205,7 @@ def main() -> None:
     out = {"blender": bpy.app.version_string, "numpy": np.__version__, "keyposer": keyposer.__file__}
     out["operator"] = hasattr(bpy.ops.anim, "keyposer_reduce")
     out["cases"] = [run_case(case, ext) for case in args["cases"]]
+    out["rigs"] = [run_rig_case(case, ext) for case in args.get("rigs", [])]
     print("KEYPOSER_RESULT " + json.dumps(out))
 
 

@@ -27,6 +27,10 @@ CASES = [  # an Euler rig (the BVH importer's default) and a quaternion rig
     ("cmu_bvh__SheffieldML_GPmat/10_01.bvh", "QUATERNION"),
 ]
 RATIO = 0.05
+# a rig neither keyposer nor Blender wrote: Maya's, through Blender's FBX importer (its source and
+# licence: tests/third_party/ufbx/SOURCES.md); 17 frames, reduced to 6 keys
+THIRD_PARTY = ROOT / "tests" / "third_party" / "ufbx" / "maya_kenney_character_7700_binary.fbx"
+RIG_KEYS = 6
 BUDGET = "mean:0.3%,joint:2%"  # of body height
 
 
@@ -55,8 +59,10 @@ def blender_run(request, tmp_path_factory):
         {"bvh": str(data_dir() / f), "rotate_mode": mode, "ratio": RATIO, "budget": BUDGET}
         for f, mode in CASES
     ]
+    rigs = [{"fbx": str(THIRD_PARTY), "count": RIG_KEYS}]
+    args = {"zip": str(EXTENSIONS[-1]), "cases": cases, "rigs": rigs}
     done = subprocess.run(
-        [str(_python(version)), str(CHECK), json.dumps({"zip": str(EXTENSIONS[-1]), "cases": cases})],
+        [str(_python(version)), str(CHECK), json.dumps(args)],
         capture_output=True, text=True, timeout=900, env={**os.environ, "HOME": str(home)}, cwd=home,
     )  # fmt: skip
     lines = [line for line in done.stdout.splitlines() if line.startswith("KEYPOSER_RESULT ")]
@@ -160,3 +166,22 @@ def test_an_error_budget_holds_in_what_blender_plays(blender_run):
         budget = case["budget"]
         assert budget["mean"] <= 0.003 and budget["joint"] <= 0.02, budget  # as Blender plays the keys
         assert 2 < budget["keys"] < case["frames"]
+
+
+def test_a_third_party_rig_with_controls_beside_its_skeleton_is_read_and_reduced_in_place(blender_run):
+    _, run = blender_run
+    (rig,) = run["rigs"]
+    # three root bones (the skeleton and two foot controls): one joint more, at the armature's origin
+    assert rig["root_bones"] == 3 and rig["joints"] == rig["bones"] + 1
+    assert any("scale keys" in n and "rounding" in n for n in rig["notes"])  # Maya's scale keys: 1, rounded
+    assert rig["fk_vs_blender"] < 1e-5  # of body height: the rig as read plays as Blender plays it
+    assert rig["result"] == ["FINISHED"] and rig["assigned"] == rig["dense"] + ".keys"
+    assert rig["same_frames_on_every_curve"] and rig["keys"] == RIG_KEYS
+    assert rig["curves"] == rig["dense_curves"]  # every animated curve kept: the bones' keyed, scale included
+    # the armature object's own curves (Maya keys the object too): as they were
+    assert rig["other_curves"] and all(n == dense for n, dense in rig["other_curves"])
+    assert rig["emulated_vs_blender"] < 1e-5
+    to_units = 1 / rig["mm_per_unit"]
+    assert abs(rig["reported_mean_mm"] * to_units - rig["blender_mean"]) <= 1e-4 * rig["height"], rig
+    assert abs(rig["reported_worst_mm"] * to_units - rig["blender_worst"]) <= 1e-4 * rig["height"], rig
+    assert 0 < rig["blender_mean"] < 0.05 * rig["height"]

@@ -91,6 +91,17 @@ def test_fbx_and_gltf_give_the_key_frames_of_the_bvh_they_came_from(files):
                     assert request["differ"] <= 0.1 * request["keys"], (case["source"], kind, request)
 
 
+def _extracted(bin_dir: Path, path: Path, keys: Path, *request: str) -> list[int]:
+    """The key-frames ``keyposer extract PATH REQUEST -o KEYS`` wrote."""
+    done = _run(
+        [str(bin_dir / "keyposer"), "extract", str(path), *request, "-o", str(keys)],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0, done.stderr
+    return json.loads(keys.read_text())["keyframes"]
+
+
 def test_the_command_line_reads_fbx_and_names_what_it_read(files):
     bin_dir, out, _ = files
     fbx = out / "10_01.fbx"
@@ -99,13 +110,19 @@ def test_the_command_line_reads_fbx_and_names_what_it_read(files):
     facts = json.loads(done.stdout)  # Blender's importer printed nothing into keyposer's output
     assert facts["format"] == "fbx" and facts["frames"] == 802
     assert any("armature '10_01'" in w for w in facts["warnings"])
-    keys = out / "keys.json"
-    done = _run(
-        [str(bin_dir / "keyposer"), "extract", str(fbx), "--ratio", "0.05", "-o", str(keys)],
-        capture_output=True, text=True,
-    )  # fmt: skip
+    assert len(_extracted(bin_dir, fbx, out / "keys.json", "--ratio", "0.05")) == 40
+
+
+def test_the_command_line_reads_a_third_party_rig_with_controls_beside_its_skeleton(files):
+    # Maya's FBX (tests/third_party/ufbx/SOURCES.md): three root bones, scale keys rounded near 1
+    bin_dir, out, _ = files
+    fbx = ROOT / "tests" / "third_party" / "ufbx" / "maya_kenney_character_7700_binary.fbx"
+    done = _run([str(bin_dir / "keyposer"), "info", str(fbx), "--json"], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
-    assert len(json.loads(keys.read_text())["keyframes"]) == 40
+    facts = json.loads(done.stdout)
+    assert facts["format"] == "fbx" and facts["frames"] == 17 and facts["fps"] == 24
+    assert any("scale keys" in w and "read as 1" in w for w in facts["warnings"])
+    assert len(_extracted(bin_dir, fbx, out / "rig-keys.json", "--count", "6")) == 6
 
 
 def test_bad_fbx_and_gltf_files_are_one_line_errors(files, tmp_path):

@@ -13,7 +13,9 @@ in the rest pose, as BVH has it. With ``W_j`` the bone's rest orientation in the
 location keys (animated offsets where a bone other than the root has them), and each leaf bone's
 tail an end site ``tail_j - head_j``. keyposer's rest pose (every ``q_j`` the identity) is the
 armature's rest pose, its body height the rest pose's. The error points are the bone heads (the
-joints, as keyposer measures a BVH file, whose end sites are the leaf bones' tails here).
+joints, as keyposer measures a BVH file, whose end sites are the leaf bones' tails here). An armature
+with several root bones (a rig's controls beside its skeleton) gets one joint more, still, at the
+armature's origin, the parent of its root bones; it is a point as the heads are.
 
 Positions are in the scene's world, Y up as keyposer (and BVH) has it: a world point ``(x, y, z)``
 (Blender: Z up) is keyposer's ``(x, z, -y)``; the object's own transform (location, rotation and a
@@ -24,7 +26,9 @@ The channels are read as the F-curves hold them (``location``, ``rotation_quater
 made continuous first: one quaternion hemisphere from frame to frame, Euler triples made
 compatible frame to frame (of the two Euler triples of each rotation, the one nearest the frame
 before, with no 2 pi jumps: ``Matrix.to_euler(order, previous)``, as Blender's Euler filter), so
-that a sparse curve does not interpolate across a flip that every frame being keyed hid. Legacy
+that a sparse curve does not interpolate across a flip that every frame being keyed hid. Scale
+keys must be 1 (keyposer's skeleton does not scale); 1 but for an exporter's rounding
+(:data:`SCALE_ROUNDING`) is read as 1 (the extension keys those curves as it keys the others). Legacy
 actions (Blender 4.2, 4.3) and slotted actions (4.4 and later) are read through one function,
 :func:`action_fcurves`.
 """
@@ -43,6 +47,9 @@ from ..rotations import euler_to_quat, quat_conj, quat_mul, rotate_components
 
 ROTATION_PATHS = ("rotation_quaternion", "rotation_euler", "rotation_axis_angle")
 SUPPORTED_PATHS = ("location", *ROTATION_PATHS, "scale")
+# scale keys this close to 1 are an exporter's rounding (Maya's FBX bakes every bone's scale, with
+# decomposition noise to 3.5e-5), read as 1: a point moves by at most this share of the limb below
+SCALE_ROUNDING = 1e-4
 # Blender's world (Z up) in keyposer's axes (Y up): (x, y, z) -> (x, z, -y)
 Z_UP_TO_Y_UP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 # an Euler bone's curves are fitted on the movement they make of what hangs from the bone, plus
@@ -349,10 +356,24 @@ def read_take(obj: Any, frames: np.ndarray, fps: float, mm_per_unit: float = 100
     if constrained:
         notes.append(f"bones with constraints (read without them): {', '.join(constrained[:5])}")
     _make_continuous(obj, curves, values)
+    rounded = []  # bones whose scale keys stray from 1 by an exporter's rounding only
     for b in bones:
         scale = _columns(curves, b.name, "scale")
-        if scale and np.abs(_channel(values, scale, 3, list(obj.pose.bones[b.name].scale)) - 1).max() > 1e-6:
-            raise RigError(f"bone {b.name} has animated scale; keyposer reads rotations and locations")
+        if not scale:
+            continue
+        stray = float(np.abs(_channel(values, scale, 3, list(obj.pose.bones[b.name].scale)) - 1).max())
+        if stray > SCALE_ROUNDING:
+            raise RigError(
+                f"bone {b.name} has animated scale (up to {stray:.2g} from 1); keyposer reads rotations and locations"
+            )
+        if stray > 1e-6:
+            rounded.append((stray, b.name))
+    if rounded:
+        stray, name = max(rounded)
+        notes.append(
+            f"the scale keys of {len(rounded)} bones are 1 but for rounding (at most {stray:.1g}, {name}): "
+            "read as 1"
+        )
     layout = rig_layout(obj, curves)
     motion = motion_of(layout, values, fps, mm_per_unit, f"{obj.name} ({obj.animation_data.action.name})")
     return Take(motion, frames, curves, values, layout, notes)
@@ -551,10 +572,6 @@ def rig_layout(obj: Any, curves: list[Curve]) -> RigLayout:
     bones = list(obj.data.bones)  # parents come before their children
     index = {b.name: i for i, b in enumerate(bones)}
     parents = np.array([index[b.parent.name] if b.parent else -1 for b in bones])
-    if int((parents < 0).sum()) > 1:
-        raise RigError(
-            f"armature {obj.name} has {int((parents < 0).sum())} root bones; keyposer reads one skeleton"
-        )
     rest_q = np.zeros((len(bones), 4))
     channels = []
     for i, b in enumerate(bones):
@@ -568,18 +585,34 @@ def rig_layout(obj: Any, curves: list[Curve]) -> RigLayout:
         rotation = _columns(curves, b.name, prop)
         location = _columns(curves, b.name, "location")
         channels.append(BoneChannels(mode, rotation, tuple(getattr(pb, prop)), location, tuple(pb.location)))
+    names = [b.name for b in bones]
+    heads = np.array([b.head_local for b in bones], dtype=np.float64).reshape(-1, 3)
+    tails = np.array([b.tail_local for b in bones], dtype=np.float64).reshape(-1, 3)
+    if _has_origin_joint(obj):  # several root bones (controls beside the skeleton): one joint above them
+        names = [f"{obj.name} (origin)", *names]
+        parents = np.concatenate([[-1], np.maximum(parents + 1, 0)])
+        heads, tails = (np.concatenate([np.zeros((1, 3)), a]) for a in (heads, tails))
+        rest_q = np.concatenate([[[0.0, 0.0, 0.0, 1.0]], rest_q])
+        channels.insert(0, BoneChannels("QUATERNION", {}, (1.0, 0.0, 0.0, 0.0), {}, (0.0, 0.0, 0.0)))
     r, s, t = world_transform(obj)
     w, x, y, z = Matrix(r.tolist()).to_quaternion()
     return RigLayout(
-        names=[b.name for b in bones],
+        names=names,
         parents=parents,
-        heads=np.array([b.head_local for b in bones], dtype=np.float64).reshape(-1, 3),
-        tails=np.array([b.tail_local for b in bones], dtype=np.float64).reshape(-1, 3),
+        heads=heads,
+        tails=tails,
         rest_q=rest_q,
         bones=channels,
         world=(r, s, t),
         world_q=np.array([x, y, z, w]),
     )
+
+
+def _has_origin_joint(obj: Any) -> bool:
+    """Whether keyposer's skeleton of ``obj`` has a joint of its own at the armature's origin: where
+    the armature has several root bones (a rig's controls beside its skeleton), that joint, still,
+    with no channels, is every root bone's parent, so that the rig is one skeleton."""
+    return sum(b.parent is None for b in obj.data.bones) > 1
 
 
 def motion_of(
@@ -642,6 +675,8 @@ def armature_points(obj: Any, frames: np.ndarray) -> np.ndarray:
         obj.pose.bones.foreach_get("head", heads)
         out[n] = heads.reshape(-1, 3)[order]
     scene.frame_set(current)
+    if _has_origin_joint(obj):  # the joint at the armature's origin (rig_layout) is a point too
+        out = np.concatenate([np.zeros((len(frames), 1, 3)), out], axis=1)
     r, s, t = world_transform(obj)
     return out @ (s * r.T) + t
 
