@@ -147,6 +147,32 @@ def run_case(case: dict, ext: str) -> dict:
     return out
 
 
+def run_undo_case(case: dict) -> dict:
+    """Ctrl-Z after the operator: the state before it, as Blender's undo stack restores it (the
+    operator run as the interface runs it, with an undo step; data blocks fetched again by name,
+    as undo reloads them)."""
+    clear()
+    bpy.ops.import_anim.bvh(filepath=case["bvh"], rotate_mode=case["rotate_mode"])
+    name = bpy.context.active_object.name
+
+    def state() -> dict:
+        obj = bpy.data.objects[name]
+        return {
+            "actions": sorted(a.name for a in bpy.data.actions),
+            "assigned": obj.animation_data.action.name,
+            "fake_users": sorted(a.name for a in bpy.data.actions if a.use_fake_user),
+        }
+
+    bpy.ops.ed.undo_push(message="imported")
+    before = state()
+    bpy.ops.anim.keyposer_reduce("EXEC_DEFAULT", True, ratio=case["ratio"])  # True: an undo step
+    after = state()
+    bpy.ops.ed.undo()
+    undone = state()
+    bpy.ops.ed.redo()
+    return {"before": before, "after": after, "undone": undone, "redone": state()}
+
+
 def run_rig_case(case: dict, ext: str) -> dict:
     """A third-party rig (``tests/third_party``): imported by Blender's FBX importer, read, reduced
     to ``count`` keys, and played by Blender."""
@@ -206,6 +232,7 @@ def main() -> None:
     out["operator"] = hasattr(bpy.ops.anim, "keyposer_reduce")
     out["cases"] = [run_case(case, ext) for case in args["cases"]]
     out["rigs"] = [run_rig_case(case, ext) for case in args.get("rigs", [])]
+    out["undo"] = run_undo_case(args["cases"][0])
     print("KEYPOSER_RESULT " + json.dumps(out))
 
 

@@ -185,3 +185,17 @@ def test_a_third_party_rig_with_controls_beside_its_skeleton_is_read_and_reduced
     assert abs(rig["reported_mean_mm"] * to_units - rig["blender_mean"]) <= 1e-4 * rig["height"], rig
     assert abs(rig["reported_worst_mm"] * to_units - rig["blender_worst"]) <= 1e-4 * rig["height"], rig
     assert 0 < rig["blender_mean"] < 0.05 * rig["height"]
+
+
+def test_ctrl_z_restores_the_state_before_and_redo_the_reduction(blender_run):
+    _, run = blender_run
+    undo = run["undo"]
+    dense = undo["before"]["assigned"]
+    assert undo["before"] == {"actions": [dense], "assigned": dense, "fake_users": []}
+    assert undo["after"] == {
+        "actions": [dense, dense + ".keys"],
+        "assigned": dense + ".keys",
+        "fake_users": [dense],
+    }
+    assert undo["undone"] == undo["before"]  # Ctrl-Z: no .keys action, the dense one assigned, as it was
+    assert undo["redone"] == undo["after"]
