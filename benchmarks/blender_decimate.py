@@ -6,7 +6,8 @@ keys of every curve) on a copy of the dense action, then the extension with that
 played by Blender at every frame against the dense action (mean over frames of the mean point
 distance at the bone heads, over body height); keyposer's own hermite figure for the
 extension's keys; and the times: Decimate's, the extension's (reading, choosing, writing and
-measuring) and keyposer's own for the same request on the BVH file (reading it and choosing).
+measuring; best of three runs, keyposer loaded before) and keyposer's own for the same request
+on the BVH file (reading it and choosing).
 Prints one line ``KEYPOSER_RESULT {json}``; argument: JSON ``{"zip": PATH, "files": [PATH, ...]}``.
 """
 
@@ -25,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))  # the
 from blender_extension_check import clear
 
 RATIO = 0.05
+REPEAT = 3  # runs timed, the best kept (the machine is shared; keyposer is loaded before: warm_up)
 
 
 def decimate(obj) -> float:
@@ -69,17 +71,27 @@ def run_file(path: str, mode: str, ext: str) -> dict:
     bpy.data.actions.remove(copy)
 
     count = int(np.median(counts))
-    start = time.perf_counter()
-    bpy.ops.anim.keyposer_reduce(count=count)
-    extension_s = time.perf_counter() - start
+    times = []
+    for _ in range(REPEAT):
+        if obj.animation_data.action is not dense:  # the last run's keys: back to the dense action
+            reduced = obj.animation_data.action
+            rig.assign_action(obj, dense)
+            bpy.data.actions.remove(reduced)
+        start = time.perf_counter()
+        bpy.ops.anim.keyposer_reduce(count=count)
+        times.append(time.perf_counter() - start)
+    extension_s = min(times)
     outcome = reduce.LAST[0]
     extension_error = outcome.mean_mm / 1000 / height  # the scene's unit is the metre here
     keys = np.asarray([round(p.co[0]) - first for p in rig.action_fcurves(obj)[0].keyframe_points])
     own = keyposer.Evaluator(take.motion).evaluate(keys, "hermite").mean_position_error / height
 
-    start = time.perf_counter()  # keyposer on the BVH file: read it, choose the same count
-    keyposer.extract(keyposer.load(path), count=count, interpolation="hermite")
-    cli_s = time.perf_counter() - start
+    times = []
+    for _ in range(REPEAT):  # keyposer on the BVH file: read it, choose the same count
+        start = time.perf_counter()
+        keyposer.extract(keyposer.load(path), count=count, interpolation="hermite")
+        times.append(time.perf_counter() - start)
+    cli_s = min(times)
     bones = len(obj.data.bones)
     return {
         "file": path, "rig": "quaternion" if mode == "QUATERNION" else "Euler", "frames": len(take.frames),
@@ -89,6 +101,17 @@ def run_file(path: str, mode: str, ext: str) -> dict:
     }  # fmt: skip
 
 
+def warm_up(path: str) -> None:
+    """The operator once, untimed, on the first 200 frames of ``path``: keyposer and the modules it
+    uses are loaded once a Blender session, as the command line's own start is not in its time."""
+    clear()
+    bpy.ops.import_anim.bvh(filepath=path)
+    bpy.context.scene.frame_preview_start, bpy.context.scene.frame_preview_end = 1, 200
+    bpy.context.scene.use_preview_range = True
+    bpy.ops.anim.keyposer_reduce(count=10, frame_range="PREVIEW")
+    bpy.context.scene.use_preview_range = False
+
+
 def main() -> None:
     args = json.loads(sys.argv[-1])
     bpy.ops.extensions.package_install_files(
@@ -96,6 +119,7 @@ def main() -> None:
     )
     ext = "bl_ext.user_default.keyposer_reduce"
     importlib.import_module(ext)
+    warm_up(args["files"][0])
     rows = [run_file(path, mode, ext) for path in args["files"] for mode in ("NATIVE", "QUATERNION")]
     print("KEYPOSER_RESULT " + json.dumps({"blender": bpy.app.version_string, "rows": rows}))
 

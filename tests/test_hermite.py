@@ -479,3 +479,12 @@ def test_the_body_metric_is_how_far_a_small_change_of_every_euler_curve_moves_th
     d = change[:, body.columns]
     predicted = np.einsum("ni,nij,nj->n", d, body(np.arange(n)), d)
     assert np.allclose(actual, predicted, rtol=1e-4)
+    # the body fit sums the metric's entries: the tangents of the dense metric, by chunks or not
+    from keyposer.hermite import fit_coupled_tangents
+
+    curves = values[:, body.columns]
+    for keys in (np.array([0, 7, 8, 19, 29]), np.array([3, 28])):
+        dense = fit_coupled_tangents(curves, keys, 30.0, lambda frames: body(frames))
+        for chunk in (1, 11, 256):
+            found = fit_coupled_tangents(curves, keys, 30.0, body, chunk=chunk)
+            assert np.allclose(found, dense, rtol=1e-9, atol=1e-9 * np.abs(dense).max())

@@ -172,24 +172,42 @@ def fit_coupled_tangents(
     if k < 2:
         return np.zeros((k, c))
     frames, seg, a0, a1, target = _residuals(y, keys, fps)
-    diag, off, rhs = np.zeros((k, c * c)), np.zeros((k - 1, c * c)), np.zeros((k, c))
+    entries = getattr(metric, "entries", None)  # the metric by its nonzero entries, where it has them
+    width = len(entries(frames[:1])[1]) if entries is not None else c * c  # the entries summed
+    diag, off, rhs = np.zeros((k, width)), np.zeros((k - 1, width)), np.zeros((k, c))
+    rows = cols = np.zeros(0, dtype=np.intp)
     for lo in range(0, len(frames), chunk):
         part = slice(lo, lo + chunk)
-        m = metric(frames[part])  # (n, C, C)
-        n, here, w0, w1 = len(m), seg[part], a0[part], a1[part]
+        if entries is not None:  # (n, E) values at (rows, cols) of M; the sums below run on them
+            flat, rows, cols = entries(frames[part])
+            weighted = (flat * target[part][:, cols]) @ _onto(rows, c)  # M_t r_t, entry by entry
+        else:
+            m = metric(frames[part])  # (n, C, C)
+            flat = m.reshape(len(m), c * c)
+            weighted = np.matmul(m, target[part][:, :, None])[:, :, 0]
+        n, here, w0, w1 = len(flat), seg[part], a0[part], a1[part]
 
         def by_segment(weights: np.ndarray, rows: np.ndarray, x: np.ndarray, n: int = n) -> np.ndarray:
             """``sum_t weights_t x_t`` onto row ``rows_t`` of a ``(K, ...)`` array."""
             return csr_matrix((weights, (rows, np.arange(n))), shape=(k, n)) @ x
 
-        flat = m.reshape(n, c * c)
         diag += by_segment(w0 * w0, here, flat) + by_segment(w1 * w1, here + 1, flat)
         off += by_segment(w0 * w1, here, flat)[: k - 1]
-        weighted = np.matmul(m, target[part][:, :, None])[:, :, 0]
         rhs += by_segment(w0, here, weighted) + by_segment(w1, here + 1, weighted)
+    if entries is not None:  # the sums of the entries into M's blocks (entries listed twice add)
+        dense = _onto(rows * c + cols, c * c)
+        diag, off = diag @ dense, off @ dense
     guess = finite_difference_tangents(keys, y[keys], fps)
     blocks = (diag.reshape(k, 1, c, c), off.reshape(k - 1, 1, c, c), rhs[:, None], guess[:, None])
     return _solve_block_tridiagonal(*blocks)[:, 0]
+
+
+def _onto(index: np.ndarray, size: int):
+    """The sparse ``(E, size)`` matrix that adds entry ``e`` of a row onto column ``index[e]``."""
+    from scipy.sparse import csr_matrix
+
+    e = len(index)
+    return csr_matrix((np.ones(e), (np.arange(e), index)), shape=(e, size))
 
 
 def play_curves(values: np.ndarray, keyframes: np.ndarray, tangents: np.ndarray, fps: float) -> np.ndarray:

@@ -47,6 +47,9 @@ from ..rotations import euler_to_quat, quat_conj, quat_mul, rotate_components
 
 ROTATION_PATHS = ("rotation_quaternion", "rotation_euler", "rotation_axis_angle")
 SUPPORTED_PATHS = ("location", *ROTATION_PATHS, "scale")
+# an Euler triple whose every angle is within this of the last frame's (radians) is the nearest of
+# its rotation's triples to it already (the other differs by about pi in two angles; 2 pi wraps more)
+COMPATIBLE_STEP = np.pi / 4
 # scale keys this close to 1 are an exporter's rounding (Maya's FBX bakes every bone's scale, with
 # decomposition noise to 3.5e-5), read as 1: a point moves by at most this share of the limb below
 SCALE_ROUNDING = 1e-4
@@ -122,14 +125,23 @@ class Take:
         points = self.motion.fk(end_sites=True)
         below = _below(self.motion)
         turn = quat_mul(np.broadcast_to(self.layout.world_q, self.layout.rest_q.shape), self.layout.rest_q)
+        euler = [i for i, bone in enumerate(self.layout.bones) if len(bone.mode) == 3 and bone.rotation]
+        angles = {
+            i: _channel(
+                self.values, self.layout.bones[i].rotation, 3, list(self.layout.bones[i].rotation_rest)
+            )
+            for i in euler
+        }
+        jacobians: dict[int, np.ndarray] = {}
+        for mode in {self.layout.bones[i].mode for i in euler}:  # the bones of one order at once
+            same = [i for i in euler if self.layout.bones[i].mode == mode]
+            stacked = euler_jacobian(np.concatenate([angles[i] for i in same]), mode)
+            jacobians.update(zip(same, np.split(stacked, len(same)), strict=True))
         bones = []
-        for i, bone in enumerate(self.layout.bones):
-            if len(bone.mode) == 3 and bone.rotation:
-                angles = _channel(self.values, bone.rotation, 3, list(bone.rotation_rest))
-                # the bone's basis in the world: G_i T_i (motion_of: q_i = T_i basis T_i^-1)
-                to_world = (Rotation.from_quat(glob_q[i]) * Rotation.from_quat(turn[i])).as_matrix()
-                jac = euler_jacobian(angles, bone.mode)
-                bones.append(EulerBone(i, bone, angles, to_world, jac, below[i]))
+        for i in euler:
+            # the bone's basis in the world: G_i T_i (motion_of: q_i = T_i basis T_i^-1)
+            to_world = (Rotation.from_quat(glob_q[i]) * Rotation.from_quat(turn[i])).as_matrix()
+            bones.append(EulerBone(i, self.layout.bones[i], angles[i], to_world, jacobians[i], below[i]))
         return points, bones
 
     @cached_property
@@ -223,28 +235,46 @@ class BodyMetric:
 
     def __call__(self, frames: np.ndarray) -> np.ndarray:
         """``(n, C, C)`` the metric at ``frames`` (class docs)."""
-        a, d = self.pairs[:, 0], self.pairs[:, 1]
-        h = self.heads[frames]
-        ha, hd, s1 = h[:, a], h[:, d], self.sums[frames][:, d]
-        q = (
-            self.squares[frames][:, d]
-            - s1[..., :, None] * hd[..., None, :]
-            - ha[..., :, None] * s1[..., None, :]
-        )
-        q += self.counts[d][None, :, None, None] * ha[..., :, None] * hd[..., None, :]
-        w = self.axes[frames]
-        wa, wd = w[:, a], w[:, d]
-        wa_t = wa.swapaxes(-1, -2)
-        blocks = np.matmul(wa_t, wd) * np.trace(q, axis1=-2, axis2=-1)[..., None, None]
-        blocks -= np.matmul(wa_t, np.matmul(q.swapaxes(-1, -2), wd))
+        values, rows, cols = self.entries(frames)
         c = len(self.columns)
-        m = np.zeros((len(frames), c, c))
+        m = np.zeros((c * c, len(frames)))
+        np.add.at(m, rows * c + cols, values.T)
+        return m.T.reshape(len(frames), c, c)
+
+    def entries(self, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The metric at ``frames`` by its nonzero entries: ``(n, E)`` values, and their rows and
+        columns ``(E,)`` in ``M`` (an entry listed twice adds): the blocks of every pair, those off
+        the diagonal twice (``M`` is symmetric), then the isotropic shares. A tenth of ``M``'s
+        ``C^2`` entries on a 31-bone rig: ``hermite.fit_coupled_tangents`` sums these over frames."""
+        blocks = self._blocks(frames)
         rows, cols, valid = self._places
-        m[:, rows, cols] = blocks.reshape(len(frames), -1)[:, valid]
-        m[:, cols, rows] = m[:, rows, cols]  # M is symmetric: the blocks below the diagonal
+        mirrored = np.repeat(self.pairs[:, 0] != self.pairs[:, 1], 9)[valid]
         own_rows, own_cols, own_valid = self._own_places
-        m[:, own_rows, own_cols] += self.spins[frames].reshape(len(frames), -1)[:, own_valid]
-        return m
+        spins = self.spins[frames].reshape(len(frames), -1)[:, own_valid]
+        values = np.concatenate([blocks, blocks[:, mirrored], spins], axis=1)
+        return (
+            values,
+            np.concatenate([rows, cols[mirrored], own_rows]),
+            np.concatenate([cols, rows[mirrored], own_cols]),
+        )
+
+    def _blocks(self, frames: np.ndarray) -> np.ndarray:
+        """``(n, E0)`` the keyed entries of every pair's ``3 x 3`` block (class docs), at ``_places``.
+        ``Q = Q0_d - h_a u_d^T`` with ``Q0_d = S2 - S1 h_d^T`` and ``u_d = S1 - S0 h_d`` of bone ``d``
+        alone, so that a pair's block is ``W_a^T W_d (tr Q0_d - h_a . u_d) - W_a^T Q0_d^T W_d +
+        (W_a^T u_d)(W_d^T h_a)^T``: every product in one ``(4 x 3) (3 x 7)`` product a pair, of
+        ``[W_a^T; h_a^T]`` and ``[W_d, Q0_d^T W_d, u_d]``, each made per bone."""
+        a, d = self.pairs[:, 0], self.pairs[:, 1]
+        h, s1, w = self.heads[frames], self.sums[frames], self.axes[frames]  # (n, B, ...)
+        q0 = self.squares[frames] - s1[..., :, None] * h[..., None, :]
+        u = s1 - self.counts[None, :, None] * h
+        left = np.concatenate([w.swapaxes(-1, -2), h[..., None, :]], axis=-2)  # (n, B, 4, 3)
+        right = np.concatenate([w, np.matmul(q0.swapaxes(-1, -2), w), u[..., None]], axis=-1)  # (n, B, 3, 7)
+        p = np.matmul(np.take(left, a, axis=1), np.take(right, d, axis=1))  # (n, Q, 4, 7)
+        trace = np.take(np.einsum("nbii->nb", q0), d, axis=1) - p[..., 3, 6]  # tr Q0_d - h_a . u_d
+        blocks = p[..., :3, :3] * trace[..., None, None] - p[..., :3, 3:6]
+        blocks += p[..., :3, 6, None] * p[..., 3, None, :3]
+        return blocks.reshape(len(frames), -1)[:, self._places[2]]
 
     @cached_property
     def _places(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -417,10 +447,10 @@ def euler_bone_metric(
     :func:`euler_jacobian`, where already known."""
     jac = euler_jacobian(angles, mode) if jac is None else jac
     inertia = np.einsum("npk,npk->n", arms, arms)[:, None, None] * np.eye(3)
-    inertia -= np.einsum("npi,npj->nij", arms, arms)
-    body = np.einsum("nki,nkl,nlj->nij", to_world, inertia, to_world)
+    inertia -= arms.swapaxes(1, 2) @ arms
+    body = to_world.swapaxes(1, 2) @ inertia @ to_world  # (matmul: a sixth of three-operand einsum's time)
     body += ISOTROPIC * max(float(np.einsum("nii->n", body).mean()), 1e-300) / 3 * np.eye(3)
-    return np.einsum("nki,nkl,nlj->nij", jac, body, jac)
+    return jac.swapaxes(1, 2) @ body @ jac
 
 
 def curve_tangents(take: Take, keyframes: np.ndarray, fit: str = "body") -> np.ndarray:
@@ -506,13 +536,18 @@ def _make_continuous(obj: Any, curves: list[Curve], values: np.ndarray) -> None:
         euler = _columns(curves, pb.name, "rotation_euler")
         if euler and pb.rotation_mode not in ("QUATERNION", "AXIS_ANGLE"):
             ecols = [euler.get(i) for i in range(3)]
+            keyed = [c for c in ecols if c is not None]
+            steps = np.abs(np.diff(values[:, keyed], axis=0)).max(axis=1)
+            jumps = np.flatnonzero(steps >= COMPATIBLE_STEP)
+            if not len(jumps):  # every step small: each triple already the nearest to the last
+                continue
             rest = list(pb.rotation_euler)
             order = pb.rotation_mode
-            prev = None
-            for n in range(len(values)):
+            start = int(jumps[0])  # frames up to here are compatible as they are
+            prev = Euler([values[start, c] if c is not None else rest[i] for i, c in enumerate(ecols)], order)
+            for n in range(start + 1, len(values)):
                 e = Euler([values[n, c] if c is not None else rest[i] for i, c in enumerate(ecols)], order)
-                if prev is not None:  # of the two triples of this rotation, the one nearest the last
-                    e = e.to_matrix().to_euler(order, prev)
+                e = e.to_matrix().to_euler(order, prev)  # of its rotation's triples, the nearest the last
                 for i, c in enumerate(ecols):
                     if c is not None:
                         values[n, c] = e[i]
@@ -619,6 +654,8 @@ def motion_of(
     layout: RigLayout, values: np.ndarray, fps: float, mm_per_unit: float | None, source: str | None
 ) -> Motion:
     """The :class:`Motion` the rig plays from its curves' ``values`` ``(N, C)`` (module docs)."""
+    from scipy.spatial.transform import Rotation
+
     n, j = len(values), len(layout.names)
     parents, heads, rest_q = layout.parents, layout.heads, layout.rest_q
     offsets = heads - np.where(parents[:, None] >= 0, heads[np.maximum(parents, 0)], 0.0)
@@ -633,8 +670,12 @@ def motion_of(
     # frame turned by A (q -> A q A^-1, vectors -> s A v), the root placed at A s p + t; with the
     # rest orientations, each joint's rotation is (A W_j) basis_j (A W_j)^-1
     r, s, t = layout.world
-    turn = np.broadcast_to(quat_mul(np.broadcast_to(layout.world_q, (j, 4)), rest_q), (n, j, 4))
-    rotations = quat_mul(quat_mul(turn, basis_quaternions(layout, values)), quat_conj(turn))
+    # (T q T^-1 keeps q's w and turns its vector part by T: one product by T's matrix)
+    turn = Rotation.from_quat(
+        quat_mul(np.broadcast_to(layout.world_q, (j, 4)), rest_q)
+    ).as_matrix()  # (J, 3, 3)
+    rotations = basis_quaternions(layout, values)
+    rotations[..., :3] = np.einsum("jab,njb->nja", turn, rotations[..., :3])
     translations = s * translations @ r.T
     offsets = s * offsets @ r.T
     translations[:, 0] += t
