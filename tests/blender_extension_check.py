@@ -173,6 +173,66 @@ def run_undo_case(case: dict) -> dict:
     return {"before": before, "after": after, "undone": undone, "redone": state()}
 
 
+def run_flip_case(case: dict, ext: str) -> dict:
+    """Curves as imported may jump where the rotation does not (``io.blender_scene``: made
+    continuous before fitting): from the middle frame on, one Euler bone's triple replaced by the
+    other triple of the same rotation ``(x + pi, pi - y, z + pi)`` and another's X angle by
+    ``x + 2 pi`` (or, on a quaternion rig, one bone's quaternion negated). The rig plays the same;
+    the extension must read it, and reduce it, as the take without the jumps."""
+    from keyposer.io import blender_scene as rig
+
+    reduce = importlib.import_module(f"{ext}.reduce")
+    clear()
+    bpy.ops.import_anim.bvh(filepath=case["bvh"], rotate_mode=case["rotate_mode"])
+    obj, scene = bpy.context.active_object, bpy.context.scene
+    dense = obj.animation_data.action
+    span = rig.frame_span(scene, dense, "ACTION")
+    before = rig.read_take(obj, span, scene.render.fps)
+    played_before = played(rig, obj, dense, before.frames)
+    bpy.ops.anim.keyposer_reduce(ratio=case["ratio"])
+    mean_before = reduce.LAST[0].mean_mm
+    rig.assign_action(obj, dense)
+    bpy.data.actions.remove(bpy.data.actions[dense.name + ".keys"])
+    dense.use_fake_user = False
+    middle = span[len(span) // 2]
+    by_bone: dict[str, dict[str, list]] = {}
+    for fc in rig.action_fcurves(obj):
+        if fc.data_path.startswith("pose.bones[") and "rotation" in fc.data_path:
+            by_bone.setdefault(fc.data_path, {})[fc.array_index] = fc
+    paths = [p for p in by_bone if len(by_bone[p]) >= 3][1:3]  # two bones below the root
+    for n, path in enumerate(paths):
+        curves = by_bone[path]
+        for k in range(len(curves[0].keyframe_points)):
+            if curves[0].keyframe_points[k].co[0] < middle:
+                continue
+            if "quaternion" in path:
+                change = {i: (lambda v: -v) for i in range(4)}
+            elif n == 0:
+                change = {0: lambda v: v + np.pi, 1: lambda v: np.pi - v, 2: lambda v: v + np.pi}
+            else:
+                change = {0: lambda v: v + 2 * np.pi}
+            for i, f in change.items():
+                point = curves[i].keyframe_points[k]
+                point.co[1] = f(point.co[1])
+                point.handle_left[1] = point.handle_right[1] = point.co[1]
+    for fc in rig.action_fcurves(obj):
+        fc.update()
+    take = rig.read_take(obj, span, scene.render.fps)
+    height = take.motion.height()
+    out: dict = {"bones_jumping": len(paths)}
+    out["blender_plays_the_same"] = float(
+        np.abs(played(rig, obj, dense, take.frames) - played_before).max() / height
+    )
+    out["fk_vs_before"] = float(np.abs(take.motion.points() - before.motion.points()).max() / height)
+    jumped = [fc for path in paths for fc in by_bone[path].values()]
+    raw = np.array([[fc.evaluate(float(f)) for f in take.frames] for fc in jumped]).T
+    out["raw_largest_step"] = float(np.abs(np.diff(raw, axis=0)).max())
+    out["read_vs_before"] = float(np.abs(take.values - before.values).max())  # the curves as read
+    bpy.ops.anim.keyposer_reduce(ratio=case["ratio"])
+    out["mean_mm"], out["mean_mm_before"] = reduce.LAST[0].mean_mm, mean_before
+    return out
+
+
 def run_rig_case(case: dict, ext: str) -> dict:
     """A third-party rig (``tests/third_party``): imported by Blender's FBX importer, read, reduced
     to ``count`` keys, and played by Blender."""
@@ -233,6 +293,7 @@ def main() -> None:
     out["cases"] = [run_case(case, ext) for case in args["cases"]]
     out["rigs"] = [run_rig_case(case, ext) for case in args.get("rigs", [])]
     out["undo"] = run_undo_case(args["cases"][0])
+    out["flips"] = [run_flip_case(case, ext) for case in args["cases"]]
     print("KEYPOSER_RESULT " + json.dumps(out))
 
 

@@ -199,3 +199,14 @@ def test_ctrl_z_restores_the_state_before_and_redo_the_reduction(blender_run):
     }
     assert undo["undone"] == undo["before"]  # Ctrl-Z: no .keys action, the dense one assigned, as it was
     assert undo["redone"] == undo["after"]
+
+
+def test_curves_that_jump_where_the_rotation_does_not_are_read_and_reduced_as_without_the_jumps(blender_run):
+    _, run = blender_run
+    for flip in run["flips"]:  # an Euler rig (an equivalent triple, a 2 pi turn) and a quaternion rig
+        assert flip["bones_jumping"] == 2
+        assert flip["blender_plays_the_same"] < 1e-5  # of body height: the jumps change no pose
+        assert flip["raw_largest_step"] > 0.9  # the curves as they are jump (pi, 2 pi, or a sign)
+        assert flip["read_vs_before"] < 1e-4  # read as the curves without the jumps (radians; float32 keys)
+        assert flip["fk_vs_before"] < 1e-5
+        assert flip["mean_mm"] <= 1.01 * flip["mean_mm_before"], flip  # reduced as the take without them
