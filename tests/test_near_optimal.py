@@ -186,31 +186,6 @@ def test_polish_under_slerp_ends_where_no_single_frame_move_helps():
                 assert ev.mean_error(trial) >= best - 1e-12 * best, (i, d)
 
 
-def test_exchange_moves_keys_to_where_the_played_error_is_without_raising_it_or_the_count():
-    """A player that is bad in one stretch (an Euler rig near gimbal lock, say): the frames there
-    weigh 50x. Exchanges gather keys there; the count, the ends and the pins stay; the played
-    sum never rises."""
-    from keyposer.metrics import Evaluator
-    from keyposer.solvers.polish import exchange
-
-    m = chain_motion(n_frames=300, n_joints=5, seed=3)
-    ev = Evaluator(m)
-    weight = np.ones(m.n_frames)
-    weight[200:260] = 50.0
-
-    def errors(k):
-        return ev.frame_errors(k, "slerp") * weight
-
-    start = keyposer.extract(m, "uniform", count=15).keyframes
-    pin = int(start[3])
-    keys, plays = exchange(errors, start, rounds=10, pins=(pin,))
-    assert len(keys) == len(start) and keys[0] == 0 and keys[-1] == m.n_frames - 1 and pin in keys
-    assert np.nansum(errors(keys)) < np.nansum(errors(start))
-    inside = lambda k: int(((k > 200) & (k < 260)).sum())  # noqa: E731
-    assert inside(keys) > inside(start)
-    assert plays > 1
-
-
 def test_reseed_brings_another_counts_keys_to_any_count_keeping_ends_and_pins():
     motion = chain_motion(n_frames=400, n_joints=5, seed=7)
     costs = SegmentCosts(reduced_positions(motion)[0])

@@ -155,12 +155,13 @@ def _choose(motion, settings: Settings, pins: list[int], count: int | None = Non
         raise RigError(str(e)) from None
 
 
-# keys for an Euler rig's own curves: a move sweep (about 6 playbacks of the take) and two exchanges
-# (about 3 each); the keys written with the body fit. Euler playback over keyposer's hermite of the
-# same keys on 131_01, 01_01 and the dance (5%): no moves 1.037 / 1.012 / 1.062; 1, 0, 0: 1.006 /
-# 1.004 / 1.034; 1, 2, 0: 1.006 / 0.979 / 1.029; 2, 4, 1 (before the body fit's): 1.003 / 0.974 /
-# 1.010 in about twice the time
-EULER_SWEEPS, EULER_EXCHANGES, EULER_FINAL_SWEEPS = 1, 2, 0
+# keys for an Euler rig's own curves: one move sweep (about 6 playbacks of the take); the keys
+# written with the body fit. Euler playback over keyposer's hermite of the same keys (5%) on 01_01,
+# 01_03, 131_01, the dance and 10_01: 1.004 / 1.003 / 1.006 / 1.034 / 1.001; with two exchanges
+# after it as well (a key from where it costs least to the worst segment, about 3 playbacks each)
+# 0.979 / 1.003 / 1.006 / 1.029 / 0.998 in 1.13x the time (01_01, 2,752 frames: 1.99 against 1.74 s
+# in Blender 5.0, when the command line takes 0.61 s for the same request on the BVH)
+EULER_SWEEPS = 1
 
 
 def _played_distances(take, keys: np.ndarray, original: np.ndarray, fit: str = "body") -> np.ndarray:
@@ -177,15 +178,13 @@ def _played_distances(take, keys: np.ndarray, original: np.ndarray, fit: str = "
 def _for_curves(take, settings: Settings, pins: list[int], original: np.ndarray):
     """``choose(count)``: keyposer's keys for the request (at ``count`` keys when given), chosen for
     the curves Blender plays. On a rig with Euler bones those are Euler-angle curves, not keyposer's
-    quaternion hermite: the keys are then moved on that playback itself (``solvers.polish``: sweeps
-    of key moves that lower the played error, exchanges of a key from where it is needed least to
-    the worst segment, sweeps again; all judged on :func:`_played_distances` with each bone's
-    curves fitted alone, a fifth of the time of the body fit that is written: on three rigs the
-    moves judged so and written with the body fit played as well as moves judged by the body fit,
-    1.003 / 0.974 / 1.010 against 0.997 / 0.987 / 1.007 times keyposer's hermite), pins held; with
+    quaternion hermite: the keys are then moved on that playback itself (``solvers.polish``: a sweep
+    of key moves that lower the played error, judged on :func:`_played_distances` with each bone's
+    curves fitted alone, a fifth of the time of the body fit that is written, and keys moved so
+    played as well, written with the body fit, as keys moved by the body fit itself), pins held; with
     planted feet kept they are not moved (a move could undo a key the feet needed)."""
     from keyposer.objectives import OBJECTIVES
-    from keyposer.solvers.polish import exchange, polish
+    from keyposer.solvers.polish import polish
 
     euler = any(len(bone.mode) == 3 and bone.rotation for bone in take.layout.bones)
     combine = OBJECTIVES[settings.objective].combine
@@ -197,10 +196,6 @@ def _for_curves(take, settings: Settings, pins: list[int], original: np.ndarray)
         result = _choose(take.motion, settings, pins, count)
         if euler and not settings.contacts:
             keys, _ = polish(errors, result.keyframes, EULER_SWEEPS, tuple(pins), combine)
-            if combine == "sum":
-                keys, _ = exchange(errors, keys, EULER_EXCHANGES, tuple(pins))
-                if EULER_FINAL_SWEEPS:
-                    keys, _ = polish(errors, keys, EULER_FINAL_SWEEPS, tuple(pins), combine)
             note = "keys moved for the rig's Euler-angle curves, as Blender plays them"
             result = replace(result, keyframes=keys, tangents=None, notes=(*result.notes, note))
         return result

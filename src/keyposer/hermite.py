@@ -173,27 +173,32 @@ def fit_coupled_tangents(
         return np.zeros((k, c))
     frames, seg, a0, a1, target = _residuals(y, keys, fps)
     entries = getattr(metric, "entries", None)  # the metric by its nonzero entries, where it has them
-    width = len(entries(frames[:1])[1]) if entries is not None else c * c  # the entries summed
-    diag, off, rhs = np.zeros((k, width)), np.zeros((k - 1, width)), np.zeros((k, c))
-    rows = cols = np.zeros(0, dtype=np.intp)
+    if entries is not None:
+        _, rows, cols = entries(frames[:1])
+        onto_rows = _onto(rows, c)
+    width = len(rows) if entries is not None else c * c  # the entries summed
+    sums, rhs = np.zeros((3 * k, width)), np.zeros((k, c))  # rows: diag, off (k - 1 used), diag's other
     for lo in range(0, len(frames), chunk):
         part = slice(lo, lo + chunk)
         if entries is not None:  # (n, E) values at (rows, cols) of M; the sums below run on them
-            flat, rows, cols = entries(frames[part])
-            weighted = (flat * target[part][:, cols]) @ _onto(rows, c)  # M_t r_t, entry by entry
+            flat = entries(frames[part])[0]
+            weighted = (flat * target[part][:, cols]) @ onto_rows  # M_t r_t, entry by entry
         else:
             m = metric(frames[part])  # (n, C, C)
             flat = m.reshape(len(m), c * c)
             weighted = np.matmul(m, target[part][:, :, None])[:, :, 0]
         n, here, w0, w1 = len(flat), seg[part], a0[part], a1[part]
-
-        def by_segment(weights: np.ndarray, rows: np.ndarray, x: np.ndarray, n: int = n) -> np.ndarray:
-            """``sum_t weights_t x_t`` onto row ``rows_t`` of a ``(K, ...)`` array."""
-            return csr_matrix((weights, (rows, np.arange(n))), shape=(k, n)) @ x
-
-        diag += by_segment(w0 * w0, here, flat) + by_segment(w1 * w1, here + 1, flat)
-        off += by_segment(w0 * w1, here, flat)[: k - 1]
-        rhs += by_segment(w0, here, weighted) + by_segment(w1, here + 1, weighted)
+        frame = np.tile(np.arange(n), 3)
+        # every segment sum of the chunk in one product: a0^2 onto key k, a0 a1 onto pair (k, k+1),
+        # a1^2 onto key k + 1
+        weights = np.concatenate([w0 * w0, w0 * w1, w1 * w1])
+        slots = np.concatenate([here, k + here, 2 * k + here + 1])
+        sums += csr_matrix((weights, (slots, frame)), shape=(3 * k, n)) @ flat
+        both = csr_matrix(
+            (np.concatenate([w0, w1]), (np.concatenate([here, here + 1]), frame[: 2 * n])), shape=(k, n)
+        )
+        rhs += both @ weighted
+    diag, off = sums[:k] + sums[2 * k :], sums[k : 2 * k - 1]
     if entries is not None:  # the sums of the entries into M's blocks (entries listed twice add)
         dense = _onto(rows * c + cols, c * c)
         diag, off = diag @ dense, off @ dense

@@ -244,7 +244,7 @@ class BodyMetric:
     def entries(self, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The metric at ``frames`` by its nonzero entries: ``(n, E)`` values, and their rows and
         columns ``(E,)`` in ``M`` (an entry listed twice adds): the blocks of every pair, those off
-        the diagonal twice (``M`` is symmetric), then the isotropic shares. A tenth of ``M``'s
+        the diagonal twice (``M`` is symmetric), then the isotropic shares. A third of ``M``'s
         ``C^2`` entries on a 31-bone rig: ``hermite.fit_coupled_tangents`` sums these over frames."""
         blocks = self._blocks(frames)
         rows, cols, valid = self._places

@@ -37,7 +37,6 @@ from collections.abc import Callable
 import numpy as np
 
 STEP = 1 / 8  # the first moves, in average gaps between keys; halved until single frames
-TRIES = 4  # removals tried for one exchange before the search ends
 
 
 def _window_sums(errors: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -138,62 +137,4 @@ def polish(
             if step == 1:
                 break
             step //= 2  # finer moves once the coarse ones stop paying
-    return keys, plays
-
-
-def exchange(
-    frame_errors: Callable[[np.ndarray], np.ndarray],
-    keyframes: np.ndarray,
-    rounds: int,
-    pins: tuple[int, ...] = (),
-) -> tuple[np.ndarray, int]:
-    """``keyframes`` after up to ``rounds`` exchanges of a key from where the played error needs it
-    least to where it is largest, the count unchanged; (keys, playbacks run). Moves alone
-    (:func:`polish`) keep each key between its neighbours; an exchange lets keys gather where a
-    player is worst (an Euler rig's curves near gimbal lock).
-
-    With ``e_u`` the played error of frame ``u`` and ``W_i = (k_{i-1}, k_{i+1})``, the cost of
-    removing interior key ``i`` is ``r_i = sum_{u in W_i} (e'_u - e_u)``, ``e'`` played without it:
-    the interior keys of one parity have disjoint windows, so two playbacks give every ``r_i``
-    (exactly under slerp; an estimate where fitted tangents couple neighbours). The key added goes
-    to the worst frame of the segment ``(k_j, k_{j+1})`` with the largest ``sum e_u``, the key
-    removed is the cheapest one not bounding that segment (pins are never removed), and the
-    exchange is kept only when the played sum falls (else the next cheapest, up to ``TRIES``); an
-    exchange that no removal makes pay ends the search.
-    """
-    keys = np.array(keyframes, dtype=np.intp)
-    base = frame_errors(keys)
-    total, plays = _total(base, "sum"), 1
-    for _ in range(rounds):
-        movable = ~np.isin(keys, np.asarray(pins, dtype=np.intp))
-        cost = np.full(len(keys), np.inf)
-        for parity in (1, 2):
-            idx, lo, hi = _half_sweep(keys, movable, parity)
-            if not len(idx):
-                continue
-            after = frame_errors(np.delete(keys, idx))
-            plays += 1
-            cost[idx] = _window_sums(after, lo, hi) - _window_sums(base, lo, hi)
-        lo, hi = keys[:-1], keys[1:]
-        sums = np.where(hi - lo > 1, _window_sums(base, lo, hi), -np.inf)
-        seg = int(np.argmax(sums))
-        if not np.isfinite(sums[seg]):
-            break
-        inside = np.nan_to_num(base[lo[seg] + 1 : hi[seg]])
-        added = lo[seg] + 1 + int(np.argmax(inside))
-        cost[[seg, seg + 1]] = np.inf  # the keys bounding the segment stay
-        accepted = None
-        for removed in np.argsort(cost)[:TRIES]:  # the estimate can mislead: the next cheapest too
-            if not np.isfinite(cost[removed]):
-                break
-            trial = np.sort(np.append(np.delete(keys, removed), added))
-            errors = frame_errors(trial)
-            plays += 1
-            if _total(errors, "sum") < total:
-                accepted = trial, errors
-                break
-        if accepted is None:
-            break
-        keys, base = accepted
-        total = _total(base, "sum")
     return keys, plays
