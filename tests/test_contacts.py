@@ -164,6 +164,25 @@ def test_contacts_keep_under_hermite_keeps_the_curves_feet_planted(walk):
     assert kept.tangents is not None and len(kept.tangents) == kept.count
 
 
+def test_keys_added_for_the_feet_that_they_do_not_need_are_removed(walk, monkeypatch):
+    """``_prune``: under hermite fewer keys than the rounds of added keys left, the feet still
+    planted by both definitions, the mean error within 5% of the method's own keys'."""
+    from keyposer.constraints import contacts
+
+    ev = keyposer.Evaluator(walk)
+    own = keyposer.extract(walk, "near-optimal", interpolation="hermite")
+    kept = keyposer.extract(walk, "near-optimal", interpolation="hermite", contacts="keep")
+    monkeypatch.setattr(contacts, "PRUNE_PASSES", 0)
+    unpruned = keyposer.extract(walk, "near-optimal", interpolation="hermite", contacts="keep")
+    assert own.count < kept.count < unpruned.count
+    assert any("not needed and removed" in n for n in kept.notes)
+    slide = ev.evaluate(kept.keyframes, "hermite").slide
+    assert slide is not None and slide.speed_p95 <= 1.5 * slide.original_speed_p95
+    assert slide.plain_speed_p95 is not None and slide.plain_original_speed_p95 is not None
+    assert slide.plain_speed_p95 <= 1.5 * slide.plain_original_speed_p95
+    assert ev.mean_error(kept.keyframes, "hermite") <= 1.05 * ev.mean_error(own.keyframes, "hermite")
+
+
 def test_contacts_keep_adds_keys_to_methods_that_keep_their_own_rule(walk):
     ev = keyposer.Evaluator(walk)
     free = keyposer.extract(walk, "uniform", count=21)

@@ -41,6 +41,15 @@ round plays the keys back and counts, in every contact, its planted samples
 over ``s``; of those, all but 5% of the planted samples must go. The contacts with the most go first: each gets a key at the frame of its
 fastest sample over ``s``, until the contacts keyed hold as many as must go.
 Rounds repeat until the goal is met or every frame is a key.
+
+**Then fewer** (:func:`_prune`): a round keys more stretches than the goal needs (under hermite
+the more so: a key's fitted tangents reach its neighbours), so each key in turn, first to last,
+twice, is removed where the goal still holds without it and the mean position error stays within
+:data:`ERROR_ALLOWANCE` of the method's own keys'; a method of its own rule (uniform, say) keeps
+its keys, only those added may go. Under slerp, where the slide in the objective met the goal
+only above the method's own count, those keys are pruned too, and the method's own keys with keys
+added and pruned are tried beside them: the fewer kept. On the shared walks this took hermite's
+keys with contacts from a median 2.79x its own count to 1.70x.
 """
 
 from __future__ import annotations
@@ -68,6 +77,9 @@ ERROR_ALLOWANCE = 1.05  # own count: the mean error may be this much above the u
 # aside; 3 was 10% slower on a 21,816-frame take, with the same contact figures on the shared walks
 # and their mean error 1% lower; moving their neighbours too was slower for the same figures)
 SLIDE_SHARE = 2.0
+# passes of key removal after keys were added (_prune): on the shared walks under hermite the second
+# removed a few more keys, a third none
+PRUNE_PASSES = 2
 
 
 class _Weighted:
@@ -147,6 +159,12 @@ class ContactGoal:
         bit), from the pieces played so far."""
         return float(np.nanmean(self._pieces.curves_at(keys)[0]))
 
+    def played_mean_error(self, keys: np.ndarray, interpolation: str) -> float:
+        """The mean position error of ``keys`` played by ``interpolation`` (slerp: :meth:`mean_error`)."""
+        if interpolation == "slerp" and len(keys) >= 2:
+            return self.mean_error(keys)
+        return self.evaluator.mean_error(keys, interpolation)
+
     def excess(self, keys: np.ndarray, interpolation: str) -> float:
         """The largest ratio of a definition's 95th-percentile speed to its limit (met: at most 1)."""
         speed = self.speeds(np.asarray(keys), interpolation)
@@ -182,25 +200,76 @@ def keep_contacts(
         return keys, "--contacts keep: planted feet already stay within the limit"
     refiner = make_refiner() if make_refiner is not None else None
     note = ""
+    limit = ERROR_ALLOWANCE * goal.played_mean_error(keys, interpolation)  # what pruning may cost
     if refiner is not None and interpolation == "slerp":
+        start = keys
         keys, met, note = _slide_in_objective(goal, keys, refiner, select_at)
+        if met and select_at is not None and len(keys) > len(start):  # the count grew: fewer may do
+            return _fewest(goal, keys, start, limit, note)
         if met:
             return keys, note
-    elif refiner is not None:  # hermite: two starts for the added keys, the fewer kept
+    if refiner is not None and interpolation != "slerp":  # two starts for the added keys, the fewer kept
         weight = WEIGHTS[FIRST_WEIGHT] * refiner.objective(keys) / goal.slide.samples
         moved = refiner.refine(keys, _Weighted(goal.slide, weight), _away_from_slides(goal.slide, keys))
-        keys, added = _add_keys(goal, keys, interpolation)
+        added_keys, added = _add_keys(goal, keys, interpolation)
         from_moved, added_to_moved = _add_keys(goal, moved, interpolation)
-        if len(from_moved) < len(keys):
-            return from_moved, (
+        if len(from_moved) < len(added_keys):
+            kept, removed = _prune(goal, from_moved, interpolation, limit)
+            return kept, (
                 f"--contacts keep: the keys moved by the slerp slide in the objective, then "
-                f"{added_to_moved} key-frames added where planted feet slid"
+                f"{added_to_moved} key-frames added where planted feet slid{_pruned(removed)}"
             )
-        return keys, f"--contacts keep: added {added} key-frames where planted feet slid"
+        kept, removed = _prune(goal, added_keys, interpolation, limit)
+        return kept, f"--contacts keep: added {added} key-frames where planted feet slid{_pruned(removed)}"
+    # a method of its own rule keeps its keys: only the keys added may go
+    own = keys if refiner is None else np.zeros(0, dtype=np.intp)
     keys, added = _add_keys(goal, keys, interpolation)
+    keys, removed = _prune(goal, keys, interpolation, limit, own)
     return keys, (
         note + "; then " if note else "--contacts keep: "
-    ) + f"added {added} key-frames where planted feet slid"
+    ) + f"added {added} key-frames where planted feet slid{_pruned(removed)}"
+
+
+def _fewest(
+    goal: ContactGoal, found: np.ndarray, start: np.ndarray, limit: float, note: str
+) -> tuple[np.ndarray, str]:
+    """Under slerp, where the slide in the objective met the goal only at more keys than the
+    method's own ``start``: the fewer of those keys pruned (:func:`_prune`) and ``start`` with keys
+    added where feet slid, then pruned, of those that meet the goal within ``limit``."""
+    pruned, removed = _prune(goal, found, "slerp", limit)
+    added, count = _add_keys(goal, start, "slerp")
+    added, dropped = _prune(goal, added, "slerp", limit)
+    if len(added) < len(pruned) and goal.met(added, "slerp") and goal.mean_error(added) <= limit:
+        return added, f"--contacts keep: added {count} key-frames where planted feet slid{_pruned(dropped)}"
+    return pruned, note + (f", then {removed} of them found not needed and removed" if removed else "")
+
+
+def _pruned(removed: int) -> str:
+    return f", {removed} of them or the method's found not needed and removed" if removed else ""
+
+
+def _prune(
+    goal: ContactGoal, keys: np.ndarray, interpolation: str, limit: float, stay: np.ndarray | None = None
+) -> tuple[np.ndarray, int]:
+    """``keys`` without those the goal holds without (:data:`PRUNE_PASSES` passes from the first
+    key to the last, each key removed where the goal stays met and the mean position error within
+    ``limit``; the ends and ``stay`` stay): adding keys a round at a time keys more stretches than
+    the goal needs, the more so under hermite, where a key's tangents reach its neighbours.
+    (keys, removed)."""
+    n = len(keys)
+    fixed = set(np.asarray(stay if stay is not None else (), dtype=np.intp).tolist())
+    for _ in range(PRUNE_PASSES):
+        i = 1
+        while i < len(keys) - 1:
+            if int(keys[i]) in fixed:
+                i += 1
+                continue
+            trial = np.delete(keys, i)
+            if goal.met(trial, interpolation) and goal.played_mean_error(trial, interpolation) <= limit:
+                keys = trial
+            else:
+                i += 1
+    return keys, n - len(keys)
 
 
 def _slide_in_objective(

@@ -137,11 +137,15 @@ class Take:
             same = [i for i in euler if self.layout.bones[i].mode == mode]
             stacked = euler_jacobian(np.concatenate([angles[i] for i in same]), mode)
             jacobians.update(zip(same, np.split(stacked, len(same)), strict=True))
-        bones = []
-        for i in euler:
-            # the bone's basis in the world: G_i T_i (motion_of: q_i = T_i basis T_i^-1)
-            to_world = (Rotation.from_quat(glob_q[i]) * Rotation.from_quat(turn[i])).as_matrix()
-            bones.append(EulerBone(i, self.layout.bones[i], angles[i], to_world, jacobians[i], below[i]))
+        if not euler:
+            return points, []
+        # each bone's basis in the world: G_i T_i (motion_of: q_i = T_i basis T_i^-1), all at once
+        frames = quat_mul(glob_q[euler], turn[euler][:, None])  # (G, N, 4)
+        to_world = Rotation.from_quat(frames.reshape(-1, 4)).as_matrix().reshape(*frames.shape[:2], 3, 3)
+        bones = [
+            EulerBone(i, self.layout.bones[i], angles[i], to_world[g], jacobians[i], below[i])
+            for g, i in enumerate(euler)
+        ]
         return points, bones
 
     @cached_property
@@ -174,10 +178,10 @@ class Take:
             for axis in sorted(e.channels.rotation):
                 columns.append(e.channels.rotation[axis])
                 keyed.append(3 * b + axis)
-            axes.append(np.einsum("nij,njc->nic", e.to_world, e.jacobian))
-            spins.append(share * np.einsum("nki,nkj->nij", e.jacobian, e.jacobian))
+            axes.append(e.to_world @ e.jacobian)
+            spins.append(share * (e.jacobian.swapaxes(1, 2) @ e.jacobian))
             sums.append(hanging.sum(axis=1))
-            squares.append(np.einsum("npi,npj->nij", hanging, hanging))
+            squares.append(hanging.swapaxes(1, 2) @ hanging)
         index = {e.joint: b for b, e in enumerate(bones)}
         pairs = []
         for b, e in enumerate(bones):  # each Euler bone with itself and every Euler bone above it
