@@ -472,8 +472,8 @@ def bench_constraints() -> list[Table]:
     )  # fmt: skip
 
     slide_h = Table(
-        "Foot contacts under hermite (keys added where feet slide: no slide in the hermite objective); "
-        "by keyposer's detector and by the plain definition",
+        "Foot contacts under hermite (keys added where feet slide, then those not needed removed: no "
+        "slide in the hermite objective); by keyposer's detector and by the plain definition",
         [
             "file",
             "keys",
