@@ -175,12 +175,22 @@ def test_keys_added_for_the_feet_that_they_do_not_need_are_removed(walk, monkeyp
     monkeypatch.setattr(contacts, "PRUNE_PASSES", 0)
     unpruned = keyposer.extract(walk, "near-optimal", interpolation="hermite", contacts="keep")
     assert own.count < kept.count < unpruned.count
-    assert any("not needed and removed" in n for n in kept.notes)
+    assert any("the feet did not need removed" in n for n in kept.notes)
     slide = ev.evaluate(kept.keyframes, "hermite").slide
     assert slide is not None and slide.speed_p95 <= 1.5 * slide.original_speed_p95
     assert slide.plain_speed_p95 is not None and slide.plain_original_speed_p95 is not None
     assert slide.plain_speed_p95 <= 1.5 * slide.plain_original_speed_p95
     assert ev.mean_error(kept.keyframes, "hermite") <= 1.05 * ev.mean_error(own.keyframes, "hermite")
+
+
+@pytest.mark.parametrize("interpolation", ["slerp", "hermite"])
+def test_pinned_keys_stay_when_keys_the_feet_do_not_need_are_removed(walk, interpolation):
+    free = keyposer.extract(walk, "near-optimal", interpolation=interpolation, contacts="keep")
+    pins = [int(f) for f in np.linspace(5, walk.n_frames - 6, 7).astype(int)]  # frames between keys
+    pinned = keyposer.extract(walk, "near-optimal", interpolation=interpolation, keep=pins, contacts="keep")
+    assert set(pins) <= set(pinned.keyframes) and not set(pins) <= set(free.keyframes)
+    slide = keyposer.Evaluator(walk).evaluate(pinned.keyframes, interpolation).slide
+    assert slide is not None and slide.speed_p95 <= 1.5 * slide.original_speed_p95
 
 
 def test_contacts_keep_adds_keys_to_methods_that_keep_their_own_rule(walk):

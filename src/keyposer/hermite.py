@@ -163,7 +163,9 @@ def fit_coupled_tangents(
     ``chunk`` frames at a time so that no ``(N, C, C)`` array is held: where one curve's error
     cancels another's (a shoulder's and an elbow's angles moving a hand), the fit weighs them
     together. Each segment's sums of ``a^2 M_t`` are one sparse product over the frames; the normal
-    equations are block tridiagonal in ``C x C`` blocks, one banded solve."""
+    equations are block tridiagonal in ``C x C`` blocks, one banded solve. A metric that also has
+    ``entries(frames)`` (its nonzero entries: ``(n, E)`` values and their rows and columns ``(E,)``,
+    an entry listed twice adding; ``io.blender_scene.BodyMetric``) is summed by those instead."""
     from scipy.sparse import csr_matrix
 
     y = np.asarray(values, dtype=np.float64)

@@ -63,7 +63,7 @@ class Selector:
             make_refiner = lambda: refiner(self.motion, options, self.pins)  # noqa: E731
         keys, note = keep_contacts(
             self.goal, sel.keyframes, self.request.interpolation, make_refiner,
-            (lambda k: self._chosen(method, k, options).keyframes) if count is None else None,
+            (lambda k: self._chosen(method, k, options).keyframes) if count is None else None, self.pins,
         )  # fmt: skip
         return Selection(keys, sel.diagnostics, (note,))
 

@@ -187,12 +187,15 @@ def keep_contacts(
     interpolation: str,
     make_refiner: Callable[[], Any] | None = None,
     select_at: Callable[[int], np.ndarray] | None = None,
+    pins: tuple[int, ...] = (),
 ) -> tuple[np.ndarray, str]:
     """``keyframes`` re-chosen or added to as the module docs say; (keys, what was done).
 
     ``make_refiner()``: the method's refiner (``MethodSpec.refiner``) for this motion, or None;
-    ``select_at(k)``: the method's own keys at ``k`` (given only when it chose the count itself).
+    ``select_at(k)``: the method's own keys at ``k`` (given only when it chose the count itself);
+    ``pins``: keys no removal takes away (the refiner holds them already).
     """
+    pinned = np.asarray(pins, dtype=np.intp)
     keys = np.unique(np.asarray(keyframes, dtype=np.intp))
     if not goal.limits:
         return keys, "--contacts keep: no planted foot to keep"
@@ -205,7 +208,7 @@ def keep_contacts(
         start = keys
         keys, met, note = _slide_in_objective(goal, keys, refiner, select_at)
         if met and select_at is not None and len(keys) > len(start):  # the count grew: fewer may do
-            return _fewest(goal, keys, start, limit, note)
+            return _fewest(goal, keys, start, limit, note, pinned)
         if met:
             return keys, note
     if refiner is not None and interpolation != "slerp":  # two starts for the added keys, the fewer kept
@@ -214,38 +217,38 @@ def keep_contacts(
         added_keys, added = _add_keys(goal, keys, interpolation)
         from_moved, added_to_moved = _add_keys(goal, moved, interpolation)
         if len(from_moved) < len(added_keys):
-            kept, removed = _prune(goal, from_moved, interpolation, limit)
+            kept, removed = _prune(goal, from_moved, interpolation, limit, pinned)
             return kept, (
                 f"--contacts keep: the keys moved by the slerp slide in the objective, then "
                 f"{added_to_moved} key-frames added where planted feet slid{_pruned(removed)}"
             )
-        kept, removed = _prune(goal, added_keys, interpolation, limit)
+        kept, removed = _prune(goal, added_keys, interpolation, limit, pinned)
         return kept, f"--contacts keep: added {added} key-frames where planted feet slid{_pruned(removed)}"
     # a method of its own rule keeps its keys: only the keys added may go
-    own = keys if refiner is None else np.zeros(0, dtype=np.intp)
+    stay = np.union1d(pinned, keys) if refiner is None else pinned
     keys, added = _add_keys(goal, keys, interpolation)
-    keys, removed = _prune(goal, keys, interpolation, limit, own)
+    keys, removed = _prune(goal, keys, interpolation, limit, stay)
     return keys, (
         note + "; then " if note else "--contacts keep: "
     ) + f"added {added} key-frames where planted feet slid{_pruned(removed)}"
 
 
 def _fewest(
-    goal: ContactGoal, found: np.ndarray, start: np.ndarray, limit: float, note: str
+    goal: ContactGoal, found: np.ndarray, start: np.ndarray, limit: float, note: str, pins: np.ndarray
 ) -> tuple[np.ndarray, str]:
     """Under slerp, where the slide in the objective met the goal only at more keys than the
     method's own ``start``: the fewer of those keys pruned (:func:`_prune`) and ``start`` with keys
     added where feet slid, then pruned, of those that meet the goal within ``limit``."""
-    pruned, removed = _prune(goal, found, "slerp", limit)
+    pruned, removed = _prune(goal, found, "slerp", limit, pins)
     added, count = _add_keys(goal, start, "slerp")
-    added, dropped = _prune(goal, added, "slerp", limit)
+    added, dropped = _prune(goal, added, "slerp", limit, pins)
     if len(added) < len(pruned) and goal.met(added, "slerp") and goal.mean_error(added) <= limit:
         return added, f"--contacts keep: added {count} key-frames where planted feet slid{_pruned(dropped)}"
-    return pruned, note + (f", then {removed} of them found not needed and removed" if removed else "")
+    return pruned, note + _pruned(removed)
 
 
 def _pruned(removed: int) -> str:
-    return f", {removed} of them or the method's found not needed and removed" if removed else ""
+    return f", then {removed} key-frames the feet did not need removed" if removed else ""
 
 
 def _prune(
@@ -253,7 +256,7 @@ def _prune(
 ) -> tuple[np.ndarray, int]:
     """``keys`` without those the goal holds without (:data:`PRUNE_PASSES` passes from the first
     key to the last, each key removed where the goal stays met and the mean position error within
-    ``limit``; the ends and ``stay`` stay): adding keys a round at a time keys more stretches than
+    ``limit``; the ends and ``stay``, pins among them, stay): adding keys a round at a time keys more stretches than
     the goal needs, the more so under hermite, where a key's tangents reach its neighbours.
     (keys, removed)."""
     n = len(keys)
