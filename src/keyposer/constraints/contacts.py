@@ -46,10 +46,12 @@ Rounds repeat until the goal is met or every frame is a key.
 the more so: a key's fitted tangents reach its neighbours), so each key in turn, first to last,
 twice, is removed where the goal still holds without it and the mean position error stays within
 :data:`ERROR_ALLOWANCE` of the method's own keys'; a method of its own rule (uniform, say) keeps
-its keys, only those added may go. Under slerp, where the slide in the objective met the goal
-only above the method's own count, those keys are pruned too, and the method's own keys with keys
-added and pruned are tried beside them: the fewer kept. On the shared walks this took hermite's
-keys with contacts from a median 2.79x its own count to 1.70x.
+its keys, only those added may go. Under slerp with the method's own count, where the slide in
+the objective met the goal only above that count (or at none), those keys are pruned too, and
+beside them each of the method's own keys and the keys every weight tried at its count gave, with
+keys added and pruned: the fewest kept. On the shared walks this took hermite's keys with contacts
+from a median 2.79x its own count to 1.70x, and slerp's from 1.091x to 1.073x (13 of 21 within
+1.1x, was 11).
 """
 
 from __future__ import annotations
@@ -203,48 +205,63 @@ def keep_contacts(
         return keys, "--contacts keep: planted feet already stay within the limit"
     refiner = make_refiner() if make_refiner is not None else None
     note = ""
-    limit = ERROR_ALLOWANCE * goal.played_mean_error(keys, interpolation)  # what pruning may cost
+    start = keys
+
+    def limit() -> (
+        float
+    ):  # what removing keys may cost: the mean error within the allowance of the method's keys'
+        return ERROR_ALLOWANCE * goal.played_mean_error(start, interpolation)
+
     if refiner is not None and interpolation == "slerp":
-        start = keys
-        keys, met, note = _slide_in_objective(goal, keys, refiner, select_at)
+        keys, met, note, at_own = _slide_in_objective(goal, keys, refiner, select_at)
         if met and select_at is not None and len(keys) > len(start):  # the count grew: fewer may do
-            return _fewest(goal, keys, start, limit, note, pinned)
+            return _fewest(goal, keys, [start, *at_own], limit(), note, pinned)
         if met:
             return keys, note
+        if select_at is not None:  # no count met both: keys added to each start, the fewest kept
+            more, count = _add_keys(goal, keys, interpolation)
+            return _fewest(
+                goal, more, [start, *at_own], limit(), f"{note}; then added {count} key-frames", pinned
+            )
     if refiner is not None and interpolation != "slerp":  # two starts for the added keys, the fewer kept
         weight = WEIGHTS[FIRST_WEIGHT] * refiner.objective(keys) / goal.slide.samples
         moved = refiner.refine(keys, _Weighted(goal.slide, weight), _away_from_slides(goal.slide, keys))
         added_keys, added = _add_keys(goal, keys, interpolation)
         from_moved, added_to_moved = _add_keys(goal, moved, interpolation)
         if len(from_moved) < len(added_keys):
-            kept, removed = _prune(goal, from_moved, interpolation, limit, pinned)
+            kept, removed = _prune(goal, from_moved, interpolation, limit(), pinned)
             return kept, (
                 f"--contacts keep: the keys moved by the slerp slide in the objective, then "
                 f"{added_to_moved} key-frames added where planted feet slid{_pruned(removed)}"
             )
-        kept, removed = _prune(goal, added_keys, interpolation, limit, pinned)
+        kept, removed = _prune(goal, added_keys, interpolation, limit(), pinned)
         return kept, f"--contacts keep: added {added} key-frames where planted feet slid{_pruned(removed)}"
     # a method of its own rule keeps its keys: only the keys added may go
     stay = np.union1d(pinned, keys) if refiner is None else pinned
     keys, added = _add_keys(goal, keys, interpolation)
-    keys, removed = _prune(goal, keys, interpolation, limit, stay)
+    keys, removed = _prune(goal, keys, interpolation, limit(), stay)
     return keys, (
         note + "; then " if note else "--contacts keep: "
     ) + f"added {added} key-frames where planted feet slid{_pruned(removed)}"
 
 
 def _fewest(
-    goal: ContactGoal, found: np.ndarray, start: np.ndarray, limit: float, note: str, pins: np.ndarray
+    goal: ContactGoal, found: np.ndarray, starts: list[np.ndarray], limit: float, note: str, pins: np.ndarray
 ) -> tuple[np.ndarray, str]:
     """Under slerp, where the slide in the objective met the goal only at more keys than the
-    method's own ``start``: the fewer of those keys pruned (:func:`_prune`) and ``start`` with keys
+    method's own count: the fewest of those keys pruned (:func:`_prune`) and of each of ``starts``
+    (the method's own keys, and those keys refined with each weight tried at its count) with keys
     added where feet slid, then pruned, of those that meet the goal within ``limit``."""
-    pruned, removed = _prune(goal, found, "slerp", limit, pins)
-    added, count = _add_keys(goal, start, "slerp")
-    added, dropped = _prune(goal, added, "slerp", limit, pins)
-    if len(added) < len(pruned) and goal.met(added, "slerp") and goal.mean_error(added) <= limit:
-        return added, f"--contacts keep: added {count} key-frames where planted feet slid{_pruned(dropped)}"
-    return pruned, note + _pruned(removed)
+    best, removed = _prune(goal, found, "slerp", limit, pins)
+    what = note + _pruned(removed)
+    for i, start in enumerate(starts):
+        added, count = _add_keys(goal, start, "slerp")
+        added, dropped = _prune(goal, added, "slerp", limit, pins)
+        if len(added) < len(best) and goal.met(added, "slerp") and goal.mean_error(added) <= limit:
+            origin = "the method's keys" if i == 0 else "the keys moved by the slide in the objective"
+            best = added
+            what = f"--contacts keep: {origin}, {count} key-frames added where planted feet slid{_pruned(dropped)}"
+    return best, what
 
 
 def _pruned(removed: int) -> str:
@@ -277,18 +294,22 @@ def _prune(
 
 def _slide_in_objective(
     goal: ContactGoal, keys0: np.ndarray, refiner: Any, select_at: Callable[[int], np.ndarray] | None
-) -> tuple[np.ndarray, bool, str]:
-    """The module docs' first part: (keys, goal met, what was done)."""
+) -> tuple[np.ndarray, bool, str, list[np.ndarray]]:
+    """The module docs' first part: (keys, goal met, what was done, the keys of every weight tried
+    at the method's own count where none met the goal there)."""
     slide = goal.slide
     scale = refiner.objective(keys0) / slide.samples or 1.0
     k0 = len(keys0)
     start = [FIRST_WEIGHT]
     tried: dict[int, tuple[np.ndarray, bool, float]] = {}  # count -> (keys, goal met, mean error)
+    at_own: list[np.ndarray] = []  # every weight's keys at k0, where none met the goal
 
     def at(k: int) -> tuple[np.ndarray, bool, float]:
         if k not in tried:
             seed = keys0 if k == k0 or select_at is None else select_at(k)
-            found, i = _lightest_weight(goal, slide, refiner, seed, scale, start[0])
+            found, i = _lightest_weight(
+                goal, slide, refiner, seed, scale, start[0], at_own if k == k0 else None
+            )
             if i is not None:
                 start[0] = i
             tried[k] = (found, i is not None, goal.mean_error(found))
@@ -296,7 +317,7 @@ def _slide_in_objective(
 
     keys, met, _ = at(k0)
     if select_at is None:  # a count was asked for: that count or nothing
-        return keys, met, f"--contacts keep: the slide in the objective at {len(keys)} key-frames"
+        return keys, met, f"--contacts keep: the slide in the objective at {len(keys)} key-frames", at_own
     limit = ERROR_ALLOWANCE * goal.mean_error(keys0)
 
     def good(k: int) -> bool:
@@ -320,6 +341,7 @@ def _slide_in_objective(
                 f"--contacts keep: the slide in the objective at {k} key-frames (a mean error within "
                 f"{ERROR_ALLOWANCE:g}x of the method's own {k0} keys' not reached up to {max(tried)} keys)"
             ),
+            at_own,
         )
     while high - low > 1:
         mid = (low + high) // 2
@@ -331,14 +353,23 @@ def _slide_in_objective(
             f"--contacts keep: the slide in the objective at {high} key-frames "
             f"({high - k0:+d} on the method's own {k0}, the mean error within {ERROR_ALLOWANCE:g}x of theirs)"
         ),
+        at_own,
     )
 
 
 def _lightest_weight(
-    goal: ContactGoal, slide: SlideCosts, refiner: Any, seed: np.ndarray, scale: float, first: int
+    goal: ContactGoal,
+    slide: SlideCosts,
+    refiner: Any,
+    seed: np.ndarray,
+    scale: float,
+    first: int,
+    tried: list[np.ndarray] | None = None,
 ) -> tuple[np.ndarray, int | None]:
     """The keys refined from ``seed`` with the smallest weight of :data:`WEIGHTS` (searched from
-    index ``first``) that meets the goal, and that index; else the keys that slid least, and None."""
+    index ``first``) that meets the goal, and that index; else the keys that slid least, and None.
+    ``tried``: where given and no weight met the goal, the keys of every weight tried, and of
+    every weight lighter than the first, are appended to it."""
     results: dict[int, tuple[np.ndarray, float]] = {}
     hold = _away_from_slides(slide, seed)
 
@@ -359,6 +390,10 @@ def _lightest_weight(
             return results[i][0], i
         if np.array_equal(results[i][0], results[i - 1][0]):  # heavier weights move nothing more
             break
+    if tried is not None:  # the lighter weights too: with keys added after them, they can need fewer
+        for lighter in range(first):
+            run(lighter)
+        tried.extend(keys for keys, _ in results.values())
     least = min(results.values(), key=lambda r: r[1])
     return least[0], None
 
