@@ -3,7 +3,7 @@ its zip as an animator would, import shared BVH files with Blender's own importe
 the operator, and measure what Blender plays. Prints one line ``KEYPOSER_RESULT {json}``.
 
 Argument: JSON ``{"zip": PATH, "cases": [{"bvh": PATH, "rotate_mode": "NATIVE" | "QUATERNION",
-"ratio": R}, ...], "rigs": [{"fbx": PATH, "count": K}, ...]}`` (rigs: third-party FBX files).
+"ratio": R}, ...], "rigs": [{"bvh": PATH, "count": K}, ...]}`` (rigs: ``blender_rig.py``'s, from BVH files).
 """
 
 from __future__ import annotations
@@ -234,13 +234,18 @@ def run_flip_case(case: dict, ext: str) -> dict:
 
 
 def run_rig_case(case: dict, ext: str) -> dict:
-    """A third-party rig (``tests/third_party``): imported by Blender's FBX importer, read, reduced
-    to ``count`` keys, and played by Blender."""
+    """An animator's rig (``blender_rig.py``: controls beside the skeleton, rounded scale keys, keys
+    on the object) built from ``case["bvh"]``, written by Blender's FBX exporter and imported back,
+    read, reduced to ``count`` keys, and played by Blender."""
+    import blender_rig
     from keyposer.io import blender_scene as rig
 
     reduce = importlib.import_module(f"{ext}.reduce")
     clear()
-    bpy.ops.import_scene.fbx(filepath=case["fbx"])
+    blender_rig.build(case["bvh"])
+    bpy.ops.export_scene.fbx(filepath="rig.fbx", add_leaf_bones=False, bake_anim_simplify_factor=0.0)
+    clear()
+    bpy.ops.import_scene.fbx(filepath="rig.fbx")
     obj = next(o for o in bpy.context.scene.objects if o.type == "ARMATURE")
     bpy.context.view_layer.objects.active = obj
     scene = bpy.context.scene
@@ -261,7 +266,7 @@ def run_rig_case(case: dict, ext: str) -> dict:
     out["same_frames_on_every_curve"] = all(f == frames[0] for f in frames)
     out["keys"] = len(frames[0])
     out["curves"], out["dense_curves"] = len(curves), len(rig.action_fcurves(obj, dense))
-    # the object's own curves (Maya keys the armature object too): left as they were
+    # the armature object's own curves: left as they were
     out["other_curves"] = [
         [len(fc.keyframe_points), len(dense_fc.keyframe_points)]
         for fc, dense_fc in zip(curves, rig.action_fcurves(obj, dense), strict=True)

@@ -2,7 +2,8 @@
 and glTF files from shared motion files with Blender's own exporters, read them back through
 keyposer's reader (Blender's importers), and compare. Prints one line ``KEYPOSER_RESULT {json}``.
 
-Argument: JSON ``{"out": FOLDER, "cases": [{"source": PATH}, ...], "ratios": [R, ...]}``; an ``.amc``
+Argument: JSON ``{"out": FOLDER, "cases": [{"source": PATH}, ...], "ratios": [R, ...], "rig": BVH}``
+(``rig``: ``blender_rig.py``'s rig built from that file, written as ``rig.fbx``); an ``.amc``
 source is written as BVH by keyposer first (Blender reads no ASF/AMC), then imported like a BVH.
 """
 
@@ -86,6 +87,14 @@ def main() -> None:
     out = Path(args["out"])
     out.mkdir(parents=True, exist_ok=True)
     cases = [run_case(case, out, args["ratios"]) for case in args["cases"]]
+    if args.get("rig"):  # blender_rig.py's rig, written as FBX for the command line to read
+        import blender_rig
+
+        bpy.ops.wm.read_factory_settings(use_empty=True)
+        blender_rig.build(args["rig"])
+        bpy.ops.export_scene.fbx(
+            filepath=str(out / "rig.fbx"), add_leaf_bones=False, bake_anim_simplify_factor=0.0
+        )
     print("KEYPOSER_RESULT " + json.dumps({"blender": bpy.app.version_string, "cases": cases}))
 
 

@@ -27,10 +27,10 @@ CASES = [  # an Euler rig (the BVH importer's default) and a quaternion rig
     ("cmu_bvh__SheffieldML_GPmat/10_01.bvh", "QUATERNION"),
 ]
 RATIO = 0.05
-# a rig neither keyposer nor Blender wrote: Maya's, through Blender's FBX importer (its source and
-# licence: tests/third_party/ufbx/SOURCES.md); 17 frames, reduced to 6 keys
-THIRD_PARTY = ROOT / "tests" / "third_party" / "ufbx" / "maya_kenney_character_7700_binary.fbx"
-RIG_KEYS = 6
+# an animator's rig (tests/blender_rig.py: foot controls beside the skeleton, scale keys rounded
+# near 1, keys on the object) built from a shared BVH, through Blender's FBX exporter and importer
+RIG_SOURCE = "cmu_bvh__SheffieldML_GPmat/10_01.bvh"
+RIG_KEYS = 40
 BUDGET = "mean:0.3%,joint:2%"  # of body height
 
 
@@ -59,7 +59,7 @@ def blender_run(request, tmp_path_factory):
         {"bvh": str(data_dir() / f), "rotate_mode": mode, "ratio": RATIO, "budget": BUDGET}
         for f, mode in CASES
     ]
-    rigs = [{"fbx": str(THIRD_PARTY), "count": RIG_KEYS}]
+    rigs = [{"bvh": str(data_dir() / RIG_SOURCE), "count": RIG_KEYS}]
     args = {"zip": str(EXTENSIONS[-1]), "cases": cases, "rigs": rigs}
     done = subprocess.run(
         [str(_python(version)), str(CHECK), json.dumps(args)],
@@ -168,19 +168,21 @@ def test_an_error_budget_holds_in_what_blender_plays(blender_run):
         assert 2 < budget["keys"] < case["frames"]
 
 
-def test_a_third_party_rig_with_controls_beside_its_skeleton_is_read_and_reduced_in_place(blender_run):
+def test_a_rig_with_controls_beside_its_skeleton_is_read_and_reduced_in_place(blender_run):
     _, run = blender_run
     (rig,) = run["rigs"]
     # three root bones (the skeleton and two foot controls): one joint more, at the armature's origin
     assert rig["root_bones"] == 3 and rig["joints"] == rig["bones"] + 1
-    assert any("scale keys" in n and "rounding" in n for n in rig["notes"])  # Maya's scale keys: 1, rounded
-    assert rig["fk_vs_blender"] < 1e-5  # of body height: the rig as read plays as Blender plays it
+    assert any("scale keys" in n and "rounding" in n for n in rig["notes"])  # scale keys: 1, rounded
+    # of body height: the rig as read plays as Blender plays it, but for the scale read as 1 (which
+    # moves a point by at most its stray from 1 times what hangs below: SCALE_ROUNDING, 1e-4)
+    assert rig["fk_vs_blender"] < 1e-4
     assert rig["result"] == ["FINISHED"] and rig["assigned"] == rig["dense"] + ".keys"
     assert rig["same_frames_on_every_curve"] and rig["keys"] == RIG_KEYS
     assert rig["curves"] == rig["dense_curves"]  # every animated curve kept: the bones' keyed, scale included
-    # the armature object's own curves (Maya keys the object too): as they were
+    # the armature object's own curves: as they were
     assert rig["other_curves"] and all(n == dense for n, dense in rig["other_curves"])
-    assert rig["emulated_vs_blender"] < 1e-5
+    assert rig["emulated_vs_blender"] < 1e-4
     to_units = 1 / rig["mm_per_unit"]
     assert abs(rig["reported_mean_mm"] * to_units - rig["blender_mean"]) <= 1e-4 * rig["height"], rig
     assert abs(rig["reported_worst_mm"] * to_units - rig["blender_worst"]) <= 1e-4 * rig["height"], rig

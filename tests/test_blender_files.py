@@ -57,7 +57,8 @@ def files(tmp_path_factory):
     HOME.mkdir(parents=True, exist_ok=True)
     cases = [{"source": str(data_dir() / s)} for s in SOURCES]
     done = _run(
-        [str(bin_dir / "python"), str(CHECK), json.dumps({"out": str(out), "cases": cases, "ratios": RATIOS})],
+        [str(bin_dir / "python"), str(CHECK),
+         json.dumps({"out": str(out), "cases": cases, "ratios": RATIOS, "rig": str(data_dir() / SOURCES[0])})],
         capture_output=True, text=True, timeout=900, cwd=out,
     )  # fmt: skip
     lines = [line for line in done.stdout.splitlines() if line.startswith("KEYPOSER_RESULT ")]
@@ -113,16 +114,16 @@ def test_the_command_line_reads_fbx_and_names_what_it_read(files):
     assert len(_extracted(bin_dir, fbx, out / "keys.json", "--ratio", "0.05")) == 40
 
 
-def test_the_command_line_reads_a_third_party_rig_with_controls_beside_its_skeleton(files):
-    # Maya's FBX (tests/third_party/ufbx/SOURCES.md): three root bones, scale keys rounded near 1
+def test_the_command_line_reads_a_rig_with_controls_beside_its_skeleton(files):
+    # blender_rig.py's rig from 10_01 as FBX: three root bones, scale keys rounded near 1
     bin_dir, out, _ = files
-    fbx = ROOT / "tests" / "third_party" / "ufbx" / "maya_kenney_character_7700_binary.fbx"
+    fbx = out / "rig.fbx"
     done = _run([str(bin_dir / "keyposer"), "info", str(fbx), "--json"], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     facts = json.loads(done.stdout)
-    assert facts["format"] == "fbx" and facts["frames"] == 17 and facts["fps"] == 24
+    assert facts["format"] == "fbx" and facts["frames"] == 802
     assert any("scale keys" in w and "read as 1" in w for w in facts["warnings"])
-    assert len(_extracted(bin_dir, fbx, out / "rig-keys.json", "--count", "6")) == 6
+    assert len(_extracted(bin_dir, fbx, out / "rig-keys.json", "--count", "40")) == 40
 
 
 def test_bad_fbx_and_gltf_files_are_one_line_errors(files, tmp_path):
