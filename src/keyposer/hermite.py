@@ -163,9 +163,10 @@ def fit_coupled_tangents(
     ``chunk`` frames at a time so that no ``(N, C, C)`` array is held: where one curve's error
     cancels another's (a shoulder's and an elbow's angles moving a hand), the fit weighs them
     together. Each segment's sums of ``a^2 M_t`` are one sparse product over the frames; the normal
-    equations are block tridiagonal in ``C x C`` blocks, one banded solve. A metric that also has
-    ``entries(frames)`` (its nonzero entries: ``(n, E)`` values and their rows and columns ``(E,)``,
-    an entry listed twice adding; ``io.blender_scene.BodyMetric``) is summed by those instead."""
+    equations are block tridiagonal in ``C x C`` blocks, one banded solve. The sums run over the
+    metric's entries: a metric that also has ``entries(frames)`` (its nonzero entries: ``(n, E)``
+    values and their rows and columns ``(E,)``, an entry listed twice adding;
+    ``io.blender_scene.BodyMetric``) gives only those, any other every one of its ``C^2``."""
     from scipy.sparse import csr_matrix
 
     y = np.asarray(values, dtype=np.float64)
@@ -174,21 +175,14 @@ def fit_coupled_tangents(
     if k < 2:
         return np.zeros((k, c))
     frames, seg, a0, a1, target = _residuals(y, keys, fps)
-    entries = getattr(metric, "entries", None)  # the metric by its nonzero entries, where it has them
-    if entries is not None:
-        _, rows, cols = entries(frames[:1])
-        onto_rows = _onto(rows, c)
-    width = len(rows) if entries is not None else c * c  # the entries summed
-    sums, rhs = np.zeros((3 * k, width)), np.zeros((k, c))  # rows: diag, off (k - 1 used), diag's other
+    entries = getattr(metric, "entries", None) or _every_entry(metric, c)  # M by its (nonzero) entries
+    _, rows, cols = entries(frames[:1])
+    onto_rows = _onto(rows, c)
+    sums, rhs = np.zeros((3 * k, len(rows))), np.zeros((k, c))  # rows: diag, off (k - 1 used), diag's other
     for lo in range(0, len(frames), chunk):
         part = slice(lo, lo + chunk)
-        if entries is not None:  # (n, E) values at (rows, cols) of M; the sums below run on them
-            flat = entries(frames[part])[0]
-            weighted = (flat * target[part][:, cols]) @ onto_rows  # M_t r_t, entry by entry
-        else:
-            m = metric(frames[part])  # (n, C, C)
-            flat = m.reshape(len(m), c * c)
-            weighted = np.matmul(m, target[part][:, :, None])[:, :, 0]
+        flat = entries(frames[part])[0]  # (n, E) values at (rows, cols) of M_t
+        weighted = (flat * target[part][:, cols]) @ onto_rows  # M_t r_t, entry by entry
         n, here, w0, w1 = len(flat), seg[part], a0[part], a1[part]
         frame = np.tile(np.arange(n), 3)
         # every segment sum of the chunk in one product: a0^2 onto key k, a0 a1 onto pair (k, k+1),
@@ -200,13 +194,23 @@ def fit_coupled_tangents(
             (np.concatenate([w0, w1]), (np.concatenate([here, here + 1]), frame[: 2 * n])), shape=(k, n)
         )
         rhs += both @ weighted
-    diag, off = sums[:k] + sums[2 * k :], sums[k : 2 * k - 1]
-    if entries is not None:  # the sums of the entries into M's blocks (entries listed twice add)
-        dense = _onto(rows * c + cols, c * c)
-        diag, off = diag @ dense, off @ dense
+    dense = _onto(rows * c + cols, c * c)  # the entries' sums into M's blocks (entries listed twice add)
+    diag, off = (sums[:k] + sums[2 * k :]) @ dense, sums[k : 2 * k - 1] @ dense
     guess = finite_difference_tangents(keys, y[keys], fps)
     blocks = (diag.reshape(k, 1, c, c), off.reshape(k - 1, 1, c, c), rhs[:, None], guess[:, None])
     return _solve_block_tridiagonal(*blocks)[:, 0]
+
+
+def _every_entry(
+    metric: Callable[[np.ndarray], np.ndarray], c: int
+) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """A metric given as ``(n, C, C)`` matrices, by entries (``fit_coupled_tangents``): every one."""
+    rows, cols = np.repeat(np.arange(c), c), np.tile(np.arange(c), c)
+
+    def entries(frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return metric(frames).reshape(len(frames), c * c), rows, cols
+
+    return entries
 
 
 def _onto(index: np.ndarray, size: int):

@@ -207,9 +207,8 @@ def keep_contacts(
     note = ""
     start = keys
 
-    def limit() -> (
-        float
-    ):  # what removing keys may cost: the mean error within the allowance of the method's keys'
+    def limit() -> float:
+        """What removing keys may cost: the mean error within the allowance of the method's keys'."""
         return ERROR_ALLOWANCE * goal.played_mean_error(start, interpolation)
 
     if refiner is not None and interpolation == "slerp":

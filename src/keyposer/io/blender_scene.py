@@ -126,6 +126,8 @@ class Take:
         below = _below(self.motion)
         turn = quat_mul(np.broadcast_to(self.layout.world_q, self.layout.rest_q.shape), self.layout.rest_q)
         euler = [i for i, bone in enumerate(self.layout.bones) if len(bone.mode) == 3 and bone.rotation]
+        if not euler:
+            return points, []
         angles = {
             i: _channel(
                 self.values, self.layout.bones[i].rotation, 3, list(self.layout.bones[i].rotation_rest)
@@ -137,8 +139,6 @@ class Take:
             same = [i for i in euler if self.layout.bones[i].mode == mode]
             stacked = euler_jacobian(np.concatenate([angles[i] for i in same]), mode)
             jacobians.update(zip(same, np.split(stacked, len(same)), strict=True))
-        if not euler:
-            return points, []
         # each bone's basis in the world: G_i T_i (motion_of: q_i = T_i basis T_i^-1), all at once
         frames = quat_mul(glob_q[euler], turn[euler][:, None])  # (G, N, 4)
         to_world = Rotation.from_quat(frames.reshape(-1, 4)).as_matrix().reshape(*frames.shape[:2], 3, 3)
