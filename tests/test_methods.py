@@ -195,3 +195,13 @@ def test_per_joint_errors_name_the_worst_joint_and_its_frame():
     assert d["worst_point"] == m.joint_names[j] and set(d["points"]) == set(m.joint_names)
     assert set(d["joint_angles_deg"]) == set(m.joint_names)
     assert np.allclose(p.angle_mean_deg.mean(), metrics.mean_angle_error_deg)
+
+
+def test_optimal_refuses_a_programme_too_large_to_hold_and_says_what_to_ask_instead():
+    """3 keys on 6,000 frames allow segments of 5,999: 36 million segment costs, about 4 GB."""
+    from keyposer.errors import RequestError
+
+    motion = chain_motion(n_frames=6000, n_joints=3, seed=2)
+    with pytest.raises(RequestError, match=r"6000 x 5999 segment costs .*near-optimal"):
+        keyposer.extract(motion, "optimal", count=3)
+    assert keyposer.extract(motion, count=3).count == 3  # near-optimal's windows: small at any count

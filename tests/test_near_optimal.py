@@ -203,3 +203,27 @@ def test_reseed_brings_another_counts_keys_to_any_count_keeping_ends_and_pins():
         drop = rng.choice(np.arange(1, len(keys) - 1), 5, replace=False)
         other = np.delete(keys, drop)
         assert total <= float(costs.cost(other[:-1], other[1:]).sum()) + 1e-9
+
+
+@pytest.mark.parametrize(
+    ("interpolation", "objective"), [("slerp", "mean"), ("hermite", "mean"), ("slerp", "worst")]
+)
+def test_a_few_keys_on_a_long_motion_keep_the_windows_small(monkeypatch, interpolation, objective):
+    """The fine windows reach +-a coarse step, half a gap on a long motion with 3 keys: in steps
+    first, never more than FINE_HALF candidates a side (their pairs would hold k W^2 numbers:
+    gigabytes for 3 keys on 22,000 frames)."""
+    from keyposer.solvers import shared_tangents, windows
+
+    widths = []
+    for module, name in ((windows, "_Windows"), (shared_tangents, "SharedTangentWindows")):
+        original = getattr(module, name)
+
+        def recording(costs, half_width, step=1, *args, _original=original, **kwargs):
+            widths.append(2 * half_width + 1)
+            return _original(costs, half_width, step, *args, **kwargs)
+
+        monkeypatch.setattr(module, name, recording)
+    motion = chain_motion(n_frames=3000, n_joints=5, seed=4)
+    found = keyposer.extract(motion, count=3, interpolation=interpolation, objective=objective)
+    assert found.count == 3 and widths
+    assert max(widths[1:]) <= 2 * windows.FINE_HALF + 1 < 3000 / 2  # the coarse stage's are few

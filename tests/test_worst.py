@@ -34,6 +34,28 @@ def test_a_segments_cost_is_its_worst_frames_error(interpolation):
     assert np.isinf(table[119, 0]) and np.isinf(table[100, 29])
 
 
+def test_segments_past_the_bands_width_and_pairs_costed_apart_cost_the_same(monkeypatch):
+    """Under slerp a segment longer than the Gram band may hold (``BAND`` numbers) is played from
+    the positions; and a pair's cost does not hang on the pairs costed with it (the windows cost
+    each distinct pair once)."""
+    from keyposer.objectives import worst
+
+    x = np.cumsum(np.random.default_rng(4).normal(size=(300, 8)), axis=0)
+    a = np.array([0, 5, 5, 40, 100, 200, 3])
+    b = np.array([299, 90, 200, 41, 290, 260, 250])
+    banded = WorstFrameCosts(x).cost(a, b)
+    monkeypatch.setattr(worst, "BAND", 300 * 50)  # segments over 50 frames played directly
+    narrow = WorstFrameCosts(x)
+    assert narrow.widest == 50
+    assert np.allclose(narrow.cost(a, b), banded, rtol=1e-9, atol=1e-12)
+    assert narrow._band.shape[1] <= 51  # the band never widened past its limit
+    costs = WorstFrameCosts(x)
+    starts = np.arange(0, 200, 3)
+    together = costs.cost(starts, starts + 57)
+    alone = [costs.cost(s, s + 57)[0] for s in starts]
+    assert np.array_equal(together, alone)
+
+
 @pytest.mark.parametrize("interpolation", ["slerp", "hermite"])
 def test_the_exact_programme_finds_the_min_max_optimum(interpolation):
     x = np.cumsum(np.random.default_rng(5).normal(size=(16, 6)), axis=0)
@@ -82,6 +104,7 @@ class _LargestBetween:
 
     def __init__(self, weights: np.ndarray):
         self.w, self.n = weights, len(weights)
+        self.widest = self.n
         self.tie_break = _Zero(self.n)
 
     def cost(self, a, b):

@@ -17,12 +17,18 @@ from typing import Any
 import numpy as np
 
 from ..choices import OBJECTIVE_NAMES
+from ..errors import RequestError
 from ..motion import AnyMotion
 from ..objectives import segment_objective
 from ..solvers.dynamic import gap_bound, solve
 from ..solvers.windows import Refiner
 from .base import Diagnostics, MethodSpec, Selection
 from .options import MethodOptions, derived, integer, option
+
+# The programme holds about 14 numbers per frame and segment length (the costs, their shift to
+# segment ends, the layer sums, the tie-break's): ~115 bytes measured, so at most ~4 GB here.
+TABLE_ENTRIES = 1 << 25
+BYTES_PER_ENTRY = 115
 
 
 @dataclass(frozen=True)
@@ -58,7 +64,14 @@ def select(
     G = options.max_gap if options.max_gap is not None else gap_bound(costs, k)
     if pins:  # every pin must be reachable: no gap between pins longer than G allows
         G = max(G, int(np.ceil(n / max(1, k - len(pins) - 1))))
-    keys, total = solve(costs, k, min(G, n - 1), tuple(p for p in pins if 0 < p < n - 1))
+    G = min(G, n - 1)
+    if n * G > TABLE_ENTRIES:
+        raise RequestError(
+            f"optimal with {k} keys on {n} frames allows segments of up to {G} frames: its programme "
+            f"would hold {n} x {G} segment costs (about {n * G * BYTES_PER_ENTRY / 1e9:.0f} GB); "
+            "ask for more keys, a smaller --set max_gap, or near-optimal (within 0.1% of its objective)"
+        )
+    keys, total = solve(costs, k, G, tuple(p for p in pins if 0 < p < n - 1))
     return Selection(keys, OptimalDiagnostics(objective=total, max_gap=G))
 
 

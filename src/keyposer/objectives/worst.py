@@ -15,7 +15,9 @@ its points: the worst frame of ``max_frame_position_error``, by its RMS over poi
 its mean. Exact: each pair's frames are played and the largest kept, ``O(L D)`` a pair, batched by
 segment length (every pair of one length shares its interpolation weights); under slerp ``O(L)`` a
 pair from the band of the Gram matrix (:meth:`WorstFrameCosts._linear_worst`; every segment from
-one frame at once for the threshold walk, :meth:`LinearWorstFrameCosts.reach`). Key sets of the same
+one frame at once for the threshold walk, :meth:`LinearWorstFrameCosts.reach`), the band at most
+``BAND`` numbers wide in all (longer segments, a few keys on a long take, played as under hermite,
+``O(L D)``). Key sets of the same
 worst segment are ordered by the ``mean`` objective's sum (``tie_break``), so the keys away from
 the worst segment still go where they rebuild the motion best.
 """
@@ -27,10 +29,10 @@ import functools
 import numpy as np
 
 from .hermite_curve import HERMITE_BASIS, HermiteSegmentCosts
-from .slerp_kernels import layer_costs_reference
 from .slerp_proxy import SegmentCosts, band_gram
 
 CHUNK = 1 << 20  # numbers of (pairs, frames, D) held at once
+BAND = 1 << 24  # numbers of the Gram band held at most (N x its width: 128 MB)
 
 
 class WorstFrameCosts:
@@ -47,11 +49,12 @@ class WorstFrameCosts:
         self.hermite = interpolation == "hermite"
         self._band = np.zeros((self.n, 1))  # g[a, d] = x_a . x_{a+d}, widened as segments need
         self._sq = np.ascontiguousarray(self.tie_break.sq, dtype=np.float64)  # |x_a|^2
+        self.widest = max(2, BAND // self.n)  # the longest segment played from the band
 
     def _gram(self, width: int) -> np.ndarray:
         """The band of the Gram matrix up to ``width`` frames apart (``O(N width D)``, kept)."""
         if self._band.shape[1] <= width:
-            self._band = band_gram(self.x, max(width, 2 * (self._band.shape[1] - 1)))
+            self._band = band_gram(self.x, max(width, min(self.widest, 2 * (self._band.shape[1] - 1))))
         return self._band
 
     def cost(self, a: np.ndarray | int, b: np.ndarray | int) -> np.ndarray:
@@ -63,12 +66,13 @@ class WorstFrameCosts:
         order = np.argsort(lengths, kind="stable")
         values, starts = np.unique(lengths[order], return_index=True)
         ends = np.append(starts[1:], len(order))
-        if not self.hermite and len(values):
-            self._gram(int(values[-1]))
+        banded = values[values <= self.widest]
+        if not self.hermite and len(banded):
+            self._gram(int(banded[-1]))
         for length, lo, hi in zip(values, starts, ends, strict=True):
             if length < (4 if self.hermite else 2):  # no frame between, or the free tangents fit them
                 continue
-            if not self.hermite:
+            if not self.hermite and length <= self.widest:
                 for c in range(lo, hi, max(1, CHUNK // int(length))):
                     pick = order[c : min(hi, c + max(1, CHUNK // int(length)))]
                     out[pick] = self._linear_worst(a[pick], int(length))
@@ -80,23 +84,27 @@ class WorstFrameCosts:
                 out[pick] = self._worst(a[pick], int(length), weights, projection)
         return out
 
-    def _playback(self, length: int) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
-        """Under hermite, the end keys' weights of each frame between (``(2, L-1)``) and the free
+    def _playback(self, length: int) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]:
+        """The end keys' weights of each frame between (``(2, L-1)``) and, under hermite, the free
         tangents' least-squares fit: the basis of the tangents ``(L-1, 2)`` and its pseudo-inverse
-        (under slerp, :meth:`_linear_worst` plays the frames)."""
+        (under slerp :meth:`_linear_worst` plays the frames from the Gram band, but for segments
+        longer than ``widest``: the band would hold ``N x L`` numbers)."""
         s = np.arange(1, length) / length
+        if not self.hermite:
+            return np.stack([1 - s, s]), None
         basis = np.stack([np.polyval(h[::-1], s) for h in HERMITE_BASIS])  # (4, L-1): h00 h01 h10 h11
         design = basis[2:].T
         return basis[:2], (design, np.linalg.pinv(design))
 
     def _worst(
-        self, a: np.ndarray, length: int, weights: np.ndarray, fit: tuple[np.ndarray, np.ndarray]
+        self, a: np.ndarray, length: int, weights: np.ndarray, fit: tuple[np.ndarray, np.ndarray] | None
     ) -> np.ndarray:
         d = self.x[a[:, None] + np.arange(1, length)]  # (P, L-1, D): the frames between
         d -= weights[0][None, :, None] * self.x[a][:, None]
         d -= weights[1][None, :, None] * self.x[a + length][:, None]
-        design, inverse = fit  # less the tangents' least-squares fit of what the ends leave
-        d -= np.matmul(design, np.matmul(inverse, d))
+        if fit is not None:  # less the tangents' least-squares fit of what the ends leave
+            design, inverse = fit
+            d -= np.matmul(design, np.matmul(inverse, d))
         return np.einsum("pud,pud->pu", d, d).max(axis=1)
 
     def _linear_worst(self, a: np.ndarray, length: int) -> np.ndarray:
@@ -120,8 +128,11 @@ class WorstFrameCosts:
         e = at_start[pick] * (-2 * (1 - s))
         e += at_u[pick]
         e -= (2 * s) * at_end[pick]
-        # the ends' part: per pair three numbers, per frame three weights
-        e += np.stack([sq[a], sq[a + length], g[a, length]], axis=1) @ ends_weights
+        # the ends' part: per pair three numbers, per frame three weights (not a matrix product:
+        # a pair's cost must not depend on the pairs costed with it)
+        e += sq[a][:, None] * ends_weights[0]
+        e += sq[a + length][:, None] * ends_weights[1]
+        e += g[a, length][:, None] * ends_weights[2]
         return np.maximum(e.max(axis=1), 0.0)
 
     def _by_start(self, length: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -142,7 +153,15 @@ class WorstFrameCosts:
         return self.tie_break.frame_errors(a, b)
 
     def pair_costs(self, cand: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        return layer_costs_reference(self, cand, rows)
+        """:func:`~.slerp_kernels.layer_costs_reference`, each distinct pair costed once (a segment
+        costs ``O(L)`` here, and the windows repeat pairs: the frames a window leaves out are given
+        as the key's own, and the end keys' every candidate is the end frame)."""
+        a, b = np.broadcast_arrays(cand[rows][:, :, None], cand[rows + 1][:, None, :])
+        out = np.full(a.shape, np.inf)
+        valid = b > a
+        pairs, index = np.unique(a[valid] * self.n + b[valid], return_inverse=True)
+        out[valid] = self.cost(pairs // self.n, pairs % self.n)[index]
+        return out
 
     def table_work(self, max_gap: int) -> float:
         """Every frame of every segment, ``N G^2``, at about 2.5 of the programme's steps a frame (from

@@ -8,7 +8,9 @@ most ``e`` reaches, never past a pin::
 (a segment between neighbouring frames costs nothing, so the walk always moves on). The segments
 from a key are costed ``G`` frames ahead first, and twice as far each time the furthest of them
 within ``e`` is in the second half of those costed (a motion at rest holds segments of many
-average gaps), up to ``REACH x G``. The walk takes ``m(e)`` keys; the least ``e`` with
+average gaps), up to ``REACH x G``, ``LONGEST`` frames and the objective's ``widest`` (a reach
+holds ``L^2`` numbers: with a few keys on a long take the walk finds none and the windows start
+from the seed). The walk takes ``m(e)`` keys; the least ``e`` with
 ``m(e) <= k`` is found by bisection, from the worst segment of keys known to be ``k`` down to
 ``TOLERANCE`` of it: a quarter of the bound first, then the geometric mean of the bracket (the
 walks of high bounds are the slow ones, their segments the longest; the walk at the start's own
@@ -37,6 +39,7 @@ import numpy as np
 
 TOLERANCE = 2e-3  # of the bound: where the bisection stops (the windowed passes go on from there)
 REACH = 8  # the longest segment the walk costs, in G (near-optimal's G, 2 average gaps: 16)
+LONGEST = 1024  # and in frames: a reach costs O(L^2) time and memory (1024: 8 s at 120 Hz)
 
 
 @runtime_checkable
@@ -45,6 +48,9 @@ class Reaching(Protocol):
 
     @property
     def n(self) -> int: ...
+
+    @property
+    def widest(self) -> int: ...  # the longest segment it costs from what it keeps
 
     def reach(self, a: int, length: int) -> np.ndarray: ...
 
@@ -63,7 +69,7 @@ def walk_keys(
     def ahead(a: int, e: float) -> np.ndarray:
         found = reached.get(a)
         room = int(stops[np.searchsorted(stops, a, side="right")]) - a  # to the next pin or the end
-        room = min(room, REACH * gap)
+        room = min(room, REACH * gap, LONGEST, costs.widest)
         while found is None or (len(found) < room and _furthest(found, e) >= len(found) // 2):
             found = costs.reach(a, min(room, gap if found is None else 2 * len(found)))
         reached[a] = found

@@ -33,6 +33,7 @@ LAYER_CHUNK = 512  # layers whose pair costs are held in memory at once
 COARSE_REACH = 1.5  # average gaps a key may move in the coarse passes
 CONTACT_REACH = 0.25  # likewise, when --contacts keep moves the keys with the slide in the objective
 CONTACT_STEPS = 8  # and its steps per average gap (the fine passes reach one step)
+FINE_HALF = 32  # candidates a side at most in the fine passes (their pairs cost O(k W^2) memory)
 
 
 Total = float | tuple[float, float]  # an objective's value; (worst, tie-break sum) for a max objective
@@ -140,10 +141,13 @@ class _Windows:
                 pair[fixed, centre, centre] = objective.cost(a, b) + (
                     extra if objective is self.costs else 0.0
                 )
+        # the frames a window leaves out costed as the key's own (masked below; an objective that
+        # costs each distinct pair once costs those once)
+        costed = np.where(ok, cand, keys[:, None])
         for lo in range(0, len(todo), LAYER_CHUNK):
             rows = todo[lo : lo + LAYER_CHUNK]
             for objective, pair in zip(self.tables, self.pairs, strict=True):
-                pc = objective.pair_costs(cand, rows)
+                pc = objective.pair_costs(costed, rows)
                 pc[~ok[rows]] = np.inf
                 pc.transpose(0, 2, 1)[~ok[rows + 1]] = np.inf
                 if self.term is not None:
@@ -229,7 +233,9 @@ def refine(
     Coarse: every key may move ``+-coarse_reach`` average gaps (1.5) in steps of
     ``1/steps_per_gap`` of a gap (a quarter: about 13 candidates per key), which
     lets keys migrate to where the motion needs them. Fine: ``+-`` one step in
-    single frames. Each stage runs
+    single frames; where a step is longer than ``FINE_HALF`` frames (a few keys on a long take,
+    whose windows would hold ``k W^2`` pairs of ``W`` = half a gap), ``+-`` one step in steps of
+    ``step / FINE_HALF`` first, and so on down to single frames. Each stage runs
     until no key moves; each pass is never worse than the one before.
     """
     keys = np.asarray(keys, dtype=np.intp)
@@ -244,11 +250,14 @@ def refine(
     gap = max(2, math.ceil((costs.n - 1) / (k - 1)))
     step = max(1, gap // steps_per_gap)
     reach = math.ceil(coarse_reach * gap / step)
-    keys, total, coarse = _passes(costs, keys, total, reach, step, max_passes, pins, term)
-    fine = 0
-    if step > 1:
-        keys, total, fine = _passes(costs, keys, total, step, 1, max_passes, pins, term)
-    return keys, coarse + fine, as_number(total)
+    keys, total, passes = _passes(costs, keys, total, reach, step, max_passes, pins, term)
+    while step > 1:  # +-step in single frames; in FINE_HALF steps first where a step is longer
+        finer = math.ceil(step / FINE_HALF)
+        keys, total, fine = _passes(
+            costs, keys, total, math.ceil(step / finer), finer, max_passes, pins, term
+        )
+        passes, step = passes + fine, finer
+    return keys, passes, as_number(total)
 
 
 class Refiner:
