@@ -93,6 +93,7 @@ SEED_PASSES = 2
 # of the worst segments; the windows move the others by the tie-break): on a third of the corpus at 2%
 # keys, 0.5 against 1.5 kept the worst segment (1.0076x the exact optimum) in 0.8x the time
 WALK_REACH = 0.5
+WALK_FINE_REACH = 0.5  # and the fine windows half a coarse step (each key is within that of one)
 EXACT_BUDGET = 2e7  # below this many k x N x G table entries the exact programme is the cheaper one
 
 
@@ -250,11 +251,13 @@ def _window_keys(
             keys, objective = solve(full, k, max(gap, int(np.diff(seed).max())), pins)
             diag.exact, diag.seed_objective = True, value(costs, seed)
             return keys, objective, 0
-    reach = COARSE_REACH
+    reach, fine = COARSE_REACH, 1.0
     if walks:
-        seed, reach = _walked(costs, seed, k, pins), WALK_REACH
+        seed, reach, fine = _walked(costs, seed, k, pins), WALK_REACH, WALK_FINE_REACH
     diag.seed_objective = value(costs, seed)
-    keys, passes, objective = refine(costs, seed, options.max_passes, pins, coarse_reach=reach)
+    keys, passes, objective = refine(
+        costs, seed, options.max_passes, pins, coarse_reach=reach, fine_reach=fine
+    )
     diag.exact = False
     return keys, objective, passes
 

@@ -225,6 +225,7 @@ def refine(
     coarse_reach: float = COARSE_REACH,
     steps_per_gap: int = 4,
     term: PairTerm | None = None,
+    fine_reach: float = 1.0,
 ) -> tuple[np.ndarray, int, float]:
     """Coarse, then fine, windowed DP passes; (keys, passes, objective); ``pins`` (among ``keys``) stay;
     ``term`` adds its cost to every segment's (objectives that add by sum only). The objective
@@ -232,7 +233,7 @@ def refine(
 
     Coarse: every key may move ``+-coarse_reach`` average gaps (1.5) in steps of
     ``1/steps_per_gap`` of a gap (a quarter: about 13 candidates per key), which
-    lets keys migrate to where the motion needs them. Fine: ``+-`` one step in
+    lets keys migrate to where the motion needs them. Fine: ``+-fine_reach`` steps (one) in
     single frames; where a step is longer than ``FINE_HALF`` frames (a few keys on a long take,
     whose windows would hold ``k W^2`` pairs of ``W`` = half a gap), ``+-`` one step in steps of
     ``step / FINE_HALF`` first, and so on down to single frames. Each stage runs
@@ -252,9 +253,10 @@ def refine(
     reach = math.ceil(coarse_reach * gap / step)
     keys, total, passes = _passes(costs, keys, total, reach, step, max_passes, pins, term)
     while step > 1:  # +-step in single frames; in FINE_HALF steps first where a step is longer
-        finer = math.ceil(step / FINE_HALF)
+        span = max(1, math.ceil(fine_reach * step))
+        finer = math.ceil(span / FINE_HALF)
         keys, total, fine = _passes(
-            costs, keys, total, math.ceil(step / finer), finer, max_passes, pins, term
+            costs, keys, total, math.ceil(span / finer), finer, max_passes, pins, term
         )
         passes, step = passes + fine, finer
     return keys, passes, as_number(total)
