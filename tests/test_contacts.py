@@ -240,6 +240,22 @@ def test_a_slide_budget_is_met_and_the_count_below_is_not(walk):
     assert tried[r.count - 1][0] > limit
 
 
+def test_a_slide_budget_below_the_originals_own_travel_is_refused_not_met_by_every_frame(walk):
+    """Every frame a key plays the original, whose own contacts travel: a bound under that is met by
+    no key-frames (it returned every frame as keys, silently); the bound at that travel is met."""
+    from keyposer.errors import MotionFileError
+
+    own = keyposer.Evaluator(walk).evaluate(np.arange(walk.n_frames)).slide
+    assert own is not None and own.original_travel_max > 0
+    below = 0.5 * own.original_travel_max * walk.mm_per_unit
+    with pytest.raises(
+        MotionFileError, match=r"slide:.*mm: the original's own .* travels .* frames \d+ to \d+"
+    ):
+        keyposer.extract(walk, max_error=f"slide:{below:.4f}mm")
+    at = keyposer.extract(walk, max_error=f"slide:{1.001 * own.original_travel_max:.6f}")
+    assert at.count < walk.n_frames
+
+
 def test_the_cli_reports_foot_slide_and_takes_contacts_keep(data, tmp_path):
     from click.testing import CliRunner
 

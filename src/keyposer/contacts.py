@@ -309,9 +309,10 @@ class FootSlide:
         return out
 
 
-def _travels(contacts: Contacts, points: np.ndarray) -> np.ndarray:
+def _each_travel(contacts: Contacts, points: np.ndarray) -> list[tuple[float, int, int, int]]:
     """Each contact's travel of ``points`` (N, P, 3): the horizontal distance from where it stood,
-    at its worst planted frame (contacts with no planted frame are left out)."""
+    at its worst planted frame, with its chosen point and its first and last frame (contacts with
+    no planted frame are left out)."""
     horizontal = [a for a in range(3) if a != contacts.up_axis]
     travels = []
     for c, p in enumerate(contacts.point_index):
@@ -319,8 +320,25 @@ def _travels(contacts: Contacts, points: np.ndarray) -> np.ndarray:
         for a, b in contacts.intervals[c]:
             frames = a + np.flatnonzero(contacts.planted[a : b + 1, c])
             if len(frames):
-                travels.append(np.linalg.norm(track[frames] - track[frames[0]], axis=-1).max())
-    return np.asarray(travels)
+                travel = float(np.linalg.norm(track[frames] - track[frames[0]], axis=-1).max())
+                travels.append((travel, c, a, b))
+    return travels
+
+
+def _travels(contacts: Contacts, points: np.ndarray) -> np.ndarray:
+    """Each contact's travel of ``points`` (:func:`_each_travel`)."""
+    return np.asarray([travel for travel, *_ in _each_travel(contacts, points)])
+
+
+def furthest_contact(contacts: Contacts, points: np.ndarray) -> tuple[float, str, int, int] | None:
+    """The contact of ``points`` that travels furthest: (travel, point name, first and last frame);
+    None without contacts. Of the original, what no key-frames can slide below (a ``slide:`` budget
+    under it cannot be met)."""
+    travels = _each_travel(contacts, points)
+    if not travels:
+        return None
+    travel, c, a, b = max(travels)
+    return travel, contacts.point_names[c], a, b
 
 
 def slide_travel_max(contacts: Contacts, points: np.ndarray) -> float:

@@ -19,7 +19,7 @@ from ..errors import MotionFileError
 from ..methods import METHODS
 from ..methods.base import Selection
 from ..metrics import Evaluator
-from ..motion import MarkerMotion
+from ..motion import AnyMotion, MarkerMotion
 from ..request import Budget
 from .budget_figures import SegmentFigures
 from .compose import Selector
@@ -304,6 +304,8 @@ def within_budget(
     limits = {lim.kind: lim.in_measured_units(motion) for lim in request.max_error.limits}
     if "angle" in limits and isinstance(motion, MarkerMotion):
         raise MotionFileError(motion.source, "an angle budget needs joint rotations; markers have none")
+    if "slide" in limits:
+        _check_slide_reachable(motion, evaluator, request.max_error, limits["slide"])
     figures = SegmentFigures(evaluator, tuple(limits), request.interpolation)  # one for every count
     keeps = selector.keeps if selector.goal is not None else None
     guess = None
@@ -322,3 +324,22 @@ def within_budget(
         lambda c, near: selector.at(c, near), motion.n_frames, limits, figures, progress, guess, keeps
     )
     return sel, BudgetSearch(request.max_error, tuple(limits.values()), tuple(tried), added)
+
+
+def _check_slide_reachable(motion: AnyMotion, evaluator: Evaluator, budget: Budget, bound: float) -> None:
+    """A ``slide:`` bound below the original's own furthest contact travel: every frame a key plays
+    the original, so no key-frames meet it; said, rather than every frame returned."""
+    from ..contacts import furthest_contact
+
+    found = furthest_contact(evaluator.contacts, evaluator.points)
+    if found is None or found[0] <= bound:
+        return
+    travel, point, first, last = found
+    (limit,) = (lim for lim in budget.limits if lim.kind == "slide")
+    height = evaluator.height
+    share = f" ({100 * travel / height:.2g}% of body height)" if height > 0 else ""
+    raise MotionFileError(
+        motion.source,
+        f"--max-error {limit}: the original's own {point} travels {travel:.3g} file units{share} "
+        f"in its contact at frames {first} to {last}, so no key-frames slide less; ask for more",
+    )
