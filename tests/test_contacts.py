@@ -183,6 +183,37 @@ def test_keys_added_for_the_feet_that_they_do_not_need_are_removed(walk, monkeyp
     assert ev.mean_error(kept.keyframes, "hermite") <= 1.05 * ev.mean_error(own.keyframes, "hermite")
 
 
+def test_on_long_takes_removals_are_judged_on_their_stretch_and_taken_where_the_whole_take_holds(
+    walk, monkeypatch
+):
+    """``_StretchJudge`` (takes of LOCAL_FRAMES or more; here every take): under hermite each
+    removal played on a few keys either side, not the whole take. The keys meet the goal by both
+    definitions within 5% of the own keys' error, as the whole take plays them, with about as many
+    keys as judging every removal on the whole take; and a removal the stretch takes is checked
+    whole (stretches too short to judge anything: the answer still meets the goal)."""
+    from keyposer.constraints import contacts
+
+    ev = keyposer.Evaluator(walk)
+    own = keyposer.extract(walk, "near-optimal", interpolation="hermite")
+    whole = keyposer.extract(walk, "near-optimal", interpolation="hermite", contacts="keep")
+    monkeypatch.setattr(contacts, "LOCAL_FRAMES", 0)
+    played = []
+    original = contacts._StretchJudge._stretch
+    monkeypatch.setattr(
+        contacts._StretchJudge, "_stretch", lambda self, k, t, i: played.append(i) or original(self, k, t, i)
+    )
+    local = keyposer.extract(walk, "near-optimal", interpolation="hermite", contacts="keep")
+    assert played and abs(local.count - whole.count) <= 0.1 * whole.count
+    goal = contacts.ContactGoal(walk, ev)
+    assert goal.met(local.keyframes, "hermite")
+    assert ev.mean_error(local.keyframes, "hermite") <= 1.05 * ev.mean_error(own.keyframes, "hermite")
+    monkeypatch.setattr(contacts, "LOCAL_KEYS", 1)
+    monkeypatch.setattr(contacts, "SPLICE_KEYS", 0)
+    careless = keyposer.extract(walk, "near-optimal", interpolation="hermite", contacts="keep")
+    assert goal.met(careless.keyframes, "hermite")
+    assert ev.mean_error(careless.keyframes, "hermite") <= 1.05 * ev.mean_error(own.keyframes, "hermite")
+
+
 @pytest.mark.parametrize("interpolation", ["slerp", "hermite"])
 def test_pinned_keys_stay_when_keys_the_feet_do_not_need_are_removed(walk, interpolation):
     free = keyposer.extract(walk, "near-optimal", interpolation=interpolation, contacts="keep")

@@ -272,6 +272,11 @@ class Evaluator:
         rec = reconstruct(self.motion, keyframes, interpolation, tangents)
         return self._per_frame(np.linalg.norm(rec.points() - self.points, axis=-1))
 
+    def played_frame_errors(self, rec_points: np.ndarray, frames: slice = slice(None)) -> np.ndarray:
+        """:meth:`frame_errors` of a playback of the error points at the original's ``frames``
+        (``rec_points``: ``(F, P, 3)``, from keyposer or another player)."""
+        return self._per_frame(np.linalg.norm(rec_points - self.points[frames], axis=-1), frames)
+
     def mean_error(self, keyframes: np.ndarray | list[int], interpolation: str = "slerp") -> float:
         return float(np.nanmean(self.frame_errors(keyframes, interpolation)))
 

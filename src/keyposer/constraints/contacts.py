@@ -51,7 +51,11 @@ the objective met the goal only above that count (or at none), those keys are pr
 beside them each of the method's own keys and the keys every weight tried at its count gave, with
 keys added and pruned: the fewest kept. On the shared walks this took hermite's keys with contacts
 from a median 2.79x its own count to 1.70x, and slerp's from 1.091x to 1.073x (13 of 21 within
-1.1x, was 11).
+1.1x, was 11). Under slerp a trial removal is played from the pieces already played; under
+hermite on a take of :data:`LOCAL_FRAMES` or more, on the stretch of a few keys around it
+(:class:`_StretchJudge`), the keys checked on the whole take every few removals (those since
+undone and tried again where a check fails): a whole playback per trial made the removal
+quadratic in the length.
 """
 
 from __future__ import annotations
@@ -82,6 +86,13 @@ SLIDE_SHARE = 2.0
 # passes of key removal after keys were added (_prune): on the shared walks under hermite the second
 # removed a few more keys, a third none
 PRUNE_PASSES = 2
+# under hermite on a take this long, a removal is judged on the stretch of LOCAL_KEYS keys either
+# side of it (a key's fitted tangents reach a few neighbours), checked whole every few removals: a
+# whole playback per trial made the removal O(keys x frames), 380 s for 10 keys asked on 22,016
+LOCAL_FRAMES = 10_000
+LOCAL_KEYS = 5
+SPLICE_KEYS = 2  # of which the frames within this many keys are put in
+CHECK_EVERY = 8  # removals between checks on the whole take
 
 
 class _Weighted:
@@ -169,7 +180,10 @@ class ContactGoal:
 
     def excess(self, keys: np.ndarray, interpolation: str) -> float:
         """The largest ratio of a definition's 95th-percentile speed to its limit (met: at most 1)."""
-        speed = self.speeds(np.asarray(keys), interpolation)
+        return self.excess_of(self.speeds(np.asarray(keys), interpolation))
+
+    def excess_of(self, speed: np.ndarray) -> float:
+        """:meth:`excess` of the contact points' speeds ``(N, C)``."""
         return max((float(np.percentile(speed[g.planted], 95)) / g.limit for g in self.limits), default=0.0)
 
     def met(self, keys: np.ndarray, interpolation: str) -> bool:
@@ -277,18 +291,123 @@ def _prune(
     (keys, removed)."""
     n = len(keys)
     fixed = set(np.asarray(stay if stay is not None else (), dtype=np.intp).tolist())
+    local = interpolation != "slerp" and goal.motion.n_frames >= LOCAL_FRAMES
+
+    def whole(trial: np.ndarray, i: int) -> bool:
+        return goal.met(trial, interpolation) and goal.played_mean_error(trial, interpolation) <= limit
+
     for _ in range(PRUNE_PASSES):
-        i = 1
-        while i < len(keys) - 1:
-            if int(keys[i]) in fixed:
-                i += 1
-                continue
-            trial = np.delete(keys, i)
-            if goal.met(trial, interpolation) and goal.played_mean_error(trial, interpolation) <= limit:
-                keys = trial
-            else:
-                i += 1
+        keys = (
+            _StretchJudge(goal, keys, interpolation, limit).prune(keys, fixed)
+            if local
+            else _prune_pass(whole, keys, fixed)
+        )
     return keys, n - len(keys)
+
+
+def _prune_pass(judge: Callable[[np.ndarray, int], bool], keys: np.ndarray, fixed: set[int]) -> np.ndarray:
+    """One pass of :func:`_prune`, first key to last: ``judge(trial, i)`` says whether ``trial``,
+    the keys so far without their key ``i``, still meet the goal."""
+    i = 1
+    while i < len(keys) - 1:
+        if int(keys[i]) in fixed:
+            i += 1
+            continue
+        trial = np.delete(keys, i)
+        if judge(trial, i):
+            keys = trial
+        else:
+            i += 1
+    return keys
+
+
+class _StretchJudge:
+    """A pass of removals judged on their stretch (:data:`LOCAL_FRAMES`): the contact points'
+    speeds and each frame's error of the whole take from the keys so far, with the stretch from
+    :data:`LOCAL_KEYS` keys before the removed key to as many after it played again (its tangents
+    fitted there) put in within :data:`SPLICE_KEYS` keys of it. Every :data:`CHECK_EVERY` removals
+    the keys are played on the whole take: where the goal holds there, that playback is what the
+    next trials are put into; where it does not (greedy removal runs the goal to its edge, where
+    the stretches' own fits can tip it), the removals since the last check are undone and tried
+    again each checked whole, up to where the failed check had reached. So the keys meet the goal as
+    surely as with a whole playback per trial, in a whole playback per few keys removed."""
+
+    def __init__(self, goal: ContactGoal, keys: np.ndarray, interpolation: str, limit: float):
+        self.goal, self.interpolation, self.limit = goal, interpolation, limit
+        self.speed, self.errors = self._played(keys)
+
+    def _played(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``keys`` played on the whole take: the contact points' speeds, each frame's error."""
+        from ..playback import reconstruct
+
+        played = reconstruct(self.goal.motion, keys, self.interpolation).points()
+        return self.goal.speeds(keys, self.interpolation), self.goal.evaluator.played_frame_errors(played)
+
+    def _meets(self, speed: np.ndarray, errors: np.ndarray) -> bool:
+        return self.goal.excess_of(speed) <= 1.0 and float(np.nanmean(errors)) <= self.limit
+
+    def _whole(self, keys: np.ndarray) -> bool:
+        """Whether ``keys`` meet the goal on the whole take (their playback kept if so)."""
+        speed, errors = self._played(keys)
+        if not self._meets(speed, errors):
+            return False
+        self.speed, self.errors = speed, errors
+        return True
+
+    def prune(self, keys: np.ndarray, fixed: set[int]) -> np.ndarray:
+        """One pass of :func:`_prune` (class docs)."""
+        i, since = 1, 0  # removals since the last check on the whole take
+        mark = (keys, i)  # the keys of the last check, and where the pass stood
+        careful = -1  # removals of keys up to this frame are each checked whole (after an undo)
+        while True:
+            while i < len(keys) - 1:
+                if int(keys[i]) in fixed:
+                    i += 1
+                    continue
+                trial = np.delete(keys, i)
+                whole = int(keys[i]) <= careful
+                played = self._stretch(keys, trial, i)
+                if played is None or (whole and not self._whole(trial)):
+                    i += 1
+                    continue
+                if not whole:
+                    self.speed, self.errors = played
+                keys, since = trial, 0 if whole else since + 1
+                if whole:
+                    mark = (keys, i)
+                elif since >= CHECK_EVERY:
+                    if self._whole(keys):
+                        mark, since = (keys, i), 0
+                    else:
+                        careful, since = int(keys[i]) if i < len(keys) else int(keys[-1]), 0
+                        keys, i = mark
+                        self.speed, self.errors = self._played(keys)
+            if since == 0 or self._whole(keys):
+                return keys
+            careful, since = int(keys[-1]), 0
+            keys, i = mark
+            self.speed, self.errors = self._played(keys)
+
+    def _stretch(self, keys: np.ndarray, trial: np.ndarray, i: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """The speeds and frame errors of ``trial`` (``keys`` without key ``i``), its stretch put
+        into the playback the trials are judged against, where they meet the goal; else None."""
+        from ..contacts import horizontal_speed
+        from ..playback import reconstruct
+
+        goal = self.goal
+        lo, hi = int(keys[max(0, i - LOCAL_KEYS)]), int(keys[min(len(keys) - 1, i + LOCAL_KEYS)])
+        # where the removal tells: the segments next to the removed key's neighbours change too
+        # (their tangents are fitted again)
+        first, last = max(0, i - SPLICE_KEYS), min(len(keys) - 1, i + SPLICE_KEYS)
+        inner = slice(int(keys[first]) - lo, int(keys[last]) + 1 - lo)
+        near = trial[(trial >= lo) & (trial <= hi)] - lo
+        points = reconstruct(goal.chain[lo : hi + 1], near, self.interpolation).points()
+        speed = self.speed.copy()
+        speed[lo:][inner] = horizontal_speed(points, goal.contacts.up_axis, goal.contacts.fps)[inner]
+        played = reconstruct(goal.motion[lo : hi + 1], near, self.interpolation).points()
+        errors = self.errors.copy()
+        errors[lo:][inner] = goal.evaluator.played_frame_errors(played, slice(lo, hi + 1))[inner]
+        return (speed, errors) if self._meets(speed, errors) else None
 
 
 def _slide_in_objective(

@@ -34,6 +34,7 @@ COARSE_REACH = 1.5  # average gaps a key may move in the coarse passes
 CONTACT_REACH = 0.25  # likewise, when --contacts keep moves the keys with the slide in the objective
 CONTACT_STEPS = 8  # and its steps per average gap (the fine passes reach one step)
 FINE_HALF = 32  # candidates a side at most in the fine passes (their pairs cost O(k W^2) memory)
+CONTACT_FINE_HALF = 8  # with the slide in the objective (a pair's slide is a playback of its frames)
 
 
 Total = float | tuple[float, float]  # an objective's value; (worst, tie-break sum) for a max objective
@@ -226,6 +227,7 @@ def refine(
     steps_per_gap: int = 4,
     term: PairTerm | None = None,
     fine_reach: float = 1.0,
+    fine_half: int = FINE_HALF,
 ) -> tuple[np.ndarray, int, float]:
     """Coarse, then fine, windowed DP passes; (keys, passes, objective); ``pins`` (among ``keys``) stay;
     ``term`` adds its cost to every segment's (objectives that add by sum only). The objective
@@ -234,9 +236,9 @@ def refine(
     Coarse: every key may move ``+-coarse_reach`` average gaps (1.5) in steps of
     ``1/steps_per_gap`` of a gap (a quarter: about 13 candidates per key), which
     lets keys migrate to where the motion needs them. Fine: ``+-fine_reach`` steps (one) in
-    single frames; where a step is longer than ``FINE_HALF`` frames (a few keys on a long take,
-    whose windows would hold ``k W^2`` pairs of ``W`` = half a gap), ``+-`` one step in steps of
-    ``step / FINE_HALF`` first, and so on down to single frames. Each stage runs
+    single frames; where a step is longer than ``fine_half`` frames (``FINE_HALF``; a few keys on
+    a long take, whose windows would hold ``k W^2`` pairs of ``W`` = half a gap), ``+-`` one step in
+    steps of ``step / fine_half`` first, and so on down to single frames. Each stage runs
     until no key moves; each pass is never worse than the one before.
     """
     keys = np.asarray(keys, dtype=np.intp)
@@ -254,7 +256,7 @@ def refine(
     keys, total, passes = _passes(costs, keys, total, reach, step, max_passes, pins, term)
     while step > 1:  # +-step in single frames; in FINE_HALF steps first where a step is longer
         span = max(1, math.ceil(fine_reach * step))
-        finer = math.ceil(span / FINE_HALF)
+        finer = math.ceil(span / fine_half)
         keys, total, fine = _passes(
             costs, keys, total, math.ceil(span / finer), finer, max_passes, pins, term
         )
@@ -287,4 +289,5 @@ class Refiner:
             coarse_reach=CONTACT_REACH,
             steps_per_gap=CONTACT_STEPS,
             term=term,
+            fine_half=CONTACT_FINE_HALF,
         )[0]
