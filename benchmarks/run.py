@@ -401,7 +401,40 @@ def bench_long_takes() -> list[Table]:
         )
         t.add(label, counts[2 * j + 1], s, s / base_short, lg, lg / base_long, goal, per_frame,
               memory[j] / 1e6, memory[j] / base_memory)  # fmt: skip
-    return [t]
+    return [t, _few_keys_on_a_long_take(long, best[1], memory[0])]
+
+
+FEW_KEYS_REQUESTS = (  # a few keys asked of a long take: the windows' and the removal's worst case
+    ("--count 3", {"count": 3}),
+    ("--count 3 --interpolation hermite", {"count": 3, "interpolation": "hermite"}),
+    ("--count 3 --objective worst", {"count": 3, "objective": "worst"}),
+    (
+        "--count 10 --interpolation hermite --contacts keep",
+        {"count": 10, "interpolation": "hermite", "contacts": "keep"},
+    ),
+)
+
+
+def _few_keys_on_a_long_take(long: keyposer.AnyMotion, plain_s: float, plain_memory: int) -> Table:
+    """A few keys asked of the long take: one run each (seconds, peak memory) against the plain
+    selection's; and optimal's refusal of a programme it cannot hold."""
+    from keyposer.errors import RequestError
+
+    t = Table(
+        f"A few keys asked of the long take ({long.n_frames} frames): near-optimal's selection time "
+        "(one run) and peak memory (tracemalloc) against --ratio 0.05's",
+        ["request", "keys", "s", "x --ratio 0.05", "memory MB", "x --ratio 0.05"],
+    )
+    for label, kw in FEW_KEYS_REQUESTS:
+        r = keyposer.extract(long, "near-optimal", **kw)
+        peak = _peak_bytes(lambda kw=kw: keyposer.extract(long, "near-optimal", **kw))
+        t.add(label, r.count, r.seconds, r.seconds / plain_s, peak / 1e6, peak / plain_memory)
+    try:
+        keyposer.extract(long, "optimal", count=3)
+        t.add("optimal --count 3", "ran (not refused)", "-", "-", "-", "-")
+    except RequestError as e:
+        t.add("optimal --count 3", "refused: " + str(e).split(":")[0], "-", "-", "-", "-")
+    return t
 
 
 def _load(f) -> keyposer.AnyMotion:
