@@ -167,6 +167,14 @@ class ContactGoal:
             points = reconstruct(self.chain, keys, interpolation).points()
         return horizontal_speed(points, self.contacts.up_axis, self.contacts.fps)
 
+    def speeds_of(self, points: np.ndarray) -> np.ndarray:
+        """:meth:`speeds` of a playback of every error point ``(F, P, 3)`` (its contact points': the
+        chain's numbers to the last bit)."""
+        from ..contacts import horizontal_speed
+
+        contact = points[:, list(self.contacts.point_index)]
+        return horizontal_speed(contact, self.contacts.up_axis, self.contacts.fps)
+
     def mean_error(self, keys: np.ndarray) -> float:
         """The mean position error of ``keys`` played by slerp (``Evaluator.mean_error``, to the last
         bit), from the pieces played so far."""
@@ -341,7 +349,7 @@ class _StretchJudge:
         from ..playback import reconstruct
 
         played = reconstruct(self.goal.motion, keys, self.interpolation).points()
-        return self.goal.speeds(keys, self.interpolation), self.goal.evaluator.played_frame_errors(played)
+        return self.goal.speeds_of(played), self.goal.evaluator.played_frame_errors(played)
 
     def _meets(self, speed: np.ndarray, errors: np.ndarray) -> bool:
         return self.goal.excess_of(speed) <= 1.0 and float(np.nanmean(errors)) <= self.limit
@@ -379,7 +387,7 @@ class _StretchJudge:
                     if self._whole(keys):
                         mark, since = (keys, i), 0
                     else:
-                        careful, since = int(keys[i]) if i < len(keys) else int(keys[-1]), 0
+                        careful, since = int(keys[i]), 0  # where the failed check had reached
                         keys, i = mark
                         self.speed, self.errors = self._played(keys)
             if since == 0 or self._whole(keys):
@@ -391,7 +399,6 @@ class _StretchJudge:
     def _stretch(self, keys: np.ndarray, trial: np.ndarray, i: int) -> tuple[np.ndarray, np.ndarray] | None:
         """The speeds and frame errors of ``trial`` (``keys`` without key ``i``), its stretch put
         into the playback the trials are judged against, where they meet the goal; else None."""
-        from ..contacts import horizontal_speed
         from ..playback import reconstruct
 
         goal = self.goal
@@ -401,10 +408,9 @@ class _StretchJudge:
         first, last = max(0, i - SPLICE_KEYS), min(len(keys) - 1, i + SPLICE_KEYS)
         inner = slice(int(keys[first]) - lo, int(keys[last]) + 1 - lo)
         near = trial[(trial >= lo) & (trial <= hi)] - lo
-        points = reconstruct(goal.chain[lo : hi + 1], near, self.interpolation).points()
-        speed = self.speed.copy()
-        speed[lo:][inner] = horizontal_speed(points, goal.contacts.up_axis, goal.contacts.fps)[inner]
         played = reconstruct(goal.motion[lo : hi + 1], near, self.interpolation).points()
+        speed = self.speed.copy()
+        speed[lo:][inner] = goal.speeds_of(played)[inner]
         errors = self.errors.copy()
         errors[lo:][inner] = goal.evaluator.played_frame_errors(played, slice(lo, hi + 1))[inner]
         return (speed, errors) if self._meets(speed, errors) else None

@@ -57,7 +57,7 @@ from scipy.linalg.lapack import dptsv, dtbtrs
 from ..objectives.base import as_number
 from ..objectives.hermite_curve import RIDGE, HermiteSegmentCosts
 from ..objectives.hermite_kernels import hermite_window_terms
-from .windows import FINE_HALF, passes_until_no_gain, window_candidates
+from .windows import fine_stages, passes_until_no_gain, window_candidates
 
 # np.vecdot is NumPy 2's; Blender bundles NumPy 1.26 (the extension runs keyposer there)
 _vecdot = getattr(np, "vecdot", None) or (
@@ -382,8 +382,8 @@ def refine_shared(
     Coarse: every key may move ``+-reach`` average gaps in steps of ``1/steps_per_gap`` of a gap;
     fine: ``+-`` half a step in single frames (a key a coarse step from its best place is at most
     half a step from a grid point; measured, no worse than a whole step, in half the pairs), in
-    steps of ``step / (2 FINE_HALF)`` first where half a step is more than ``FINE_HALF`` frames
-    (``windows.refine``'s rule: a few keys on a long take). Each stage runs until no pass lowers
+    steps first where half a step is more than ``FINE_HALF`` frames (``windows.fine_stages``: a
+    few keys on a long take). Each stage runs until no pass lowers
     the objective; ``pins`` (among ``keys``) stay.
     """
     keys = np.asarray(keys, dtype=np.intp)
@@ -396,9 +396,8 @@ def refine_shared(
     coarse = SharedTangentWindows(costs, math.ceil(reach * gap / step), step, pins)
     start = coarse.current(keys).cost
     keys, reached, passes = passes_until_no_gain(coarse.best, keys, start, max_passes)
-    while step > 1:  # +-half a step in single frames; in steps first where that is over FINE_HALF
-        finer = math.ceil(step / (2 * FINE_HALF))
-        fine = SharedTangentWindows(costs, math.ceil(step / 2 / finer), finer, pins)
+    for half_width, finer in fine_stages(step, reach=0.5):  # +-half a step in single frames
+        fine = SharedTangentWindows(costs, half_width, finer, pins)
         keys, reached, more = passes_until_no_gain(fine.best, keys, reached, max_passes)
-        passes, step = passes + more, finer
+        passes += more
     return keys, passes, as_number(reached), start

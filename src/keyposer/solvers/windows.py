@@ -254,14 +254,23 @@ def refine(
     step = max(1, gap // steps_per_gap)
     reach = math.ceil(coarse_reach * gap / step)
     keys, total, passes = _passes(costs, keys, total, reach, step, max_passes, pins, term)
-    while step > 1:  # +-step in single frames; in FINE_HALF steps first where a step is longer
-        span = max(1, math.ceil(fine_reach * step))
-        finer = math.ceil(span / fine_half)
-        keys, total, fine = _passes(
-            costs, keys, total, math.ceil(span / finer), finer, max_passes, pins, term
-        )
-        passes, step = passes + fine, finer
+    for half_width, finer in fine_stages(step, fine_reach, fine_half):
+        keys, total, fine = _passes(costs, keys, total, half_width, finer, max_passes, pins, term)
+        passes += fine
     return keys, passes, as_number(total)
+
+
+def fine_stages(step: int, reach: float = 1.0, most: int = FINE_HALF) -> list[tuple[int, int]]:
+    """The fine windows after coarse ones of ``step`` frames, as (half width in candidates, frames
+    a candidate): ``+-reach`` steps in single frames, and where that is more than ``most``
+    candidates a side, in steps of ``span / most`` first, and so on down to single frames."""
+    stages = []
+    while step > 1:
+        span = max(1, math.ceil(reach * step))
+        finer = math.ceil(span / most)
+        stages.append((math.ceil(span / finer), finer))
+        step = finer
+    return stages
 
 
 class Refiner:
