@@ -25,7 +25,7 @@ from .positions import detrended
 from .prefix_sums import prefix_sums
 from .slerp_kernels import layer_costs
 
-_BLOCK = 512
+_BLOCK = 128  # rows a product: each costs (rows + width) columns, so a narrow band wants few rows
 
 
 def band_gram(x: np.ndarray, width: int) -> np.ndarray:
