@@ -125,14 +125,15 @@ class WorstFrameCosts:
         s, ends_weights = _linear_weights(length)
         g, sq = self._band, self._sq
         at_u, at_start, at_end = self._by_start(length)
-        e = at_start[pick] * (-2 * (1 - s))
+        e, term = np.empty((2, len(a), length - 1))  # written in place: no array made per term
+        np.multiply(at_start[pick], -2 * (1 - s), out=e)
         e += at_u[pick]
-        e -= (2 * s) * at_end[pick]
+        e -= np.multiply(2 * s, at_end[pick], out=term)
         # the ends' part: per pair three numbers, per frame three weights (not a matrix product:
         # a pair's cost must not depend on the pairs costed with it)
-        e += sq[a][:, None] * ends_weights[0]
-        e += sq[a + length][:, None] * ends_weights[1]
-        e += g[a, length][:, None] * ends_weights[2]
+        e += np.multiply(sq[a][:, None], ends_weights[0], out=term)
+        e += np.multiply(sq[a + length][:, None], ends_weights[1], out=term)
+        e += np.multiply(g[a, length][:, None], ends_weights[2], out=term)
         return np.maximum(e.max(axis=1), 0.0)
 
     def _by_start(self, length: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

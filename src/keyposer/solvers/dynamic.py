@@ -117,5 +117,10 @@ def _solve_min_max(
         return low[..., 0], np.take_along_axis(total, col[..., None], axis=-1)[..., 0], col
 
     for m in range(1, k):
-        layers[m], sums[m], _ = step(m, slice(None))
+        # only the frames m keys reach from the first and from which k - 1 - m more reach the last
+        # (the others stay inf: no path through them is complete)
+        lo, hi = max(1, n - 1 - (k - 1 - m) * G), min(n, m * G + 1)
+        layers[m], sums[m] = np.inf, np.inf
+        if lo < hi:
+            layers[m, lo:hi], sums[m, lo:hi], _ = step(m, slice(lo, hi))
     return _backtrack(layers, a_idx, G, lambda m, end: int(step(m, rows[end : end + 1])[2][0]))
