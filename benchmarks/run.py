@@ -505,8 +505,9 @@ def bench_constraints() -> list[Table]:
     )  # fmt: skip
 
     slide_h = Table(
-        "Foot contacts under hermite (keys added where feet slide, then those not needed removed: no "
-        "slide in the hermite objective); by keyposer's detector and by the plain definition",
+        "Foot contacts under hermite (keys added where feet slide, then those not needed removed, alone "
+        "and with a neighbour moved: no slide in the hermite objective); by keyposer's detector and by "
+        "the plain definition",
         [
             "file",
             "keys",

@@ -173,6 +173,7 @@ def test_keys_added_for_the_feet_that_they_do_not_need_are_removed(walk, monkeyp
     own = keyposer.extract(walk, "near-optimal", interpolation="hermite")
     kept = keyposer.extract(walk, "near-optimal", interpolation="hermite", contacts="keep")
     monkeypatch.setattr(contacts, "PRUNE_PASSES", 0)
+    monkeypatch.setattr(contacts, "MOVE_PASSES", 0)
     unpruned = keyposer.extract(walk, "near-optimal", interpolation="hermite", contacts="keep")
     assert own.count < kept.count < unpruned.count
     assert any("the feet did not need removed" in n for n in kept.notes)
@@ -181,6 +182,23 @@ def test_keys_added_for_the_feet_that_they_do_not_need_are_removed(walk, monkeyp
     assert slide.plain_speed_p95 is not None and slide.plain_original_speed_p95 is not None
     assert slide.plain_speed_p95 <= 1.5 * slide.plain_original_speed_p95
     assert ev.mean_error(kept.keyframes, "hermite") <= 1.05 * ev.mean_error(own.keyframes, "hermite")
+
+
+def test_under_hermite_a_key_goes_where_a_neighbour_moved_holds_the_feet_without_it(walk, monkeypatch):
+    """``_StretchJudge._removal_with_move``: after the removals alone, a key removed with one of its
+    neighbours moved leaves fewer keys, the feet planted by both definitions and the mean error
+    within 5% of the method's own keys' as the whole take plays them."""
+    from keyposer.constraints import contacts
+
+    ev = keyposer.Evaluator(walk)
+    own = keyposer.extract(walk, "near-optimal", interpolation="hermite")
+    moved = keyposer.extract(walk, "near-optimal", interpolation="hermite", contacts="keep")
+    monkeypatch.setattr(contacts, "MOVE_PASSES", 0)
+    unmoved = keyposer.extract(walk, "near-optimal", interpolation="hermite", contacts="keep")
+    assert moved.count < unmoved.count
+    assert not set(moved.keyframes) <= set(unmoved.keyframes)  # some key moved, not only removed
+    assert contacts.ContactGoal(walk, ev).met(moved.keyframes, "hermite")
+    assert ev.mean_error(moved.keyframes, "hermite") <= 1.05 * ev.mean_error(own.keyframes, "hermite")
 
 
 def test_on_long_takes_removals_are_judged_on_their_stretch_and_taken_where_the_whole_take_holds(
@@ -195,6 +213,7 @@ def test_on_long_takes_removals_are_judged_on_their_stretch_and_taken_where_the_
 
     ev = keyposer.Evaluator(walk)
     own = keyposer.extract(walk, "near-optimal", interpolation="hermite")
+    monkeypatch.setattr(contacts, "MOVE_PASSES", 0)  # (the moves run on short takes alone)
     whole = keyposer.extract(walk, "near-optimal", interpolation="hermite", contacts="keep")
     monkeypatch.setattr(contacts, "LOCAL_FRAMES", 0)
     played = []

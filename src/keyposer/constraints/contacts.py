@@ -46,12 +46,17 @@ Rounds repeat until the goal is met or every frame is a key.
 the more so: a key's fitted tangents reach its neighbours), so each key in turn, first to last,
 twice, is removed where the goal still holds without it and the mean position error stays within
 :data:`ERROR_ALLOWANCE` of the method's own keys'; a method of its own rule (uniform, say) keeps
-its keys, only those added may go. Under slerp with the method's own count, where the slide in
-the objective met the goal only above that count (or at none), those keys are pruned too, and
-beside them each of the method's own keys and the keys every weight tried at its count gave, with
-keys added and pruned: the fewest kept. On the shared walks this took hermite's keys with contacts
-from a median 2.79x its own count to 1.70x, and slerp's from 1.091x to 1.073x (13 of 21 within
-1.1x, was 11). Under slerp a trial removal is played from the pieces already played; under
+its keys, only those added may go. Under hermite (on takes shorter than :data:`LOCAL_FRAMES`)
+a pass follows where a key that cannot go alone goes with one of its two neighbours moved,
+between its own neighbours, to where the feet slide least
+(:meth:`_StretchJudge._removal_with_move`): greedy removal leaves each key where a round of
+added keys put it, and a stance two keys held is often held by one moved. Under slerp with the
+method's own count, where the slide in the objective met the goal only above that count (or at
+none), those keys are pruned too, and beside them each of the method's own keys and the keys
+every weight tried at its count gave, with keys added and pruned: the fewest kept. On the shared
+walks this took hermite's keys with contacts from a median 2.79x its own count to 1.70x, the
+moves to 1.36x, and slerp's from 1.091x to 1.073x (13 of 21 within 1.1x, was 11). Under slerp a
+trial removal is played from the pieces already played; under
 hermite on a take of :data:`LOCAL_FRAMES` or more, on the stretch of a few keys around it
 (:class:`_StretchJudge`), the keys checked on the whole take every few removals (those since
 undone and tried again where a check fails): a whole playback per trial made the removal
@@ -93,6 +98,14 @@ LOCAL_FRAMES = 10_000
 LOCAL_KEYS = 5
 SPLICE_KEYS = 2  # of which the frames within this many keys are put in
 CHECK_EVERY = 8  # removals between checks on the whole take
+# under hermite on takes shorter than LOCAL_FRAMES, then passes of removals with a move (a neighbour
+# of the removed key moved where the feet slide least), each judged on the whole take: on the shared
+# walks one took the median keys from 1.70x hermite's own count to 1.36x in 3x the time; a second
+# removed 2 more keys on 3 of 21 files in 1.6x the time again. (On 21,816 frames, 10 keys asked: 304
+# -> 213 keys, 80 -> 206 s; judged on stretches with a check every few, the checks failed and the
+# careful redo made it slower still: not run there)
+MOVE_PASSES = 1
+MOVE_COARSE = 8  # a removal with a move: the neighbour's places first tried between its neighbours
 
 
 class _Weighted:
@@ -310,6 +323,8 @@ def _prune(
             if local
             else _prune_pass(whole, keys, fixed)
         )
+    for _ in range(MOVE_PASSES if interpolation != "slerp" and not local else 0):
+        keys = _StretchJudge(goal, keys, interpolation, limit).prune_with_moves(keys, fixed)
     return keys, n - len(keys)
 
 
@@ -396,17 +411,114 @@ class _StretchJudge:
             keys, i = mark
             self.speed, self.errors = self._played(keys)
 
+    def prune_with_moves(self, keys: np.ndarray, fixed: set[int]) -> np.ndarray:
+        """A pass of removals with a move (:meth:`_removal_with_move`), first key to last, each
+        kept where the keys meet the goal, and the mean error its limit, on the whole take."""
+        i = 1
+        while i < len(keys) - 1:
+            moved = None if int(keys[i]) in fixed else self._removal_with_move(keys, i, fixed)
+            if moved is None:
+                i += 1
+            else:
+                keys = moved
+        return keys
+
+    def _removal_with_move(self, keys: np.ndarray, i: int, fixed: set[int]) -> np.ndarray | None:
+        """``keys`` without key ``i`` and one of its two neighbours moved to where, between its own
+        neighbours, the feet slide least (:meth:`_best_place`), where those keys meet the goal on
+        the whole take; else None. (Greedy removal leaves each key where a round of added keys put
+        it: a stance two keys held is often held by one moved.)"""
+        trial = np.delete(keys, i)
+        for j in (i - 1, i):  # the neighbours, in ``trial``
+            if j <= 0 or j >= len(trial) - 1 or int(trial[j]) in fixed:
+                continue
+            placed = self._best_place(keys, trial, i, j)
+            if placed is not None and self._whole(placed):
+                return placed
+        return None
+
+    def _best_place(self, keys: np.ndarray, trial: np.ndarray, i: int, j: int) -> np.ndarray | None:
+        """``trial`` with key ``j`` where, between its neighbours, the stretch's feet slide least:
+        frames ``MOVE_COARSE`` steps apart, then a quarter of the step around the best, down to
+        single frames; None where even the best leaves more planted samples over a limit than its
+        95th percentile allows. A place is judged by those samples alone: a definition's 95th
+        percentile is within its limit where few enough of its samples are over it, so the samples
+        outside the stretch, the same for every place, are counted once."""
+        lo, hi = int(trial[j - 1]) + 1, int(trial[j + 1]) - 1
+        frames = self._frames(keys, i)
+        now = self._over(self.speed[frames], frames)
+        rest = self._over(self.speed, slice(None))[0] - now[0]  # the counts outside the stretch
+        allowed = np.array(
+            [g.planted.sum() - 1 - math.floor(0.95 * (g.planted.sum() - 1)) for g in self.goal.limits]
+        )
+        tried: dict[int, tuple[tuple[float, float], np.ndarray, bool]] = {}
+
+        def place(candidates: range) -> int:
+            for f in candidates:
+                if f not in tried:
+                    candidate = trial.copy()
+                    candidate[j] = f
+                    over, beyond = self._over(self._stretch_speed(keys, candidate, i), frames)
+                    total = rest + over
+                    tried[f] = (
+                        (float((total / np.maximum(allowed, 1)).max()), beyond),
+                        candidate,
+                        bool((total <= allowed).all()),
+                    )
+            return min(tried, key=lambda f: (tried[f][0], f))
+
+        step = max(1, -(-(hi - lo + 1) // MOVE_COARSE))
+        best = place(range(lo, hi + 1, step))
+        while step > 1:
+            fine = max(1, step // 4)
+            best = place(range(max(lo, best - step + fine), min(hi, best + step - fine) + 1, fine))
+            step = fine
+        _, placed, within = tried[best]
+        return placed if within else None
+
+    def _over(self, speed: np.ndarray, frames: slice) -> tuple[np.ndarray, float]:
+        """The contact points' ``speed`` at ``frames``: per definition, how many of its planted
+        samples there are over its limit, and by how much they are over in all (of each limit)."""
+        counts, beyond = [], 0.0
+        for g in self.goal.limits:
+            fast = speed[g.planted[frames]]
+            counts.append(int(np.count_nonzero(fast > g.limit)))
+            beyond += float(np.maximum(fast - g.limit, 0.0).sum()) / g.limit
+        return np.array(counts), beyond
+
+    def _stretch_speed(self, keys: np.ndarray, trial: np.ndarray, i: int) -> np.ndarray:
+        """The contact points' speeds at :meth:`_frames` of ``trial`` (``keys`` changed near key
+        ``i``), its stretch played on the contact points alone (``ContactGoal.chain``: the same
+        numbers, a few joints played)."""
+        from ..contacts import horizontal_speed
+        from ..playback import reconstruct
+
+        goal, (lo, hi, inner) = self.goal, self._around(keys, i)
+        near = trial[(trial >= lo) & (trial <= hi)] - lo
+        played = reconstruct(goal.chain[lo : hi + 1], near, self.interpolation).points()
+        return horizontal_speed(played, goal.contacts.up_axis, goal.contacts.fps)[inner]
+
+    def _frames(self, keys: np.ndarray, i: int) -> slice:
+        """The frames of the take a change near key ``i`` is put into (:meth:`_around`)."""
+        lo, _, inner = self._around(keys, i)
+        return slice(lo + inner.start, lo + inner.stop)
+
+    @staticmethod
+    def _around(keys: np.ndarray, i: int) -> tuple[int, int, slice]:
+        """The stretch a change near key ``i`` is played on (its first and last frame), and the
+        frames of it put in (relative to its first)."""
+        lo, hi = int(keys[max(0, i - LOCAL_KEYS)]), int(keys[min(len(keys) - 1, i + LOCAL_KEYS)])
+        # where the removal tells: the segments next to the removed key's neighbours change too
+        # (their tangents are fitted again)
+        first, last = max(0, i - SPLICE_KEYS), min(len(keys) - 1, i + SPLICE_KEYS)
+        return lo, hi, slice(int(keys[first]) - lo, int(keys[last]) + 1 - lo)
+
     def _stretch(self, keys: np.ndarray, trial: np.ndarray, i: int) -> tuple[np.ndarray, np.ndarray] | None:
         """The speeds and frame errors of ``trial`` (``keys`` without key ``i``), its stretch put
         into the playback the trials are judged against, where they meet the goal; else None."""
         from ..playback import reconstruct
 
-        goal = self.goal
-        lo, hi = int(keys[max(0, i - LOCAL_KEYS)]), int(keys[min(len(keys) - 1, i + LOCAL_KEYS)])
-        # where the removal tells: the segments next to the removed key's neighbours change too
-        # (their tangents are fitted again)
-        first, last = max(0, i - SPLICE_KEYS), min(len(keys) - 1, i + SPLICE_KEYS)
-        inner = slice(int(keys[first]) - lo, int(keys[last]) + 1 - lo)
+        goal, (lo, hi, inner) = self.goal, self._around(keys, i)
         near = trial[(trial >= lo) & (trial <= hi)] - lo
         played = reconstruct(goal.motion[lo : hi + 1], near, self.interpolation).points()
         speed = self.speed.copy()
