@@ -102,8 +102,9 @@ CHECK_EVERY = 8  # removals between checks on the whole take
 # of the removed key moved where the feet slide least), each judged on the whole take: on the shared
 # walks one took the median keys from 1.70x hermite's own count to 1.36x in 3x the time; a second
 # removed 2 more keys on 3 of 21 files in 1.6x the time again. (On 21,816 frames, 10 keys asked: 304
-# -> 213 keys, 80 -> 206 s; judged on stretches with a check every few, the checks failed and the
-# careful redo made it slower still: not run there)
+# -> 213 keys, 80 -> 206 s; judged on stretches within 0.98 of the goal with a check every few,
+# 304 keys in 142 s: the checks failed and the moves were undone. Not run there; nor under slerp:
+# on four walks 2 keys fewer in 5 to 9x the time)
 MOVE_PASSES = 1
 MOVE_COARSE = 8  # a removal with a move: the neighbour's places first tried between its neighbours
 
