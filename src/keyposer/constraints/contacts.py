@@ -44,8 +44,8 @@ Rounds repeat until the goal is met or every frame is a key.
 
 **Then fewer** (:func:`_prune`): a round keys more stretches than the goal needs (under hermite
 the more so: a key's fitted tangents reach its neighbours), so each key in turn, first to last,
-twice, is removed where the goal still holds without it and the mean position error stays within
-:data:`ERROR_ALLOWANCE` of the method's own keys'; a method of its own rule (uniform, say) keeps
+twice (once where moves follow), is removed where the goal still holds without it and the mean
+position error stays within :data:`ERROR_ALLOWANCE` of the method's own keys'; a method of its own rule (uniform, say) keeps
 its keys, only those added may go. Under hermite (on takes shorter than :data:`LOCAL_FRAMES`)
 a pass follows where a key that cannot go alone goes with one of its two neighbours moved,
 between its own neighbours, to where the feet slide least
@@ -100,12 +100,15 @@ SPLICE_KEYS = 2  # of which the frames within this many keys are put in
 CHECK_EVERY = 8  # removals between checks on the whole take
 # under hermite on takes shorter than LOCAL_FRAMES, then passes of removals with a move (a neighbour
 # of the removed key moved where the feet slide least), each judged on the whole take: on the shared
-# walks one took the median keys from 1.70x hermite's own count to 1.36x in 3x the time; a second
-# removed 2 more keys on 3 of 21 files in 1.6x the time again. (On 21,816 frames, 10 keys asked: 304
-# -> 213 keys, 80 -> 206 s; judged on stretches within 0.98 of the goal with a check every few,
-# 304 keys in 142 s: the checks failed and the moves were undone. Not run there; nor under slerp:
-# on four walks 2 keys fewer in 5 to 9x the time)
+# walks one took the median keys from 1.70x hermite's own count to 1.36x in 2x the time; a second
+# removed 11 more keys of 563 in 1.6x the time again. (On 21,816 frames, 10 keys asked: 304 -> 213
+# keys, 80 -> 206 s; judged on stretches within 0.98 of the goal with a check every few, 304 keys
+# in 142 s: the checks failed and the moves were undone. Not run there; nor under slerp: on four
+# walks 2 keys fewer in 5 to 9x the time)
 MOVE_PASSES = 1
+# passes of removals alone before them: the moves take what a second pass would, and more (on the
+# shared walks 568 keys in 67 s with two, 563 in 55 s with one, 554 in 1.3x the time with none)
+PASSES_BEFORE_MOVES = 1
 MOVE_COARSE = 8  # a removal with a move: the neighbour's places first tried between its neighbours
 
 
@@ -318,13 +321,14 @@ def _prune(
     def whole(trial: np.ndarray, i: int) -> bool:
         return goal.met(trial, interpolation) and goal.played_mean_error(trial, interpolation) <= limit
 
-    for _ in range(PRUNE_PASSES):
+    moves = MOVE_PASSES if interpolation != "slerp" and not local else 0
+    for _ in range(min(PRUNE_PASSES, PASSES_BEFORE_MOVES) if moves else PRUNE_PASSES):
         keys = (
             _StretchJudge(goal, keys, interpolation, limit).prune(keys, fixed)
             if local
             else _prune_pass(whole, keys, fixed)
         )
-    for _ in range(MOVE_PASSES if interpolation != "slerp" and not local else 0):
+    for _ in range(moves):
         keys = _StretchJudge(goal, keys, interpolation, limit).prune_with_moves(keys, fixed)
     return keys, n - len(keys)
 
