@@ -201,6 +201,23 @@ def test_under_hermite_a_key_goes_where_a_neighbour_moved_holds_the_feet_without
     assert ev.mean_error(moved.keyframes, "hermite") <= 1.05 * ev.mean_error(own.keyframes, "hermite")
 
 
+def test_under_hermite_the_start_that_ends_with_fewer_keys_is_kept_within_the_error_allowance():
+    """Of the two starts keys are added to under hermite (the method's keys; those keys moved by the
+    slerp slide), the one with fewer keys added is not always the one with fewer left: on this walk
+    it was 15 keys at 1.24x the own keys' mean error, where no removal was allowed; each start's
+    removals run, and the keys kept meet the goal within 5% of the own keys' error."""
+    from corpus import motion_files
+    from keyposer.constraints import contacts
+
+    walk = next(f for f in motion_files() if f.relative.endswith("male.walk-speed 4.AMC"))
+    motion = keyposer.load(walk.path, asf=walk.asf)
+    ev = keyposer.Evaluator(motion)
+    own = keyposer.extract(motion, "near-optimal", interpolation="hermite")
+    kept = keyposer.extract(motion, "near-optimal", interpolation="hermite", contacts="keep")
+    assert contacts.ContactGoal(motion, ev).met(kept.keyframes, "hermite")
+    assert ev.mean_error(kept.keyframes, "hermite") <= 1.05 * ev.mean_error(own.keyframes, "hermite")
+
+
 def test_on_long_takes_removals_are_judged_on_their_stretch_and_taken_where_the_whole_take_holds(
     walk, monkeypatch
 ):

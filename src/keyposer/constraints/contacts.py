@@ -34,7 +34,8 @@ both; if none does, the fewest that meet the goal).
 with its neighbours, so the slide is no cost of its two keys. Keys are added
 (below) from two starts: the method's keys, and those keys moved by the slerp
 slide in the objective (``lambda`` = 16 times the proxy per planted sample, a
-stand-in for the curve's); the fewer keys are kept.
+stand-in for the curve's); each has the keys it does not need removed (below), the
+fewer kept (on a take of :data:`LOCAL_FRAMES` or more, only the start with fewer keys added).
 
 **More keys** (every other method, and wherever the above falls short): each
 round plays the keys back and counts, in every contact, its planted samples
@@ -55,7 +56,7 @@ method's own count, where the slide in the objective met the goal only above tha
 none), those keys are pruned too, and beside them each of the method's own keys and the keys
 every weight tried at its count gave, with keys added and pruned: the fewest kept. On the shared
 walks this took hermite's keys with contacts from a median 2.79x its own count to 1.70x, the
-moves to 1.36x, and slerp's from 1.091x to 1.073x (13 of 21 within 1.1x, was 11). Under slerp a
+moves to 1.33x, and slerp's from 1.091x to 1.073x (13 of 21 within 1.1x, was 11). Under slerp a
 trial removal is played from the pieces already played; under
 hermite on a take of :data:`LOCAL_FRAMES` or more, on the stretch of a few keys around it
 (:class:`_StretchJudge`), the keys checked on the whole take every few removals (those since
@@ -100,11 +101,12 @@ SPLICE_KEYS = 2  # of which the frames within this many keys are put in
 CHECK_EVERY = 8  # removals between checks on the whole take
 # under hermite on takes shorter than LOCAL_FRAMES, then passes of removals with a move (a neighbour
 # of the removed key moved where the feet slide least), each judged on the whole take: on the shared
-# walks one took the median keys from 1.70x hermite's own count to 1.36x in 2x the time; a second
-# removed 11 more keys of 563 in 1.6x the time again. (On 21,816 frames, 10 keys asked: 304 -> 213
-# keys, 80 -> 206 s; judged on stretches within 0.98 of the goal with a check every few, 304 keys
-# in 142 s: the checks failed and the moves were undone. Not run there; nor under slerp: on four
-# walks 2 keys fewer in 5 to 9x the time)
+# walks one took the median keys from 1.70x hermite's own count to 1.33x (with both starts' removals
+# alone, keep_contacts), 674 keys to 559, 26 -> 77 s for the 21 files; a second pass of moves
+# removed 11 keys more in 1.6x the time. (On 21,816 frames, 10 keys asked: 304 -> 213 keys, 80 ->
+# 206 s; judged on stretches within 0.98 of the goal with a check every few, 304 keys in 142 s: the
+# checks failed and the moves were undone. Not run there; nor under slerp: on four walks 2 keys
+# fewer in 5 to 9x the time)
 MOVE_PASSES = 1
 # passes of removals alone before them: the moves take what a second pass would, and more (on the
 # shared walks 568 keys in 67 s with two, 563 in 55 s with one, 554 in 1.3x the time with none)
@@ -266,14 +268,24 @@ def keep_contacts(
         moved = refiner.refine(keys, _Weighted(goal.slide, weight), _away_from_slides(goal.slide, keys))
         added_keys, added = _add_keys(goal, keys, interpolation)
         from_moved, added_to_moved = _add_keys(goal, moved, interpolation)
-        if len(from_moved) < len(added_keys):
-            kept, removed = _prune(goal, from_moved, interpolation, limit(), pinned)
-            return kept, (
-                f"--contacts keep: the keys moved by the slerp slide in the objective, then "
-                f"{added_to_moved} key-frames added where planted feet slid{_pruned(removed)}"
-            )
-        kept, removed = _prune(goal, added_keys, interpolation, limit(), pinned)
-        return kept, f"--contacts keep: added {added} key-frames where planted feet slid{_pruned(removed)}"
+        starts = [
+            (added_keys, f"added {added} key-frames where planted feet slid"),
+            (
+                from_moved,
+                f"the keys moved by the slerp slide in the objective, then {added_to_moved} key-frames "
+                "added where planted feet slid",
+            ),
+        ]
+        if goal.motion.n_frames >= LOCAL_FRAMES:  # a prune is most of the time there: one start
+            starts = [min(starts, key=lambda each: len(each[0]))]
+        # each start's removals alone, the fewer kept (the fewer added are not always the fewer
+        # left), then its removals with a move
+        pruned = [
+            (_prune(goal, k, interpolation, limit(), pinned, moves=False)[0], k, what) for k, what in starts
+        ]
+        fewest, added_to, what = min(pruned, key=lambda p: len(p[0]))
+        kept = _with_moves(goal, fewest, interpolation, limit(), pinned)
+        return kept, f"--contacts keep: {what}{_pruned(len(added_to) - len(kept))}"
     # a method of its own rule keeps its keys: only the keys added may go
     stay = np.union1d(pinned, keys) if refiner is None else pinned
     keys, added = _add_keys(goal, keys, interpolation)
@@ -307,30 +319,53 @@ def _pruned(removed: int) -> str:
 
 
 def _prune(
-    goal: ContactGoal, keys: np.ndarray, interpolation: str, limit: float, stay: np.ndarray | None = None
+    goal: ContactGoal,
+    keys: np.ndarray,
+    interpolation: str,
+    limit: float,
+    stay: np.ndarray | None = None,
+    moves: bool = True,
 ) -> tuple[np.ndarray, int]:
     """``keys`` without those the goal holds without (:data:`PRUNE_PASSES` passes from the first
     key to the last, each key removed where the goal stays met and the mean position error within
     ``limit``; the ends and ``stay``, pins among them, stay): adding keys a round at a time keys more stretches than
     the goal needs, the more so under hermite, where a key's tangents reach its neighbours.
-    (keys, removed)."""
+    ``moves``: the removals with a move too, where they run (:func:`_with_moves`). (keys, removed)."""
     n = len(keys)
-    fixed = set(np.asarray(stay if stay is not None else (), dtype=np.intp).tolist())
+    fixed = _fixed(stay)
     local = interpolation != "slerp" and goal.motion.n_frames >= LOCAL_FRAMES
 
     def whole(trial: np.ndarray, i: int) -> bool:
         return goal.met(trial, interpolation) and goal.played_mean_error(trial, interpolation) <= limit
 
-    moves = MOVE_PASSES if interpolation != "slerp" and not local else 0
-    for _ in range(min(PRUNE_PASSES, PASSES_BEFORE_MOVES) if moves else PRUNE_PASSES):
+    moving = _move_passes(goal, interpolation) > 0
+    for _ in range(min(PRUNE_PASSES, PASSES_BEFORE_MOVES) if moving else PRUNE_PASSES):
         keys = (
             _StretchJudge(goal, keys, interpolation, limit).prune(keys, fixed)
             if local
             else _prune_pass(whole, keys, fixed)
         )
-    for _ in range(moves):
-        keys = _StretchJudge(goal, keys, interpolation, limit).prune_with_moves(keys, fixed)
+    if moves:
+        keys = _with_moves(goal, keys, interpolation, limit, stay)
     return keys, n - len(keys)
+
+
+def _move_passes(goal: ContactGoal, interpolation: str) -> int:
+    """How many passes of removals with a move a prune runs (hermite, takes under LOCAL_FRAMES)."""
+    return MOVE_PASSES if interpolation != "slerp" and goal.motion.n_frames < LOCAL_FRAMES else 0
+
+
+def _with_moves(
+    goal: ContactGoal, keys: np.ndarray, interpolation: str, limit: float, stay: np.ndarray | None = None
+) -> np.ndarray:
+    """``keys`` after the passes of removals with a move (:meth:`_StretchJudge.prune_with_moves`)."""
+    for _ in range(_move_passes(goal, interpolation)):
+        keys = _StretchJudge(goal, keys, interpolation, limit).prune_with_moves(keys, _fixed(stay))
+    return keys
+
+
+def _fixed(stay: np.ndarray | None) -> set[int]:
+    return set(np.asarray(stay if stay is not None else (), dtype=np.intp).tolist())
 
 
 def _prune_pass(judge: Callable[[np.ndarray, int], bool], keys: np.ndarray, fixed: set[int]) -> np.ndarray:
