@@ -327,10 +327,11 @@ def _prune(
     moves: bool = True,
 ) -> tuple[np.ndarray, int]:
     """``keys`` without those the goal holds without (:data:`PRUNE_PASSES` passes from the first
-    key to the last, each key removed where the goal stays met and the mean position error within
-    ``limit``; the ends and ``stay``, pins among them, stay): adding keys a round at a time keys more stretches than
-    the goal needs, the more so under hermite, where a key's tangents reach its neighbours.
-    ``moves``: the removals with a move too, where they run (:func:`_with_moves`). (keys, removed)."""
+    key to the last, :data:`PASSES_BEFORE_MOVES` where removals with a move follow; each key removed
+    where the goal stays met and the mean position error within ``limit``; the ends and ``stay``,
+    pins among them, stay): adding keys a round at a time keys more stretches than the goal needs,
+    the more so under hermite, where a key's tangents reach its neighbours. ``moves``: those
+    removals with a move too (:func:`_with_moves`; False: the caller runs them). (keys, removed)."""
     n = len(keys)
     fixed = _fixed(stay)
     local = interpolation != "slerp" and goal.motion.n_frames >= LOCAL_FRAMES
@@ -385,8 +386,10 @@ def _prune_pass(judge: Callable[[np.ndarray, int], bool], keys: np.ndarray, fixe
 
 
 class _StretchJudge:
-    """A pass of removals judged on their stretch (:data:`LOCAL_FRAMES`): the contact points'
-    speeds and each frame's error of the whole take from the keys so far, with the stretch from
+    """Removals judged on their stretch: a pass of removals alone (:meth:`prune`, takes of
+    :data:`LOCAL_FRAMES` or more), and of removals with a move (:meth:`prune_with_moves`: the
+    places judged so, each removal then on the whole take). The contact points' speeds and each
+    frame's error of the whole take from the keys so far, with the stretch from
     :data:`LOCAL_KEYS` keys before the removed key to as many after it played again (its tangents
     fitted there) put in within :data:`SPLICE_KEYS` keys of it. Every :data:`CHECK_EVERY` removals
     the keys are played on the whole take: where the goal holds there, that playback is what the
@@ -398,6 +401,10 @@ class _StretchJudge:
     def __init__(self, goal: ContactGoal, keys: np.ndarray, interpolation: str, limit: float):
         self.goal, self.interpolation, self.limit = goal, interpolation, limit
         self.speed, self.errors = self._played(keys)
+        # per definition, the most planted samples over its limit with its 95th percentile within
+        # it (np.percentile's linear interpolation between ranks)
+        counts = np.array([g.planted.sum() for g in goal.limits])
+        self.allowed = counts - 1 - np.floor(0.95 * (counts - 1)).astype(int)
 
     def _played(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``keys`` played on the whole take: the contact points' speeds, each frame's error."""
@@ -485,12 +492,9 @@ class _StretchJudge:
         percentile is within its limit where few enough of its samples are over it, so the samples
         outside the stretch, the same for every place, are counted once."""
         lo, hi = int(trial[j - 1]) + 1, int(trial[j + 1]) - 1
-        frames = self._frames(keys, i)
-        now = self._over(self.speed[frames], frames)
-        rest = self._over(self.speed, slice(None))[0] - now[0]  # the counts outside the stretch
-        allowed = np.array(
-            [g.planted.sum() - 1 - math.floor(0.95 * (g.planted.sum() - 1)) for g in self.goal.limits]
-        )
+        frames, allowed = self._frames(keys, i), self.allowed
+        # the counts outside the stretch: the whole take's less the stretch's
+        rest = self._over(self.speed, slice(None))[0] - self._over(self.speed[frames], frames)[0]
         tried: dict[int, tuple[tuple[float, float], np.ndarray, bool]] = {}
 
         def place(candidates: range) -> int:
