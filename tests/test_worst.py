@@ -15,7 +15,7 @@ from helpers import chain_motion
 from keyposer.errors import RequestError
 from keyposer.objectives import segment_objective, value
 from keyposer.objectives.worst import WorstFrameCosts
-from keyposer.solvers.dynamic import gap_bound, solve
+from keyposer.solvers.dynamic import _feasible_worst, gap_bound, solve
 from keyposer.solvers.threshold import Reaching
 from keyposer.solvers.windows import refine
 
@@ -71,6 +71,29 @@ def test_the_exact_programme_finds_the_min_max_optimum(interpolation):
         )
         held, _ = solve(costs, k, 15, pins=(7,))  # the optimum with a pin held
         assert 7 in held
+        uniform = np.round(np.linspace(0, 15, k)).astype(np.intp)  # bounds the optimum: the same keys
+        assert np.array_equal(solve(costs, k, 15, feasible=uniform)[0], keys)
+
+
+@pytest.mark.parametrize("interpolation", ["slerp", "hermite"])
+def test_the_programme_over_the_lengths_below_a_feasible_worst_finds_the_same_keys(interpolation):
+    motion = chain_motion(n_frames=500, n_joints=5, seed=3)
+    costs = segment_objective(motion.selection_points().reshape(motion.n_frames, -1), interpolation, "worst")
+    k, G = 25, 120
+    uniform = np.round(np.linspace(0, motion.n_frames - 1, k)).astype(np.intp)
+    table = costs.table(G)
+    bound = _feasible_worst(table, uniform, k, ())
+    assert bound == pytest.approx(value(costs, uniform), rel=1e-12)
+    # the lengths are narrowed (the test compares two programmes)
+    assert np.flatnonzero((table <= bound).any(axis=0))[-1] + 1 < G
+    for pins in ((), (int(uniform[9]),)):
+        narrow = solve(costs, k, G, pins, feasible=uniform)
+        whole = solve(costs, k, G, pins)
+        assert np.array_equal(narrow[0], whole[0]) and narrow[1] == whole[1]
+    # keys that are not of the search space bound nothing
+    assert _feasible_worst(table, uniform[1:], k, ()) is None
+    assert _feasible_worst(table, uniform, k, (int(uniform[9]) + 1,)) is None
+    assert _feasible_worst(table[:, :5], uniform, k, ()) is None
 
 
 def test_the_windows_lower_the_worst_segment_and_never_raise_it():

@@ -248,7 +248,7 @@ def _window_keys(
         full = full_costs()
         gap = gap_bound(full, k)
         if k * n * gap + full.table_work(gap) <= EXACT_BUDGET:
-            keys, objective = solve(full, k, max(gap, int(np.diff(seed).max())), pins)
+            keys, objective = solve(full, k, max(gap, int(np.diff(seed).max())), pins, feasible=seed)
             diag.exact, diag.seed_objective = True, value(costs, seed)
             return keys, objective, 0
     reach, fine = COARSE_REACH, 1.0

@@ -71,7 +71,9 @@ def select(
             f"would hold {n} x {G} segment costs (about {n * G * BYTES_PER_ENTRY / 1e9:.0f} GB); "
             "ask for more keys, a smaller --set max_gap, or near-optimal (within 0.1% of its objective)"
         )
-    keys, total = solve(costs, k, G, tuple(p for p in pins if 0 < p < n - 1))
+    # uniform's keys are in the search space (without pins): a min-max optimum is at most their worst
+    uniform = None if pins else np.round(np.linspace(0, n - 1, k)).astype(np.intp)
+    keys, total = solve(costs, k, G, tuple(p for p in pins if 0 < p < n - 1), feasible=uniform)
     return Selection(keys, OptimalDiagnostics(objective=total, max_gap=G))
 
 

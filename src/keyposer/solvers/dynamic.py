@@ -15,6 +15,12 @@ longest gap of the `uniform` and `curve` selections at the same k)``, so both ba
 the search space and the programme is never worse than either on its own objective, while a
 segment four times the average length is still allowed anywhere. Pins (frames that must be
 keys) forbid the segments that pass over them: the optimum with the pins held.
+
+A min-max programme given keys of its search space (``feasible``) runs only over the segment
+lengths that have a segment at most their worst ``B``: the optimum is at most ``B``, so no
+segment above it is on an optimal path, and every state of worst at most ``B`` is reached
+through segments at most ``B`` alone (the same keys; the programme and its tie-break's table
+over fewer lengths, where the longest segments are all above ``B``).
 """
 
 from __future__ import annotations
@@ -49,12 +55,19 @@ def _ending_at(table: np.ndarray, n: int, G: int, before: np.ndarray | None) -> 
 
 
 def solve(
-    costs: SegmentObjective, k: int, max_gap: int, pins: tuple[int, ...] = ()
+    costs: SegmentObjective,
+    k: int,
+    max_gap: int,
+    pins: tuple[int, ...] = (),
+    feasible: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
     """The optimal ``k`` key-frames with segments of at most ``max_gap`` frames, and their objective
     (a max objective's: the worst segment); with ``pins``, the optimum among the selections holding
     them (no segment may pass over a pin: segment ``(a, b)`` is allowed only when ``a >= `` the last
-    pin before ``b``)."""
+    pin before ``b``). ``feasible``: ``k`` keys of the search space (gaps within ``max_gap``, the
+    pins among them), if known: a max objective's optimum is at most their worst segment, so no
+    segment above it is on an optimal path, and the programme runs only over the lengths that
+    have a segment below it (the same keys, in less time)."""
     n, G = costs.n, int(max_gap)
     before = None
     if pins:
@@ -62,7 +75,12 @@ def solve(
         pinned[list(pins)] = True
         last = np.maximum.accumulate(np.where(pinned, np.arange(n), -1))  # last pin at or before each frame
         before = np.concatenate([[-1], last[:-1]])  # the last pin strictly before b
-    shifted = _ending_at(costs.table(G), n, G, before)
+    table = costs.table(G)
+    bound = _feasible_worst(table, feasible, k, pins) if costs.combine == "max" else None
+    if bound is not None:  # the lengths with a segment within it
+        G = int(np.flatnonzero((table <= bound).any(axis=0))[-1]) + 1
+        table = table[:, :G]
+    shifted = _ending_at(table, n, G, before)
     a_idx = np.clip(np.arange(n)[:, None] - np.arange(1, G + 1)[None, :], 0, None)
     if costs.combine == "max":
         assert costs.tie_break is not None
@@ -78,6 +96,29 @@ def solve(
     return _backtrack(
         layers, a_idx, G, lambda m, end: int(np.argmin(layers[m - 1][a_idx[end]] + shifted[end]))
     )
+
+
+def _feasible_worst(
+    table: np.ndarray, feasible: np.ndarray | None, k: int, pins: tuple[int, ...]
+) -> float | None:
+    """The worst segment of ``feasible`` by ``table`` (``table[a, L-1] = cost(a, a+L)``), where it
+    is ``k`` keys of the search space: from the first frame to the last, gaps within the table,
+    the pins among them."""
+    if feasible is None:
+        return None
+    n, G = table.shape
+    keys = np.asarray(feasible, dtype=np.intp)
+    gaps = np.diff(keys)
+    if (
+        len(keys) != k
+        or keys[0] != 0
+        or keys[-1] != n - 1
+        or gaps.min(initial=1) < 1
+        or gaps.max(initial=1) > G
+        or not set(pins) <= set(keys.tolist())
+    ):
+        return None
+    return float(table[keys[:-1], gaps - 1].max())
 
 
 def _backtrack(
