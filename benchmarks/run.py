@@ -506,7 +506,7 @@ def bench_constraints() -> list[Table]:
 
     slide_h = Table(
         "Foot contacts under hermite (keys added where feet slide, then those not needed removed, alone "
-        "and with a neighbour moved: no slide in the hermite objective); by keyposer's detector and by "
+        "and with one neighbour or both moved: no slide in the hermite objective); by keyposer's detector and by "
         "the plain definition",
         [
             "file",

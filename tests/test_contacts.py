@@ -201,6 +201,26 @@ def test_under_hermite_a_key_goes_where_a_neighbour_moved_holds_the_feet_without
     assert ev.mean_error(moved.keyframes, "hermite") <= 1.05 * ev.mean_error(own.keyframes, "hermite")
 
 
+def test_under_hermite_a_key_goes_where_both_its_neighbours_moved_hold_the_feet_without_it(monkeypatch):
+    """``_StretchJudge._removal_with_two_moves``: on this gait trial, after the removals with one
+    neighbour moved, no key can go with one moved (the best place of one: the mean error 1.004x
+    its limit), one can with both moved: fewer keys, the goal met by both definitions and the mean
+    error within 5% of the own keys', as the whole take plays them."""
+    from corpus import motion_files
+    from keyposer.constraints import contacts
+
+    gait = next(f for f in motion_files() if f.relative.endswith("JA1Gait35.c3d"))
+    motion = keyposer.load(gait.path, asf=gait.asf)
+    ev = keyposer.Evaluator(motion)
+    own = keyposer.extract(motion, "near-optimal", interpolation="hermite")
+    both = keyposer.extract(motion, "near-optimal", interpolation="hermite", contacts="keep")
+    monkeypatch.setattr(contacts, "TWO_MOVES", False)
+    one = keyposer.extract(motion, "near-optimal", interpolation="hermite", contacts="keep")
+    assert both.count < one.count
+    assert contacts.ContactGoal(motion, ev).met(both.keyframes, "hermite")
+    assert ev.mean_error(both.keyframes, "hermite") <= 1.05 * ev.mean_error(own.keyframes, "hermite")
+
+
 def test_under_hermite_the_start_that_ends_with_fewer_keys_is_kept_within_the_error_allowance():
     """Of the two starts keys are added to under hermite (the method's keys; those keys moved by the
     slerp slide), the one with fewer keys added is not always the one with fewer left: on this walk

@@ -50,13 +50,15 @@ position error stays within :data:`ERROR_ALLOWANCE` of the method's own keys'; a
 its keys, only those added may go. Under hermite (on takes shorter than :data:`LOCAL_FRAMES`)
 a pass follows where a key that cannot go alone goes with one of its two neighbours moved,
 between its own neighbours, to where the feet slide least
-(:meth:`_StretchJudge._removal_with_move`): greedy removal leaves each key where a round of
+(:meth:`_StretchJudge._removal_with_move`), else with both moved
+(:meth:`_StretchJudge._removal_with_two_moves`): greedy removal leaves each key where a round of
 added keys put it, and a stance two keys held is often held by one moved. Under slerp with the
 method's own count, where the slide in the objective met the goal only above that count (or at
 none), those keys are pruned too, and beside them each of the method's own keys and the keys
 every weight tried at its count gave, with keys added and pruned: the fewest kept. On the shared
 walks this took hermite's keys with contacts from a median 2.79x its own count to 1.70x, the
-moves to 1.33x, and slerp's from 1.091x to 1.073x (13 of 21 within 1.1x, was 11). Under slerp a
+moves of one neighbour to 1.33x, of both to 1.30x, and slerp's from 1.091x to 1.073x (13 of 21
+within 1.1x, was 11). Under slerp a
 trial removal is played from the pieces already played; under
 hermite on a take of :data:`LOCAL_FRAMES` or more, on the stretch of a few keys around it
 (:class:`_StretchJudge`), the keys checked on the whole take every few removals (those since
@@ -111,6 +113,11 @@ MOVE_PASSES = 1
 # passes of removals alone before them: the moves take what a second pass would, and more (on the
 # shared walks 568 keys in 67 s with two, 563 in 55 s with one, 554 in 1.3x the time with none)
 PASSES_BEFORE_MOVES = 1
+# a removal that no move of one neighbour allows is tried with both moved: on the shared walks the
+# median keys 1.333 -> 1.300x hermite's own count, 559 -> 534 keys, 78 -> 120 to 146 s for the 21 files
+# (the two moved on a whole grid around the best, not one key after the other: 537 keys in 185 s)
+TWO_MOVES = True
+PAIR_TRIES = 3  # places of the two neighbours within the slide limits checked for the error limit
 MOVE_COARSE = 8  # a removal with a move: the neighbour's places first tried between its neighbours
 
 
@@ -387,8 +394,8 @@ def _prune_pass(judge: Callable[[np.ndarray, int], bool], keys: np.ndarray, fixe
 
 class _StretchJudge:
     """Removals judged on their stretch: a pass of removals alone (:meth:`prune`, takes of
-    :data:`LOCAL_FRAMES` or more), and of removals with a move (:meth:`prune_with_moves`: the
-    places judged so, each removal then on the whole take). The contact points' speeds and each
+    :data:`LOCAL_FRAMES` or more), and of removals with a move of one neighbour or both
+    (:meth:`prune_with_moves`: the places judged so, each removal then on the whole take). The contact points' speeds and each
     frame's error of the whole take from the keys so far, with the stretch from
     :data:`LOCAL_KEYS` keys before the removed key to as many after it played again (its tangents
     fitted there) put in within :data:`SPLICE_KEYS` keys of it. Every :data:`CHECK_EVERY` removals
@@ -459,11 +466,16 @@ class _StretchJudge:
             self.speed, self.errors = self._played(keys)
 
     def prune_with_moves(self, keys: np.ndarray, fixed: set[int]) -> np.ndarray:
-        """A pass of removals with a move (:meth:`_removal_with_move`), first key to last, each
-        kept where the keys meet the goal, and the mean error its limit, on the whole take."""
+        """A pass of removals with a move (:meth:`_removal_with_move`; where none allows a key to
+        go, with two: :meth:`_removal_with_two_moves`), first key to last, each kept where the
+        keys meet the goal, and the mean error its limit, on the whole take."""
         i = 1
         while i < len(keys) - 1:
-            moved = None if int(keys[i]) in fixed else self._removal_with_move(keys, i, fixed)
+            moved = None
+            if int(keys[i]) not in fixed:
+                moved = self._removal_with_move(keys, i, fixed)
+                if moved is None and TWO_MOVES:
+                    moved = self._removal_with_two_moves(keys, i, fixed)
             if moved is None:
                 i += 1
             else:
@@ -484,6 +496,56 @@ class _StretchJudge:
                 return placed
         return None
 
+    def _removal_with_two_moves(self, keys: np.ndarray, i: int, fixed: set[int]) -> np.ndarray | None:
+        """``keys`` without key ``i`` and both its neighbours moved, between their own neighbours,
+        to where the feet slide least (:meth:`_best_pair_places`), where those keys meet the goal
+        and the error limit, on the stretch and then on the whole take; else None."""
+        trial = np.delete(keys, i)
+        a, b = i - 1, i  # the neighbours, in ``trial``
+        if a <= 0 or b >= len(trial) - 1 or int(trial[a]) in fixed or int(trial[b]) in fixed:
+            return None
+        for placed in self._best_pair_places(keys, trial, i):
+            if self._stretch(keys, placed, i) is not None and self._whole(placed):
+                return placed
+        return None
+
+    def _best_pair_places(self, keys: np.ndarray, trial: np.ndarray, i: int) -> list[np.ndarray]:
+        """``trial`` with its keys ``i - 1`` and ``i`` moved between their neighbours: up to
+        ``PAIR_TRIES`` places within the slide limits, fewest planted samples over first (judged
+        as :meth:`_best_place` judges one key's). A grid of ``MOVE_COARSE`` steps a side first,
+        then, around the best, a quarter of the step: each key along its range with the other
+        where it is best, in turn, until neither moves; and so on down to single frames (the
+        whole grid at each step: 1.5x the time for as many keys)."""
+        a, b = i - 1, i
+        lo, hi = int(trial[a - 1]) + 1, int(trial[b + 1]) - 1
+        frames = self._frames(keys, i)
+        rest = self._over(self.speed, slice(None))[0] - self._over(self.speed[frames], frames)[0]
+        tried: dict[tuple[int, int], tuple[tuple[float, float], np.ndarray, bool]] = {}
+
+        def place(firsts: range, seconds: range) -> tuple[int, int] | None:
+            for fa in firsts:
+                for fb in seconds:
+                    if fa < fb and (fa, fb) not in tried:
+                        candidate = trial.copy()
+                        candidate[a], candidate[b] = fa, fb
+                        tried[fa, fb] = self._judged(keys, candidate, i, frames, rest)
+            return min(tried, key=lambda p: (tried[p][0], p)) if tried else None
+
+        step = max(1, -(-(hi - lo + 1) // MOVE_COARSE))
+        best = place(range(lo, hi + 1, step), range(lo, hi + 1, step))
+        while best is not None and step > 1:
+            fine = max(1, step // 4)
+            while True:  # each key's range with the other where it is best, until neither moves
+                near = [range(max(lo, f - step + fine), min(hi, f + step - fine) + 1, fine) for f in best]
+                before = best
+                best = place(near[0], range(best[1], best[1] + 1))
+                best = place(range(best[0], best[0] + 1), near[1]) if best is not None else None
+                if best is None or best == before:
+                    break
+            step = fine
+        within = sorted((p for p in tried if tried[p][2]), key=lambda p: (tried[p][0], p))
+        return [tried[p][1] for p in within[:PAIR_TRIES]]
+
     def _best_place(self, keys: np.ndarray, trial: np.ndarray, i: int, j: int) -> np.ndarray | None:
         """``trial`` with key ``j`` where, between its neighbours, the stretch's feet slide least:
         frames ``MOVE_COARSE`` steps apart, then a quarter of the step around the best, down to
@@ -492,7 +554,7 @@ class _StretchJudge:
         percentile is within its limit where few enough of its samples are over it, so the samples
         outside the stretch, the same for every place, are counted once."""
         lo, hi = int(trial[j - 1]) + 1, int(trial[j + 1]) - 1
-        frames, allowed = self._frames(keys, i), self.allowed
+        frames = self._frames(keys, i)
         # the counts outside the stretch: the whole take's less the stretch's
         rest = self._over(self.speed, slice(None))[0] - self._over(self.speed[frames], frames)[0]
         tried: dict[int, tuple[tuple[float, float], np.ndarray, bool]] = {}
@@ -502,13 +564,7 @@ class _StretchJudge:
                 if f not in tried:
                     candidate = trial.copy()
                     candidate[j] = f
-                    over, beyond = self._over(self._stretch_speed(keys, candidate, i), frames)
-                    total = rest + over
-                    tried[f] = (
-                        (float((total / np.maximum(allowed, 1)).max()), beyond),
-                        candidate,
-                        bool((total <= allowed).all()),
-                    )
+                    tried[f] = self._judged(keys, candidate, i, frames, rest)
             return min(tried, key=lambda f: (tried[f][0], f))
 
         step = max(1, -(-(hi - lo + 1) // MOVE_COARSE))
@@ -519,6 +575,22 @@ class _StretchJudge:
             step = fine
         _, placed, within = tried[best]
         return placed if within else None
+
+    def _judged(
+        self, keys: np.ndarray, candidate: np.ndarray, i: int, frames: slice, rest: np.ndarray
+    ) -> tuple[tuple[float, float], np.ndarray, bool]:
+        """A place of :meth:`_best_place` or :meth:`_best_pair_places`: ``candidate`` (``keys`` changed
+        near key ``i``) by its stretch's planted samples over each limit with ``rest`` (those outside
+        :meth:`_frames`), as (the most of any definition's allowance, by how much over in all),
+        the candidate, and whether every definition is within its allowance."""
+        over, beyond = self._over(self._stretch_speed(keys, candidate, i), frames)
+        total = rest + over
+        allowed = self.allowed
+        return (
+            (float((total / np.maximum(allowed, 1)).max()), beyond),
+            candidate,
+            bool((total <= allowed).all()),
+        )
 
     def _over(self, speed: np.ndarray, frames: slice) -> tuple[np.ndarray, float]:
         """The contact points' ``speed`` at ``frames``: per definition, how many of its planted
