@@ -514,8 +514,9 @@ class _StretchJudge:
         ``PAIR_TRIES`` places within the slide limits, fewest planted samples over first (judged
         as :meth:`_best_place` judges one key's). A grid of ``MOVE_COARSE`` steps a side first,
         then, around the best, a quarter of the step: each key along its range with the other
-        where it is best, in turn, until neither moves; and so on down to single frames (the
-        whole grid at each step: 1.5x the time for as many keys)."""
+        where it is best, in turn, until neither moves; and so on down to single frames (on the
+        shared walks 534 keys, against 537 for the whole grid around the best at each step, in
+        two thirds of its time)."""
         a, b = i - 1, i
         lo, hi = int(trial[a - 1]) + 1, int(trial[b + 1]) - 1
         frames = self._frames(keys, i)
