@@ -519,29 +519,31 @@ class _StretchJudge:
         two thirds of its time)."""
         a, b = i - 1, i
         lo, hi = int(trial[a - 1]) + 1, int(trial[b + 1]) - 1
+        if hi <= lo:  # no two frames between their neighbours
+            return []
         frames = self._frames(keys, i)
-        rest = self._over(self.speed, slice(None))[0] - self._over(self.speed[frames], frames)[0]
+        rest = self._outside(frames)
         tried: dict[tuple[int, int], tuple[tuple[float, float], np.ndarray, bool]] = {}
 
-        def place(firsts: range, seconds: range) -> tuple[int, int] | None:
+        def place(firsts: range, seconds: range) -> tuple[int, int]:
             for fa in firsts:
                 for fb in seconds:
                     if fa < fb and (fa, fb) not in tried:
                         candidate = trial.copy()
                         candidate[a], candidate[b] = fa, fb
                         tried[fa, fb] = self._judged(keys, candidate, i, frames, rest)
-            return min(tried, key=lambda p: (tried[p][0], p)) if tried else None
+            return min(tried, key=lambda p: (tried[p][0], p))
 
         step = max(1, -(-(hi - lo + 1) // MOVE_COARSE))
-        best = place(range(lo, hi + 1, step), range(lo, hi + 1, step))
-        while best is not None and step > 1:
+        best = place(range(lo, hi + 1, step), range(lo, hi + 1, step))  # at least (lo, lo + step)
+        while step > 1:
             fine = max(1, step // 4)
             while True:  # each key's range with the other where it is best, until neither moves
                 near = [range(max(lo, f - step + fine), min(hi, f + step - fine) + 1, fine) for f in best]
                 before = best
                 best = place(near[0], range(best[1], best[1] + 1))
-                best = place(range(best[0], best[0] + 1), near[1]) if best is not None else None
-                if best is None or best == before:
+                best = place(range(best[0], best[0] + 1), near[1])
+                if best == before:
                     break
             step = fine
         within = sorted((p for p in tried if tried[p][2]), key=lambda p: (tried[p][0], p))
@@ -556,8 +558,7 @@ class _StretchJudge:
         outside the stretch, the same for every place, are counted once."""
         lo, hi = int(trial[j - 1]) + 1, int(trial[j + 1]) - 1
         frames = self._frames(keys, i)
-        # the counts outside the stretch: the whole take's less the stretch's
-        rest = self._over(self.speed, slice(None))[0] - self._over(self.speed[frames], frames)[0]
+        rest = self._outside(frames)
         tried: dict[int, tuple[tuple[float, float], np.ndarray, bool]] = {}
 
         def place(candidates: range) -> int:
@@ -576,6 +577,11 @@ class _StretchJudge:
             step = fine
         _, placed, within = tried[best]
         return placed if within else None
+
+    def _outside(self, frames: slice) -> np.ndarray:
+        """Per definition, its planted samples over the limit outside ``frames`` in the playback
+        the trials are judged against: the whole take's less the stretch's."""
+        return self._over(self.speed, slice(None))[0] - self._over(self.speed[frames], frames)[0]
 
     def _judged(
         self, keys: np.ndarray, candidate: np.ndarray, i: int, frames: slice, rest: np.ndarray
