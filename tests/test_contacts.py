@@ -422,3 +422,90 @@ def test_contacts_keep_holds_feet_by_the_detector_and_by_the_plain_definition(da
     assert (
         slide["plain_speed_p95_mm_per_s"] > 0 and "0.1 body heights per second" in slide["plain_definition"]
     )
+
+
+def _short_walk_goal(walk, frames=40):
+    from keyposer.constraints.contacts import ContactGoal
+
+    clip = walk[:frames]
+    return clip, ContactGoal(clip, keyposer.Evaluator(clip))
+
+
+def test_the_slide_table_holds_each_segments_cost_and_its_work_the_frames_played(walk):
+    """``SlideCosts.table``: ``t[a, L-1]`` is ``cost(a, a + L)``, ``inf`` past the last frame;
+    ``table_work`` counts the frames of the segments with a planted sample in them."""
+    from keyposer.objectives.slide import SlideCosts
+
+    clip, goal = _short_walk_goal(walk)
+    n, G = clip.n_frames, 12
+    fresh = SlideCosts(clip, goal.contacts, [(g.planted, g.limit) for g in goal.limits])
+    table = fresh.table(G)
+    for L in range(1, G + 1):
+        a = np.arange(n - L)
+        assert np.array_equal(table[a, L - 1], goal.slide.cost(a, a + L))
+        assert np.isinf(table[n - L :, L - 1]).all()
+    planted = fresh.planted.sum(axis=1)
+    busy = sum(L + 1 for L in range(1, G + 1) for a in range(n - L) if planted[a : a + L + 1].sum() > 0)
+    assert fresh.table_work(G) == busy and 0 < busy < sum((n - L) * (L + 1) for L in range(1, G + 1)) + 1
+    assert (table[np.isfinite(table)] > 0).any()
+
+
+def test_the_slide_in_the_objective_is_the_exact_optimum_on_a_short_take(walk, monkeypatch):
+    """``Refiner.refine`` on a short take: the keys of least proxy plus weighted slide of every key
+    set at the count with gaps within the bound (brute force), never worse than the keys given;
+    over its budget, the windows' keys."""
+    import itertools
+    import math
+
+    from keyposer.constraints.contacts import _Weighted
+    from keyposer.solvers import windows
+
+    clip, goal = _short_walk_goal(walk)
+    n, k = clip.n_frames, 5
+    refiner = windows.Refiner(clip)
+    term = _Weighted(goal.slide, 100 * refiner.objective(np.array([0, n - 1])) / goal.slide.samples)
+    seed = np.round(np.linspace(0, n - 1, k)).astype(np.intp)
+
+    def value(keys):
+        keys = np.asarray(keys)
+        return refiner.objective(keys) + float(term.cost(keys[:-1], keys[1:]).sum())
+
+    G = max(math.ceil(windows.EXACT_TERM_GAPS * (n - 1) / (k - 1)), int(np.diff(seed).max()))
+    best = min(
+        value((0, *inner, n - 1))
+        for inner in itertools.combinations(range(1, n - 1), k - 2)
+        if np.diff((0, *inner, n - 1)).max() <= G
+    )
+    exact = refiner.refine(seed, term)
+    assert len(exact) == k and math.isclose(value(exact), best, rel_tol=1e-9)
+    assert (
+        value(exact) <= value(seed)
+        and goal.slide.cost(exact[:-1], exact[1:]).sum() < goal.slide.cost(seed[:-1], seed[1:]).sum()
+    )
+    monkeypatch.setattr(windows, "EXACT_TERM_WORK", 0)
+    windowed = windows.Refiner(clip).refine(seed, term)
+    direct = windows.refine(
+        refiner.costs, seed, refiner.max_passes, (), coarse_reach=windows.CONTACT_REACH,
+        steps_per_gap=windows.CONTACT_STEPS, term=term, fine_half=windows.CONTACT_FINE_HALF,
+    )[0]  # fmt: skip
+    assert np.array_equal(windowed, direct)
+
+
+def test_under_slerp_the_exact_slide_in_the_objective_needs_fewer_keys_than_the_windows(monkeypatch):
+    """On this walk the windows' keys with the slide in the objective met the goal within the
+    error allowance only at 19 keys (1.12x the own 17); the exact programme's at 18: fewer keys,
+    the goal met by both definitions and the mean error within 5% of the own keys'."""
+    from corpus import motion_files
+    from keyposer.constraints import contacts
+    from keyposer.solvers import windows
+
+    walk = next(f for f in motion_files() if f.relative.endswith("35_01.amc"))
+    motion = keyposer.load(walk.path, asf=walk.asf)
+    ev = keyposer.Evaluator(motion)
+    own = keyposer.extract(motion, "near-optimal")
+    exact = keyposer.extract(motion, "near-optimal", contacts="keep")
+    monkeypatch.setattr(windows, "EXACT_TERM_WORK", 0)
+    windowed = keyposer.extract(motion, "near-optimal", contacts="keep")
+    assert exact.count < windowed.count
+    assert contacts.ContactGoal(motion, ev).met(exact.keyframes, "slerp")
+    assert ev.mean_error(exact.keyframes) <= 1.05 * ev.mean_error(own.keyframes)

@@ -11,16 +11,16 @@ stance (heel strike and toe-off too), each with its own ``s``. Below, "the plant
 samples over ``s``" are both definitions' samples over their own limits.
 
 **The slide in the objective** (methods with a ``refiner``: `near-optimal` and
-`optimal`, under slerp). The keys are re-chosen by near-optimal's windowed
-refinement on
+`optimal`, under slerp). The keys are re-chosen by near-optimal's refiner on
 
     sum over segments of  cost(a, b) + lambda slide(a, b),
 
-its own proxy plus the planted samples over ``s`` (``objectives/slide.py``), with
-only the keys of the segments that slide most moving (the fewest segments that
-hold :data:`SLIDE_SHARE` times the samples over ``s`` that must go; the other keys
-stay, where the method put them and no foot slid: a long take costs the segments
-its feet slide in, not its length in windows). The
+its own proxy plus the planted samples over ``s`` (``objectives/slide.py``). On a short take
+this is the exact optimum at the count (``solvers/windows.Refiner``: every segment of up to two
+average gaps played once); elsewhere the windows move only the keys of the segments that slide
+most (the fewest segments that hold :data:`SLIDE_SHARE` times the samples over ``s`` that must
+go; the other keys stay, where the method put them and no foot slid: a long take costs the
+segments its feet slide in, not its length in windows). The
 weight ``lambda`` runs over powers of 4 times the proxy per planted sample
 (from where the last count succeeded); the smallest that meets the goal is
 kept, as it costs the rest of the motion least. With a count asked for, that is
@@ -34,7 +34,7 @@ both; if none does, the fewest that meet the goal).
 with its neighbours, so the slide is no cost of its two keys. Keys are added
 (below) from two starts: the method's keys, and those keys moved by the slerp
 slide in the objective (``lambda`` = 16 times the proxy per planted sample, a
-stand-in for the curve's); each has the keys it does not need removed (below), the
+stand-in for the curve's; by the windows on any take); each has the keys it does not need removed (below), the
 fewer kept (on a take of :data:`LOCAL_FRAMES` or more, only the start with fewer keys added).
 
 **More keys** (every other method, and wherever the above falls short): each
@@ -58,7 +58,8 @@ none), those keys are pruned too, and beside them each of the method's own keys 
 every weight tried at its count gave, with keys added and pruned: the fewest kept. On the shared
 walks this took hermite's keys with contacts from a median 2.79x its own count to 1.70x, the
 moves of one neighbour to 1.33x, of both to 1.30x, and slerp's from 1.091x to 1.073x (13 of 21
-within 1.1x, was 11). Under slerp a
+within 1.1x, was 11); the exact slide in the objective on short takes took slerp's to 1.059x (17
+of 21 within 1.1x). Under slerp a
 trial removal is played from the pieces already played; under
 hermite on a take of :data:`LOCAL_FRAMES` or more, on the stretch of a few keys around it
 (:class:`_StretchJudge`), the keys checked on the whole take every few removals (those since
@@ -129,6 +130,12 @@ class _Weighted:
 
     def cost(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         return self.weight * self.costs.cost(a, b)
+
+    def table(self, max_gap: int) -> np.ndarray:
+        return self.weight * self.costs.table(max_gap)
+
+    def table_work(self, max_gap: int) -> float:
+        return self.costs.table_work(max_gap)
 
 
 @dataclass(frozen=True)
@@ -272,7 +279,11 @@ def keep_contacts(
             )
     if refiner is not None and interpolation != "slerp":  # two starts for the added keys, the fewer kept
         weight = WEIGHTS[FIRST_WEIGHT] * refiner.objective(keys) / goal.slide.samples
-        moved = refiner.refine(keys, _Weighted(goal.slide, weight), _away_from_slides(goal.slide, keys))
+        # the windows, not the exact programme: with it, 537 keys against 534 on the shared walks,
+        # and a median of 1.32x the own count against 1.23x on eight CMU walks not in the corpus
+        moved = refiner.refine(
+            keys, _Weighted(goal.slide, weight), _away_from_slides(goal.slide, keys), exact=False
+        )
         added_keys, added = _add_keys(goal, keys, interpolation)
         from_moved, added_to_moved = _add_keys(goal, moved, interpolation)
         starts = [

@@ -78,8 +78,9 @@ def select(
 
 
 def _refiner(motion: AnyMotion, options: Options, pins: tuple[int, ...]) -> Any:
-    """``--contacts keep``: the exact programme has no room for the slide (its cost for every pair
-    of frames would be a playback each), so near-optimal's windows move these keys with it."""
+    """``--contacts keep``: near-optimal's refiner (``solvers/windows.Refiner``): the exact programme
+    with the slide in it on a short take (its segments within two average gaps, each a playback);
+    on a longer one, where that table would cost too much, near-optimal's windows move the keys."""
     return Refiner(motion, pins)
 
 

@@ -76,6 +76,26 @@ class SlideCosts:
             out[todo] = self._remembered(a[todo], b[todo])
         return out.reshape(shape)
 
+    def table(self, max_gap: int) -> np.ndarray:
+        """``t[a, L-1] = slide(a, a + L)`` for ``L = 1..max_gap``; ``inf`` past the end (every
+        pair played once, as :meth:`cost` plays it, and remembered)."""
+        n, G = self.motion.n_frames, int(max_gap)
+        out = np.full((n, G), np.inf)
+        a = np.repeat(np.arange(n), G)
+        b = a + np.tile(np.arange(1, G + 1), n)
+        inside = b < n
+        out.reshape(-1)[inside] = self.cost(a[inside], b[inside])
+        return out
+
+    def table_work(self, max_gap: int) -> float:
+        """The poses :meth:`table` plays: each segment with a planted sample inside, its frames."""
+        n, G = self.motion.n_frames, int(max_gap)
+        lengths = np.arange(1, G + 1)
+        a = np.arange(n)[:, None]
+        b = np.minimum(a + lengths[None, :], n - 1)
+        busy = (self._planted_before[b + 1] - self._planted_before[a] > 0) & (a + lengths[None, :] < n)
+        return float((busy * (lengths + 1)[None, :]).sum())
+
     def _remembered(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """The costs known so far of the pairs (NaN where not yet played)."""
         out = np.empty(len(a))

@@ -26,11 +26,28 @@ over fewer lengths, where the longest segments are all above ``B``).
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Protocol
 
 import numpy as np
 
 from ..objectives.base import SegmentObjective
 from .greedy import insertion_order
+
+
+class Tabulated(Protocol):
+    """What the programme reads of an objective: its table of segment costs and how they add
+    (every segment objective has it; so has a table made for one request, ``windows.Refiner``)."""
+
+    @property
+    def n(self) -> int: ...
+
+    @property
+    def combine(self) -> str: ...
+
+    @property
+    def tie_break(self) -> Tabulated | None: ...
+
+    def table(self, max_gap: int) -> np.ndarray: ...
 
 
 def gap_bound(costs: SegmentObjective, k: int, greedy: np.ndarray | None = None) -> int:
@@ -55,7 +72,7 @@ def _ending_at(table: np.ndarray, n: int, G: int, before: np.ndarray | None) -> 
 
 
 def solve(
-    costs: SegmentObjective,
+    costs: Tabulated,
     k: int,
     max_gap: int,
     pins: tuple[int, ...] = (),

@@ -28,6 +28,7 @@ from ..motion import AnyMotion
 from ..objectives.base import SegmentObjective, as_number, combined
 from ..objectives.positions import prepared
 from ..objectives.slerp_proxy import SegmentCosts
+from .dynamic import solve
 
 LAYER_CHUNK = 512  # layers whose pair costs are held in memory at once
 COARSE_REACH = 1.5  # average gaps a key may move in the coarse passes
@@ -35,6 +36,13 @@ CONTACT_REACH = 0.25  # likewise, when --contacts keep moves the keys with the s
 CONTACT_STEPS = 8  # and its steps per average gap (the fine passes reach one step)
 FINE_HALF = 32  # candidates a side at most in the fine passes (their pairs cost O(k W^2) memory)
 CONTACT_FINE_HALF = 8  # with the slide in the objective (a pair's slide is a playback of its frames)
+# with the slide in the objective on a short take, the exact programme (Refiner): at most this many
+# table entries k x N x G, and this many poses played for the slide's table (every segment of at
+# most EXACT_TERM_GAPS average gaps with a planted sample in it; the given keys' longer segments
+# are added one by one)
+EXACT_TERM_ENTRIES = 2e7
+EXACT_TERM_WORK = 6e6
+EXACT_TERM_GAPS = 2
 
 
 Total = float | tuple[float, float]  # an objective's value; (worst, tie-break sum) for a max objective
@@ -92,9 +100,14 @@ def window_candidates(
 
 
 class PairTerm(Protocol):
-    """An extra segment cost added to the objective (``--contacts keep``: the weighted slide)."""
+    """An extra segment cost added to the objective (``--contacts keep``: the weighted slide), with
+    its table for the exact programme (``table[a, L-1] = cost(a, a + L)``) and what that costs."""
 
     def cost(self, a: np.ndarray, b: np.ndarray) -> np.ndarray: ...
+
+    def table(self, max_gap: int) -> np.ndarray: ...
+
+    def table_work(self, max_gap: int) -> float: ...
 
 
 class _Windows:
@@ -273,23 +286,51 @@ def fine_stages(step: int, reach: float = 1.0, most: int = FINE_HALF) -> list[tu
     return stages
 
 
+class _Table:
+    """A table of segment costs, as a summed objective for the exact programme."""
+
+    combine = "sum"
+    tie_break = None
+
+    def __init__(self, table: np.ndarray):
+        self.n, self._table = table.shape[0], table
+
+    def table(self, max_gap: int) -> np.ndarray:
+        return self._table[:, :max_gap]
+
+
 class Refiner:
-    """near-optimal's slerp objective, and its windowed refinement with an extra segment cost in
-    it: how ``--contacts keep`` re-chooses near-optimal's keys with the slide in the objective
-    (``constraints/contacts.py``). ``pins`` stay where they are."""
+    """near-optimal's slerp objective, and its refinement with an extra segment cost in it: how
+    ``--contacts keep`` re-chooses near-optimal's keys with the slide in the objective
+    (``constraints/contacts.py``). ``pins`` stay where they are.
+
+    On a short take (the term's table within :data:`EXACT_TERM_WORK` poses and the programme
+    within :data:`EXACT_TERM_ENTRIES`) the keys are the exact optimum of the objective plus the
+    term at their count (``solvers/dynamic.py``) over the segments of up to
+    :data:`EXACT_TERM_GAPS` average gaps and the given keys' own longer ones (so the given keys
+    are in the search space: never worse than them); elsewhere the windows move them. (On the
+    shared walks, the windows from the method's keys met the goal within the error allowance
+    only at more keys: 883 against 850 over 21 files.)"""
 
     def __init__(self, motion: AnyMotion, pins: tuple[int, ...] = (), max_passes: int = 20):
         self.costs = SegmentCosts(prepared(motion)[1][0])
         self.max_passes = max_passes
         self.pins = pins
+        self._tables: dict[int, np.ndarray] = {}  # the objective's table by gap bound
 
     def objective(self, keys: np.ndarray) -> float:
         """The proxy of ``objectives/slerp_proxy.py`` summed over the segments of ``keys``."""
         return float(self.costs.cost(keys[:-1], keys[1:]).sum()) if len(keys) > 1 else 0.0
 
-    def refine(self, keys: np.ndarray, term: PairTerm, hold: tuple[int, ...] = ()) -> np.ndarray:
-        """``keys`` moved (coarse, then fine windows) to lower the objective plus ``term``; the
-        keys in ``hold`` stay where they are, as the pins do."""
+    def refine(
+        self, keys: np.ndarray, term: PairTerm, hold: tuple[int, ...] = (), exact: bool = True
+    ) -> np.ndarray:
+        """``keys`` moved to lower the objective plus ``term`` (on a short take the exact optimum at
+        their count, every key but the pins free; else coarse, then fine windows, where the keys
+        in ``hold`` stay where they are, as the pins do); ``exact=False``: the windows wherever."""
+        best = self._exact(np.asarray(keys, dtype=np.intp), term) if exact else None
+        if best is not None:
+            return best
         return refine(
             self.costs,
             keys,
@@ -300,3 +341,23 @@ class Refiner:
             term=term,
             fine_half=CONTACT_FINE_HALF,
         )[0]
+
+    def _exact(self, keys: np.ndarray, term: PairTerm) -> np.ndarray | None:
+        """The exact programme's keys where the take is short enough (the class docs), else None."""
+        k, n = len(keys), self.costs.n
+        if k < 3:
+            return None
+        short = min(n - 1, math.ceil(EXACT_TERM_GAPS * (n - 1) / (k - 1)))
+        gaps = np.diff(keys)
+        G = max(short, int(gaps.max()))
+        if k * n * G > EXACT_TERM_ENTRIES or term.table_work(short) > EXACT_TERM_WORK:
+            return None
+        if short not in self._tables:
+            self._tables[short] = self.costs.table(short)
+        table = np.full((n, G), np.inf)
+        table[:, :short] = self._tables[short] + term.table(short)
+        # the given keys' longer segments too: they stay in the search space
+        a, b = keys[:-1][gaps > short], keys[1:][gaps > short]
+        table[a, b - a - 1] = self.costs.cost(a, b) + term.cost(a, b)
+        pins = tuple(p for p in self.pins if 0 < p < n - 1)
+        return solve(_Table(table), k, G, pins)[0]
