@@ -259,10 +259,24 @@ def _listening_ports() -> set[int]:
 
 
 def test_the_local_dask_cluster_is_private():
-    """TLS with a temporary certificate: a client without it cannot connect; no dashboard on 8787."""
-    from dask.distributed import Client
+    """TLS with a temporary certificate: a client without it cannot connect; no dashboard on 8787.
+    (The refused clients talk to the scheduler through ``distributed.comm``: a refused ``Client``
+    starts an event-loop thread of its own, which under load once failed to start within
+    distributed's 10 s: an AssertionError of distributed's, not the refusal.)"""
+    import asyncio
+    import ssl
+
+    from distributed.comm import connect
 
     from keyposer.batch import _private_local_cluster
+
+    def handshake(address: str, context: ssl.SSLContext | None = None) -> None:
+        async def talk() -> None:
+            comm = await connect(address, timeout="3s", **({"ssl_context": context} if context else {}))
+            await comm.write({"op": "identity"})
+            await comm.read()
+
+        asyncio.run(talk())
 
     before = _listening_ports()
     client, cluster = _private_local_cluster(1)
@@ -270,10 +284,12 @@ def test_the_local_dask_cluster_is_private():
         assert cluster.scheduler_address.startswith("tls://127.0.0.1:")
         assert client.submit(sum, [1, 2]).result() == 3
         assert 8787 not in _listening_ports() - before
-        with pytest.raises((OSError, TypeError, ValueError)):
-            Client(cluster.scheduler_address, timeout="3s")  # no certificate
-        with pytest.raises(OSError):
-            Client(cluster.scheduler_address.replace("tls://", "tcp://"), timeout="3s")
+        anyone = ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)  # TLS, but no client certificate
+        anyone.check_hostname, anyone.verify_mode = False, ssl.CERT_NONE
+        with pytest.raises(OSError):  # the scheduler closes it: "certificate required", or EOF
+            handshake(cluster.scheduler_address, anyone)
+        with pytest.raises(OSError):  # no TLS at all
+            handshake(cluster.scheduler_address.replace("tls://", "tcp://"))
     finally:
         client.close()
         cluster.close()
