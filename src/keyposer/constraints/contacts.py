@@ -275,7 +275,7 @@ def keep_contacts(
         if select_at is not None:  # no count met both: keys added to each start, the fewest kept
             more, count = _add_keys(goal, keys, interpolation)
             return _fewest(
-                goal, more, [start, *at_own], limit(), f"{note}; then added {count} key-frames", pinned
+                goal, more, [start, *at_own], limit(), f"{note}; then added {_keys(count)}", pinned
             )
     if refiner is not None and interpolation != "slerp":  # two starts for the added keys, the fewer kept
         weight = WEIGHTS[FIRST_WEIGHT] * refiner.objective(keys) / goal.slide.samples
@@ -287,10 +287,10 @@ def keep_contacts(
         added_keys, added = _add_keys(goal, keys, interpolation)
         from_moved, added_to_moved = _add_keys(goal, moved, interpolation)
         starts = [
-            (added_keys, f"added {added} key-frames where planted feet slid"),
+            (added_keys, f"added {_keys(added)} where planted feet slid"),
             (
                 from_moved,
-                f"the keys moved by the slerp slide in the objective, then {added_to_moved} key-frames "
+                f"the keys moved by the slerp slide in the objective, then {_keys(added_to_moved)} "
                 "added where planted feet slid",
             ),
         ]
@@ -310,7 +310,7 @@ def keep_contacts(
     keys, removed = _prune(goal, keys, interpolation, limit(), stay)
     return keys, (
         note + "; then " if note else "--contacts keep: "
-    ) + f"added {added} key-frames where planted feet slid{_pruned(removed)}"
+    ) + f"added {_keys(added)} where planted feet slid{_pruned(removed)}"
 
 
 def _fewest(
@@ -328,12 +328,18 @@ def _fewest(
         if len(added) < len(best) and goal.met(added, "slerp") and goal.mean_error(added) <= limit:
             origin = "the method's keys" if i == 0 else "the keys moved by the slide in the objective"
             best = added
-            what = f"--contacts keep: {origin}, {count} key-frames added where planted feet slid{_pruned(dropped)}"
+            what = (
+                f"--contacts keep: {origin}, {_keys(count)} added where planted feet slid{_pruned(dropped)}"
+            )
     return best, what
 
 
 def _pruned(removed: int) -> str:
-    return f", then {removed} key-frames the feet did not need removed" if removed else ""
+    return f", then {_keys(removed)} the feet did not need removed" if removed else ""
+
+
+def _keys(count: int) -> str:
+    return f"{count} key-frame{'s' if count != 1 else ''}"
 
 
 def _prune(
@@ -687,7 +693,7 @@ def _slide_in_objective(
 
     keys, met, _ = at(k0)
     if select_at is None:  # a count was asked for: that count or nothing
-        return keys, met, f"--contacts keep: the slide in the objective at {len(keys)} key-frames", at_own
+        return keys, met, f"--contacts keep: the slide in the objective at {_keys(len(keys))}", at_own
     limit = ERROR_ALLOWANCE * goal.mean_error(keys0)
 
     def good(k: int) -> bool:
@@ -708,7 +714,7 @@ def _slide_in_objective(
             tried[k][0],
             bool(met_at),
             (
-                f"--contacts keep: the slide in the objective at {k} key-frames (a mean error within "
+                f"--contacts keep: the slide in the objective at {_keys(k)} (a mean error within "
                 f"{ERROR_ALLOWANCE:g}x of the method's own {k0} keys' not reached up to {max(tried)} keys)"
             ),
             at_own,
@@ -720,7 +726,7 @@ def _slide_in_objective(
         tried[high][0],
         True,
         (
-            f"--contacts keep: the slide in the objective at {high} key-frames "
+            f"--contacts keep: the slide in the objective at {_keys(high)} "
             f"({high - k0:+d} on the method's own {k0}, the mean error within {ERROR_ALLOWANCE:g}x of theirs)"
         ),
         at_own,
