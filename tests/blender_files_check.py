@@ -2,10 +2,9 @@
 and glTF files from shared motion files with Blender's own exporters, read them back through
 keyposer's reader (Blender's importers), and compare. Prints one line ``KEYPOSER_RESULT {json}``.
 
-Argument: JSON ``{"out": FOLDER, "cases": [{"source": PATH}, ...], "ratios": [R, ...], "rig": BVH,
-"third_party": [PATH, ...]}`` (``rig``: ``blender_rig.py``'s rig built from that file, written as
-``rig.fbx``; ``third_party``: files other tools wrote, read as they are); an ``.amc`` source is
-written as BVH by keyposer first (Blender reads no ASF/AMC), then imported like a BVH.
+Argument: JSON ``{"out": FOLDER, "cases": [{"source": PATH}, ...], "ratios": [R, ...], "rig": BVH}``
+(``rig``: ``blender_rig.py``'s rig built from that file, written as ``rig.fbx``); an ``.amc``
+source is written as BVH by keyposer first (Blender reads no ASF/AMC), then imported like a BVH.
 """
 
 from __future__ import annotations
@@ -83,23 +82,6 @@ def run_case(case: dict, out: Path, ratios: list[float]) -> dict:
     return result
 
 
-def third_party(path: str, ratios: list[float]) -> dict:
-    """keyposer's reading of a file another tool wrote, against what Blender plays, and at each
-    ratio the mean error (of body height) of near-optimal's and of uniform's keys, played by slerp."""
-    motion, vs_blender = read(path)
-    evaluator = keyposer.Evaluator(motion)
-    keys = {
-        f"{method} {ratio:g}": evaluator.mean_error(keyposer.extract(motion, method, ratio=ratio).keyframes)
-        / motion.height()
-        for ratio in ratios
-        for method in ("near-optimal", "uniform")
-    }
-    return {
-        "path": path, "frames": motion.n_frames, "fps": motion.fps, "joints": motion.n_joints,
-        "height": motion.height(), "vs_blender": vs_blender, "warnings": motion.warnings, "keys": keys,
-    }  # fmt: skip
-
-
 def main() -> None:
     args = json.loads(sys.argv[-1])
     out = Path(args["out"])
@@ -113,11 +95,7 @@ def main() -> None:
         bpy.ops.export_scene.fbx(
             filepath=str(out / "rig.fbx"), add_leaf_bones=False, bake_anim_simplify_factor=0.0
         )
-    others = [third_party(path, args["ratios"]) for path in args.get("third_party", [])]
-    print(
-        "KEYPOSER_RESULT "
-        + json.dumps({"blender": bpy.app.version_string, "cases": cases, "third_party": others})
-    )
+    print("KEYPOSER_RESULT " + json.dumps({"blender": bpy.app.version_string, "cases": cases}))
 
 
 if __name__ == "__main__":

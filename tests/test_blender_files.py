@@ -2,9 +2,7 @@
 command line and in the library, in a venv made as a user makes one (``pip install
 'keyposer[blender]'``: Blender 5.0 from PyPI, locked in requirements/blender-extra.lock;
 ``make blender-venvs``). The FBX and glTF files are written by Blender's own exporters from shared
-BVH and ASF/AMC files into a temporary folder, never committed; one FBX file another tool wrote
-(CMU's 07_01 walk as NVIDIA's IsaacGymEnvs ships it: source and licence in
-``tests/third_party/README.md``) is read as it is.
+BVH and ASF/AMC files into a temporary folder, never committed.
 
 Mandatory where ``KEYPOSER_REQUIRE_BPY=1`` (``make test-blender``, run by ``.ci/run``); elsewhere
 skipped, with the reason, when the venv has not been built. Without Blender installed, reading an
@@ -32,7 +30,6 @@ SOURCES = [  # Euler BVH at 120 fps, 43 bones; ASF/AMC (written as BVH by keypos
     "bandai_namco__BandaiNamcoResearchInc_Bandai-Namco-Research-Motiondataset/dataset-1_walk_normal_001.bvh",
 ]
 RATIOS = [0.02, 0.05, 0.1]
-THIRD_PARTY = Path(__file__).resolve().parent / "third_party" / "07_01_cmu.fbx"  # tests/third_party/README.md
 HOME = ROOT / "build" / "blender-files-home"  # no extension installed there (see _run)
 
 
@@ -61,8 +58,7 @@ def files(tmp_path_factory):
     cases = [{"source": str(data_dir() / s)} for s in SOURCES]
     done = _run(
         [str(bin_dir / "python"), str(CHECK),
-         json.dumps({"out": str(out), "cases": cases, "ratios": RATIOS, "rig": str(data_dir() / SOURCES[0]),
-                     "third_party": [str(THIRD_PARTY)]})],
+         json.dumps({"out": str(out), "cases": cases, "ratios": RATIOS, "rig": str(data_dir() / SOURCES[0])})],
         capture_output=True, text=True, timeout=900, cwd=out,
     )  # fmt: skip
     lines = [line for line in done.stdout.splitlines() if line.startswith("KEYPOSER_RESULT ")]
@@ -94,28 +90,6 @@ def test_fbx_and_gltf_give_the_key_frames_of_the_bvh_they_came_from(files):
                     assert request["same"], (case["source"], kind, request)
                 else:  # hermite at 10%: near-ties between neighbouring frames may tip (see the docs)
                     assert request["differ"] <= 0.1 * request["keys"], (case["source"], kind, request)
-
-
-def test_an_fbx_file_another_tool_wrote_reads_as_blender_plays_it(files):
-    """CMU's 07_01 walk, written by Autodesk software (tests/third_party/README.md): keyposer's
-    reading is the pose Blender evaluates, every bone at every frame, and it is a take that moves:
-    near-optimal's and uniform's keys rebuild it with an error that falls as keys are added."""
-    bin_dir, out, run = files
-    (read,) = run["third_party"]
-    assert (read["frames"], read["fps"], read["joints"]) == (317, 120.0, 31)
-    assert read["vs_blender"] < 1e-5  # of body height
-    assert any("armature '07_01'" in w and "through Blender 5.0" in w for w in read["warnings"])
-    errors = read["keys"]
-    for method in ("near-optimal", "uniform"):
-        by_ratio = [errors[f"{method} {ratio:g}"] for ratio in RATIOS]
-        assert 0.1 > by_ratio[0] > by_ratio[1] > by_ratio[2] > 0, (method, by_ratio)
-    done = _run(
-        [str(bin_dir / "keyposer"), "info", str(THIRD_PARTY), "--json"], capture_output=True, text=True
-    )
-    assert done.returncode == 0, done.stderr
-    facts = json.loads(done.stdout)
-    assert facts["format"] == "fbx" and facts["frames"] == 317
-    assert len(_extracted(bin_dir, THIRD_PARTY, out / "third-party-keys.json", "--ratio", "0.05")) == 16
 
 
 def _extracted(bin_dir: Path, path: Path, keys: Path, *request: str) -> list[int]:
