@@ -2,8 +2,9 @@
 and glTF files from shared motion files with Blender's own exporters, read them back through
 keyposer's reader (Blender's importers), and compare. Prints one line ``KEYPOSER_RESULT {json}``.
 
-Argument: JSON ``{"out": FOLDER, "cases": [{"source": PATH}, ...], "ratios": [R, ...], "rig": BVH}``
-(``rig``: ``blender_rig.py``'s rig built from that file, written as ``rig.fbx``); an ``.amc``
+Argument: JSON ``{"out": FOLDER, "cases": [{"source": PATH}, ...], "ratios": [R, ...], "rig": BVH,
+"third_party": [FBX, ...]}`` (``rig``: ``blender_rig.py``'s rig built from that file, written as
+``rig.fbx``; ``third_party``: FBX files other software wrote, read as they are); an ``.amc``
 source is written as BVH by keyposer first (Blender reads no ASF/AMC), then imported like a BVH.
 """
 
@@ -82,6 +83,22 @@ def run_case(case: dict, out: Path, ratios: list[float]) -> dict:
     return result
 
 
+def run_third_party(path: str) -> dict:
+    """A file another program wrote: keyposer's reading against what Blender plays, what else the
+    file holds, and keys chosen from it."""
+    motion, vs_blender = read(path)
+    return {
+        "path": path,
+        "frames": motion.n_frames,
+        "fps": motion.fps,
+        "joints": motion.n_joints,
+        "vs_blender": vs_blender,
+        "objects": sorted({o.type for o in bpy.context.scene.objects}),
+        "warnings": motion.warnings,
+        "keys": len(keyposer.extract(motion, count=5).keyframes),
+    }
+
+
 def main() -> None:
     args = json.loads(sys.argv[-1])
     out = Path(args["out"])
@@ -95,7 +112,11 @@ def main() -> None:
         bpy.ops.export_scene.fbx(
             filepath=str(out / "rig.fbx"), add_leaf_bones=False, bake_anim_simplify_factor=0.0
         )
-    print("KEYPOSER_RESULT " + json.dumps({"blender": bpy.app.version_string, "cases": cases}))
+    third_party = [run_third_party(path) for path in args.get("third_party", [])]
+    print(
+        "KEYPOSER_RESULT "
+        + json.dumps({"blender": bpy.app.version_string, "cases": cases, "third_party": third_party})
+    )
 
 
 if __name__ == "__main__":

@@ -39,7 +39,8 @@ def read_blender_file(path: Path, fps: float | None = None) -> Motion:
             scene.render.fps, scene.render.fps_base = _gltf_rate(path, fps)
         try:
             if suffix == ".fbx":
-                done = bpy.ops.import_scene.fbx(filepath=str(path), ignore_leaf_bones=True)
+                with _lights_importable(bpy):
+                    done = bpy.ops.import_scene.fbx(filepath=str(path), ignore_leaf_bones=True)
             else:
                 done = bpy.ops.import_scene.gltf(filepath=str(path))
         except (RuntimeError, ValueError, KeyError, IndexError, TypeError, AttributeError) as e:
@@ -80,6 +81,27 @@ def _import_bpy(path: Path) -> Any:
     return bpy
 
 
+@contextmanager
+def _lights_importable(bpy: Any) -> Iterator[None]:
+    """FBX files with lights importable: Blender 5.0's FBX importer sets each light's
+    ``cycles.cast_shadow``, which its Cycles no longer has, and fails on every file with a light
+    (a camera, a mesh and a light beside the armature are common in a file another tool wrote).
+    Where the setting is missing, it is given one that takes and drops the value for the import
+    (keyposer reads no light), and taken away again after."""
+    probe = bpy.data.lights.new("keyposer-probe", "POINT")
+    cycles = getattr(probe, "cycles", None)
+    settings = None if cycles is None or hasattr(cycles, "cast_shadow") else type(cycles)
+    bpy.data.lights.remove(probe)
+    if settings is None:
+        yield
+        return
+    settings.cast_shadow = property(lambda self: True, lambda self, value: None)
+    try:
+        yield
+    finally:
+        del settings.cast_shadow
+
+
 def _animated_armature(bpy: Any, path: Path) -> tuple[Any, Any, list[str]]:
     """The armature with the most animated bone channels, its action, the other armatures' names."""
     found = []
@@ -103,9 +125,11 @@ def _animated_armature(bpy: Any, path: Path) -> tuple[Any, Any, list[str]]:
 
 
 def sampled_frames(obj: Any) -> np.ndarray:
-    """The frames a take was sampled at: those of its most-keyed bone curve when every other bone
-    curve's keys lie within them (a baked take; a constant channel may keep only its ends), else
-    every whole frame from the first key to the last."""
+    """The frames a take was sampled at: those of its most-keyed bone curve when they are one frame
+    apart and every other bone curve's keys lie within them (a baked take, its keys where the file
+    put them, a little off whole frames after FBX's time base; a constant channel may keep only its
+    ends), else every whole frame from the first key to the last (keys an exporter left out where
+    the curves are smooth: the frames between are what Blender plays there)."""
     keys = []
     for fc in action_fcurves(obj):
         if fc.data_path.startswith("pose.bones[") and len(fc.keyframe_points):
@@ -114,7 +138,8 @@ def sampled_frames(obj: Any) -> np.ndarray:
             keys.append(co[0::2])
     densest = max(keys, key=len)
     first, last = min(k[0] for k in keys), max(k[-1] for k in keys)
-    if len(densest) >= 3 and densest[0] - 1e-4 <= first and last <= densest[-1] + 1e-4:
+    one_apart = bool(np.abs(np.diff(densest) - 1.0).max(initial=0.0) <= 1e-3)
+    if len(densest) >= 3 and one_apart and densest[0] - 1e-4 <= first and last <= densest[-1] + 1e-4:
         return densest.astype(np.float64)
     return np.arange(math.floor(first), math.ceil(last) + 1, dtype=np.float64)
 
