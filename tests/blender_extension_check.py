@@ -235,17 +235,22 @@ def run_flip_case(case: dict, ext: str) -> dict:
 
 def run_rig_case(case: dict, ext: str) -> dict:
     """An animator's rig (``blender_rig.py``: controls beside the skeleton, rounded scale keys, keys
-    on the object) built from ``case["bvh"]``, written by Blender's FBX exporter and imported back,
-    read, reduced to ``count`` keys, and played by Blender."""
+    on the object) built from ``case["bvh"]``, written by Blender's FBX exporter and imported back
+    (or the FBX file ``case["fbx"]``, someone else's), read, reduced to ``count`` keys, and played
+    by Blender."""
     import blender_rig
+    from keyposer.io import blender_files
     from keyposer.io import blender_scene as rig
 
     reduce = importlib.import_module(f"{ext}.reduce")
     clear()
-    blender_rig.build(case["bvh"])
-    bpy.ops.export_scene.fbx(filepath="rig.fbx", add_leaf_bones=False, bake_anim_simplify_factor=0.0)
-    clear()
-    bpy.ops.import_scene.fbx(filepath="rig.fbx")
+    path = case.get("fbx", "rig.fbx")
+    if "fbx" not in case:
+        blender_rig.build(case["bvh"])
+        bpy.ops.export_scene.fbx(filepath=path, add_leaf_bones=False, bake_anim_simplify_factor=0.0)
+        clear()
+    with blender_files._lights_importable(bpy):  # Blender 5.0's importer fails on lights without it
+        bpy.ops.import_scene.fbx(filepath=path)
     obj = next(o for o in bpy.context.scene.objects if o.type == "ARMATURE")
     bpy.context.view_layer.objects.active = obj
     scene = bpy.context.scene
@@ -266,10 +271,12 @@ def run_rig_case(case: dict, ext: str) -> dict:
     out["same_frames_on_every_curve"] = all(f == frames[0] for f in frames)
     out["keys"] = len(frames[0])
     out["curves"], out["dense_curves"] = len(curves), len(rig.action_fcurves(obj, dense))
-    # the armature object's own curves: left as they were
+    # the armature object's own curves: left as they were (each against the dense action's curve
+    # of the same path and index: the new action may hold its curves in another order)
+    dense_curves = {(fc.data_path, fc.array_index): fc for fc in rig.action_fcurves(obj, dense)}
     out["other_curves"] = [
-        [len(fc.keyframe_points), len(dense_fc.keyframe_points)]
-        for fc, dense_fc in zip(curves, rig.action_fcurves(obj, dense), strict=True)
+        [len(fc.keyframe_points), len(dense_curves[fc.data_path, fc.array_index].keyframe_points)]
+        for fc in curves
         if not fc.data_path.startswith("pose.bones[")
     ]
     reduced_played = played(rig, obj, reduced, take.frames)

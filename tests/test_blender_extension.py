@@ -32,6 +32,12 @@ RATIO = 0.05
 RIG_SOURCE = "cmu_bvh__SheffieldML_GPmat/10_01.bvh"
 RIG_KEYS = 40
 BUDGET = "mean:0.3%,joint:2%"  # of body height
+# rigs someone else made: FBX files of the Open Asset Import Library's tests, as Debian ships them
+# (tests/test_blender_files.py says where from and under which licence), as an animator imports them
+THIRD_PARTY = [
+    Path("/usr/share/assimp/models/FBX") / f for f in ("animation_with_skeleton.fbx", "huesitos.fbx")
+]
+THIRD_PARTY_KEYS = 6
 
 
 def _python(version: str) -> Path:
@@ -60,6 +66,7 @@ def blender_run(request, tmp_path_factory):
         for f, mode in CASES
     ]
     rigs = [{"bvh": str(data_dir() / RIG_SOURCE), "count": RIG_KEYS}]
+    rigs += [{"fbx": str(f), "count": THIRD_PARTY_KEYS} for f in THIRD_PARTY if f.is_file()]
     args = {"zip": str(EXTENSIONS[-1]), "cases": cases, "rigs": rigs}
     done = subprocess.run(
         [str(_python(version)), str(CHECK), json.dumps(args)],
@@ -170,7 +177,7 @@ def test_an_error_budget_holds_in_what_blender_plays(blender_run):
 
 def test_a_rig_with_controls_beside_its_skeleton_is_read_and_reduced_in_place(blender_run):
     _, run = blender_run
-    (rig,) = run["rigs"]
+    rig = run["rigs"][0]
     # three root bones (the skeleton and two foot controls): one joint more, at the armature's origin
     assert rig["root_bones"] == 3 and rig["joints"] == rig["bones"] + 1
     assert any("scale keys" in n and "rounding" in n for n in rig["notes"])  # scale keys: 1, rounded
@@ -187,6 +194,28 @@ def test_a_rig_with_controls_beside_its_skeleton_is_read_and_reduced_in_place(bl
     assert abs(rig["reported_mean_mm"] * to_units - rig["blender_mean"]) <= 1e-4 * rig["height"], rig
     assert abs(rig["reported_worst_mm"] * to_units - rig["blender_worst"]) <= 1e-4 * rig["height"], rig
     assert 0 < rig["blender_mean"] < 0.05 * rig["height"]
+
+
+def test_rigs_someone_else_made_are_read_and_reduced_in_place(blender_run):
+    missing = [f for f in THIRD_PARTY if not f.is_file()]
+    if missing:
+        reason = f"no {missing[0]}: apt-get install assimp-testmodels"
+        if os.environ.get("KEYPOSER_REQUIRE_BPY") == "1":
+            pytest.fail(reason)
+        pytest.skip(reason)
+    _, run = blender_run
+    rigs = run["rigs"][1:]
+    assert len(rigs) == len(THIRD_PARTY)
+    for rig in rigs:
+        assert rig["fk_vs_blender"] < 1e-5  # the rig as read plays as Blender plays it
+        assert rig["result"] == ["FINISHED"] and rig["assigned"] == rig["dense"] + ".keys"
+        assert rig["same_frames_on_every_curve"] and rig["keys"] == THIRD_PARTY_KEYS
+        assert rig["curves"] == rig["dense_curves"]
+        assert rig["other_curves"] and all(n == dense for n, dense in rig["other_curves"])  # the object's
+        assert rig["emulated_vs_blender"] < 1e-4
+        to_units = 1 / rig["mm_per_unit"]
+        assert abs(rig["reported_mean_mm"] * to_units - rig["blender_mean"]) <= 1e-4 * rig["height"], rig
+        assert abs(rig["reported_worst_mm"] * to_units - rig["blender_worst"]) <= 1e-4 * rig["height"], rig
 
 
 def test_ctrl_z_restores_the_state_before_and_redo_the_reduction(blender_run):
