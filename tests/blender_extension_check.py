@@ -233,6 +233,45 @@ def run_flip_case(case: dict, ext: str) -> dict:
     return out
 
 
+def run_skinned_case(case: dict, ext: str) -> dict:
+    """The rig of ``case`` with a mesh it deforms (an Armature modifier, as a skinned character
+    has), reduced: what the operator reports, and the mesh's state after (the operator sets the
+    mesh aside while Blender plays the keys for the report, ``io.blender_scene.armature_points``)."""
+    reduce = importlib.import_module(f"{ext}.reduce")
+    clear()
+    bpy.ops.import_anim.bvh(filepath=case["bvh"], rotate_mode=case["rotate_mode"])
+    obj = bpy.context.active_object
+    bpy.ops.mesh.primitive_uv_sphere_add(segments=64, ring_count=32, radius=10)
+    mesh = bpy.context.active_object
+    mesh.parent = obj
+    modifier = mesh.modifiers.new("skin", "ARMATURE")
+    modifier.object = obj
+    group = mesh.vertex_groups.new(name=obj.data.bones[0].name)  # the root bone carries the mesh
+    group.add(list(range(len(mesh.data.vertices))), 1.0, "REPLACE")
+    bpy.context.view_layer.objects.active = obj
+    seen = {"frames": 0, "deformed": 0}  # frames Blender played, and at how many it deformed the mesh
+
+    def spy(scene, depsgraph) -> None:
+        seen["frames"] += 1
+        seen["deformed"] += any(u.id.original == mesh for u in depsgraph.updates if u.is_updated_geometry)
+
+    bpy.app.handlers.frame_change_post.append(spy)
+    try:
+        result = bpy.ops.anim.keyposer_reduce(ratio=case["ratio"])
+    finally:
+        bpy.app.handlers.frame_change_post.remove(spy)
+    outcome = reduce.LAST[0]
+    return {
+        **seen,
+        "result": sorted(result),
+        "keys": outcome.keys,
+        "reported_mean_mm": outcome.mean_mm,
+        "reported_worst_mm": outcome.worst_mm,
+        "mesh_hidden_after": mesh.hide_viewport,
+        "modifier_after": [m.type for m in mesh.modifiers],
+    }
+
+
 def run_rig_case(case: dict, ext: str) -> dict:
     """An animator's rig (``blender_rig.py``: controls beside the skeleton, rounded scale keys, keys
     on the object) built from ``case["bvh"]``, written by Blender's FBX exporter and imported back
@@ -305,6 +344,7 @@ def main() -> None:
     out["cases"] = [run_case(case, ext) for case in args["cases"]]
     out["rigs"] = [run_rig_case(case, ext) for case in args.get("rigs", [])]
     out["undo"] = run_undo_case(args["cases"][0])
+    out["skinned"] = run_skinned_case(args["cases"][0], ext)
     out["flips"] = [run_flip_case(case, ext) for case in args["cases"]]
     print("KEYPOSER_RESULT " + json.dumps(out))
 

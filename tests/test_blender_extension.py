@@ -218,6 +218,18 @@ def test_rigs_someone_else_made_are_read_and_reduced_in_place(blender_run):
         assert abs(rig["reported_worst_mm"] * to_units - rig["blender_worst"]) <= 1e-4 * rig["height"], rig
 
 
+def test_a_mesh_the_rig_deforms_changes_nothing_reported_and_is_left_as_it_was(blender_run):
+    # set aside while Blender plays the keys for the report (a skinned mesh would be deformed at
+    # every frame), and back as it was
+    _, run = blender_run
+    case, skinned = run["cases"][0], run["skinned"]
+    assert skinned["result"] == ["FINISHED"] and skinned["keys"] == case["keys"]
+    assert skinned["reported_mean_mm"] == pytest.approx(case["reported_mean_mm"], rel=1e-9)
+    assert skinned["reported_worst_mm"] == pytest.approx(case["reported_worst_mm"], rel=1e-9)
+    assert skinned["mesh_hidden_after"] is False and skinned["modifier_after"] == ["ARMATURE"]
+    assert skinned["frames"] >= case["frames"] and skinned["deformed"] == 0  # played, never deformed
+
+
 def test_ctrl_z_restores_the_state_before_and_redo_the_reduction(blender_run):
     _, run = blender_run
     undo = run["undo"]

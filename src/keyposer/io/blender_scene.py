@@ -36,6 +36,8 @@ actions (Blender 4.2, 4.3) and slotted actions (4.4 and later) are read through 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
@@ -705,7 +707,8 @@ def motion_of(
 
 def armature_points(obj: Any, frames: np.ndarray) -> np.ndarray:
     """``(N, J, 3)`` what Blender plays: every bone's head (the error points), evaluated by Blender
-    at each frame (``scene.frame_set``), in the world as keyposer reads it (module docs)."""
+    at each frame (``scene.frame_set``), in the world as keyposer reads it (module docs); the
+    objects the armature deforms set aside meanwhile (:func:`_deformed_set_aside`)."""
     import bpy
 
     scene = bpy.context.scene
@@ -714,16 +717,47 @@ def armature_points(obj: Any, frames: np.ndarray) -> np.ndarray:
     out = np.empty((len(frames), len(order), 3))
     current = scene.frame_current
     heads = np.empty(len(order) * 3)
-    for n, f in enumerate(frames):
-        whole = math.floor(f)
-        scene.frame_set(whole, subframe=float(f - whole))
-        obj.pose.bones.foreach_get("head", heads)
-        out[n] = heads.reshape(-1, 3)[order]
-    scene.frame_set(current)
+    with _deformed_set_aside(bpy, obj):
+        for n, f in enumerate(frames):
+            whole = math.floor(f)
+            scene.frame_set(whole, subframe=float(f - whole))
+            obj.pose.bones.foreach_get("head", heads)
+            out[n] = heads.reshape(-1, 3)[order]
+        scene.frame_set(current)
     if _has_origin_joint(obj):  # the joint at the armature's origin (rig_layout) is a point too
         out = np.concatenate([np.zeros((len(frames), 1, 3)), out], axis=1)
     r, s, t = world_transform(obj)
     return out @ (s * r.T) + t
+
+
+@contextmanager
+def _deformed_set_aside(bpy: Any, obj: Any) -> Iterator[None]:
+    """The objects the armature ``obj`` deforms (an Armature modifier of theirs names it) disabled
+    in the viewports while its pose is evaluated frame by frame, as they were after: a skinned
+    mesh is re-deformed at every frame, and costs the most (a 130,000-vertex mesh: 240 ms a frame
+    in Blender 5.0, the armature alone 0.16), while the armature's pose does not depend on it. The
+    objects its pose may depend on (its bones' and its own constraint targets) stay."""
+    targets = {
+        c.target
+        for holder in (obj, *obj.pose.bones)
+        for c in holder.constraints
+        if getattr(c, "target", None) is not None
+    }
+    deformed = [
+        o
+        for o in bpy.context.scene.objects
+        if o is not obj
+        and o not in targets
+        and not o.hide_viewport
+        and any(m.type == "ARMATURE" and m.object == obj and m.show_viewport for m in o.modifiers)
+    ]
+    for o in deformed:
+        o.hide_viewport = True
+    try:
+        yield
+    finally:
+        for o in deformed:
+            o.hide_viewport = False
 
 
 __all__ = [
