@@ -166,6 +166,8 @@ def test_bad_fbx_and_gltf_files_are_one_line_errors(files, tmp_path):
     garbage.write_bytes(b"Kaydara FBX Binary  \x00\x1a\x00" + b"\xff" * 64)
     not_gltf = tmp_path / "broken.glb"
     not_gltf.write_text("not a glb")
+    ascii_fbx = tmp_path / "ascii.fbx"  # FBX's text form, which Blender's importer does not read
+    ascii_fbx.write_text("; FBX 7.4.0 project file\nFBXHeaderExtension:  {\n}\n")
     still = tmp_path / "still.fbx"  # an armature-less file: Blender's default cube, exported
     script = (
         "import bpy; bpy.ops.wm.read_factory_settings(use_empty=True); bpy.ops.mesh.primitive_cube_add(); "
@@ -176,10 +178,12 @@ def test_bad_fbx_and_gltf_files_are_one_line_errors(files, tmp_path):
         (garbage, "Blender's importer failed"),
         (not_gltf, "glTF"),
         (still, "no animated armature"),
+        (ascii_fbx, "ASCII FBX files are not supported"),
     ]:
         done = _run([str(bin_dir / "keyposer"), "info", str(path)], capture_output=True, text=True)
         assert done.returncode == 2, (path, done.stdout, done.stderr)
-        assert len(done.stderr.strip().splitlines()) == 1 and str(path) in done.stderr and what in done.stderr
+        assert len(done.stderr.strip().splitlines()) == 1 and what in done.stderr
+        assert done.stderr.count(str(path)) == 1  # the file named once
         assert "Traceback" not in done.stdout + done.stderr
 
 

@@ -44,7 +44,8 @@ def read_blender_file(path: Path, fps: float | None = None) -> Motion:
             else:
                 done = bpy.ops.import_scene.gltf(filepath=str(path))
         except (RuntimeError, ValueError, KeyError, IndexError, TypeError, AttributeError) as e:
-            raise MotionFileError(path, f"Blender's importer failed: {_exception_line(str(e))}") from None
+            said = _exception_line(str(e)).replace(f" '{path}'", "")  # the path is named once, first
+            raise MotionFileError(path, f"Blender's importer failed: {said}") from None
     if "FINISHED" not in done:
         raise MotionFileError(path, f"Blender's importer: {_log_error(log) or 'the file was not read'}")
     obj, action, others = _animated_armature(bpy, path)
