@@ -736,7 +736,8 @@ def _deformed_set_aside(bpy: Any, obj: Any) -> Iterator[None]:
     in the viewports while its pose is evaluated frame by frame, as they were after: a skinned
     mesh is re-deformed at every frame, and costs the most (a 130,000-vertex mesh: 240 ms a frame
     in Blender 5.0, the armature alone 0.16), while the armature's pose does not depend on it. The
-    objects its pose may depend on (its bones' and its own constraint targets) stay."""
+    objects its pose may depend on (its bones' and its own constraint targets) stay, and so does
+    any that refuses the change (evaluated as it is)."""
     targets = {
         c.target
         for holder in (obj, *obj.pose.bones)
@@ -751,12 +752,17 @@ def _deformed_set_aside(bpy: Any, obj: Any) -> Iterator[None]:
         and not o.hide_viewport
         and any(m.type == "ARMATURE" and m.object == obj and m.show_viewport for m in o.modifiers)
     ]
+    aside = []
     for o in deformed:
-        o.hide_viewport = True
+        try:
+            o.hide_viewport = True
+        except (AttributeError, RuntimeError, TypeError):
+            continue
+        aside.append(o)
     try:
         yield
     finally:
-        for o in deformed:
+        for o in aside:
             o.hide_viewport = False
 
 
