@@ -134,6 +134,8 @@ def test_fbx_files_someone_else_made_read_as_blender_plays_them(files):
         assert r["vs_blender"] <= 1e-5, name
         assert {"ARMATURE", "CAMERA", "LIGHT", "MESH"} <= set(r["objects"]), name
         assert any("armature 'Armature'" in w for w in r["warnings"]), name
+        # 8.0 and 5.4 m tall in Blender's scene: said, since the errors in mm follow that scene
+        assert any("body height" in w and "not a person's" in w for w in r["warnings"]), name
         assert r["keys"] == 5
 
 
@@ -199,3 +201,15 @@ def test_without_blender_an_fbx_file_names_the_extra_to_install(tmp_path):
         assert done.stderr.strip().count("\n") == 0 and "pip install 'keyposer[blender]'" in done.stderr
     else:  # pragma: no cover - the dev venv has no Blender
         pytest.fail("the everyday venv is not meant to have bpy")
+
+
+def test_a_body_height_that_is_not_a_persons_is_noted():
+    """What Blender's scene makes of a file may be 25 m tall (an FBX file's unit misread, or a BVH
+    imported at Blender's scale 1): the errors in mm follow it, so the reading says so."""
+    from keyposer.io.blender_files import _height_note
+    from keyposer.synthetic import example_motion
+
+    person = example_motion(seconds=1)  # 1.68 m
+    assert _height_note(person) is None
+    person.mm_per_unit = 150.0  # the same figure read 25.2 m tall
+    assert "body height 25.2 m" in _height_note(person) and "not a person's" in _height_note(person)
