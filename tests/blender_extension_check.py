@@ -272,6 +272,40 @@ def run_skinned_case(case: dict, ext: str) -> dict:
     }
 
 
+def run_constrained_case(case: dict, ext: str) -> dict:
+    """The rig of ``case`` with an IK constraint (a chain of two bones reaching for an empty that
+    stands still), reduced: what the operator reports against Blender's own playback of the dense
+    action and of the reduced one, constraints and all (the rig is read without them)."""
+    from keyposer.io import blender_scene as rig
+
+    reduce = importlib.import_module(f"{ext}.reduce")
+    clear()
+    bpy.ops.import_anim.bvh(filepath=case["bvh"], rotate_mode=case["rotate_mode"])
+    obj, scene = bpy.context.active_object, bpy.context.scene
+    dense = obj.animation_data.action
+    bpy.ops.object.empty_add(location=(0.3, 0.0, 0.0))
+    target = bpy.context.active_object
+    bone = obj.pose.bones[obj.data.bones[3].name]
+    ik = bone.constraints.new("IK")
+    ik.target, ik.chain_count = target, 2
+    bpy.context.view_layer.objects.active = obj
+    frames = rig.frame_span(scene, dense, "ACTION")
+    dense_played = played(rig, obj, dense, frames)
+    bpy.ops.anim.keyposer_reduce(ratio=case["ratio"])
+    outcome = reduce.LAST[0]
+    reduced_played = played(rig, obj, obj.animation_data.action, frames)
+    dist = np.linalg.norm(reduced_played - dense_played, axis=-1)
+    height = rig.read_take(obj, frames, scene.render.fps).motion.height()
+    return {
+        "blender_mean": float(dist.mean(axis=1).mean()),
+        "blender_worst": float(dist.max()),
+        "reported_mean_mm": outcome.mean_mm,
+        "reported_worst_mm": outcome.worst_mm,
+        "height": height,
+        "notes": outcome.notes,
+    }
+
+
 def run_rig_case(case: dict, ext: str) -> dict:
     """An animator's rig (``blender_rig.py``: controls beside the skeleton, rounded scale keys, keys
     on the object) built from ``case["bvh"]``, written by Blender's FBX exporter and imported back
@@ -345,6 +379,7 @@ def main() -> None:
     out["rigs"] = [run_rig_case(case, ext) for case in args.get("rigs", [])]
     out["undo"] = run_undo_case(args["cases"][0])
     out["skinned"] = run_skinned_case(args["cases"][0], ext)
+    out["constrained"] = run_constrained_case(args["cases"][0], ext)
     out["flips"] = [run_flip_case(case, ext) for case in args["cases"]]
     print("KEYPOSER_RESULT " + json.dumps(out))
 

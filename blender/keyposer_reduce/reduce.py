@@ -102,8 +102,12 @@ def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
     motion = take.motion
     pins = selected_frames(obj, take.frames) if settings.keep_selected else []
     # the dense action's poses: the rig as read plays them as Blender does (to 1e-6 of body height,
-    # tests/test_blender_extension.py), so only the reduced action is played by Blender here
+    # tests/test_blender_extension.py), so only the reduced action is played by Blender here; but a
+    # rig with constraints is read without them, and Blender plays them: its dense action is played
+    # by Blender too, and what is reported is Blender's playback of both
     original = motion.points()
+    constrained = _constrained(obj)
+    dense_played = armature_points(obj, take.frames) if constrained else original
     choose = _for_curves(take, settings, pins, original)
     result = choose(None)
     notes = take.notes + list(result.notes)
@@ -113,11 +117,19 @@ def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
     dense.use_fake_user = True
     reduced = write_keys(obj, take, result.keyframes, fps, f"{dense.name}.keys")
     played = armature_points(obj, take.frames)
-    dist_mm = np.linalg.norm(played - original, axis=-1) * motion.mm_per_unit  # (N, P) in mm
+    dist_mm = np.linalg.norm(played - dense_played, axis=-1) * motion.mm_per_unit  # (N, P) in mm
     worst = np.unravel_index(int(np.argmax(dist_mm)), dist_mm.shape)
-    slide, absent = keyposer.Evaluator(motion, points=original).foot_slide(
+    slide, absent = keyposer.Evaluator(motion, points=dense_played).foot_slide(
         played
     )  # planted feet, as Blender plays them
+    if constrained:
+        notes.append(
+            "the keys were chosen on the rig without its constraints; the error is Blender's "
+            "playback with them, of the reduced action against the dense one"
+        )
+        missed = _over_budget(settings, motion, dist_mm / motion.mm_per_unit) if settings.max_error else []
+        if missed:
+            notes.append(f"{', '.join(missed)} not met as Blender plays the rig with its constraints")
     ratio = None
     if slide is not None and slide.original_speed_p95 > 0:
         ratio = slide.speed_p95 / slide.original_speed_p95
@@ -130,6 +142,13 @@ def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
     )  # fmt: skip
     LAST[:] = [outcome]
     return outcome
+
+
+def _constrained(obj: bpy.types.Object) -> bool:
+    """Whether the armature or a bone of it has a constraint that acts (not muted, some influence)."""
+    return any(
+        not c.mute and c.influence > 0 for holder in (obj, *obj.pose.bones) for c in holder.constraints
+    )
 
 
 def _choose(motion, settings: Settings, pins: list[int], count: int | None = None):
@@ -203,21 +222,30 @@ def _for_curves(take, settings: Settings, pins: list[int], original: np.ndarray)
     return choose
 
 
+def _over_budget(settings: Settings, motion, dist: np.ndarray) -> list[str]:
+    """The budget's position limits (``mean:``, ``joint:``) that distances ``dist`` ``(N, P)``
+    (Blender units) exceed, as they are written in the request."""
+    from keyposer.request import Budget
+
+    figures = {"mean": float(dist.mean(axis=1).mean()), "joint": float(dist.max())}
+    return [
+        str(lim)
+        for lim in Budget.parse(settings.max_error).limits
+        if lim.kind in figures and figures[lim.kind] > lim.in_measured_units(motion)
+    ]
+
+
 def _within_played_budget(take, settings: Settings, choose, original: np.ndarray, result):
     """The fewest keys (keyposer's choice at each count) whose Blender playback meets the budget's
     position limits (``mean:``, ``joint:``; ``angle:`` and ``slide:`` stay keyposer's own measure),
     and a note when that is more than keyposer's own playback needed: keyposer's keys when they
     meet them, else 1.25x the keys until they do, then the count bisected to within 2% of the
     fewest that do. Each trial is judged on :func:`_played_distances`."""
-    from keyposer.request import Budget
 
-    limits = [lim for lim in Budget.parse(settings.max_error).limits if lim.kind in ("mean", "joint")]
     motion, n = take.motion, len(take.frames)
 
     def meets(selection) -> bool:
-        dist = _played_distances(take, selection.keyframes, original)
-        figures = {"mean": float(dist.mean(axis=1).mean()), "joint": float(dist.max())}
-        return all(figures[lim.kind] <= lim.in_measured_units(motion) for lim in limits)
+        return not _over_budget(settings, motion, _played_distances(take, selection.keyframes, original))
 
     if meets(result):
         return result, None
