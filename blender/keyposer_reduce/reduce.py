@@ -241,7 +241,6 @@ def _within_played_budget(take, settings: Settings, choose, original: np.ndarray
     and a note when that is more than keyposer's own playback needed: keyposer's keys when they
     meet them, else 1.25x the keys until they do, then the count bisected to within 2% of the
     fewest that do. Each trial is judged on :func:`_played_distances`."""
-
     motion, n = take.motion, len(take.frames)
 
     def meets(selection) -> bool:

@@ -734,10 +734,9 @@ def armature_points(obj: Any, frames: np.ndarray) -> np.ndarray:
 def _deformed_set_aside(bpy: Any, obj: Any) -> Iterator[None]:
     """The objects the armature ``obj`` deforms (an Armature modifier of theirs names it) disabled
     in the viewports while its pose is evaluated frame by frame, as they were after: a skinned
-    mesh is re-deformed at every frame, and costs the most (a 130,000-vertex mesh: 240 ms a frame
-    in Blender 5.0, the armature alone 0.16), while the armature's pose does not depend on it. The
-    objects its pose may depend on (its bones' and its own constraint targets) stay, and so does
-    any that refuses the change (evaluated as it is)."""
+    mesh would be deformed again at every frame, many times the armature's own evaluation, while
+    the armature's pose does not depend on it. The objects its pose may depend on (its bones' and
+    its own constraint targets) stay, and so does any that refuses the change (evaluated as it is)."""
     targets = {
         c.target
         for holder in (obj, *obj.pose.bones)
@@ -747,7 +746,7 @@ def _deformed_set_aside(bpy: Any, obj: Any) -> Iterator[None]:
     deformed = [
         o
         for o in bpy.context.scene.objects
-        if o is not obj
+        if o != obj
         and o not in targets
         and not o.hide_viewport
         and any(m.type == "ARMATURE" and m.object == obj and m.show_viewport for m in o.modifiers)
