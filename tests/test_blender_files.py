@@ -150,6 +150,24 @@ def test_the_command_line_reads_fbx_and_names_what_it_read(files):
     assert len(_extracted(bin_dir, fbx, out / "keys.json", "--ratio", "0.05")) == 40
 
 
+def test_keyposers_own_keys_glb_reads_back_at_the_takes_rate_and_frames(files, tmp_path):
+    """``reduce -o keys.glb`` writes the keys at their own times (not evenly spaced): read back
+    through Blender, the take's rate and every frame of it (the rate is the one on whose frames
+    every key time lies, not the keys' count over their span)."""
+    bin_dir, _, _ = files
+    source = data_dir() / SOURCES[0]  # 802 frames at 120 fps
+    glb = tmp_path / "keys.glb"
+    done = _run(
+        [str(bin_dir / "keyposer"), "reduce", str(source), "--ratio", "0.05", "--unit", "cm", "-o", str(glb)],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    done = _run([str(bin_dir / "keyposer"), "info", str(glb), "--json"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    facts = json.loads(done.stdout)
+    assert facts["fps"] == 120.0 and facts["frames"] == 802, facts
+
+
 def test_the_command_line_reads_a_rig_with_controls_beside_its_skeleton(files):
     # blender_rig.py's rig from 10_01 as FBX: three root bones, scale keys rounded near 1
     bin_dir, out, _ = files

@@ -164,9 +164,29 @@ def sampled_frames(obj: Any) -> np.ndarray:
     return np.arange(math.floor(first), math.ceil(last) + 1, dtype=np.float64)
 
 
+#: frame rates a glTF file's key times are tried on when they are not evenly spaced (keys at
+#: their own times, as keyposer's ``reduce -o keys.glb`` writes them), the lowest first
+COMMON_RATES = (
+    24000 / 1001,
+    24.0,
+    25.0,
+    30000 / 1001,
+    30.0,
+    48.0,
+    50.0,
+    60000 / 1001,
+    60.0,
+    100.0,
+    120.0,
+    240.0,
+)
+
+
 def _gltf_rate(path: Path, fps: float | None) -> tuple[int, float]:
-    """The scene rate (``fps``, ``fps_base``) to import a glTF file at: ``fps``, else the rate of the
-    animation input with the most samples (its samples over its time span), else 24."""
+    """The scene rate (``fps``, ``fps_base``) to import a glTF file at: ``fps``; else the rate of the
+    animation input with the most samples (its samples over its time span) when every input's key
+    times lie on whole frames of it (a sampled take); else the lowest of :data:`COMMON_RATES` on
+    whose frames they all lie (keys at their own times); else that first rate, or 24."""
     import pygltflib
 
     rate = fps
@@ -185,9 +205,40 @@ def _gltf_rate(path: Path, fps: float | None) -> tuple[int, float]:
         count, span = max(spans, default=(0, 0.0))
         if count > 2 and span > 0:
             rate = (count - 1) / span
+            times = _key_times(doc, timed)
+            if times is not None and not _on_frames(times, rate):
+                rate = next((r for r in COMMON_RATES if _on_frames(times, r)), rate)
     rate = rate or 24.0
     whole = max(1, round(rate))
     return whole, whole / rate
+
+
+def _key_times(doc: Any, accessors: list[Any]) -> list[np.ndarray] | None:
+    """The key times (seconds) of the animation inputs ``accessors``, or None where they cannot be
+    read here (a buffer outside the file, a type other than float)."""
+    try:
+        blob = doc.binary_blob()
+        if blob is None:
+            return None
+        out = []
+        for a in accessors:
+            view = doc.bufferViews[a.bufferView]
+            if a.componentType != 5126 or a.type != "SCALAR" or view.byteStride not in (None, 4):
+                return None
+            start = (view.byteOffset or 0) + (a.byteOffset or 0)
+            out.append(np.frombuffer(blob, dtype="<f4", count=a.count, offset=start).astype(np.float64))
+        return out
+    except (AttributeError, IndexError, TypeError, ValueError):
+        return None
+
+
+def _on_frames(times: list[np.ndarray], rate: float) -> bool:
+    """Whether every key time is a whole frame at ``rate`` (to float32's rounding of the seconds)."""
+    for t in times:
+        frames = t * rate
+        if len(frames) and np.abs(frames - np.round(frames)).max() > 1e-3 + 1e-6 * np.abs(frames).max():
+            return False
+    return True
 
 
 @contextmanager
