@@ -272,10 +272,12 @@ def run_skinned_case(case: dict, ext: str) -> dict:
     }
 
 
-def run_constrained_case(case: dict, ext: str) -> dict:
-    """The rig of ``case`` with an IK constraint (a chain of two bones reaching for an empty that
-    stands still), reduced: what the operator reports against Blender's own playback of the dense
-    action and of the reduced one, constraints and all (the rig is read without them)."""
+def run_constrained_case(case: dict, ext: str, kind: str) -> dict:
+    """The rig of ``case`` with what the rig as read leaves out (``kind``: ``"constraint"``, an IK
+    chain of two bones reaching for an empty that stands still; ``"driver"``, a driver setting one
+    bone's first rotation channel from the frame; ``"nla"``, an NLA track whose strip moves a bone
+    the action does not), reduced: what the operator reports against Blender's own playback of the
+    dense action and of the reduced one, with it."""
     from keyposer.io import blender_scene as rig
 
     reduce = importlib.import_module(f"{ext}.reduce")
@@ -283,11 +285,24 @@ def run_constrained_case(case: dict, ext: str) -> dict:
     bpy.ops.import_anim.bvh(filepath=case["bvh"], rotate_mode=case["rotate_mode"])
     obj, scene = bpy.context.active_object, bpy.context.scene
     dense = obj.animation_data.action
-    bpy.ops.object.empty_add(location=(0.3, 0.0, 0.0))
-    target = bpy.context.active_object
     bone = obj.pose.bones[obj.data.bones[3].name]
-    ik = bone.constraints.new("IK")
-    ik.target, ik.chain_count = target, 2
+    if kind == "constraint":
+        bpy.ops.object.empty_add(location=(0.3, 0.0, 0.0))
+        ik = bone.constraints.new("IK")
+        ik.target, ik.chain_count = bpy.context.active_object, 2
+    elif kind == "driver":
+        channel = "rotation_quaternion" if bone.rotation_mode == "QUATERNION" else "rotation_euler"
+        driver = bone.driver_add(channel, 1 if channel == "rotation_quaternion" else 0).driver
+        driver.type, driver.expression = "SCRIPTED", "frame / 300"
+    else:  # an action of the bone's location alone, in a strip of an NLA track below the action
+        extra = bpy.data.actions.new("extra")
+        rig.assign_action(obj, extra)
+        for frame, x in ((1, 0.0), (400, 5.0)):
+            bone.location = (x, 0.0, 0.0)
+            bone.keyframe_insert("location", frame=frame)
+        bone.location = (0.0, 0.0, 0.0)
+        obj.animation_data.nla_tracks.new().strips.new("extra", 1, extra)
+        rig.assign_action(obj, dense)
     bpy.context.view_layer.objects.active = obj
     frames = rig.frame_span(scene, dense, "ACTION")
     dense_played = played(rig, obj, dense, frames)
@@ -379,7 +394,9 @@ def main() -> None:
     out["rigs"] = [run_rig_case(case, ext) for case in args.get("rigs", [])]
     out["undo"] = run_undo_case(args["cases"][0])
     out["skinned"] = run_skinned_case(args["cases"][0], ext)
-    out["constrained"] = run_constrained_case(args["cases"][0], ext)
+    out["constrained"] = run_constrained_case(args["cases"][0], ext, "constraint")
+    out["driven"] = run_constrained_case(args["cases"][0], ext, "driver")
+    out["nla"] = run_constrained_case(args["cases"][0], ext, "nla")
     out["flips"] = [run_flip_case(case, ext) for case in args["cases"]]
     print("KEYPOSER_RESULT " + json.dumps(out))
 

@@ -230,15 +230,21 @@ def test_a_mesh_the_rig_deforms_changes_nothing_reported_and_is_left_as_it_was(b
     assert skinned["frames"] >= case["frames"] and skinned["deformed"] == 0  # played, never deformed
 
 
-def test_on_a_rig_with_constraints_the_reported_error_is_what_blender_plays(blender_run):
-    # read without its constraints, the rig's keys are measured as Blender plays both actions
-    # with them (the scene's unit is 1 m: reported mm / 1000)
+@pytest.mark.parametrize(
+    "kind, what", [("constrained", "constraints"), ("driven", "drivers"), ("nla", "NLA tracks")]
+)
+def test_with_constraints_drivers_or_nla_tracks_the_reported_error_is_what_blender_plays(
+    blender_run, kind, what
+):
+    # read without its constraints, drivers and NLA tracks, the rig's keys are measured as Blender
+    # plays both actions with them (the scene's unit is 1 m: reported mm / 1000)
     _, run = blender_run
-    c = run["constrained"]
+    c = run[kind]
     assert abs(c["reported_mean_mm"] / 1000 - c["blender_mean"]) <= 1e-4 * c["height"], c
     assert abs(c["reported_worst_mm"] / 1000 - c["blender_worst"]) <= 1e-4 * c["height"], c
-    assert any("bones with constraints" in n for n in c["notes"])
-    assert any("chosen on the rig without its constraints" in n for n in c["notes"])
+    assert any(f"chosen on the rig without its {what}" in n for n in c["notes"]), c["notes"]
+    if kind == "constrained":
+        assert any("bones with constraints" in n for n in c["notes"])
 
 
 def test_ctrl_z_restores_the_state_before_and_redo_the_reduction(blender_run):

@@ -103,11 +103,11 @@ def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
     pins = selected_frames(obj, take.frames) if settings.keep_selected else []
     # the dense action's poses: the rig as read plays them as Blender does (to 1e-6 of body height,
     # tests/test_blender_extension.py), so only the reduced action is played by Blender here; but a
-    # rig with constraints is read without them, and Blender plays them: its dense action is played
-    # by Blender too, and what is reported is Blender's playback of both
+    # rig is read without its constraints, drivers and NLA tracks, which Blender plays: where it has
+    # any, its dense action is played by Blender too, and what is reported is Blender's playback of both
     original = motion.points()
-    constrained = _constrained(obj)
-    dense_played = armature_points(obj, take.frames) if constrained else original
+    beyond = _beyond_the_action(obj)
+    dense_played = armature_points(obj, take.frames) if beyond else original
     choose = _for_curves(take, settings, pins, original)
     result = choose(None)
     notes = take.notes + list(result.notes)
@@ -122,14 +122,15 @@ def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
     slide, absent = keyposer.Evaluator(motion, points=dense_played).foot_slide(
         played
     )  # planted feet, as Blender plays them
-    if constrained:
+    if beyond:
+        what = " and ".join(beyond)
         notes.append(
-            "the keys were chosen on the rig without its constraints; the error is Blender's "
-            "playback with them, of the reduced action against the dense one"
+            f"the keys were chosen on the rig without its {what}; the error is Blender's playback "
+            "with them, of the reduced action against the dense one"
         )
         missed = _over_budget(settings, motion, dist_mm / motion.mm_per_unit) if settings.max_error else []
         if missed:
-            notes.append(f"{', '.join(missed)} not met as Blender plays the rig with its constraints")
+            notes.append(f"{', '.join(missed)} not met as Blender plays the rig with its {what}")
     ratio = None
     if slide is not None and slide.original_speed_p95 > 0:
         ratio = slide.speed_p95 / slide.original_speed_p95
@@ -144,11 +145,19 @@ def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
     return outcome
 
 
-def _constrained(obj: bpy.types.Object) -> bool:
-    """Whether the armature or a bone of it has a constraint that acts (not muted, some influence)."""
-    return any(
-        not c.mute and c.influence > 0 for holder in (obj, *obj.pose.bones) for c in holder.constraints
-    )
+def _beyond_the_action(obj: bpy.types.Object) -> list[str]:
+    """What Blender plays on the armature besides its action, which the rig as read leaves out:
+    constraints that act (on it or its bones: not muted, some influence), drivers that act on its
+    pose, NLA tracks that play (not muted, with a strip)."""
+    found = []
+    if any(not c.mute and c.influence > 0 for holder in (obj, *obj.pose.bones) for c in holder.constraints):
+        found.append("constraints")
+    data = obj.animation_data
+    if data is not None and any(not d.mute and d.data_path.startswith("pose.bones[") for d in data.drivers):
+        found.append("drivers")
+    if data is not None and any(not t.mute and len(t.strips) for t in data.nla_tracks):
+        found.append("NLA tracks")
+    return found
 
 
 def _choose(motion, settings: Settings, pins: list[int], count: int | None = None):
