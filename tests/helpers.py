@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+from typing import NoReturn
+
 import numpy as np
+import pytest
 
 from keyposer.motion import Motion
 from keyposer.rotations import euler_to_quat
@@ -41,3 +46,28 @@ def batch_command(src, out, *args: str) -> list[str]:
 def head_lines(path, n_lines: int) -> bytes:
     """The first ``n_lines`` lines of a file (a small, still valid, fuzzing base)."""
     return b"\n".join(path.read_bytes().split(b"\n")[:n_lines]) + b"\n"
+
+
+# FBX files someone else made, as Debian ships them (package assimp-testmodels, 5.2.5~ds0-1: the
+# Open Asset Import Library's test models, BSD-3-clause by Debian's copyright file for them,
+# "Files: *, Copyright: 2006-2022, ASSIMP Development Team"): armatures animated in Blender 2.90.1
+# and 2.79 and written by their FBX exporters, beside a camera, a mesh and a light; one exporter left
+# out the keys of frames 14 to 20 on its densest curves. Installed by .ci/run; read where they are.
+THIRD_PARTY_FBX = [
+    Path("/usr/share/assimp/models/FBX") / name for name in ("animation_with_skeleton.fbx", "huesitos.fbx")
+]
+
+
+def bpy_part_missing(reason: str) -> NoReturn:
+    """What the Blender tests need is not there: a failure where ``KEYPOSER_REQUIRE_BPY=1`` (CI,
+    ``make test-blender``), else a skip with the reason."""
+    if os.environ.get("KEYPOSER_REQUIRE_BPY") == "1":
+        pytest.fail(reason)
+    pytest.skip(reason)
+
+
+def require_third_party_fbx() -> None:
+    """:data:`THIRD_PARTY_FBX` are there, or :func:`bpy_part_missing` says which is not."""
+    missing = [f for f in THIRD_PARTY_FBX if not f.is_file()]
+    if missing:
+        bpy_part_missing(f"no {missing[0]}: apt-get install assimp-testmodels")

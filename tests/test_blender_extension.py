@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from corpus import data_dir
+from helpers import THIRD_PARTY_FBX, bpy_part_missing, require_third_party_fbx
 
 ROOT = Path(__file__).resolve().parent.parent
 CHECK = Path(__file__).resolve().parent / "blender_extension_check.py"
@@ -32,12 +33,7 @@ RATIO = 0.05
 RIG_SOURCE = "cmu_bvh__SheffieldML_GPmat/10_01.bvh"
 RIG_KEYS = 40
 BUDGET = "mean:0.3%,joint:2%"  # of body height
-# rigs someone else made: FBX files of the Open Asset Import Library's tests, as Debian ships them
-# (tests/test_blender_files.py says where from and under which licence), as an animator imports them
-THIRD_PARTY = [
-    Path("/usr/share/assimp/models/FBX") / f for f in ("animation_with_skeleton.fbx", "huesitos.fbx")
-]
-THIRD_PARTY_KEYS = 6
+THIRD_PARTY_KEYS = 6  # helpers.THIRD_PARTY_FBX reduced to this many keys, imported as an animator would
 
 
 def _python(version: str) -> Path:
@@ -57,16 +53,14 @@ def blender_run(request, tmp_path_factory):
     version = request.param
     reason = _missing(version)
     if reason:
-        if os.environ.get("KEYPOSER_REQUIRE_BPY") == "1":
-            pytest.fail(reason)
-        pytest.skip(reason)
+        bpy_part_missing(reason)
     home = tmp_path_factory.mktemp(f"blender-{version}")  # Blender's config and extensions go here
     cases = [
         {"bvh": str(data_dir() / f), "rotate_mode": mode, "ratio": RATIO, "budget": BUDGET}
         for f, mode in CASES
     ]
     rigs = [{"bvh": str(data_dir() / RIG_SOURCE), "count": RIG_KEYS}]
-    rigs += [{"fbx": str(f), "count": THIRD_PARTY_KEYS} for f in THIRD_PARTY if f.is_file()]
+    rigs += [{"fbx": str(f), "count": THIRD_PARTY_KEYS} for f in THIRD_PARTY_FBX if f.is_file()]
     args = {"zip": str(EXTENSIONS[-1]), "cases": cases, "rigs": rigs}
     done = subprocess.run(
         [str(_python(version)), str(CHECK), json.dumps(args)],
@@ -140,9 +134,7 @@ def test_a_reduced_action_is_not_reduced_again_and_selected_keys_stay_keys(blend
 def test_blenders_own_validator_accepts_the_manifest(version):
     reason = _missing(version)
     if reason:
-        if os.environ.get("KEYPOSER_REQUIRE_BPY") == "1":
-            pytest.fail(reason)
-        pytest.skip(reason)
+        bpy_part_missing(reason)
     site = _python(version).parent.parent / "lib" / "python3.11" / "site-packages" / "bpy"
     validator = next(site.glob("*/scripts/addons_core/bl_pkg/cli/blender_ext.py"))
     done = subprocess.run(
@@ -197,15 +189,10 @@ def test_a_rig_with_controls_beside_its_skeleton_is_read_and_reduced_in_place(bl
 
 
 def test_rigs_someone_else_made_are_read_and_reduced_in_place(blender_run):
-    missing = [f for f in THIRD_PARTY if not f.is_file()]
-    if missing:
-        reason = f"no {missing[0]}: apt-get install assimp-testmodels"
-        if os.environ.get("KEYPOSER_REQUIRE_BPY") == "1":
-            pytest.fail(reason)
-        pytest.skip(reason)
+    require_third_party_fbx()
     _, run = blender_run
     rigs = run["rigs"][1:]
-    assert len(rigs) == len(THIRD_PARTY)
+    assert len(rigs) == len(THIRD_PARTY_FBX)
     for rig in rigs:
         assert rig["fk_vs_blender"] < 1e-5  # the rig as read plays as Blender plays it
         assert rig["result"] == ["FINISHED"] and rig["assigned"] == rig["dense"] + ".keys"

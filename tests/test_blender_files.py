@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 
 from corpus import data_dir
+from helpers import THIRD_PARTY_FBX, bpy_part_missing, require_third_party_fbx
 
 ROOT = Path(__file__).resolve().parent.parent
 CHECK = Path(__file__).resolve().parent / "blender_files_check.py"
@@ -31,25 +32,13 @@ SOURCES = [  # Euler BVH at 120 fps, 43 bones; ASF/AMC (written as BVH by keypos
 ]
 RATIOS = [0.02, 0.05, 0.1]
 HOME = ROOT / "build" / "blender-files-home"  # no extension installed there (see _run)
-# FBX files someone else made, as Debian ships them (package assimp-testmodels, 5.2.5~ds0-1: the
-# Open Asset Import Library's test models, BSD-3-clause by Debian's copyright file for them,
-# "Files: *, Copyright: 2006-2022, ASSIMP Development Team"): armatures animated in Blender 2.90.1
-# and 2.79 and written by their FBX exporters, beside a camera, a mesh and a light; one exporter left
-# out the keys of frames 14 to 20 on its densest curves. Installed by .ci/run; read where they are.
-THIRD_PARTY_DIR = Path("/usr/share/assimp/models/FBX")
-THIRD_PARTY = {  # file: (frames, fps) as Blender 4.2 and 5.0 import them (the action's frame range)
-    "animation_with_skeleton.fbx": (21, 24.0),
-    "huesitos.fbx": (40, 25.0),
-}
+# helpers.THIRD_PARTY_FBX: (frames, fps) as Blender 4.2 and 5.0 import them (the action's frame range)
+THIRD_PARTY = {"animation_with_skeleton.fbx": (21, 24.0), "huesitos.fbx": (40, 25.0)}
 
 
 def _venv() -> Path:
-    python = VENV / "bin" / "python"
-    if not python.exists():
-        reason = "no keyposer[blender] venv: make blender-venvs"
-        if os.environ.get("KEYPOSER_REQUIRE_BPY") == "1":
-            pytest.fail(reason)
-        pytest.skip(reason)
+    if not (VENV / "bin" / "python").exists():
+        bpy_part_missing("no keyposer[blender] venv: make blender-venvs")
     return VENV / "bin"
 
 
@@ -66,7 +55,7 @@ def files(tmp_path_factory):
     out = tmp_path_factory.mktemp("blender-files")
     HOME.mkdir(parents=True, exist_ok=True)
     cases = [{"source": str(data_dir() / s)} for s in SOURCES]
-    third_party = [str(THIRD_PARTY_DIR / f) for f in THIRD_PARTY if (THIRD_PARTY_DIR / f).is_file()]
+    third_party = [str(f) for f in THIRD_PARTY_FBX if f.is_file()]
     args = {"out": str(out), "cases": cases, "ratios": RATIOS, "rig": str(data_dir() / SOURCES[0])}
     done = _run(
         [str(bin_dir / "python"), str(CHECK), json.dumps({**args, "third_party": third_party})],
@@ -119,15 +108,10 @@ def test_fbx_files_someone_else_made_read_as_blender_plays_them(files):
     imported with their camera, mesh and light (Blender 5.0's importer fails on lights without
     keyposer's stand-in), read at every frame of the action where the exporter left keys out, and
     within 1e-5 of body height of the pose Blender evaluates."""
-    missing = [f for f in THIRD_PARTY if not (THIRD_PARTY_DIR / f).is_file()]
-    if missing:
-        reason = f"no {THIRD_PARTY_DIR / missing[0]}: apt-get install assimp-testmodels"
-        if os.environ.get("KEYPOSER_REQUIRE_BPY") == "1":
-            pytest.fail(reason)
-        pytest.skip(reason)
+    require_third_party_fbx()
     _, _, run = files
     read = {Path(r["path"]).name: r for r in run["third_party"]}
-    assert set(read) == set(THIRD_PARTY)
+    assert set(read) == set(THIRD_PARTY) == {f.name for f in THIRD_PARTY_FBX}
     for name, (frames, fps) in THIRD_PARTY.items():
         r = read[name]
         assert (r["frames"], r["fps"]) == (frames, fps), name

@@ -16,7 +16,14 @@ from dataclasses import dataclass, field, replace
 import bpy
 import numpy as np
 
-from keyposer.io.blender_scene import RigError, action_fcurves, armature_points, frame_span, read_take
+from keyposer.io.blender_scene import (
+    RigError,
+    acting_constraints,
+    action_fcurves,
+    armature_points,
+    frame_span,
+    read_take,
+)
 
 from .keys import DENSE_PROPERTY, write_keys
 
@@ -128,7 +135,8 @@ def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
             f"the keys were chosen on the rig without its {what}; the error is Blender's playback "
             "with them, of the reduced action against the dense one"
         )
-        missed = _over_budget(settings, motion, dist_mm / motion.mm_per_unit) if settings.max_error else []
+        limits = _position_limits(settings)
+        missed = _over_budget(limits, motion, dist_mm / motion.mm_per_unit)
         if missed:
             notes.append(f"{', '.join(missed)} not met as Blender plays the rig with its {what}")
     ratio = None
@@ -150,7 +158,7 @@ def _beyond_the_action(obj: bpy.types.Object) -> list[str]:
     constraints that act (on it or its bones: not muted, some influence), drivers that act on its
     pose, NLA tracks that play (not muted, with a strip)."""
     found = []
-    if any(not c.mute and c.influence > 0 for holder in (obj, *obj.pose.bones) for c in holder.constraints):
+    if acting_constraints(obj):
         found.append("constraints")
     data = obj.animation_data
     if data is not None and any(not d.mute and d.data_path.startswith("pose.bones[") for d in data.drivers):
@@ -231,17 +239,21 @@ def _for_curves(take, settings: Settings, pins: list[int], original: np.ndarray)
     return choose
 
 
-def _over_budget(settings: Settings, motion, dist: np.ndarray) -> list[str]:
-    """The budget's position limits (``mean:``, ``joint:``) that distances ``dist`` ``(N, P)``
-    (Blender units) exceed, as they are written in the request."""
+def _position_limits(settings: Settings) -> list:
+    """The budget's limits that Blender's playback is judged by (``mean:``, ``joint:``; none without
+    a budget)."""
     from keyposer.request import Budget
 
+    if not settings.max_error:
+        return []
+    return [lim for lim in Budget.parse(settings.max_error).limits if lim.kind in ("mean", "joint")]
+
+
+def _over_budget(limits: list, motion, dist: np.ndarray) -> list[str]:
+    """The ``limits`` (:func:`_position_limits`) that distances ``dist`` ``(N, P)`` (Blender units)
+    exceed, as they are written in the request."""
     figures = {"mean": float(dist.mean(axis=1).mean()), "joint": float(dist.max())}
-    return [
-        str(lim)
-        for lim in Budget.parse(settings.max_error).limits
-        if lim.kind in figures and figures[lim.kind] > lim.in_measured_units(motion)
-    ]
+    return [str(lim) for lim in limits if figures[lim.kind] > lim.in_measured_units(motion)]
 
 
 def _within_played_budget(take, settings: Settings, choose, original: np.ndarray, result):
@@ -250,10 +262,10 @@ def _within_played_budget(take, settings: Settings, choose, original: np.ndarray
     and a note when that is more than keyposer's own playback needed: keyposer's keys when they
     meet them, else 1.25x the keys until they do, then the count bisected to within 2% of the
     fewest that do. Each trial is judged on :func:`_played_distances`."""
-    motion, n = take.motion, len(take.frames)
+    motion, n, limits = take.motion, len(take.frames), _position_limits(settings)
 
     def meets(selection) -> bool:
-        return not _over_budget(settings, motion, _played_distances(take, selection.keyframes, original))
+        return not _over_budget(limits, motion, _played_distances(take, selection.keyframes, original))
 
     if meets(result):
         return result, None

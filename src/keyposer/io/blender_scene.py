@@ -730,6 +730,13 @@ def armature_points(obj: Any, frames: np.ndarray) -> np.ndarray:
     return out @ (s * r.T) + t
 
 
+def acting_constraints(obj: Any) -> list[Any]:
+    """The constraints of the armature ``obj`` and of its bones that act (not muted, some influence)."""
+    return [
+        c for holder in (obj, *obj.pose.bones) for c in holder.constraints if not c.mute and c.influence > 0
+    ]
+
+
 @contextmanager
 def _deformed_set_aside(bpy: Any, obj: Any) -> Iterator[None]:
     """The objects the armature ``obj`` deforms (an Armature modifier of theirs names it) disabled
@@ -737,12 +744,7 @@ def _deformed_set_aside(bpy: Any, obj: Any) -> Iterator[None]:
     mesh would be deformed again at every frame, many times the armature's own evaluation, while
     the armature's pose does not depend on it. The objects its pose may depend on (its bones' and
     its own constraint targets) stay, and so does any that refuses the change (evaluated as it is)."""
-    targets = {
-        c.target
-        for holder in (obj, *obj.pose.bones)
-        for c in holder.constraints
-        if getattr(c, "target", None) is not None
-    }
+    targets = {c.target for c in acting_constraints(obj) if getattr(c, "target", None) is not None}
     deformed = [
         o
         for o in bpy.context.scene.objects
@@ -771,6 +773,7 @@ __all__ = [
     "RigError",
     "RigLayout",
     "Take",
+    "acting_constraints",
     "action_fcurves",
     "armature_points",
     "assign_action",
