@@ -223,7 +223,7 @@ def test_under_hermite_a_key_goes_where_both_its_neighbours_moved_hold_the_feet_
 
 def test_under_hermite_the_start_that_ends_with_fewer_keys_is_kept_within_the_error_allowance():
     """Of the two starts keys are added to under hermite (the method's keys; those keys moved by the
-    slerp slide), the one with fewer keys added is not always the one with fewer left: on this walk
+    segments' slide), the one with fewer keys added is not always the one with fewer left: on this walk
     it was 15 keys at 1.24x the own keys' mean error, where no removal was allowed; each start's
     removals run, and the keys kept meet the goal within 5% of the own keys' error."""
     from corpus import motion_files
@@ -290,27 +290,37 @@ def test_contacts_keep_adds_keys_to_methods_that_keep_their_own_rule(walk):
     assert after is not None and after.speed_p95 <= 1.5 * after.original_speed_p95
 
 
-def test_slide_costs_count_the_planted_samples_over_the_limit(walk):
+@pytest.mark.parametrize("interpolation", ["slerp", "hermite"])
+def test_slide_costs_count_the_planted_samples_over_the_limit(walk, interpolation):
+    """Each segment played from its two keys alone (under hermite, a curve whose tangents are fitted
+    to the segment's own frames) and its planted samples over the limit counted."""
     from keyposer.contacts import horizontal_speed
-    from keyposer.objectives.slide import SlideCosts
+    from keyposer.objectives.slide import HermiteSlideCosts, SlideCosts
 
     ev = keyposer.Evaluator(walk)
     contacts = ev.contacts
     limit = 2.0 * np.percentile(contacts.speeds(ev.points)[contacts.planted], 95)
-    costs = SlideCosts(walk, contacts, limit)
+    costs = (SlideCosts if interpolation == "slerp" else HermiteSlideCosts)(walk, contacts, limit)
     rng = np.random.default_rng(3)
-    a = rng.integers(0, walk.n_frames - 40, 25)
-    b = a + rng.integers(2, 40, 25)
+    a = np.append(rng.integers(0, walk.n_frames - 40, 25), 10)
+    b = a + np.append(rng.integers(2, 40, 25), 1)  # and one segment of no frame between
+    played, pair, frame, _ = costs._play(a, b)
     got = costs.cost(a, b)
-    for x, y, value in zip(a, b, got, strict=True):
-        # independently: the whole-motion reconstruction from the keys x and y, its contact points
-        # on frames x..y (np.gradient: central inside, one-sided at the two keys)
-        points = keyposer.reconstruct(walk, [x, y]).points()[x : y + 1, list(contacts.point_index)]
+    for i, (x, y, value) in enumerate(zip(a, b, got, strict=True)):
+        # independently: the whole-motion reconstruction from the keys x and y (hermite's tangents
+        # fitted over the frames between them: the segment's own), its contact points on frames
+        # x..y (np.gradient: central inside, one-sided at the two keys)
+        points = keyposer.reconstruct(walk, [x, y], interpolation).points()
+        points = points[x : y + 1, list(contacts.point_index)]
+        assert np.array_equal(frame[pair == i], np.arange(x, y + 1))
+        # (one frame between: two tangents fit it, each fit's ridge picks its own, 3e-8 height apart)
+        assert np.abs(played.points()[pair == i] - points).max() < 1e-6 * walk.height()
         speed = horizontal_speed(points, contacts.up_axis, contacts.fps)
         over = (speed > limit) & contacts.planted[x : y + 1]
         weight = np.ones(y - x + 1)
         weight[[0, -1]] = 0.5
-        assert value == pytest.approx(float((over.sum(axis=1) * weight).sum()))
+        near = (np.abs(speed - limit) < 1e-6 * limit) & contacts.planted[x : y + 1]  # a last bit's flip
+        assert abs(value - float((over.sum(axis=1) * weight).sum())) <= near.sum()
     assert got.max() > 0  # some segments do slide past the limit
     assert np.array_equal(costs.cost(a, b), got)  # and the remembered costs are the same
 

@@ -63,7 +63,8 @@ def with_channels(motion: AnyMotion, values: np.ndarray) -> AnyMotion:
     return motion.with_frames(q, root, trans)
 
 
-def _basis(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def hermite_basis(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``h00, h10, h01, h11`` at ``s`` (module docs)."""
     s2, s3 = s * s, s * s * s
     return 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, -2 * s3 + 3 * s2, s3 - s2
 
@@ -247,7 +248,7 @@ def _residuals(
     which the tangents' part must make up: ``p(t) - y(t) = a0 m_k + a1 m_{k+1} - target``."""
     values = y[keys]
     frames, seg, s, dt = _segments(keys, fps)
-    h00, h10, h01, h11 = _basis(s)
+    h00, h10, h01, h11 = hermite_basis(s)
     d = dt[seg]
     per_frame = (-1,) + (1,) * (y.ndim - 1)  # h00, h01 against the curves' trailing axes
     target = y[frames] - h00.reshape(per_frame) * values[seg] - h01.reshape(per_frame) * values[seg + 1]
@@ -304,7 +305,7 @@ def _play(y: np.ndarray, keys: np.ndarray, tangents: np.ndarray, fps: float) -> 
     if len(keys) < 2:
         return out
     frames, seg, s, dt = _segments(keys, fps)
-    h00, h10, h01, h11 = _basis(s)
+    h00, h10, h01, h11 = hermite_basis(s)
     d = dt[seg][:, None]
     out[frames] = (
         h00[:, None] * values[seg]
@@ -319,6 +320,7 @@ __all__ = [
     "fit_curve_tangents",
     "fit_metric_tangents",
     "fit_tangents",
+    "hermite_basis",
     "play",
     "play_curves",
     "reconstruct_hermite",

@@ -32,9 +32,11 @@ both; if none does, the fewest that meet the goal).
 
 **Under hermite** a segment's curve also depends on the tangents it shares
 with its neighbours, so the slide is no cost of its two keys. Keys are added
-(below) from two starts: the method's keys, and those keys moved by the slerp
-slide in the objective (``lambda`` = 16 times the proxy per planted sample, a
-stand-in for the curve's; by the windows on any take); each has the keys it does not need removed (below), the
+(below) from two starts: the method's keys, and those keys moved by a stand-in
+for the curve's slide in the objective (``lambda`` = 16 times the proxy per planted
+sample; the slide of each segment played with its own best end tangents,
+``objectives/slide.HermiteSlideCosts``: on the shared walks 527 keys, where the slerp
+segments' slide gave 534; by the windows on any take); each has the keys it does not need removed (below), the
 fewer kept (on a take of :data:`LOCAL_FRAMES` or more, only the start with fewer keys added).
 
 **More keys** (every other method, and wherever the above falls short): each
@@ -79,7 +81,7 @@ import numpy as np
 
 from ..metrics import Evaluator
 from ..motion import AnyMotion
-from ..objectives.slide import SlideCosts
+from ..objectives.slide import HermiteSlideCosts, SlideCosts
 from .budget_figures import SegmentFigures
 
 SLIDE_RATIO = 1.5  # the reconstruction's planted-foot speed (p95) may be this much above the original's
@@ -174,6 +176,15 @@ class ContactGoal:
     def slide(self) -> SlideCosts:
         """The slerp segments' slide costs (``objectives/slide.py``), each segment played once."""
         return SlideCosts(self.motion, self.contacts, [(g.planted, g.limit) for g in self.limits])
+
+    @cached_property
+    def hermite_slide(self) -> HermiteSlideCosts:
+        """The Hermite segments' slide costs, each segment's curve fitted to its own frames."""
+        return HermiteSlideCosts(self.motion, self.contacts, [(g.planted, g.limit) for g in self.limits])
+
+    def slide_for(self, interpolation: str) -> SlideCosts:
+        """The segments' slide costs of the model that plays the keys."""
+        return self.slide if interpolation == "slerp" else self.hermite_slide
 
     @cached_property
     def chain(self) -> AnyMotion:
@@ -278,19 +289,18 @@ def keep_contacts(
                 goal, more, [start, *at_own], limit(), f"{note}; then added {_keys(count)}", pinned
             )
     if refiner is not None and interpolation != "slerp":  # two starts for the added keys, the fewer kept
-        weight = WEIGHTS[FIRST_WEIGHT] * refiner.objective(keys) / goal.slide.samples
+        slide = goal.slide_for(interpolation)
+        weight = WEIGHTS[FIRST_WEIGHT] * refiner.objective(keys) / slide.samples
         # the windows, not the exact programme: with it, 537 keys against 534 on the shared walks,
         # and a median of 1.32x the own count against 1.23x on eight CMU walks not in the corpus
-        moved = refiner.refine(
-            keys, _Weighted(goal.slide, weight), _away_from_slides(goal.slide, keys), exact=False
-        )
+        moved = refiner.refine(keys, _Weighted(slide, weight), _away_from_slides(slide, keys), exact=False)
         added_keys, added = _add_keys(goal, keys, interpolation)
         from_moved, added_to_moved = _add_keys(goal, moved, interpolation)
         starts = [
             (added_keys, f"added {_keys(added)} where planted feet slid"),
             (
                 from_moved,
-                f"the keys moved by the slerp slide in the objective, then {_keys(added_to_moved)} "
+                f"the keys moved by the segments' slide in the objective, then {_keys(added_to_moved)} "
                 "added where planted feet slid",
             ),
         ]

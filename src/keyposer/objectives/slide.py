@@ -22,7 +22,8 @@ are never played; the others are played once each (FK of the contact points'
 points only) and remembered, so a search that revisits a pair pays nothing.
 
 Only slerp has this form: a Hermite segment's curve also depends on the
-tangents it shares with its neighbours.
+tangents it shares with its neighbours. :class:`HermiteSlideCosts` stands in for
+it with each segment's own best tangents (a cost of its two keys again).
 """
 
 from __future__ import annotations
@@ -115,11 +116,16 @@ class SlideCosts:
             values[rows[part]] = self._over_limit(a[rows[part]], b[rows[part]])
         return values
 
+    def _play(self, a: np.ndarray, b: np.ndarray) -> tuple[AnyMotion, np.ndarray, np.ndarray, np.ndarray]:
+        """Frames ``a[i]..b[i]`` of each segment as slerp plays them at the contact points: the
+        played frames one pair after another, each one's pair, its frame, and where each pair starts."""
+        played = slerp_pairs(self.played, a, b, a, b + 1)
+        return played.motion, played.pair, played.frame, played.starts
+
     def _over_limit(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """The planted samples over the limit, weighted as the module docs say, for each segment."""
-        played = slerp_pairs(self.played, a, b, a, b + 1)  # the contact points alone, frames a..b
-        starts, frame = played.starts, played.frame
-        flat = np.delete(played.motion.points(), self.contacts.up_axis, axis=-1)
+        motion, pair, frame, starts = self._play(a, b)  # the contact points alone, frames a..b
+        flat = np.delete(motion.points(), self.contacts.up_axis, axis=-1)
         ends = starts + (b - a)
         diff = np.empty_like(flat)
         diff[1:-1] = 0.5 * (flat[2:] - flat[:-2])
@@ -129,4 +135,53 @@ class SlideCosts:
         weight = np.ones(len(frame))
         weight[starts] = weight[ends] = 0.5
         over = sum(((speed > limit) * mask[frame]).sum(axis=1) for mask, limit in self.limits) * weight
-        return np.bincount(played.pair, over, minlength=len(a))
+        return np.bincount(pair, over, minlength=len(a))
+
+
+class HermiteSlideCosts(SlideCosts):
+    """:class:`SlideCosts` of segments played as cubic Hermite curves whose two end tangents are
+    fitted to the segment's own frames (least squares in the player's channels, ``hermite.py``):
+    the played curve shares each key's tangent with the next segment, so this stands in for its
+    slide with a cost of the segment's two keys alone (under ``--contacts keep`` with hermite,
+    ``constraints/contacts.py``, it moved the keys to 527 keys on the shared walks where the slerp
+    segments' slide moved them to 534).
+
+    With ``s_u = (u - a) / (b - a)``, a channel's ``y``, ``r_u = y_u - h00(s_u) y_a - h01(s_u) y_b``
+    over the frames strictly between and the 2 x 2 Gram matrix ``G`` of ``(h10, h11)`` there, the
+    tangents (in units of the segment) are ``[m_a, m_b] = G^-1 [sum h10 r_u, sum h11 r_u]``, and
+    the segment plays ``h00 y_a + h01 y_b + h10 m_a + h11 m_b`` (quaternions renormalised)."""
+
+    RIDGE = 1e-12  # relative: keeps G invertible where one frame lies between (two tangents, one frame)
+
+    def __init__(self, motion: AnyMotion, contacts: Contacts, limit: float | list[tuple[np.ndarray, float]]):
+        from ..hermite import channels  # (scipy's linear algebra: imported where used)
+
+        super().__init__(motion, contacts, limit)
+        self._channels = channels(self.played)
+
+    def _play(self, a: np.ndarray, b: np.ndarray) -> tuple[AnyMotion, np.ndarray, np.ndarray, np.ndarray]:
+        from ..hermite import hermite_basis, with_channels
+
+        span = b - a
+        pair = np.repeat(np.arange(len(a)), span + 1)
+        starts = np.concatenate([[0], np.cumsum(span + 1)[:-1]]).astype(np.intp)
+        step = np.arange(len(pair)) - starts[pair]
+        frame = a[pair] + step
+        h00, h10, h01, h11 = hermite_basis(step / span[pair])
+        y = self._channels
+        ends = h00[:, None] * y[a][pair] + h01[:, None] * y[b][pair]
+        r = y[frame] - ends
+        inside = ((step > 0) & (step < span[pair])).astype(np.float64)  # the ends fit themselves
+        g11 = np.add.reduceat(inside * h10 * h10, starts)
+        g12 = np.add.reduceat(inside * h10 * h11, starts)
+        g22 = np.add.reduceat(inside * h11 * h11, starts)
+        ridge = self.RIDGE * (g11 + g22)
+        g11, g22 = g11 + ridge, g22 + ridge
+        r1 = np.add.reduceat((inside * h10)[:, None] * r, starts, axis=0)
+        r2 = np.add.reduceat((inside * h11)[:, None] * r, starts, axis=0)
+        det = (g11 * g22 - g12 * g12)[:, None]
+        det = np.where(det > 0, det, np.inf)  # no frame between: no tangent needed (0)
+        m_a = (g22[:, None] * r1 - g12[:, None] * r2) / det
+        m_b = (g11[:, None] * r2 - g12[:, None] * r1) / det
+        values = ends + h10[:, None] * m_a[pair] + h11[:, None] * m_b[pair]
+        return with_channels(self.played, values), pair, frame, starts
