@@ -182,10 +182,6 @@ class ContactGoal:
         """The Hermite segments' slide costs, each segment's curve fitted to its own frames."""
         return HermiteSlideCosts(self.motion, self.contacts, [(g.planted, g.limit) for g in self.limits])
 
-    def slide_for(self, interpolation: str) -> SlideCosts:
-        """The segments' slide costs of the model that plays the keys."""
-        return self.slide if interpolation == "slerp" else self.hermite_slide
-
     @cached_property
     def chain(self) -> AnyMotion:
         """The motion at its contact points alone, with the joints that carry them (less to play;
@@ -289,7 +285,7 @@ def keep_contacts(
                 goal, more, [start, *at_own], limit(), f"{note}; then added {_keys(count)}", pinned
             )
     if refiner is not None and interpolation != "slerp":  # two starts for the added keys, the fewer kept
-        slide = goal.slide_for(interpolation)
+        slide = goal.hermite_slide
         weight = WEIGHTS[FIRST_WEIGHT] * refiner.objective(keys) / slide.samples
         # the windows, not the exact programme: with it, 537 keys against 534 on the shared walks,
         # and a median of 1.32x the own count against 1.23x on eight CMU walks not in the corpus

@@ -28,6 +28,8 @@ it with each segment's own best tangents (a cost of its two keys again).
 
 from __future__ import annotations
 
+from functools import cached_property
+
 import numpy as np
 
 from ..contacts import Contacts
@@ -153,11 +155,12 @@ class HermiteSlideCosts(SlideCosts):
 
     RIDGE = 1e-12  # relative: keeps G invertible where one frame lies between (two tangents, one frame)
 
-    def __init__(self, motion: AnyMotion, contacts: Contacts, limit: float | list[tuple[np.ndarray, float]]):
+    @cached_property
+    def _channels(self) -> np.ndarray:
+        """``(N, C)`` the player's channels of the contact points' chain."""
         from ..hermite import channels  # (scipy's linear algebra: imported where used)
 
-        super().__init__(motion, contacts, limit)
-        self._channels = channels(self.played)
+        return channels(self.played)
 
     def _play(self, a: np.ndarray, b: np.ndarray) -> tuple[AnyMotion, np.ndarray, np.ndarray, np.ndarray]:
         from ..hermite import hermite_basis, with_channels
