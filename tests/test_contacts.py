@@ -221,11 +221,12 @@ def test_under_hermite_a_key_goes_where_both_its_neighbours_moved_hold_the_feet_
     assert ev.mean_error(both.keyframes, "hermite") <= 1.05 * ev.mean_error(own.keyframes, "hermite")
 
 
-def test_under_hermite_the_start_that_ends_with_fewer_keys_is_kept_within_the_error_allowance():
-    """Of the two starts keys are added to under hermite (the method's keys; those keys moved by the
-    segments' slide), the one with fewer keys added is not always the one with fewer left: on this walk
-    it was 15 keys at 1.24x the own keys' mean error, where no removal was allowed; each start's
-    removals run, and the keys kept meet the goal within 5% of the own keys' error."""
+def test_under_hermite_the_start_that_ends_with_fewest_keys_is_kept_within_the_error_allowance(monkeypatch):
+    """Of the three starts keys are added to under hermite (the method's keys; those keys moved by
+    the slerp segments' slide, and by the curves' stand-in), the one with fewest keys added, or
+    fewest left by removals alone, is not always the one with fewest left after the moves: each
+    start's removals and moves run, the fewest kept, and those meet the goal within 5% of the own
+    keys' error."""
     from corpus import motion_files
     from keyposer.constraints import contacts
 
@@ -233,7 +234,11 @@ def test_under_hermite_the_start_that_ends_with_fewer_keys_is_kept_within_the_er
     motion = keyposer.load(walk.path, asf=walk.asf)
     ev = keyposer.Evaluator(motion)
     own = keyposer.extract(motion, "near-optimal", interpolation="hermite")
+    left = []
+    with_moves = contacts._with_moves
+    monkeypatch.setattr(contacts, "_with_moves", lambda *a, **k: left.append(with_moves(*a, **k)) or left[-1])
     kept = keyposer.extract(motion, "near-optimal", interpolation="hermite", contacts="keep")
+    assert len(left) == 3 and kept.count == min(len(k) for k in left)
     assert contacts.ContactGoal(motion, ev).met(kept.keyframes, "hermite")
     assert ev.mean_error(kept.keyframes, "hermite") <= 1.05 * ev.mean_error(own.keyframes, "hermite")
 

@@ -32,12 +32,17 @@ both; if none does, the fewest that meet the goal).
 
 **Under hermite** a segment's curve also depends on the tangents it shares
 with its neighbours, so the slide is no cost of its two keys. Keys are added
-(below) from two starts: the method's keys, and those keys moved by a stand-in
+(below) from three starts: the method's keys, and those keys moved by each of two stand-ins
 for the curve's slide in the objective (``lambda`` = 16 times the proxy per planted
-sample; the slide of each segment played with its own best end tangents,
-``objectives/slide.HermiteSlideCosts``: on the shared walks 527 keys, where the slerp
-segments' slide gave 534; by the windows on any take); each has the keys it does not need removed (below), the
-fewer kept (on a take of :data:`LOCAL_FRAMES` or more, only the start with fewer keys added).
+sample, by the windows on any take): the slerp segments' slide, and each segment's slide
+played with its own best end tangents (``objectives/slide.HermiteSlideCosts``). Each start
+has the keys it does not need removed (below), alone and then with moves, and the fewest
+kept (on a take of :data:`LOCAL_FRAMES` or more, the method's keys and the curves' stand-in
+alone, and only the one with fewer keys added: on 21,816 frames with slerp's stand-in as well,
+the same 117 keys in 127 s against 88 s, run beside another job). No
+start wins everywhere, and which ends fewest shows only after the moves: on the shared walks
+the three gave 514 keys where the method's keys and either stand-in alone gave 527 (the
+curve's) or 534 (slerp's); on eight CMU walks not in the corpus, 111 keys against 120 and 112.
 
 **More keys** (every other method, and wherever the above falls short): each
 round plays the keys back and counts, in every contact, its planted samples
@@ -284,32 +289,8 @@ def keep_contacts(
             return _fewest(
                 goal, more, [start, *at_own], limit(), f"{note}; then added {_keys(count)}", pinned
             )
-    if refiner is not None and interpolation != "slerp":  # two starts for the added keys, the fewer kept
-        slide = goal.hermite_slide
-        weight = WEIGHTS[FIRST_WEIGHT] * refiner.objective(keys) / slide.samples
-        # the windows, not the exact programme: with it, 537 keys against 534 on the shared walks,
-        # and a median of 1.32x the own count against 1.23x on eight CMU walks not in the corpus
-        moved = refiner.refine(keys, _Weighted(slide, weight), _away_from_slides(slide, keys), exact=False)
-        added_keys, added = _add_keys(goal, keys, interpolation)
-        from_moved, added_to_moved = _add_keys(goal, moved, interpolation)
-        starts = [
-            (added_keys, f"added {_keys(added)} where planted feet slid"),
-            (
-                from_moved,
-                f"the keys moved by the segments' slide in the objective, then {_keys(added_to_moved)} "
-                "added where planted feet slid",
-            ),
-        ]
-        if goal.motion.n_frames >= LOCAL_FRAMES:  # a prune is most of the time there: one start
-            starts = [min(starts, key=lambda each: len(each[0]))]
-        # each start's removals alone, the fewer kept (the fewer added are not always the fewer
-        # left), then its removals with a move
-        pruned = [
-            (_prune(goal, k, interpolation, limit(), pinned, moves=False)[0], k, what) for k, what in starts
-        ]
-        fewest, added_to, what = min(pruned, key=lambda p: len(p[0]))
-        kept = _with_moves(goal, fewest, interpolation, limit(), pinned)
-        return kept, f"--contacts keep: {what}{_pruned(len(added_to) - len(kept))}"
+    if refiner is not None and interpolation != "slerp":
+        return _from_starts(goal, keys, interpolation, refiner, limit(), pinned)
     # a method of its own rule keeps its keys: only the keys added may go
     stay = np.union1d(pinned, keys) if refiner is None else pinned
     keys, added = _add_keys(goal, keys, interpolation)
@@ -317,6 +298,39 @@ def keep_contacts(
     return keys, (
         note + "; then " if note else "--contacts keep: "
     ) + f"added {_keys(added)} where planted feet slid{_pruned(removed)}"
+
+
+def _from_starts(
+    goal: ContactGoal, keys: np.ndarray, interpolation: str, refiner: Any, limit: float, pins: np.ndarray
+) -> tuple[np.ndarray, str]:
+    """Under hermite (module docs): keys added to each of three starts (two on a long take), removed
+    alone and then with moves, the fewest kept; (keys, what was done)."""
+    firsts = [(keys, "")]
+    stand_ins = [(goal.slide, "slerp"), (goal.hermite_slide, "hermite")]
+    if goal.motion.n_frames >= LOCAL_FRAMES:  # one start is pruned there: slerp's costs time, not keys
+        stand_ins = stand_ins[1:]
+    for slide, played in stand_ins:
+        weight = WEIGHTS[FIRST_WEIGHT] * refiner.objective(keys) / slide.samples
+        # the windows, not the exact programme: with it, 537 keys against 534 on the shared walks,
+        # and a median of 1.32x the own count against 1.23x on eight CMU walks not in the corpus
+        moved = refiner.refine(keys, _Weighted(slide, weight), _away_from_slides(slide, keys), exact=False)
+        firsts.append((moved, f"the keys moved by the {played} segments' slide in the objective, then "))
+    starts: list[tuple[np.ndarray, str]] = []
+    for first, how in firsts:
+        more, count = _add_keys(goal, first, interpolation)
+        if not any(np.array_equal(more, k) for k, _ in starts):  # the same keys end the same
+            starts.append((more, f"{how}added {_keys(count)} where planted feet slid"))
+    if goal.motion.n_frames >= LOCAL_FRAMES:  # a prune is most of the time there: one start
+        starts = [min(starts, key=lambda each: len(each[0]))]
+    # each start's removals alone, then with moves, the fewest kept (neither the fewest added nor
+    # the fewest left by removals alone is always the fewest left: on the shared walks 531 keys
+    # with the moves after the fewest removals alone, 514 with the moves after each)
+    left = []
+    for added_to, what in starts:
+        pruned = _prune(goal, added_to, interpolation, limit, pins, moves=False)[0]
+        left.append((_with_moves(goal, pruned, interpolation, limit, pins), added_to, what))
+    kept, added_to, what = min(left, key=lambda each: len(each[0]))
+    return kept, f"--contacts keep: {what}{_pruned(len(added_to) - len(kept))}"
 
 
 def _fewest(
@@ -431,6 +445,7 @@ class _StretchJudge:
     def __init__(self, goal: ContactGoal, keys: np.ndarray, interpolation: str, limit: float):
         self.goal, self.interpolation, self.limit = goal, interpolation, limit
         self.speed, self.errors = self._played(keys)
+        self._stretch_of: tuple[tuple[int, int], Any] = ((-1, -1), None)
         # per definition, the most planted samples over its limit with its 95th percentile within
         # it (np.percentile's linear interpolation between ranks)
         counts = np.array([g.planted.sum() for g in goal.limits])
@@ -641,8 +656,14 @@ class _StretchJudge:
 
         goal, (lo, hi, inner) = self.goal, self._around(keys, i)
         near = trial[(trial >= lo) & (trial <= hi)] - lo
-        played = reconstruct(goal.chain[lo : hi + 1], near, self.interpolation).points()
+        played = reconstruct(self._chain_stretch(lo, hi), near, self.interpolation).points()
         return horizontal_speed(played, goal.contacts.up_axis, goal.contacts.fps)[inner]
+
+    def _chain_stretch(self, lo: int, hi: int) -> AnyMotion:
+        """``goal.chain``'s frames ``lo..hi``: one stretch for every place a move tries (kept)."""
+        if self._stretch_of[0] != (lo, hi):
+            self._stretch_of = ((lo, hi), self.goal.chain[lo : hi + 1])
+        return self._stretch_of[1]
 
     def _frames(self, keys: np.ndarray, i: int) -> slice:
         """The frames of the take a change near key ``i`` is put into (:meth:`_around`)."""
