@@ -272,12 +272,14 @@ def run_skinned_case(case: dict, ext: str) -> dict:
     }
 
 
-def run_constrained_case(case: dict, ext: str, kind: str) -> dict:
+def run_constrained_case(case: dict, ext: str, kind: str, budget: str | None = None) -> dict:
     """The rig of ``case`` with what the rig as read leaves out (``kind``: ``"constraint"``, an IK
     chain of two bones reaching for an empty that stands still; ``"driver"``, a driver setting one
     bone's first rotation channel from the frame; ``"nla"``, an NLA track whose strip moves a bone
-    the action does not), reduced: what the operator reports against Blender's own playback of the
-    dense action and of the reduced one, with it."""
+    the action does not; ``"turn"``, a constraint that turns a bone by three times another's turn
+    besides its own: a Transformation constraint, rotation to rotation in local space, extrapolated),
+    reduced (to ``budget`` where given, else to ``case["ratio"]``): what the operator reports against
+    Blender's own playback of the dense action and of the reduced one, with it."""
     from keyposer.io import blender_scene as rig
 
     reduce = importlib.import_module(f"{ext}.reduce")
@@ -290,6 +292,17 @@ def run_constrained_case(case: dict, ext: str, kind: str) -> dict:
         bpy.ops.object.empty_add(location=(0.3, 0.0, 0.0))
         ik = bone.constraints.new("IK")
         ik.target, ik.chain_count = bpy.context.active_object, 2
+    elif kind == "turn":
+        turn = bone.constraints.new("TRANSFORM")
+        turn.target, turn.subtarget = obj, obj.data.bones[2].name
+        turn.map_from = turn.map_to = "ROTATION"
+        turn.target_space = turn.owner_space = "LOCAL"
+        turn.use_motion_extrapolate = True
+        for axis in "xyz":
+            setattr(turn, f"from_min_{axis}_rot", -0.1)
+            setattr(turn, f"from_max_{axis}_rot", 0.1)
+            setattr(turn, f"to_min_{axis}_rot", -0.3)
+            setattr(turn, f"to_max_{axis}_rot", 0.3)
     elif kind == "driver":
         channel = "rotation_quaternion" if bone.rotation_mode == "QUATERNION" else "rotation_euler"
         driver = bone.driver_add(channel, 1 if channel == "rotation_quaternion" else 0).driver
@@ -306,7 +319,10 @@ def run_constrained_case(case: dict, ext: str, kind: str) -> dict:
     bpy.context.view_layer.objects.active = obj
     frames = rig.frame_span(scene, dense, "ACTION")
     dense_played = played(rig, obj, dense, frames)
-    bpy.ops.anim.keyposer_reduce(ratio=case["ratio"])
+    if budget:
+        bpy.ops.anim.keyposer_reduce(max_error=budget)
+    else:
+        bpy.ops.anim.keyposer_reduce(ratio=case["ratio"])
     outcome = reduce.LAST[0]
     reduced_played = played(rig, obj, obj.animation_data.action, frames)
     dist = np.linalg.norm(reduced_played - dense_played, axis=-1)
@@ -318,6 +334,8 @@ def run_constrained_case(case: dict, ext: str, kind: str) -> dict:
         "reported_worst_mm": outcome.worst_mm,
         "height": height,
         "notes": outcome.notes,
+        "keys": outcome.keys,
+        "actions": sorted(a.name for a in bpy.data.actions),
     }
 
 
@@ -397,6 +415,7 @@ def main() -> None:
     out["constrained"] = run_constrained_case(args["cases"][0], ext, "constraint")
     out["driven"] = run_constrained_case(args["cases"][0], ext, "driver")
     out["nla"] = run_constrained_case(args["cases"][0], ext, "nla")
+    out["budget_beyond"] = run_constrained_case(args["cases"][0], ext, "turn", args["cases"][0]["budget"])
     out["flips"] = [run_flip_case(case, ext) for case in args["cases"]]
     print("KEYPOSER_RESULT " + json.dumps(out))
 

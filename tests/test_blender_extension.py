@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 from pathlib import Path
 
@@ -165,6 +166,23 @@ def test_an_error_budget_holds_in_what_blender_plays(blender_run):
         budget = case["budget"]
         assert budget["mean"] <= 0.003 and budget["joint"] <= 0.02, budget  # as Blender plays the keys
         assert 2 < budget["keys"] < case["frames"]
+
+
+def test_on_a_rig_with_a_constraint_the_budget_holds_in_what_blender_plays_with_it(blender_run):
+    # a constraint the rig as read leaves out turns a bone by three times another's turn: keyposer's
+    # own count misses the budget as Blender plays the rig, so each count tried is written and played
+    # by Blender itself, with the constraint, and the trial actions are removed
+    _, run = blender_run
+    b = run["budget_beyond"]
+    height = b["height"]
+    assert b["blender_mean"] <= 0.003 * height and b["blender_worst"] <= 0.02 * height, b  # BUDGET
+    found = [re.search(r"as Blender plays the keys: (\d+) keys \(keyposer's own playback met it with (\d+)\)", n)
+             for n in b["notes"]]  # fmt: skip
+    kept, own = next(tuple(map(int, m.groups())) for m in found if m)
+    assert kept == b["keys"] > own  # the search went past keyposer's own count
+    assert abs(b["reported_mean_mm"] / 1000 - b["blender_mean"]) <= 1e-4 * height, b
+    dense = next(a for a in b["actions"] if not a.endswith(".keys"))
+    assert b["actions"] == [dense, dense + ".keys"]  # no trial action left behind
 
 
 def test_a_rig_with_controls_beside_its_skeleton_is_read_and_reduced_in_place(blender_run):

@@ -111,7 +111,8 @@ def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
     # the dense action's poses: the rig as read plays them as Blender does (to 1e-6 of body height,
     # tests/test_blender_extension.py), so only the reduced action is played by Blender here; but a
     # rig is read without its constraints, drivers and NLA tracks, which Blender plays: where it has
-    # any, its dense action is played by Blender too, and what is reported is Blender's playback of both
+    # any, its dense action is played by Blender too, what is reported is Blender's playback of both,
+    # and a budget's trial counts are played by Blender with them
     original = motion.points()
     beyond = _beyond_the_action(obj)
     dense_played = armature_points(obj, take.frames) if beyond else original
@@ -119,7 +120,12 @@ def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
     result = choose(None)
     notes = take.notes + list(result.notes)
     if settings.max_error:  # the budget as Blender plays the keys, not only as keyposer plays them
-        result, note = _within_played_budget(take, settings, choose, original, result)
+        judge = (
+            _played_by_blender(obj, take, fps, dense, dense_played)
+            if beyond
+            else lambda keys: _played_distances(take, keys, original)
+        )
+        result, note = _within_played_budget(take, settings, choose, judge, result)
         notes += [note] if note else []
     dense.use_fake_user = True
     reduced = write_keys(obj, take, result.keyframes, fps, f"{dense.name}.keys")
@@ -135,10 +141,6 @@ def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
             f"the keys were chosen on the rig without its {what}; the error is Blender's playback "
             "with them, of the reduced action against the dense one"
         )
-        limits = _position_limits(settings)
-        missed = _over_budget(limits, motion, dist_mm / motion.mm_per_unit)
-        if missed:
-            notes.append(f"{', '.join(missed)} not met as Blender plays the rig with its {what}")
     ratio = None
     if slide is not None and slide.original_speed_p95 > 0:
         ratio = slide.speed_p95 / slide.original_speed_p95
@@ -211,6 +213,24 @@ def _played_distances(take, keys: np.ndarray, original: np.ndarray, fit: str = "
     return np.linalg.norm(played_motion(take, keys, fit).points() - original, axis=-1)
 
 
+def _played_by_blender(obj: bpy.types.Object, take, fps: float, dense, dense_played: np.ndarray):
+    """``distances(keys)``: ``(N, P)`` how far Blender's own playback of ``keys`` (written as
+    ``keys.py`` writes them, played with the rig's constraints, drivers and NLA tracks) is from its
+    playback of the dense action, in Blender units; each trial's action removed, the dense one
+    assigned again (a budget on a rig with what the rig as read leaves out: :func:`reduce_action`)."""
+    from keyposer.io.blender_scene import assign_action
+
+    def distances(keys: np.ndarray) -> np.ndarray:
+        trial = write_keys(obj, take, keys, fps, f"{dense.name}.trial")
+        try:
+            return np.linalg.norm(armature_points(obj, take.frames) - dense_played, axis=-1)
+        finally:
+            assign_action(obj, dense)
+            bpy.data.actions.remove(trial)
+
+    return distances
+
+
 def _for_curves(take, settings: Settings, pins: list[int], original: np.ndarray):
     """``choose(count)``: keyposer's keys for the request (at ``count`` keys when given), chosen for
     the curves Blender plays. On a rig with Euler bones those are Euler-angle curves, not keyposer's
@@ -256,16 +276,17 @@ def _over_budget(limits: list, motion, dist: np.ndarray) -> list[str]:
     return [str(lim) for lim in limits if figures[lim.kind] > lim.in_measured_units(motion)]
 
 
-def _within_played_budget(take, settings: Settings, choose, original: np.ndarray, result):
+def _within_played_budget(take, settings: Settings, choose, distances, result):
     """The fewest keys (keyposer's choice at each count) whose Blender playback meets the budget's
     position limits (``mean:``, ``joint:``; ``angle:`` and ``slide:`` stay keyposer's own measure),
     and a note when that is more than keyposer's own playback needed: keyposer's keys when they
     meet them, else 1.25x the keys until they do, then the count bisected to within 2% of the
-    fewest that do. Each trial is judged on :func:`_played_distances`."""
+    fewest that do. Each trial is judged on ``distances(keys)`` ``(N, P)``: :func:`_played_distances`,
+    or on a rig with constraints, drivers or NLA tracks :func:`_played_by_blender`."""
     motion, n, limits = take.motion, len(take.frames), _position_limits(settings)
 
     def meets(selection) -> bool:
-        return not _over_budget(limits, motion, _played_distances(take, selection.keyframes, original))
+        return not _over_budget(limits, motion, distances(selection.keyframes))
 
     if meets(result):
         return result, None
