@@ -12,7 +12,7 @@ from click.testing import CliRunner
 import keyposer
 from helpers import chain_motion
 from keyposer.cli import main
-from keyposer.hermite import channels, fit_tangents, play
+from keyposer.hermite import channels, fit_tangents, play, reconstruct_hermite_each
 from keyposer.objectives.hermite_curve import HermiteSegmentCosts
 
 
@@ -86,6 +86,15 @@ def test_keys_are_hit_exactly_and_every_frame_as_a_key_gives_no_error():
     assert np.allclose(rebuilt.fk()[keys], m.fk()[keys], atol=1e-12)
     assert np.allclose(np.linalg.norm(rebuilt.rotations, axis=-1), 1.0)
     assert keyposer.evaluate(m, np.arange(80), "hermite").mean_position_error < 1e-12
+
+
+def test_key_sets_played_as_one_motion_give_each_set_s_own_positions_to_the_bit():
+    # hermite.reconstruct_hermite_each: the moves of --contacts keep play every place they try at once
+    m = chain_motion(n_frames=90, n_joints=6, seed=7)
+    sets = [np.array([0, 20, 45, 89]), np.array([3, 31, 60]), np.array([10, 11, 50, 70, 80]), np.array([40])]
+    together = reconstruct_hermite_each(m, sets).points().reshape(len(sets), m.n_frames, -1, 3)
+    for keys, played in zip(sets, together, strict=True):
+        assert np.array_equal(played, keyposer.reconstruct(m, keys, "hermite").points())
 
 
 def test_a_key_file_carries_the_tangents_so_evaluate_plays_what_extract_measured(data, tmp_path):

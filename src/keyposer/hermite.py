@@ -239,6 +239,19 @@ def reconstruct_hermite(
     return with_channels(motion, _play(y, keys, tangents, motion.fps))
 
 
+def reconstruct_hermite_each(motion: AnyMotion, key_sets: list[np.ndarray]) -> AnyMotion:
+    """The motion played by the Hermite model from each of ``key_sets`` (tangents fitted), one after
+    another: ``M N`` frames, block ``m`` the frames of ``reconstruct_hermite(motion, key_sets[m])``.
+    The channels are read once, and a frame's pose depends on its own channels alone, so the
+    blocks' forward kinematics run as one (the same positions: a quaternion's sign, which the
+    blocks' order may flip, does not change a rotated vector's bits)."""
+    y = channels(motion)
+    sets = [np.asarray(k, dtype=np.intp) for k in key_sets]
+    played = [_play(y, k, _fit(y, k, motion.fps), motion.fps) for k in sets]
+    every = np.tile(np.arange(motion.n_frames), len(sets))
+    return with_channels(motion[every], np.concatenate(played))
+
+
 def _residuals(
     y: np.ndarray, keys: np.ndarray, fps: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

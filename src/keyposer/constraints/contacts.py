@@ -564,12 +564,13 @@ class _StretchJudge:
         tried: dict[tuple[int, int], tuple[tuple[float, float], np.ndarray, bool]] = {}
 
         def place(firsts: range, seconds: range) -> tuple[int, int]:
-            for fa in firsts:
-                for fb in seconds:
-                    if fa < fb and (fa, fb) not in tried:
-                        candidate = trial.copy()
-                        candidate[a], candidate[b] = fa, fb
-                        tried[fa, fb] = self._judged(keys, candidate, i, frames, rest)
+            new = [(fa, fb) for fa in firsts for fb in seconds if fa < fb and (fa, fb) not in tried]
+            candidates = []
+            for fa, fb in new:
+                candidate = trial.copy()
+                candidate[a], candidate[b] = fa, fb
+                candidates.append(candidate)
+            tried.update(zip(new, self._judged(keys, candidates, i, frames, rest), strict=True))
             return min(tried, key=lambda p: (tried[p][0], p))
 
         step = max(1, -(-(hi - lo + 1) // MOVE_COARSE))
@@ -599,12 +600,14 @@ class _StretchJudge:
         rest = self._outside(frames)
         tried: dict[int, tuple[tuple[float, float], np.ndarray, bool]] = {}
 
-        def place(candidates: range) -> int:
-            for f in candidates:
-                if f not in tried:
-                    candidate = trial.copy()
-                    candidate[j] = f
-                    tried[f] = self._judged(keys, candidate, i, frames, rest)
+        def place(places: range) -> int:
+            new = [f for f in places if f not in tried]
+            candidates = []
+            for f in new:
+                candidate = trial.copy()
+                candidate[j] = f
+                candidates.append(candidate)
+            tried.update(zip(new, self._judged(keys, candidates, i, frames, rest), strict=True))
             return min(tried, key=lambda f: (tried[f][0], f))
 
         step = max(1, -(-(hi - lo + 1) // MOVE_COARSE))
@@ -622,20 +625,25 @@ class _StretchJudge:
         return self._over(self.speed, slice(None))[0] - self._over(self.speed[frames], frames)[0]
 
     def _judged(
-        self, keys: np.ndarray, candidate: np.ndarray, i: int, frames: slice, rest: np.ndarray
-    ) -> tuple[tuple[float, float], np.ndarray, bool]:
-        """A place of :meth:`_best_place` or :meth:`_best_pair_places`: ``candidate`` (``keys`` changed
-        near key ``i``) by its stretch's planted samples over each limit with ``rest`` (those outside
-        :meth:`_frames`), as (the most of any definition's allowance, by how much over in all),
-        the candidate, and whether every definition is within its allowance."""
-        over, beyond = self._over(self._stretch_speed(keys, candidate, i), frames)
-        total = rest + over
-        allowed = self.allowed
-        return (
-            (float((total / np.maximum(allowed, 1)).max()), beyond),
-            candidate,
-            bool((total <= allowed).all()),
-        )
+        self, keys: np.ndarray, candidates: list[np.ndarray], i: int, frames: slice, rest: np.ndarray
+    ) -> list[tuple[tuple[float, float], np.ndarray, bool]]:
+        """The places of :meth:`_best_place` or :meth:`_best_pair_places`: each of ``candidates``
+        (``keys`` changed near key ``i``) by its stretch's planted samples over each limit with
+        ``rest`` (those outside :meth:`_frames`), as (the most of any definition's allowance, by how
+        much over in all), the candidate, and whether every definition is within its allowance."""
+        judged = []
+        for candidate, speed in zip(candidates, self._stretch_speeds(keys, candidates, i), strict=True):
+            over, beyond = self._over(speed, frames)
+            total = rest + over
+            allowed = self.allowed
+            judged.append(
+                (
+                    (float((total / np.maximum(allowed, 1)).max()), beyond),
+                    candidate,
+                    bool((total <= allowed).all()),
+                )
+            )
+        return judged
 
     def _over(self, speed: np.ndarray, frames: slice) -> tuple[np.ndarray, float]:
         """The contact points' ``speed`` at ``frames``: per definition, how many of its planted
@@ -647,17 +655,26 @@ class _StretchJudge:
             beyond += float(np.maximum(fast - g.limit, 0.0).sum()) / g.limit
         return np.array(counts), beyond
 
-    def _stretch_speed(self, keys: np.ndarray, trial: np.ndarray, i: int) -> np.ndarray:
-        """The contact points' speeds at :meth:`_frames` of ``trial`` (``keys`` changed near key
-        ``i``), its stretch played on the contact points alone (``ContactGoal.chain``: the same
-        numbers, a few joints played)."""
+    def _stretch_speeds(self, keys: np.ndarray, trials: list[np.ndarray], i: int) -> list[np.ndarray]:
+        """The contact points' speeds at :meth:`_frames` of each of ``trials`` (``keys`` changed near
+        key ``i``), its stretch played on the contact points alone (``ContactGoal.chain``: the same
+        numbers, a few joints played); under hermite every trial's stretch in one playback
+        (``hermite.reconstruct_hermite_each``: the same numbers)."""
         from ..contacts import horizontal_speed
+        from ..hermite import reconstruct_hermite_each
         from ..playback import reconstruct
 
         goal, (lo, hi, inner) = self.goal, self._around(keys, i)
-        near = trial[(trial >= lo) & (trial <= hi)] - lo
-        played = reconstruct(self._chain_stretch(lo, hi), near, self.interpolation).points()
-        return horizontal_speed(played, goal.contacts.up_axis, goal.contacts.fps)[inner]
+        stretch = self._chain_stretch(lo, hi)
+        near = [trial[(trial >= lo) & (trial <= hi)] - lo for trial in trials]
+        if not near:
+            return []
+        if self.interpolation == "hermite":
+            points = reconstruct_hermite_each(stretch, near).points()
+            played = list(points.reshape(len(near), stretch.n_frames, *points.shape[1:]))
+        else:
+            played = [reconstruct(stretch, k, self.interpolation).points() for k in near]
+        return [horizontal_speed(p, goal.contacts.up_axis, goal.contacts.fps)[inner] for p in played]
 
     def _chain_stretch(self, lo: int, hi: int) -> AnyMotion:
         """``goal.chain``'s frames ``lo..hi``: one stretch for every place a move tries (kept)."""
