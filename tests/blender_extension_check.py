@@ -26,6 +26,9 @@ def clear() -> None:
         bpy.data.armatures.remove(arm)
 
 
+FEW_KEYS = 0.02  # of the frames, with contacts kept
+
+
 def played(rig, obj, action, frames) -> np.ndarray:
     """Blender's own evaluation of ``action`` on ``obj`` (bone heads, every frame)."""
     rig.assign_action(obj, action)
@@ -144,6 +147,13 @@ def run_case(case: dict, ext: str) -> dict:
         "joint": float(dist.max() / height),
         "notes": reduce.LAST[0].notes,
     }
+
+    # few keys with contacts kept (2%: where an Euler rig's curves slide the feet that keyposer's
+    # quaternion curves keep planted)
+    bpy.data.actions.remove(obj.animation_data.action)
+    rig.assign_action(obj, dense)
+    bpy.ops.anim.keyposer_reduce(ratio=FEW_KEYS, contacts=True)
+    out["few_contacts"] = {"slide_ratio": reduce.LAST[0].slide_ratio, "notes": reduce.LAST[0].notes}
     return out
 
 

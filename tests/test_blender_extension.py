@@ -121,6 +121,10 @@ def test_planted_feet_are_measured_as_blender_plays_them_and_kept_with_contacts(
         assert case["slide_ratio"] is not None, case["slide_absent"]  # both takes have foot contacts
         assert "foot slide" in case["summary"]
         assert case["contacts_slide_ratio"] <= 1.5 * 1.05, case  # keyposer's limit, as Blender plays it
+        few = case["few_contacts"]  # at 2% of the frames too (131_01's Euler rig: 1.72x without the
+        assert few["slide_ratio"] <= 1.5 * 1.05, case  # keys added for its Euler-angle curves)
+    euler = next(c for c in run["cases"] if "QUATERNION" not in c["rotation_modes"])
+    assert any("as the rig's Euler-angle curves play them" in n for n in euler["few_contacts"]["notes"])
 
 
 def test_a_reduced_action_is_not_reduced_again_and_selected_keys_stay_keys(blender_run):

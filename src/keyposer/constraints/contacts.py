@@ -837,10 +837,20 @@ def _away_from_slides(slide: SlideCosts, keys: np.ndarray) -> tuple[int, ...]:
 
 def _add_keys(goal: ContactGoal, keys: np.ndarray, interpolation: str) -> tuple[np.ndarray, int]:
     """The module docs' second part, for every definition not yet met: (keys, how many were added)."""
+    return add_keys_where_feet_slide(goal, keys, lambda k: goal.speeds(k, interpolation))
+
+
+def add_keys_where_feet_slide(
+    goal: ContactGoal, keys: np.ndarray, speeds: Callable[[np.ndarray], np.ndarray]
+) -> tuple[np.ndarray, int]:
+    """The module docs' "more keys", for every definition not yet met, the contact points' speeds
+    played from a key set given by ``speeds(keys)`` ``(N, C)`` (any player: the Blender extension's
+    Euler-angle curves, say): (keys, how many were added)."""
     n = goal.motion.n_frames
+    keys = np.asarray(keys, dtype=np.intp)
     added = 0
     while len(keys) < n:
-        speed = goal.speeds(keys, interpolation)
+        speed = speeds(keys)
         is_key = np.zeros(n, dtype=bool)
         is_key[keys] = True
         new: set[int] = set()
