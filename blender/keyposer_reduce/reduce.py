@@ -239,12 +239,13 @@ def _for_curves(take, settings: Settings, pins: list[int], original: np.ndarray)
     curves fitted alone, a fifth of the time of the body fit that is written, and keys moved so
     played as well, written with the body fit, as keys moved by the body fit itself), pins held; with
     planted feet kept they are not moved (a move could undo a key the feet needed), but keys are
-    added where the feet still slide as those curves play them (:func:`_feet_planted_on_curves`)."""
+    added where the feet still slide as those curves play them (:func:`_feet_on_curves`)."""
     from keyposer.objectives import OBJECTIVES
     from keyposer.solvers.polish import polish
 
     euler = any(len(bone.mode) == 3 and bone.rotation for bone in take.layout.bones)
     combine = OBJECTIVES[settings.objective].combine
+    feet = _feet_on_curves(take) if euler and settings.contacts else None  # once for every count
 
     def errors(keys: np.ndarray) -> np.ndarray:
         return _played_distances(take, keys, original, "bones").mean(axis=1)
@@ -255,33 +256,38 @@ def _for_curves(take, settings: Settings, pins: list[int], original: np.ndarray)
             keys, _ = polish(errors, result.keyframes, EULER_SWEEPS, tuple(pins), combine)
             note = "keys moved for the rig's Euler-angle curves, as Blender plays them"
             result = replace(result, keyframes=keys, tangents=None, notes=(*result.notes, note))
-        elif euler:
-            result = _feet_planted_on_curves(take, result)
+        elif feet is not None:
+            result = feet(result)
         return result
 
     return choose
 
 
-def _feet_planted_on_curves(take, result):
-    """``result`` (keyposer's keys with planted feet kept, as its quaternion hermite plays them) with
-    keys added where the feet still slide as the rig's Euler-angle curves play them
-    (``constraints.contacts.add_keys_where_feet_slide`` on ``io.blender_scene.played_motion``,
+def _feet_on_curves(take):
+    """``planted(result)``: ``result`` (keyposer's keys with planted feet kept, as its quaternion
+    hermite plays them) with keys added where the feet still slide as the rig's Euler-angle curves
+    play them (``constraints.contacts.add_keys_where_feet_slide`` on ``io.blender_scene.played_motion``,
     the curves written): those curves are not keyposer's quaternion curves, and feet they play
-    slid up to 2.6x the original's (01_01 at 2% of its frames, 1.5x allowed)."""
+    slid up to 2.6x the original's (01_01 at 2% of its frames, 1.5x allowed). The contacts are
+    found once, for every count a budget tries."""
     import keyposer
     from keyposer.constraints.contacts import ContactGoal, add_keys_where_feet_slide
     from keyposer.io.blender_scene import played_motion
 
     goal = ContactGoal(take.motion, keyposer.Evaluator(take.motion))
-    if not goal.limits:
-        return result
-    keys, added = add_keys_where_feet_slide(
-        goal, result.keyframes, lambda k: goal.speeds_of(played_motion(take, k).points())
-    )
-    if not added:
-        return result
-    note = f"{added} keys added where planted feet slid as the rig's Euler-angle curves play them"
-    return replace(result, keyframes=keys, tangents=None, notes=(*result.notes, note))
+
+    def planted(result):
+        if not goal.limits:
+            return result
+        keys, added = add_keys_where_feet_slide(
+            goal, result.keyframes, lambda k: goal.speeds_of(played_motion(take, k).points())
+        )
+        if not added:
+            return result
+        note = f"{added} keys added where planted feet slid as the rig's Euler-angle curves play them"
+        return replace(result, keyframes=keys, tangents=None, notes=(*result.notes, note))
+
+    return planted
 
 
 def _position_limits(settings: Settings) -> list:

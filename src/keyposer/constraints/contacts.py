@@ -305,14 +305,13 @@ def _from_starts(
 ) -> tuple[np.ndarray, str]:
     """Under hermite (module docs): keys added to each of three starts (two on a long take), removed
     alone and then with moves, the fewest kept; (keys, what was done)."""
+    long = goal.motion.n_frames >= LOCAL_FRAMES  # one start is pruned there (most of the time)
     firsts = [(keys, "")]
     stand_ins = [(goal.slide, "slerp"), (goal.hermite_slide, "hermite")]
-    if goal.motion.n_frames >= LOCAL_FRAMES:  # one start is pruned there: slerp's costs time, not keys
-        stand_ins = stand_ins[1:]
-    for slide, played in stand_ins:
+    for slide, played in stand_ins[1:] if long else stand_ins:  # slerp's costs a long take time, not keys
         weight = WEIGHTS[FIRST_WEIGHT] * refiner.objective(keys) / slide.samples
-        # the windows, not the exact programme: with it, 537 keys against 534 on the shared walks,
-        # and a median of 1.32x the own count against 1.23x on eight CMU walks not in the corpus
+        # the windows, not the exact programme (slerp's stand-in alone: with it, 537 keys against 534
+        # on the shared walks, and a median of 1.32x the own count against 1.23x on eight CMU walks)
         moved = refiner.refine(keys, _Weighted(slide, weight), _away_from_slides(slide, keys), exact=False)
         firsts.append((moved, f"the keys moved by the {played} segments' slide in the objective, then "))
     starts: list[tuple[np.ndarray, str]] = []
@@ -320,7 +319,7 @@ def _from_starts(
         more, count = _add_keys(goal, first, interpolation)
         if not any(np.array_equal(more, k) for k, _ in starts):  # the same keys end the same
             starts.append((more, f"{how}added {_keys(count)} where planted feet slid"))
-    if goal.motion.n_frames >= LOCAL_FRAMES:  # a prune is most of the time there: one start
+    if long:
         starts = [min(starts, key=lambda each: len(each[0]))]
     # each start's removals alone, then with moves, the fewest kept (neither the fewest added nor
     # the fewest left by removals alone is always the fewest left: on the shared walks 531 keys
@@ -658,22 +657,18 @@ class _StretchJudge:
     def _stretch_speeds(self, keys: np.ndarray, trials: list[np.ndarray], i: int) -> list[np.ndarray]:
         """The contact points' speeds at :meth:`_frames` of each of ``trials`` (``keys`` changed near
         key ``i``), its stretch played on the contact points alone (``ContactGoal.chain``: the same
-        numbers, a few joints played); under hermite every trial's stretch in one playback
-        (``hermite.reconstruct_hermite_each``: the same numbers)."""
+        numbers, a few joints played); every trial's stretch in one playback (the judge runs under
+        hermite alone: ``hermite.reconstruct_hermite_each``, the same numbers)."""
         from ..contacts import horizontal_speed
         from ..hermite import reconstruct_hermite_each
-        from ..playback import reconstruct
 
+        if not trials:
+            return []
         goal, (lo, hi, inner) = self.goal, self._around(keys, i)
         stretch = self._chain_stretch(lo, hi)
         near = [trial[(trial >= lo) & (trial <= hi)] - lo for trial in trials]
-        if not near:
-            return []
-        if self.interpolation == "hermite":
-            points = reconstruct_hermite_each(stretch, near).points()
-            played = list(points.reshape(len(near), stretch.n_frames, *points.shape[1:]))
-        else:
-            played = [reconstruct(stretch, k, self.interpolation).points() for k in near]
+        points = reconstruct_hermite_each(stretch, near).points()
+        played = points.reshape(len(near), stretch.n_frames, *points.shape[1:])
         return [horizontal_speed(p, goal.contacts.up_axis, goal.contacts.fps)[inner] for p in played]
 
     def _chain_stretch(self, lo: int, hi: int) -> AnyMotion:

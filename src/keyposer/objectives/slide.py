@@ -145,8 +145,7 @@ class HermiteSlideCosts(SlideCosts):
     fitted to the segment's own frames (least squares in the player's channels, ``hermite.py``):
     the played curve shares each key's tangent with the next segment, so this stands in for its
     slide with a cost of the segment's two keys alone (under ``--contacts keep`` with hermite,
-    ``constraints/contacts.py``, it moved the keys to 527 keys on the shared walks where the slerp
-    segments' slide moved them to 534).
+    ``constraints/contacts.py``, it moves the keys of one of the starts keys are added to).
 
     With ``s_u = (u - a) / (b - a)``, a channel's ``y``, ``r_u = y_u - h00(s_u) y_a - h01(s_u) y_b``
     over the frames strictly between and the 2 x 2 Gram matrix ``G`` of ``(h10, h11)`` there, the
