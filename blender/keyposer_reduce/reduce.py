@@ -24,6 +24,7 @@ from keyposer.io.blender_scene import (
     frame_span,
     read_take,
 )
+from keyposer.io.plausible import height_note
 
 from .keys import DENSE_PROPERTY, write_keys
 
@@ -118,7 +119,9 @@ def reduce_action(context: bpy.types.Context, settings: Settings) -> Outcome:
     dense_played = armature_points(obj, take.frames) if beyond else original
     choose = _for_curves(take, settings, pins, original)
     result = choose(None)
-    notes = take.notes + list(result.notes)
+    # the errors are given in the scene's mm: say so where its figure is not a person's height
+    tall = height_note(motion, f"in the scene at unit scale {scene.unit_settings.scale_length:g}")
+    notes = take.notes + ([tall] if tall else []) + list(result.notes)
     if settings.max_error:  # the budget as Blender plays the keys, not only as keyposer plays them
         judge = (
             _played_by_blender(obj, take, fps, dense, dense_played)

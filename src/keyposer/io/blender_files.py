@@ -18,7 +18,7 @@ import numpy as np
 from ..errors import MotionFileError
 from ..motion import Motion
 from .blender_scene import RigError, action_fcurves, assign_action, read_take
-from .plausible import HUMAN_HEIGHT_MM
+from .plausible import height_note
 
 
 def read_blender_file(path: Path, fps: float | None = None) -> Motion:
@@ -68,25 +68,10 @@ def read_blender_file(path: Path, fps: float | None = None) -> Motion:
         + (f"; other armatures not read: {', '.join(others)}" if others else "")
     )
     motion.warnings.extend(take.notes)
-    note = _height_note(motion)
+    note = height_note(motion, "as Blender reads the file")
     if note:
         motion.warnings.append(note)
     return motion
-
-
-def _height_note(motion: Motion) -> str | None:
-    """A note when the body height in the scene Blender made is not a person's
-    (``plausible.HUMAN_HEIGHT_MM``): the errors in mm follow that scene, and an FBX file's unit
-    is often not what its author meant (a character 25 m tall at Blender's scale 1)."""
-    assert motion.mm_per_unit is not None
-    height_mm = motion.height() * motion.mm_per_unit
-    low, high = HUMAN_HEIGHT_MM
-    if height_mm <= 0 or low <= height_mm <= high:
-        return None
-    return (
-        f"body height {height_mm / 1000:.3g} m as Blender reads the file: not a person's "
-        f"({low / 1000:g} to {high / 1000:g} m); another figure's, or a unit other than the file meant"
-    )
 
 
 def _import_bpy(path: Path) -> Any:

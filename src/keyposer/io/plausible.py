@@ -130,6 +130,23 @@ AUTO_UNITS_MM = {"m": 1000.0, "cm": 10.0, "mm": 1.0, "inch": 25.4, "inch/0.45": 
 HUMAN_HEIGHT_MM = (1000.0, 2300.0)
 
 
+def height_note(motion: AnyMotion, reading: str) -> str | None:
+    """A note when ``motion``'s body height is not a person's (:data:`HUMAN_HEIGHT_MM`), in the
+    words of how it was read (``reading``: "as Blender reads the file", "in the scene"): errors in mm
+    follow that height, and a unit is often not what the file's author meant (a character 25 m
+    tall at Blender's scale 1). None where the height is a person's, or where mm are not known."""
+    if motion.mm_per_unit is None:
+        return None
+    height_mm = motion.height() * motion.mm_per_unit
+    low, high = HUMAN_HEIGHT_MM
+    if height_mm <= 0 or low <= height_mm <= high:
+        return None
+    return (
+        f"body height {height_mm / 1000:.3g} m {reading}: not a person's "
+        f"({low / 1000:g} to {high / 1000:g} m); another figure's, or a unit other than the file meant"
+    )
+
+
 def with_guessed_unit(motion: AnyMotion) -> tuple[AnyMotion, str]:
     """``--unit auto``: ``motion`` with the one unit of :data:`AUTO_UNITS_MM` in which its body
     height is a person's (:data:`HUMAN_HEIGHT_MM`), and a note saying which; a motion whose file
