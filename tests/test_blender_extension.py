@@ -230,7 +230,9 @@ def test_rigs_someone_else_made_are_read_and_reduced_in_place(blender_run):
 
 
 def test_motion_capture_someone_else_wrote_as_fbx_is_reduced_in_place_with_its_feet_kept(blender_run):
-    # helpers.MOCAP_FBX: a CMU walk on the armature Blender 2.79's FBX exporter wrote for NVIDIA
+    # helpers.MOCAP_FBX: CMU's 07_01 walk on the armature Blender 2.79's FBX exporter wrote for
+    # NVIDIA's IsaacGymEnvs (github.com/isaac-sim/IsaacGymEnvs, BSD-3-Clause; the data from
+    # mocap.cs.cmu.edu, free for all uses: tests/fbx/README.md)
     _, run = blender_run
     m = run["mocap"]
     assert m["fk_vs_blender"] < 1e-5  # the rig as read plays as Blender plays it

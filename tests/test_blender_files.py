@@ -125,9 +125,11 @@ def test_fbx_files_someone_else_made_read_as_blender_plays_them(files):
 
 
 def test_motion_capture_someone_else_wrote_as_fbx_reads_as_blender_plays_it(files):
-    """helpers.MOCAP_FBX: CMU's 07_01 walk as NVIDIA converted it, written by Blender 2.79's FBX
-    exporter (not the exporter these tests write with), read at its 120 fps, within 1e-5 of body
-    height of the pose Blender evaluates, and said to be 25.5 m tall at Blender's scale."""
+    """helpers.MOCAP_FBX: CMU's 07_01 walk as NVIDIA converted it for IsaacGymEnvs
+    (github.com/isaac-sim/IsaacGymEnvs, BSD-3-Clause; the data from mocap.cs.cmu.edu, free for all
+    uses: tests/fbx/README.md), written by Blender 2.79's FBX exporter (not the exporter these tests
+    write with), read at its 120 fps, within 1e-5 of body height of the pose Blender evaluates, and
+    said to be 25.5 m tall at Blender's scale."""
     bin_dir, _, run = files
     read = run["mocap"]
     assert (read["frames"], read["fps"], read["joints"]) == (317, 120.0, 31)
