@@ -91,7 +91,8 @@ def test_keys_are_hit_exactly_and_every_frame_as_a_key_gives_no_error():
 def test_key_sets_played_as_one_motion_give_each_set_s_own_positions_to_the_bit():
     # hermite.reconstruct_hermite_each: the moves of --contacts keep play every place they try at once
     m = chain_motion(n_frames=90, n_joints=6, seed=7)
-    sets = [np.array([0, 20, 45, 89]), np.array([3, 31, 60]), np.array([10, 11, 50, 70, 80]), np.array([40])]
+    sets = [np.array([0, 20, 45, 89]), np.array([3, 31, 60]), np.array([10, 11, 50, 70, 80]), np.array([40]),
+            np.array([5, 25, 45, 65]), np.array([7, 52]), np.array([0, 89])]  # fmt: skip
     together = reconstruct_hermite_each(m, sets).points().reshape(len(sets), m.n_frames, -1, 3)
     for keys, played in zip(sets, together, strict=True):
         assert np.array_equal(played, keyposer.reconstruct(m, keys, "hermite").points())

@@ -247,9 +247,76 @@ def reconstruct_hermite_each(motion: AnyMotion, key_sets: list[np.ndarray]) -> A
     blocks' order may flip, does not change a rotated vector's bits)."""
     y = channels(motion)
     sets = [np.asarray(k, dtype=np.intp) for k in key_sets]
-    played = [_play(y, k, _fit(y, k, motion.fps), motion.fps) for k in sets]
     every = np.tile(np.arange(motion.n_frames), len(sets))
-    return with_channels(motion[every], np.concatenate(played))
+    return with_channels(motion[every], _played_each(y, sets, motion.fps))
+
+
+def _played_each(y: np.ndarray, sets: list[np.ndarray], fps: float) -> np.ndarray:
+    """``(M N, C)``: ``_play(y, k, _fit(y, k, fps), fps)`` of each key set ``k`` of ``sets``, one
+    after another, with the same numbers. The sets' frames are laid end to end, so every step of
+    the fit and the playback runs once over all of them: each frame's terms are the same
+    products in the same order, each sum adds the same terms in the same order, and the normal
+    equations of all the sets are one tridiagonal system whose blocks do not touch (the entries
+    between two sets are 0, which leaves every elimination step as it was)."""
+    n = len(y)
+    out = np.empty((len(sets) * n, y.shape[1]))
+    many = [m for m, k in enumerate(sets) if len(k) >= 2]
+    for m, k in enumerate(sets):  # holds before the first key and after the last
+        out[m * n : m * n + k[0]] = y[k[0]]
+        out[m * n + k[-1] : (m + 1) * n] = y[k[-1]]
+    if not many:
+        return out
+    keys = np.concatenate([sets[m] for m in many])
+    sizes = np.array([len(sets[m]) for m in many])
+    first = np.concatenate([[0], np.cumsum(sizes)[:-1]])  # each set's first key among ``keys``
+    parts = [_segments(sets[m], fps) for m in many]
+    frames = np.concatenate([p[0] for p in parts])
+    seg = np.concatenate([p[1] + f for p, f in zip(parts, first, strict=True)])  # among ``keys``
+    s = np.concatenate([p[2] for p in parts])
+    d = np.concatenate([p[3][p[1]] for p in parts])
+    values = y[keys]
+    h00, h10, h01, h11 = hermite_basis(s)
+    a0, a1 = d * h10, d * h11
+    target = y[frames] - h00[:, None] * values[seg] - h01[:, None] * values[seg + 1]
+    guess = np.concatenate([finite_difference_tangents(sets[m], y[sets[m]], fps) for m in many])
+    tangents = _solve_tridiagonal(seg, a0, a1, target, sizes, guess)
+    at = np.concatenate([m * n + p[0] for m, p in zip(many, parts, strict=True)])
+    out[at] = (
+        h00[:, None] * values[seg]
+        + h01[:, None] * values[seg + 1]
+        + d[:, None] * (h10[:, None] * tangents[seg] + h11[:, None] * tangents[seg + 1])
+    )
+    return out
+
+
+def _solve_tridiagonal(
+    seg: np.ndarray,
+    a0: np.ndarray,
+    a1: np.ndarray,
+    target: np.ndarray,
+    sizes: np.ndarray,
+    guess: np.ndarray,
+) -> np.ndarray:
+    """:func:`_fit`'s normal equations and solve for key sets laid end to end (``_played_each``):
+    ``sizes`` how many keys each set has, ``seg`` each frame's segment (its first key, among all
+    the sets' keys), ``guess`` the keys' finite-difference tangents; each set's ridge from its own
+    largest diagonal entry."""
+    k = len(guess)  # symmetric tridiagonal, in lower form: the diagonal, then the sub-diagonal
+    diag = np.bincount(seg, a0 * a0, minlength=k) + np.bincount(seg + 1, a1 * a1, minlength=k)
+    off = np.bincount(seg, a0 * a1, minlength=k)  # 0 at each set's last key: no segment starts there
+    # frames come in segment order, each segment a non-empty run: sums over runs, not scattered adds
+    starts = np.flatnonzero(np.diff(seg, prepend=-1))
+    left = seg[starts]
+    rhs = np.zeros(guess.shape)
+    rhs[left] = np.add.reduceat(a0[:, None] * target, starts, axis=0)
+    rhs[left + 1] += np.add.reduceat(a1[:, None] * target, starts, axis=0)
+    ends = np.cumsum(sizes)
+    ridge = RIDGE * np.maximum(np.maximum.reduceat(diag, ends - sizes), 1e-300)
+    ridge = np.repeat(ridge, sizes)
+    banded = np.zeros((2, k))
+    banded[0] = diag + ridge
+    banded[1] = off
+    return solveh_banded(banded, rhs + ridge[:, None] * guess, lower=True)
 
 
 def _residuals(
@@ -291,23 +358,11 @@ def _solve_block_tridiagonal(
 
 def _fit(y: np.ndarray, keys: np.ndarray, fps: float) -> np.ndarray:
     values = y[keys]
-    k = len(keys)
-    if k < 2:
+    if len(keys) < 2:
         return np.zeros_like(values)
     _, seg, a0, a1, target = _residuals(y, keys, fps)  # a0, a1: tangents seg and seg + 1
-    diag = np.bincount(seg, a0 * a0, minlength=k) + np.bincount(seg + 1, a1 * a1, minlength=k)
-    off = np.bincount(seg, a0 * a1, minlength=k - 1)[: k - 1]
-    # frames come in segment order, each segment a non-empty run: sums over runs, not scattered adds
-    starts = np.searchsorted(seg, np.arange(k - 1))
-    rhs = np.zeros((k, y.shape[1]))
-    rhs[:-1] = np.add.reduceat(a0[:, None] * target, starts, axis=0)
-    rhs[1:] += np.add.reduceat(a1[:, None] * target, starts, axis=0)
-    ridge = RIDGE * max(float(diag.max()), 1e-300)
     guess = finite_difference_tangents(keys, values, fps)
-    banded = np.zeros((2, k))  # symmetric tridiagonal, lower form: diagonal, then sub-diagonal
-    banded[0] = diag + ridge
-    banded[1, :-1] = off
-    return solveh_banded(banded, rhs + ridge * guess, lower=True)
+    return _solve_tridiagonal(seg, a0, a1, target, np.array([len(keys)]), guess)
 
 
 def _play(y: np.ndarray, keys: np.ndarray, tangents: np.ndarray, fps: float) -> np.ndarray:
