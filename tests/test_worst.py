@@ -134,7 +134,7 @@ class _LargestBetween:
         a, b = np.atleast_1d(a), np.atleast_1d(b)
         return np.array([self.w[i + 1 : j].max() if j - i > 1 else 0.0 for i, j in zip(a, b, strict=True)])
 
-    def reach(self, a, length):
+    def reach(self, a, length, known=None):  # costs every segment again: ``known`` may be ignored
         return self.cost(np.full(length, a), a + np.arange(1, length + 1))
 
     def table(self, max_gap):
@@ -178,6 +178,10 @@ def test_the_walk_reaches_each_segment_from_a_frame_at_once():
     for a, length in ((0, 1), (0, 2), (5, 40), (150, 49), (60, 120), (3, 17), (0, 199)):
         each = costs.cost(np.full(length, a), a + np.arange(1, length + 1))
         assert np.allclose(costs.reach(a, length), each, rtol=1e-9, atol=1e-12), (a, length)
+        for shorter in (1, 2, length // 2, length - 1):  # a reach grown from a shorter one's costs
+            if 0 < shorter < length:
+                grown = costs.reach(a, length, costs.reach(a, shorter))
+                assert np.array_equal(grown, costs.reach(a, length)), (a, length, shorter)
 
 
 def _bursts(n_frames: int, seed: int) -> keyposer.Motion:

@@ -212,30 +212,36 @@ class LinearWorstFrameCosts(WorstFrameCosts):
         super().__init__(x, "slerp")
         self._square = _Square(1)
 
-    def reach(self, a: int, length: int) -> np.ndarray:
+    def reach(self, a: int, length: int, known: np.ndarray | None = None) -> np.ndarray:
         """``cost(a, a + l)`` for ``l = 1..length`` (``solvers/threshold.py``): the terms of
         :meth:`_linear_worst` as ``(l, o)`` matrices, ``o < l`` kept, no gathers: ``|x_{a+o}|^2``
         and ``g[a, o]`` rows, ``|x_{a+l}|^2`` and ``g[a, l]`` columns, and ``g[a+o, l-o]`` a strided
         view of the band (one more ``l`` is one column right, one more ``o`` one row down and one
-        column left)."""
+        column left). ``known``: the costs of the first segments, from an earlier reach of ``a``;
+        only the rows of the longer ones are computed (each row on its own: the same numbers)."""
+        done = 1 if known is None else max(1, len(known))  # rows l <= done are not computed
         out = np.zeros(length)
-        if length < 2:
+        if known is not None:
+            out[:done] = known[:done]
+        if length <= done:
             return out
         if self._square.length < length:
             self._square = _Square(max(length, 2 * self._square.length))
         g, sq, m = self._gram(length), self._sq, self._square
         L, s0, s1 = length, g.strides[0], g.strides[1]
-        # rows l = 2..L, columns o = 1..L-1: g[a+o, l-o] starts at g[a+1, 1]
-        skew = np.ndarray((L - 1, L - 1), np.float64, g, (a + 1) * s0 + s1, (s1, s0 - s1))
-        e = skew * m.two_s[: L - 1, : L - 1]
+        # rows l = done+1..L (row r: l = r + 2), columns o = 1..L-1: g[a+o, l-o] starts at g[a+1, 1]
+        r0, cols = done - 1, slice(0, L - 1)
+        rows = slice(r0, L - 1)
+        skew = np.ndarray((L - 1 - r0, L - 1), np.float64, g, (a + 1) * s0 + s1 + r0 * s1, (s1, s0 - s1))
+        e = skew * m.two_s[rows, cols]
         np.subtract(sq[a + 1 : a + L], e, out=e)
-        e -= m.two_rest[: L - 1, : L - 1] * g[a, 1:L]
-        e += m.w_a[: L - 1, : L - 1] * sq[a]
-        e += m.w_b[: L - 1, : L - 1] * sq[a + 2 : a + L + 1, None]
-        e += m.w_ab[: L - 1, : L - 1] * g[a, 2 : L + 1, None]
-        e += m.outside[: L - 1, : L - 1]  # -inf where o >= l
-        out[1:] = e.max(axis=1)
-        return np.maximum(out, 0.0)
+        e -= m.two_rest[rows, cols] * g[a, 1:L]
+        e += m.w_a[rows, cols] * sq[a]
+        e += m.w_b[rows, cols] * sq[a + 2 + r0 : a + L + 1, None]
+        e += m.w_ab[rows, cols] * g[a, 2 + r0 : L + 1, None]
+        e += m.outside[rows, cols]  # -inf where o >= l
+        out[done:] = np.maximum(e.max(axis=1), 0.0)
+        return out
 
 
 class _Square:

@@ -26,8 +26,9 @@ motion, where the windowed solver (``windows.py``) moves keys by at most one and
 where they are; its passes then finish the walk's keys (and place those away from the worst
 segment by the objective's tie-break, which the walk ignores).
 
-Needs of the objective: ``combine == "max"`` and ``reach(a, L)``, the costs of the segments
-``(a, a + 1), ..., (a, a + L)`` at once. ``O(L^2)`` a start frame for its longest segment ``L``,
+Needs of the objective: ``combine == "max"`` and ``reach(a, L, known)``, the costs of the segments
+``(a, a + 1), ..., (a, a + L)`` at once (``known``: those of the first ones, from a shorter reach of
+``a``, which it need not cost again). ``O(L^2)`` a start frame for its longest segment ``L``,
 each kept between walks; about a dozen walks, each stopped once it needs more than ``k`` keys.
 """
 
@@ -52,7 +53,7 @@ class Reaching(Protocol):
     @property
     def widest(self) -> int: ...  # the longest segment it costs from what it keeps
 
-    def reach(self, a: int, length: int) -> np.ndarray: ...
+    def reach(self, a: int, length: int, known: np.ndarray | None = None) -> np.ndarray: ...
 
 
 def walk_keys(
@@ -71,7 +72,7 @@ def walk_keys(
         room = int(stops[np.searchsorted(stops, a, side="right")]) - a  # to the next pin or the end
         room = min(room, REACH * gap, LONGEST, costs.widest)
         while found is None or (len(found) < room and _furthest(found, e) >= len(found) // 2):
-            found = costs.reach(a, min(room, gap if found is None else 2 * len(found)))
+            found = costs.reach(a, min(room, gap if found is None else 2 * len(found)), found)
         reached[a] = found
         return found
 
