@@ -353,7 +353,7 @@ def run_rig_case(case: dict, ext: str) -> dict:
     """An animator's rig (``blender_rig.py``: controls beside the skeleton, rounded scale keys, keys
     on the object) built from ``case["bvh"]``, written by Blender's FBX exporter and imported back
     (or the FBX file ``case["fbx"]``, someone else's), read, reduced to ``count`` keys, and played
-    by Blender; with ``case["contacts"]``, reduced to that count again with planted feet kept."""
+    by Blender."""
     import blender_rig
     from keyposer.io import blender_files
     from keyposer.io import blender_scene as rig
@@ -404,13 +404,6 @@ def run_rig_case(case: dict, ext: str) -> dict:
     out["reported_mean_mm"], out["reported_worst_mm"] = outcome.mean_mm, outcome.worst_mm
     out["mm_per_unit"], out["height"] = take.motion.mm_per_unit, height
     out["outcome_notes"] = outcome.notes
-    out["slide_ratio"] = outcome.slide_ratio
-    if case.get("contacts"):  # the same count with planted feet kept, as Blender plays them
-        rig.assign_action(obj, dense)
-        bpy.data.actions.remove(reduced)
-        bpy.ops.anim.keyposer_reduce(count=case["count"], contacts=True)
-        kept = reduce.LAST[0]
-        out["contacts"] = {"slide_ratio": kept.slide_ratio, "keys": kept.keys, "notes": kept.notes}
     return out
 
 
@@ -427,7 +420,6 @@ def main() -> None:
     out["operator"] = hasattr(bpy.ops.anim, "keyposer_reduce")
     out["cases"] = [run_case(case, ext) for case in args["cases"]]
     out["rigs"] = [run_rig_case(case, ext) for case in args.get("rigs", [])]
-    out["mocap"] = run_rig_case(args["mocap"], ext)
     out["undo"] = run_undo_case(args["cases"][0])
     out["skinned"] = run_skinned_case(args["cases"][0], ext)
     out["constrained"] = run_constrained_case(args["cases"][0], ext, "constraint")

@@ -113,12 +113,9 @@ def main() -> None:
             filepath=str(out / "rig.fbx"), add_leaf_bones=False, bake_anim_simplify_factor=0.0
         )
     third_party = [run_third_party(path) for path in args.get("third_party", [])]
-    mocap = run_third_party(args["mocap"])
     print(
         "KEYPOSER_RESULT "
-        + json.dumps(
-            {"blender": bpy.app.version_string, "cases": cases, "third_party": third_party, "mocap": mocap}
-        )
+        + json.dumps({"blender": bpy.app.version_string, "cases": cases, "third_party": third_party})
     )
 
 

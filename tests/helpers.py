@@ -58,12 +58,6 @@ THIRD_PARTY_FBX = [
 ]
 
 
-# Motion capture as FBX someone else wrote: CMU's 07_01 walk, converted by NVIDIA for IsaacGymEnvs
-# and written by Blender 2.79's exporter (BSD-3-Clause; source, licence and checksum in
-# tests/fbx/README.md). In the repository: no package ships FBX motion capture.
-MOCAP_FBX = Path(__file__).parent / "fbx" / "07_01_cmu.fbx"
-
-
 def bpy_part_missing(reason: str) -> NoReturn:
     """What the Blender tests need is not there: a failure where ``KEYPOSER_REQUIRE_BPY=1`` (CI,
     ``make test-blender``), else a skip with the reason."""

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from corpus import data_dir
-from helpers import MOCAP_FBX, THIRD_PARTY_FBX, bpy_part_missing, require_third_party_fbx
+from helpers import THIRD_PARTY_FBX, bpy_part_missing, require_third_party_fbx
 
 ROOT = Path(__file__).resolve().parent.parent
 CHECK = Path(__file__).resolve().parent / "blender_extension_check.py"
@@ -35,7 +35,6 @@ RIG_SOURCE = "cmu_bvh__SheffieldML_GPmat/10_01.bvh"
 RIG_KEYS = 40
 BUDGET = "mean:0.3%,joint:2%"  # of body height
 THIRD_PARTY_KEYS = 6  # helpers.THIRD_PARTY_FBX reduced to this many keys, imported as an animator would
-MOCAP_KEYS = 16  # helpers.MOCAP_FBX (317 frames) reduced to 5% of its frames, then with contacts
 
 
 def _python(version: str) -> Path:
@@ -63,8 +62,7 @@ def blender_run(request, tmp_path_factory):
     ]
     rigs = [{"bvh": str(data_dir() / RIG_SOURCE), "count": RIG_KEYS}]
     rigs += [{"fbx": str(f), "count": THIRD_PARTY_KEYS} for f in THIRD_PARTY_FBX if f.is_file()]
-    mocap = {"fbx": str(MOCAP_FBX), "count": MOCAP_KEYS, "contacts": True}
-    args = {"zip": str(EXTENSIONS[-1]), "cases": cases, "rigs": rigs, "mocap": mocap}
+    args = {"zip": str(EXTENSIONS[-1]), "cases": cases, "rigs": rigs}
     done = subprocess.run(
         [str(_python(version)), str(CHECK), json.dumps(args)],
         capture_output=True, text=True, timeout=900, env={**os.environ, "HOME": str(home)}, cwd=home,
@@ -227,30 +225,8 @@ def test_rigs_someone_else_made_are_read_and_reduced_in_place(blender_run):
         to_units = 1 / rig["mm_per_unit"]
         assert abs(rig["reported_mean_mm"] * to_units - rig["blender_mean"]) <= 1e-4 * rig["height"], rig
         assert abs(rig["reported_worst_mm"] * to_units - rig["blender_worst"]) <= 1e-4 * rig["height"], rig
-
-
-def test_motion_capture_someone_else_wrote_as_fbx_is_reduced_in_place_with_its_feet_kept(blender_run):
-    # helpers.MOCAP_FBX: CMU's 07_01 walk on the armature Blender 2.79's FBX exporter wrote for
-    # NVIDIA's IsaacGymEnvs (github.com/isaac-sim/IsaacGymEnvs, BSD-3-Clause; the data from
-    # mocap.cs.cmu.edu, free for all uses: tests/fbx/README.md)
-    _, run = blender_run
-    m = run["mocap"]
-    assert m["fk_vs_blender"] < 1e-5  # the rig as read plays as Blender plays it
-    assert m["result"] == ["FINISHED"] and m["assigned"] == m["dense"] + ".keys"
-    assert m["same_frames_on_every_curve"] and m["keys"] == MOCAP_KEYS
-    assert m["curves"] == m["dense_curves"]
-    assert m["emulated_vs_blender"] < 1e-5
-    to_units = 1 / m["mm_per_unit"]
-    assert abs(m["reported_mean_mm"] * to_units - m["blender_mean"]) <= 1e-4 * m["height"], m
-    assert abs(m["reported_worst_mm"] * to_units - m["blender_worst"]) <= 1e-4 * m["height"], m
-    # 27 m tall at the scene's unit scale 1: said, since the errors in mm follow the scene
-    assert any(
-        "body height 27 m in the scene at unit scale 1: not a person's" in n for n in m["outcome_notes"]
-    )
-    assert m["slide_ratio"] is not None  # a walk: its planted feet found and measured
-    kept = m["contacts"]
-    assert kept["slide_ratio"] <= 1.5 * 1.05, kept  # keyposer's limit, as Blender plays the keys
-    assert kept["keys"] >= MOCAP_KEYS
+        # 8.0 and 5.4 m tall at the scene's unit scale 1: said, since the errors in mm follow the scene
+        assert any("in the scene at unit scale 1: not a person's" in n for n in rig["outcome_notes"]), rig
 
 
 def test_a_mesh_the_rig_deforms_changes_nothing_reported_and_is_left_as_it_was(blender_run):

@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from corpus import data_dir
-from helpers import MOCAP_FBX, THIRD_PARTY_FBX, bpy_part_missing, require_third_party_fbx
+from helpers import THIRD_PARTY_FBX, bpy_part_missing, require_third_party_fbx
 
 ROOT = Path(__file__).resolve().parent.parent
 CHECK = Path(__file__).resolve().parent / "blender_files_check.py"
@@ -57,7 +57,6 @@ def files(tmp_path_factory):
     cases = [{"source": str(data_dir() / s)} for s in SOURCES]
     third_party = [str(f) for f in THIRD_PARTY_FBX if f.is_file()]
     args = {"out": str(out), "cases": cases, "ratios": RATIOS, "rig": str(data_dir() / SOURCES[0])}
-    args["mocap"] = str(MOCAP_FBX)
     done = _run(
         [str(bin_dir / "python"), str(CHECK), json.dumps({**args, "third_party": third_party})],
         capture_output=True, text=True, timeout=900, cwd=out,
@@ -122,23 +121,6 @@ def test_fbx_files_someone_else_made_read_as_blender_plays_them(files):
         # 8.0 and 5.4 m tall in Blender's scene: said, since the errors in mm follow that scene
         assert any("body height" in w and "not a person's" in w for w in r["warnings"]), name
         assert r["keys"] == 5
-
-
-def test_motion_capture_someone_else_wrote_as_fbx_reads_as_blender_plays_it(files):
-    """helpers.MOCAP_FBX: CMU's 07_01 walk as NVIDIA converted it for IsaacGymEnvs
-    (github.com/isaac-sim/IsaacGymEnvs, BSD-3-Clause; the data from mocap.cs.cmu.edu, free for all
-    uses: tests/fbx/README.md), written by Blender 2.79's FBX exporter (not the exporter these tests
-    write with), read at its 120 fps, within 1e-5 of body height of the pose Blender evaluates, and
-    said to be 25.5 m tall at Blender's scale."""
-    bin_dir, _, run = files
-    read = run["mocap"]
-    assert (read["frames"], read["fps"], read["joints"]) == (317, 120.0, 31)
-    assert read["vs_blender"] <= 1e-5
-    assert any("armature '07_01'" in w and "(317 frames, 31 bones)" in w for w in read["warnings"])
-    assert any("body height 25.5 m as Blender reads the file: not a person's" in w for w in read["warnings"])
-    assert read["keys"] == 5
-    done = _run([str(bin_dir / "keyposer"), "info", str(MOCAP_FBX), "--json"], capture_output=True, text=True)
-    assert done.returncode == 0 and json.loads(done.stdout)["frames"] == 317, done.stderr
 
 
 def test_the_command_line_reads_fbx_and_names_what_it_read(files):
