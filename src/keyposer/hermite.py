@@ -278,7 +278,8 @@ def _played_each(y: np.ndarray, sets: list[np.ndarray], fps: float) -> np.ndarra
     h00, h10, h01, h11 = hermite_basis(s)
     a0, a1 = d * h10, d * h11
     target = y[frames] - h00[:, None] * values[seg] - h01[:, None] * values[seg + 1]
-    guess = np.concatenate([finite_difference_tangents(sets[m], y[sets[m]], fps) for m in many])
+    by_set = zip(many, np.split(values, first[1:]), strict=True)
+    guess = np.concatenate([finite_difference_tangents(sets[m], v, fps) for m, v in by_set])
     tangents = _solve_tridiagonal(seg, a0, a1, target, sizes, guess)
     at = np.concatenate([m * n + p[0] for m, p in zip(many, parts, strict=True)])
     out[at] = (

@@ -630,18 +630,12 @@ class _StretchJudge:
         (``keys`` changed near key ``i``) by its stretch's planted samples over each limit with
         ``rest`` (those outside :meth:`_frames`), as (the most of any definition's allowance, by how
         much over in all), the candidate, and whether every definition is within its allowance."""
-        judged = []
+        allowed, judged = self.allowed, []
         for candidate, speed in zip(candidates, self._stretch_speeds(keys, candidates, i), strict=True):
             over, beyond = self._over(speed, frames)
             total = rest + over
-            allowed = self.allowed
-            judged.append(
-                (
-                    (float((total / np.maximum(allowed, 1)).max()), beyond),
-                    candidate,
-                    bool((total <= allowed).all()),
-                )
-            )
+            worst = (float((total / np.maximum(allowed, 1)).max()), beyond)
+            judged.append((worst, candidate, bool((total <= allowed).all())))
         return judged
 
     def _over(self, speed: np.ndarray, frames: slice) -> tuple[np.ndarray, float]:
