@@ -1,77 +1,61 @@
 """``--contacts keep``: keys that keep planted feet planted, with the slide in the objective where
 the method allows it, and more keys where feet still slide.
 
-Interpolating joint rotations between keys (slerp or Hermite) moves a planted
-foot: the foot is at the end of a chain of rotations, and a straight path in
-rotation space is a curved path for the foot. The goal: the 95th percentile of
-the reconstruction's planted speed (``contacts.py``) at most :data:`SLIDE_RATIO`
-times the original's own, ``s``, by each of two definitions of a planted sample
-(:class:`SlideLimit`): keyposer's detector, and the plain one that covers the whole
-stance (heel strike and toe-off too), each with its own ``s``. Below, "the planted
-samples over ``s``" are both definitions' samples over their own limits.
+Interpolating joint rotations between keys (slerp or Hermite) moves a planted foot: the foot is
+at the end of a chain of rotations, and a straight path in rotation space is a curved path for
+the foot. **The goal**: the 95th percentile of the reconstruction's planted speed
+(``contacts.py``) at most :data:`SLIDE_RATIO` times the original's own, ``s``, by each of two
+definitions of a planted sample (:class:`SlideLimit`): keyposer's detector, and the plain one
+that covers the whole stance (heel strike and toe-off too), each with its own ``s``. "The planted
+samples over ``s``" below are both definitions' samples over their own limits. With the method's
+own count, the keys also keep the mean position error within :data:`ERROR_ALLOWANCE` of the
+unconstrained keys' (the feet are not bought with the rest of the motion).
 
-**The slide in the objective** (methods with a ``refiner``: `near-optimal` and
-`optimal`, under slerp). The keys are re-chosen by near-optimal's refiner on
+**1. The slide in the objective** (methods with a ``refiner``, `near-optimal` and `optimal`,
+under slerp). The keys are re-chosen by the refiner (``solvers/windows.Refiner``) on
 
     sum over segments of  cost(a, b) + lambda slide(a, b),
 
-its own proxy plus the planted samples over ``s`` (``objectives/slide.py``). On a short take
-this is the exact optimum at the count (``solvers/windows.Refiner``: every segment of up to two
-average gaps played once); elsewhere the windows move only the keys of the segments that slide
-most (the fewest segments that hold :data:`SLIDE_SHARE` times the samples over ``s`` that must
-go; the other keys stay, where the method put them and no foot slid: a long take costs the
-segments its feet slide in, not its length in windows). The
-weight ``lambda`` runs over powers of 4 times the proxy per planted sample
-(from where the last count succeeded); the smallest that meets the goal is
-kept, as it costs the rest of the motion least. With a count asked for, that is
-all, at that count. With the method's own count ``k0``, the answer is the fewest
-keys from ``k0`` up that meet the goal *and* keep the mean position error within
-:data:`ERROR_ALLOWANCE` (5%) of the unconstrained ``k0`` keys' (tried at ``k0``,
-then at :data:`COUNT_STEPS` times it, and bisected below the first that meets
-both; if none does, the fewest that meet the goal).
+the method's proxy plus the segment's planted samples over ``s`` (``objectives/slide.py``; a
+slerp segment's slide depends on its two keys alone). On a short take this is the exact optimum
+at the count; on a long one only the keys of the segments that slide most move
+(:func:`_away_from_slides`, :data:`SLIDE_SHARE`). ``lambda`` runs over :data:`WEIGHTS`, powers of
+4 times the proxy per planted sample; the smallest that meets the goal is kept, as it costs the
+rest of the motion least. With a count asked for, that is all. With the method's own count
+``k0``: the fewest keys from ``k0`` up that meet the goal and the error allowance (tried at
+``k0``, then at :data:`COUNT_STEPS` times it, bisected below the first that meets both).
 
-**Under hermite** a segment's curve also depends on the tangents it shares
-with its neighbours, so the slide is no cost of its two keys. Keys are added
-(below) from three starts: the method's keys, and those keys moved by each of two stand-ins
-for the curve's slide in the objective (``lambda`` = 16 times the proxy per planted
-sample, by the windows on any take): the slerp segments' slide, and each segment's slide
-played with its own best end tangents (``objectives/slide.HermiteSlideCosts``). Each start
-has the keys it does not need removed (below), alone and then with moves, and the fewest
-kept (on a take of :data:`LOCAL_FRAMES` or more, the method's keys and the curves' stand-in
-alone, and only the one with fewer keys added: on 21,816 frames with slerp's stand-in as well,
-the same 117 keys in 127 s against 88 s, run beside another job). No
-start wins everywhere, and which ends fewest shows only after the moves: on the shared walks
-the three gave 514 keys where the method's keys and either stand-in alone gave 527 (the
-curve's) or 534 (slerp's); on eight CMU walks not in the corpus, 111 keys against 120 and 112.
+**2. Under hermite** a segment's curve also depends on the tangents it shares with its
+neighbours, so the slide is no cost of its two keys. Three starts (:func:`_from_starts`): the
+method's keys, and those keys moved by each of two stand-ins for the curve's slide in the
+objective (the slerp segments' slide; each segment's slide played with its own best end
+tangents, ``objectives/slide.HermiteSlideCosts``). Each start gets keys added (3) and removed (4),
+and the start that ends with fewest is kept: no start wins on every file, and which does shows
+only at the end. (On a take of :data:`LOCAL_FRAMES` or more: two starts, the one with fewer keys
+added pruned.)
 
-**More keys** (every other method, and wherever the above falls short): each
-round plays the keys back and counts, in every contact, its planted samples
-over ``s``; of those, all but 5% of the planted samples must go. The contacts with the most go first: each gets a key at the frame of its
-fastest sample over ``s``, until the contacts keyed hold as many as must go.
-Rounds repeat until the goal is met or every frame is a key.
+**3. More keys** (every other method, and wherever the above falls short,
+:func:`add_keys_where_feet_slide`): each round plays the keys back and counts, in every contact,
+its planted samples over ``s``; all but 5% of them must go. The contacts with the most go first,
+each keyed at its fastest sample over ``s``, until those keyed hold as many as must go. Rounds
+repeat until the goal is met or every frame is a key.
 
-**Then fewer** (:func:`_prune`): a round keys more stretches than the goal needs (under hermite
+**4. Then fewer** (:func:`_prune`): a round keys more stretches than the goal needs (under hermite
 the more so: a key's fitted tangents reach its neighbours), so each key in turn, first to last,
-twice (once where moves follow), is removed where the goal still holds without it and the mean
-position error stays within :data:`ERROR_ALLOWANCE` of the method's own keys'; a method of its own rule (uniform, say) keeps
-its keys, only those added may go. Under hermite (on takes shorter than :data:`LOCAL_FRAMES`)
-a pass follows where a key that cannot go alone goes with one of its two neighbours moved,
-between its own neighbours, to where the feet slide least
-(:meth:`_StretchJudge._removal_with_move`), else with both moved
-(:meth:`_StretchJudge._removal_with_two_moves`): greedy removal leaves each key where a round of
-added keys put it, and a stance two keys held is often held by one moved. Under slerp with the
-method's own count, where the slide in the objective met the goal only above that count (or at
-none), those keys are pruned too, and beside them each of the method's own keys and the keys
-every weight tried at its count gave, with keys added and pruned: the fewest kept. On the shared
-walks this took hermite's keys with contacts from a median 2.79x its own count to 1.70x, the
-moves of one neighbour to 1.33x, of both to 1.30x, and slerp's from 1.091x to 1.073x (13 of 21
-within 1.1x, was 11); the exact slide in the objective on short takes took slerp's to 1.059x (17
-of 21 within 1.1x). Under slerp a
-trial removal is played from the pieces already played; under
-hermite on a take of :data:`LOCAL_FRAMES` or more, on the stretch of a few keys around it
-(:class:`_StretchJudge`), the keys checked on the whole take every few removals (those since
-undone and tried again where a check fails): a whole playback per trial made the removal
-quadratic in the length.
+is removed where the goal still holds and the mean error stays within the allowance; a method of
+its own rule (uniform, say) keeps its keys, only those added may go. Under hermite on takes under
+:data:`LOCAL_FRAMES`, a key that cannot go alone goes with one neighbour moved, between its own
+neighbours, to where the feet slide least, else with both (:class:`_StretchJudge`): greedy
+removal leaves each key where a round of added keys put it, and a stance two keys held is often
+held by one moved. Under slerp, where the slide in the objective met the goal only above the own
+count, the keys of each weight tried at that count are added to and pruned too, the fewest kept
+(:func:`_fewest`).
+
+How a removal is judged: under slerp from the segments already played (``budget_figures.py``);
+under hermite on a long take, on the stretch of a few keys around it, checked on the whole take
+every few removals (a whole playback per trial made the removal quadratic in the length). What
+each part gained and cost on the shared walks, and what was tried and not kept:
+``docs/benchmarks.md``, "Foot contacts".
 """
 
 from __future__ import annotations
@@ -95,35 +79,25 @@ FIRST_WEIGHT = 5  # index into WEIGHTS of the first tried (4^2: where most walks
 COUNT_STEPS = (1.1, 1.25, 1.5, 2.0)  # own count: key counts tried above it (fractions of it), then bisected
 ERROR_ALLOWANCE = 1.05  # own count: the mean error may be this much above the unconstrained keys'
 # the keys that move with the slide in the objective: the two of each of the segments that slide
-# most, until they hold this many times the samples over the limit that must go (the 5% allowed
-# aside; 3 was 10% slower on a 21,816-frame take, with the same contact figures on the shared walks
-# and their mean error 1% lower; moving their neighbours too was slower for the same figures)
+# most, until they hold this many times the samples over the limit that must go (3: slower for
+# the same contact figures; their neighbours too: the same)
 SLIDE_SHARE = 2.0
-# passes of key removal after keys were added (_prune): on the shared walks under hermite the second
-# removed a few more keys, a third none
+# passes of key removal after keys were added (_prune): a third removed none on the shared walks
 PRUNE_PASSES = 2
 # under hermite on a take this long, a removal is judged on the stretch of LOCAL_KEYS keys either
-# side of it (a key's fitted tangents reach a few neighbours), checked whole every few removals: a
-# whole playback per trial made the removal O(keys x frames), 380 s for 10 keys asked on 22,016
+# side of it (a key's fitted tangents reach a few neighbours), checked whole every few removals
 LOCAL_FRAMES = 10_000
 LOCAL_KEYS = 5
 SPLICE_KEYS = 2  # of which the frames within this many keys are put in
 CHECK_EVERY = 8  # removals between checks on the whole take
-# under hermite on takes shorter than LOCAL_FRAMES, then passes of removals with a move (a neighbour
-# of the removed key moved where the feet slide least), each judged on the whole take: on the shared
-# walks one took the median keys from 1.70x hermite's own count to 1.33x (with both starts' removals
-# alone, keep_contacts), 674 keys to 559, 26 -> 77 s for the 21 files; a second pass of moves
-# removed 11 keys more in 1.6x the time. (On 21,816 frames, 10 keys asked: 304 -> 213 keys, 80 ->
-# 206 s; judged on stretches within 0.98 of the goal with a check every few, 304 keys in 142 s: the
-# checks failed and the moves were undone. Not run there; nor under slerp: on four walks 2 keys
-# fewer in 5 to 9x the time)
+# under hermite on takes shorter than LOCAL_FRAMES, passes of removals with a move (a neighbour of
+# the removed key moved where the feet slide least), each judged on the whole take: a second pass
+# removed few keys more for much more time; on longer takes the stretches' checks failed
 MOVE_PASSES = 1
-# passes of removals alone before them: the moves take what a second pass would, and more (on the
-# shared walks 568 keys in 67 s with two, 563 in 55 s with one, 554 in 1.3x the time with none)
+# passes of removals alone before them: the moves take what a second pass would, and more
 PASSES_BEFORE_MOVES = 1
-# a removal that no move of one neighbour allows is tried with both moved: on the shared walks the
-# median keys 1.333 -> 1.300x hermite's own count, 559 -> 534 keys, 78 -> 120 to 146 s for the 21 files
-# (the two moved on a whole grid around the best, not one key after the other: 537 keys in 185 s)
+# a removal that no move of one neighbour allows is tried with both moved (one key after the
+# other along its range: as few keys as the whole grid, in less time)
 TWO_MOVES = True
 PAIR_TRIES = 3  # places of the two neighbours within the slide limits checked for the error limit
 MOVE_COARSE = 8  # a removal with a move: the neighbour's places first tried between its neighbours
