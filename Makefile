@@ -63,9 +63,9 @@ lock-check: $(BUILD_REQUIRES) | $(UV)
 	@echo "$(LOCK) and $(BLENDER_EXTRA_LOCK) match pyproject.toml"
 
 # The Blender extension (blender/): its zip with keyposer and scipy bundled as wheels, and the
-# real Blenders its tests run in: Blender 4.2 LTS and 5.0 as Python modules (bpy from PyPI), each
+# real Blenders its tests run in: Blender 4.2 LTS, 4.5 LTS and 5.0 as Python modules (bpy from PyPI), each
 # in its own venv with the NumPy that Blender bundles (1.26.4), locked in requirements/bpy-*.lock.
-BPY_VERSIONS := 4.2 5.0
+BPY_VERSIONS := 4.2 4.5 5.0
 EXTENSION := build/blender/keyposer_reduce-$(shell sed -n 's/^__version__ = "\([^"]*\)".*/\1/p' src/keyposer/__init__.py).zip
 
 blender-extension: $(EXTENSION)
@@ -102,7 +102,7 @@ lock-blender: $(BUILD_REQUIRES) | $(UV)
 		--custom-compile-command "make lock-blender" -o requirements/bpy-$(v).lock;)
 	$(COMPILE_BLENDER_EXTRA) --upgrade -o $(BLENDER_EXTRA_LOCK)
 
-# The extension in Blender 4.2 and 5.0 (installed from its zip, as an animator would): mandatory here
+# The extension in Blender 4.2, 4.5 and 5.0 (installed from its zip, as an animator would): mandatory here
 test-blender: setup blender-venvs blender-extension
 	KEYPOSER_REQUIRE_BPY=1 $(BIN)/python -m pytest tests/test_blender_extension.py tests/test_blender_files.py
 

@@ -1,4 +1,4 @@
-"""The Blender extension in real Blenders: 4.2 LTS and 5.0 as Python modules (bpy from PyPI), each in
+"""The Blender extension in real Blenders: 4.2 LTS, 4.5 LTS and 5.0 as Python modules (bpy from PyPI), each in
 its own venv with the NumPy Blender bundles (``make blender-venvs``), the extension installed from
 its zip (``make blender-extension``) as an animator would, with keyposer and scipy from its wheels.
 
@@ -22,8 +22,8 @@ from helpers import THIRD_PARTY_FBX, bpy_part_missing, require_third_party_fbx
 ROOT = Path(__file__).resolve().parent.parent
 CHECK = Path(__file__).resolve().parent / "blender_extension_check.py"
 EXTENSIONS = sorted((ROOT / "build" / "blender").glob("keyposer_reduce-*.zip"))
-BLENDERS = {"4.2": "4.2.23", "5.0": "5.0.1"}
-NUMPY = "1.26.4"  # what Blender 4.2 to 5.0 bundle (Blender's build configuration; bpy 5.0 requires <2)
+BLENDERS = {"4.2": "4.2.23", "4.5": "4.5.18", "5.0": "5.0.1"}
+NUMPY = "1.26.4"  # what Blender 4.2 to 5.0 bundle (Blender's build configuration; bpy 4.5 and 5.0 require <2)
 CASES = [  # an Euler rig (the BVH importer's default) and a quaternion rig
     ("cmu_bvh__yuki-koyama_bvh11/131_01.bvh", "NATIVE"),
     ("cmu_bvh__SheffieldML_GPmat/10_01.bvh", "QUATERNION"),
