@@ -39,6 +39,13 @@ def keyed_frames(rig, obj) -> list[list[float]]:
     return [sorted({round(p.co[0], 3) for p in fc.keyframe_points}) for fc in rig.action_fcurves(obj)]
 
 
+def curve_groups(rig, obj) -> dict:
+    """Each F-curve of the object's action by its channel: the name of its group (a bone's), or None."""
+    return {
+        (fc.data_path, fc.array_index): fc.group.name if fc.group else None for fc in rig.action_fcurves(obj)
+    }
+
+
 def run_case(case: dict, ext: str) -> dict:
     import keyposer
     from keyposer.io import blender_scene as rig  # from the extension's wheel
@@ -69,6 +76,7 @@ def run_case(case: dict, ext: str) -> dict:
     out["frames"] = len(take.frames)
 
     # the operator, and Blender's own measure of what it wrote
+    groups = curve_groups(rig, obj)
     result = bpy.ops.anim.keyposer_reduce(ratio=case["ratio"])
     outcome = reduce.LAST[0]
     reduced = obj.animation_data.action
@@ -78,6 +86,9 @@ def run_case(case: dict, ext: str) -> dict:
     out["dense_fake_user"] = bool(dense.use_fake_user)
     frames = keyed_frames(rig, obj)
     out["curves"] = len(frames)
+    # every curve in its bone's group, as in the Dope Sheet
+    out["groups_kept"] = curve_groups(rig, obj) == groups
+    out["grouped"] = sum(g is not None for g in groups.values())
     out["same_frames_on_every_curve"] = all(f == frames[0] for f in frames)
     out["keys"] = len(frames[0])
     out["handle_types"] = sorted(

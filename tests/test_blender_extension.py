@@ -101,6 +101,7 @@ def test_the_keys_go_to_a_new_action_as_bezier_curves_and_the_dense_one_is_kept(
         assert case["same_frames_on_every_curve"]  # whole poses
         assert case["keys"] == round(RATIO * case["frames"])
         assert case["handle_types"] == ["FREE"] and case["interpolations"] == ["BEZIER"]
+        assert case["groups_kept"] and case["grouped"] > 0  # each curve in its bone's group, as before
 
 
 def test_the_reported_error_is_what_blender_plays(blender_run):
