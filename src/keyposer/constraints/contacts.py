@@ -9,7 +9,8 @@ definitions of a planted sample (:class:`SlideLimit`): keyposer's detector, and 
 that covers the whole stance (heel strike and toe-off too), each with its own ``s``. "The planted
 samples over ``s``" below are both definitions' samples over their own limits. With the method's
 own count, the keys also keep the mean position error within :data:`ERROR_ALLOWANCE` of the
-unconstrained keys' (the feet are not bought with the rest of the motion).
+unconstrained keys' where some count up to twice the own does (the feet are not bought with the
+rest of the motion); else they are the fewest found that keep the feet.
 
 **1. The slide in the objective** (methods with a ``refiner``, `near-optimal` and `optimal`,
 under slerp). The keys are re-chosen by the refiner (``solvers/windows.Refiner``) on
@@ -28,8 +29,9 @@ rest of the motion least. With a count asked for, that is all. With the method's
 **2. Under hermite** a segment's curve also depends on the tangents it shares with its
 neighbours, so the slide is no cost of its two keys. Three starts (:func:`_from_starts`): the
 method's keys, and those keys moved by each of two stand-ins for the curve's slide in the
-objective (the slerp segments' slide; each segment's slide played with its own best end
-tangents, ``objectives/slide.HermiteSlideCosts``). Each start gets keys added (3) and removed (4),
+objective (``lambda`` 16 times the proxy per planted sample, by the windows on any take): the
+slerp segments' slide, and each segment's slide played with its own best end tangents
+(``objectives/slide.HermiteSlideCosts``). Each start gets keys added (3) and removed (4),
 and the start that ends with fewest is kept: no start wins on every file, and which does shows
 only at the end. (On a take of :data:`LOCAL_FRAMES` or more: two starts, the one with fewer keys
 added pruned.)
