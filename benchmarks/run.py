@@ -718,8 +718,8 @@ BLENDER_FILES = (  # the five files of issue 25's comparison
 
 
 def bench_blender() -> list[Table]:
-    """The Blender extension against Blender's Decimate at the same key count, in Blender 4.2 and 5.0
-    (``benchmarks/blender_decimate.py`` in the venvs of ``make blender-venvs``, on the zip of
+    """The Blender extension against Blender's Decimate at the same key count, in Blender 4.2, 4.5 and
+    5.0 (``benchmarks/blender_decimate.py`` in the venvs of ``make blender-venvs``, on the zip of
     ``make blender-extension``), both as Blender plays them."""
     import json
     import subprocess
@@ -729,7 +729,7 @@ def bench_blender() -> list[Table]:
     zips = sorted((root / "build" / "blender").glob("keyposer_reduce-*.zip"))
     script = Path(__file__).resolve().parent / "blender_decimate.py"
     tables = []
-    for version in ("4.2", "5.0"):
+    for version in ("4.2", "4.5", "5.0"):
         python = root / "build" / f"bpy-{version}" / "bin" / "python"
         if not python.exists() or not zips:
             print(f"no Blender {version} venv or extension zip: make blender-venvs blender-extension")
