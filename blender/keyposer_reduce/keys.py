@@ -30,8 +30,8 @@ DENSE_PROPERTY = "keyposer_dense"  # on a reduced action: the name of the dense 
 
 def new_action(obj: bpy.types.Object, name: str):
     """A new action for ``obj`` and a function that adds an F-curve to it: legacy ``action.fcurves``
-    (Blender 4.2, 4.3), else a layer, a keyframe strip and the object's slot's channelbag (4.4+;
-    its ``fcurves.new`` takes the group's name from 5.0 on, before which the group is made and set)."""
+    (Blender 4.2, 4.3), else a layer, a keyframe strip and the object's slot's channelbag (4.4+),
+    each curve's group made once and set (its ``fcurves.new`` takes a group's name only from 5.0 on)."""
     action = bpy.data.actions.new(name)
     if not hasattr(action, "slots"):
         return action, lambda path, index, group: action.fcurves.new(
@@ -40,8 +40,6 @@ def new_action(obj: bpy.types.Object, name: str):
     slot = action.slots.new(id_type="OBJECT", name=obj.name)
     strip = action.layers.new("Layer").strips.new(type="KEYFRAME")
     bag = strip.channelbag(slot, ensure=True)
-    if "group_name" in bag.fcurves.bl_rna.functions["new"].parameters:
-        return action, lambda path, index, group: bag.fcurves.new(path, index=index, group_name=group or "")
     groups: dict[str, bpy.types.ActionGroup] = {}
 
     def add(path: str, index: int, group: str | None) -> bpy.types.FCurve:
