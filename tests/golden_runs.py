@@ -10,12 +10,15 @@ from corpus import motion_files
 GOLDEN_PATH = Path(__file__).resolve().parent / "golden" / "keyframes.json"
 RATIOS = (0.02, 0.05)
 OWN_COUNT = ("isodata", "near-optimal")  # the methods that choose their own count
+WORST = ("near-optimal", "optimal")  # the methods that minimise ``objective="worst"``
 
 
-def runs() -> list[tuple[str, str, float | None]]:
-    """(label, method, ratio) of every pinned run on one file; ratio None: the method's own count."""
-    out = [(f"{name}@own", name, None) for name in OWN_COUNT]
-    out += [(f"{name}@{ratio:g}", name, ratio) for name in keyposer.METHODS for ratio in RATIOS]
+def runs() -> list[tuple[str, str, float | None, str]]:
+    """(label, method, ratio, objective) of every pinned run on one file; ratio None: the method's
+    own count."""
+    out = [(f"{name}@own", name, None, "mean") for name in OWN_COUNT]
+    out += [(f"{name}@{ratio:g}", name, ratio, "mean") for name in keyposer.METHODS for ratio in RATIOS]
+    out += [(f"{name}:worst@{ratio:g}", name, ratio, "worst") for name in WORST for ratio in RATIOS]
     return out
 
 
@@ -25,7 +28,10 @@ def golden_keys() -> dict[str, dict[str, str]]:
     for f in motion_files():
         motion = keyposer.load(f.path, asf=f.asf)
         out[f.relative] = {
-            label: " ".join(str(int(k)) for k in keyposer.extract(motion, name, ratio=ratio).keyframes)
-            for label, name, ratio in runs()
+            label: " ".join(
+                str(int(k))
+                for k in keyposer.extract(motion, name, ratio=ratio, objective=objective).keyframes
+            )
+            for label, name, ratio, objective in runs()
         }
     return out

@@ -29,8 +29,11 @@ def test_a_segments_cost_is_its_worst_frames_error(interpolation):
     expected = [costs.frame_errors(int(i), int(j)).max() for i, j in zip(a, b, strict=True)]
     assert np.allclose(costs.cost(a, b), expected, rtol=1e-12, atol=0)
     table = costs.table(30)  # the exact programme's table: under slerp from the band of the Gram matrix
-    for i, length in ((0, 1), (5, 2), (17, 30), (80, 29), (90, 29)):
-        assert table[i, length - 1] == pytest.approx(float(costs.cost(i, i + length)[0]), rel=1e-9, abs=1e-12)
+    starts, lengths = np.repeat(np.arange(120), 30), np.tile(np.arange(1, 31), 120)
+    inside = starts + lengths < 120
+    starts, lengths = starts[inside], lengths[inside]
+    each = costs.cost(starts, starts + lengths)  # every segment the table holds, costed on its own
+    assert np.array_equal(table[starts, lengths - 1], each)  # the same numbers to the last bit
     assert np.isinf(table[119, 0]) and np.isinf(table[100, 29])
 
 

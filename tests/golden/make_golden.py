@@ -1,7 +1,8 @@
 """Regenerate the golden key-frames (``make golden``): run only when a change is *meant* to move keys.
 
 Every method on every file of the shared corpus, with default options, at its
-own count (the methods that choose one) and at 2% and 5% of the frames. The
+own count (the methods that choose one) and at 2% and 5% of the frames, and
+near-optimal and optimal with ``objective="worst"`` at 2% and 5%. The
 committed ``keyframes.json`` is what ``tests/test_golden.py`` checks against.
 """
 

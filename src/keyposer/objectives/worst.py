@@ -109,31 +109,44 @@ class WorstFrameCosts:
 
     def _linear_worst(self, a: np.ndarray, length: int) -> np.ndarray:
         """The worst frame of segments ``(a, a + L)`` under linear interpolation, from the Gram band
-        (``O(L)`` a segment, no ``D``): with ``s = o / L`` the error of frame ``a + o`` is
-        ``|x_{a+o}|^2 + (1-s)^2 |x_a|^2 + s^2 |x_b|^2 - 2 (1-s) g[a, o] - 2 s g[a+o, L-o]
-        + 2 s (1-s) g[a, L]``. The three terms of frame ``a + o`` are views of ``|x|^2`` and the band
-        with a row per start frame (:meth:`_by_start`), so a segment's frames are one row of each,
-        and consecutive starts (the exact programme's table) a slice, not a gather."""
+        (``O(L)`` a segment, no ``D``). With ``s = o / L``, ``r = x_{a+o} - x_a`` and ``d = x_b - x_a``
+        the error of frame ``a + o`` is ``|r - s d|^2 = |r|^2 + 2 s (s |d|^2 / 2 - r . d)``, where
+
+            |r|^2 = |x_{a+o}|^2 - 2 g[a, o] + |x_a|^2,     |d|^2 = |x_b|^2 - 2 g[a, L] + |x_a|^2,
+            -r . d = (g[a, o] - |x_a|^2) - g[a+o, L-o] + g[a, L]
+
+        (:func:`_near_terms` the parts of frame ``a + o`` that do not depend on ``L``). The terms of
+        frame ``a + o`` are views of ``|x|^2`` and the band with a row per start frame
+        (:meth:`_by_start`), so a segment's frames are one row of each, and consecutive starts (the
+        exact programme's table) a slice, not a gather."""
         pick: slice | np.ndarray = a
         if a[-1] - a[0] == len(a) - 1 and bool((np.diff(a) == 1).all()):
             pick = slice(int(a[0]), int(a[-1]) + 1)
         return self._rows_worst(pick, a, length)
 
-    def _rows_worst(self, pick: slice | np.ndarray, a: np.ndarray, length: int) -> np.ndarray:
+    def _rows_worst(
+        self,
+        pick: slice | np.ndarray,
+        a: np.ndarray,
+        length: int,
+        near: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> np.ndarray:
         """:meth:`_linear_worst` of the starts ``a``, rows ``pick`` of :meth:`_by_start` (a slice
-        where ``a`` are consecutive)."""
-        s, ends_weights = _linear_weights(length)
+        where ``a`` are consecutive); ``near``: their :func:`_near_terms` up to this length, where
+        known (the table's, computed once for every length)."""
+        two_s, half_s = _linear_weights(length)
         g, sq = self._band, self._sq
         at_u, at_start, at_end = self._by_start(length)
-        e, term = np.empty((2, len(a), length - 1))  # written in place: no array made per term
-        np.multiply(at_start[pick], -2 * (1 - s), out=e)
-        e += at_u[pick]
-        e -= np.multiply(2 * s, at_end[pick], out=term)
-        # the ends' part: per pair three numbers, per frame three weights (not a matrix product:
-        # a pair's cost must not depend on the pairs costed with it)
-        e += np.multiply(sq[a][:, None], ends_weights[0], out=term)
-        e += np.multiply(sq[a + length][:, None], ends_weights[1], out=term)
-        e += np.multiply(g[a, length][:, None], ends_weights[2], out=term)
+        to_start, lift = _near_terms(at_u[pick], at_start[pick], sq[a]) if near is None else near
+        g_ab = g[a, length]
+        span = (sq[a + length] - 2 * g_ab) + sq[a]  # |d|^2
+        # elementwise, term by term (not a matrix product: a pair's cost must not depend on the
+        # pairs costed with it); five passes over the frames, where the expanded square took ten
+        e = np.subtract(lift, at_end[pick])
+        e += g_ab[:, None]
+        e += np.multiply.outer(span, half_s)
+        e *= two_s
+        e += to_start
         return np.maximum(e.max(axis=1), 0.0)
 
     def _by_start(self, length: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -177,12 +190,26 @@ class WorstFrameCosts:
         if not self.hermite:
             table = np.full((n, G), np.inf)
             table[: n - 1, 0] = 0.0  # neighbours: no frame between
-            self._gram(G)
-            for length in range(2, min(G, n - 1) + 1):
-                rows = max(1, CHUNK // length)
-                for lo in range(0, n - length, rows):
-                    hi = min(n - length, lo + rows)
-                    table[lo:hi, length - 1] = self._rows_worst(slice(lo, hi), np.arange(lo, hi), length)
+            longest = min(G, n - 1)
+            if longest < 2:
+                return table
+            g = self._gram(longest)
+            # |x_{a+o}|^2 for o = 1..longest-1 (zero past the last frame: no segment reads those)
+            padded = np.concatenate([self._sq, np.zeros(longest)])
+            at_u = np.lib.stride_tricks.as_strided(
+                padded[1:], (n, longest - 1), (padded.strides[0],) * 2, writeable=False
+            )
+            block = max(1, CHUNK // longest)  # start frames at a time, every length of each
+            for lo in range(0, n - 2, block):
+                hi = min(n - 2, lo + block)
+                to_start, lift = _near_terms(at_u[lo:hi], g[lo:hi, 1:longest], self._sq[lo:hi])
+                for length in range(2, longest + 1):
+                    top = min(hi, n - length)
+                    if top <= lo:
+                        break
+                    near = (to_start[: top - lo, : length - 1], lift[: top - lo, : length - 1])
+                    starts = np.arange(lo, top)
+                    table[lo:top, length - 1] = self._rows_worst(slice(lo, top), starts, length, near)
             return table
         a = np.repeat(np.arange(n), G)
         b = a + np.tile(np.arange(1, G + 1), n)
@@ -194,12 +221,22 @@ class WorstFrameCosts:
 
 @functools.lru_cache(maxsize=4096)
 def _linear_weights(length: int) -> tuple[np.ndarray, np.ndarray]:
-    """``s = o / L`` for ``o = 1..L-1`` and the end keys' weights ``(1-s)^2, s^2, 2 s (1-s)`` ``(3, L-1)``
-    of :meth:`WorstFrameCosts._linear_worst` (read-only, kept per length: every motion's are alike)."""
+    """``2 s`` and ``s / 2`` for ``s = o / L``, ``o = 1..L-1``, of :meth:`WorstFrameCosts._linear_worst`
+    (read-only, kept per length: every motion's are alike)."""
     s = np.arange(1, length) / length
-    weights = np.stack([(1 - s) ** 2, s**2, 2 * s * (1 - s)])
-    s.flags.writeable = weights.flags.writeable = False
-    return s, weights
+    two_s, half_s = 2 * s, s / 2
+    two_s.flags.writeable = half_s.flags.writeable = False
+    return two_s, half_s
+
+
+def _near_terms(u_sq: np.ndarray, g_au: np.ndarray, a_sq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The parts of frame ``u = a + o``'s error (:meth:`WorstFrameCosts._linear_worst`) that do not
+    depend on the segment's end: ``|x_u - x_a|^2`` and ``x_a . x_u - |x_a|^2``, from ``|x_u|^2``,
+    ``g[a, o]`` (rows ``a``, columns ``o - 1``) and ``|x_a|^2``. Elementwise, in one order, wherever
+    they are computed: the table's and a few segments' costs agree to the last bit."""
+    to_start = u_sq - 2 * g_au
+    to_start += a_sq[:, None]
+    return to_start, g_au - a_sq[:, None]
 
 
 class LinearWorstFrameCosts(WorstFrameCosts):
