@@ -660,7 +660,8 @@ def bench_objectives(every: int = 1) -> list[Table]:
     worst segment (on the full positions' proxy) against the exact min-max optimum (`optimal`),
     its played worst frame (slerp) against the mean objective's keys' (and the exact optimum's, the
     most a solver of this proxy can give), and its selection time (each the best of three,
-    interleaved); without and with one sweep of the played-error polish."""
+    interleaved); without and with one sweep of the played-error polish. And the same objective
+    under hermite (:func:`_worst_under_hermite`)."""
     from keyposer.api import measure
     from keyposer.objectives import segment_objective, value
 
@@ -705,7 +706,43 @@ def bench_objectives(every: int = 1) -> list[Table]:
                 f"{int((played < 1).sum())}/{len(found)} ({(played < 1).mean():.0%})", geomean(played),
                 f"{np.mean(np.array(exact_played) < 1):.0%}", float(np.median(times)),
             )  # fmt: skip
-    return [table]
+    return [table, _worst_under_hermite(files)]
+
+
+def _worst_under_hermite(files: list) -> Table:
+    """``--objective worst --interpolation hermite``: near-optimal's played worst frame (hermite)
+    against the mean objective's hermite keys', and its selection time (best of three, interleaved)."""
+    from keyposer.api import measure
+
+    table = Table(
+        "The worst-frame objective under hermite (--objective worst --interpolation hermite): near-optimal's "
+        "played worst frame (hermite, mean point error of the worst frame) against the mean objective's keys'",
+        ["keys", "files", "played worst frame below the mean keys'", "above them",
+         "played worst / mean keys' (geomean)", "selection time / mean objective's (median)"],
+    )  # fmt: skip
+    for ratio in RATIOS:
+        played, times = [], []
+        for f in files:
+            motion = _load(f)
+            evaluator = keyposer.Evaluator(motion)
+            mean = keyposer.extract(motion, ratio=ratio, interpolation="hermite")
+            played_mean = measure(evaluator, mean).max_frame_position_error
+            if played_mean <= 0:  # every frame a key: nothing to lower
+                continue
+            worst = keyposer.extract(motion, ratio=ratio, interpolation="hermite", objective="worst")
+            played.append(measure(evaluator, worst).max_frame_position_error / played_mean)
+            mean_s, worst_s = mean.seconds, worst.seconds
+            for _ in range(2):
+                mean_s = min(mean_s, keyposer.extract(motion, ratio=ratio, interpolation="hermite").seconds)
+                again = keyposer.extract(motion, ratio=ratio, interpolation="hermite", objective="worst")
+                worst_s = min(worst_s, again.seconds)
+            times.append(worst_s / max(mean_s, 1e-9))
+        ratios = np.array(played)
+        table.add(
+            f"{ratio:.0%}", len(ratios), f"{int((ratios < 1).sum())}/{len(ratios)} ({(ratios < 1).mean():.0%})",
+            int((ratios > 1).sum()), geomean(ratios), float(np.median(times)),
+        )  # fmt: skip
+    return table
 
 
 BLENDER_FILES = (  # the five files of issue 25's comparison

@@ -110,16 +110,33 @@ def test_the_windows_lower_the_worst_segment_and_never_raise_it():
     assert optimum <= worst <= 1.2 * optimum  # near the exact optimum, from a uniform start
 
 
-@pytest.mark.parametrize("interpolation", ["slerp", "hermite"])
-def test_worst_keys_have_a_lower_worst_segment_than_the_mean_keys(interpolation):
-    """On the proxy each objective is built from (what is played differs: docs/benchmarks.md)."""
+@pytest.mark.parametrize(
+    "method, interpolation", [("near-optimal", "slerp"), ("optimal", "slerp"), ("optimal", "hermite")]
+)
+def test_worst_keys_have_a_lower_worst_segment_than_the_mean_keys(method, interpolation):
+    """On the proxy each objective is built from (what is played differs: docs/benchmarks.md);
+    near-optimal under hermite minimises the played worst frame instead (the test below)."""
     motion = chain_motion(n_frames=600, n_joints=6, seed=4)
     full = segment_objective(motion.selection_points().reshape(motion.n_frames, -1), interpolation, "worst")
-    for method in ("near-optimal", "optimal"):
-        mean = keyposer.extract(motion, method, count=25, interpolation=interpolation)
-        worst = keyposer.extract(motion, method, count=25, interpolation=interpolation, objective="worst")
-        assert worst.count == 25 and worst.request.objective == "worst"
-        assert value(full, worst.keyframes) < value(full, mean.keyframes), (method, interpolation)
+    mean = keyposer.extract(motion, method, count=25, interpolation=interpolation)
+    worst = keyposer.extract(motion, method, count=25, interpolation=interpolation, objective="worst")
+    assert worst.count == 25 and worst.request.objective == "worst"
+    assert value(full, worst.keyframes) < value(full, mean.keyframes), (method, interpolation)
+
+
+@pytest.mark.parametrize("seed", [4, 5, 6])
+def test_near_optimal_worst_under_hermite_lowers_the_played_worst_frame(seed):
+    """Under hermite the segments' free tangents are not what plays (one tangent per key): the mean
+    objective's keys move on the played worst frame itself, which never rises; pins held."""
+    motion = chain_motion(n_frames=600, n_joints=6, seed=seed)
+    evaluator = keyposer.Evaluator(motion)
+    for pins in ([], [100, 333]):
+        mean = keyposer.extract(motion, count=25, interpolation="hermite", keep=pins)
+        worst = keyposer.extract(motion, count=25, interpolation="hermite", keep=pins, objective="worst")
+        assert worst.count == 25 and set(pins) <= set(worst.keyframes.tolist())
+        assert worst.diagnostics.polish_playbacks > 0
+        played = [evaluator.evaluate(r.keyframes, "hermite").max_frame_position_error for r in (mean, worst)]
+        assert played[1] < played[0], (seed, pins)
 
 
 class _LargestBetween:

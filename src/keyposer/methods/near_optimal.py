@@ -41,8 +41,13 @@ Under ``interpolation="hermite"`` the seed is the slerp proxy's keys at the
 same count (at most ``SEED_PASSES`` windowed passes per stage: more moved the
 final keys by nothing measurable), and the windows (a quarter gap in steps of an
 eighth, then single frames) run on the played curve's own objective, one tangent
-per key shared by its two segments (``objectives/hermite_curve.py``, ``solvers/shared_tangents.py``). Any other objective
-under hermite (``worst``) runs the windows above on its own free-tangent segments.
+per key shared by its two segments (``objectives/hermite_curve.py``, ``solvers/shared_tangents.py``).
+A max objective under hermite (``worst``) is minimised on the played curve itself: its segments'
+free tangents (``objectives/worst.py``, what `optimal` minimises exactly) are not what plays, one
+tangent per key fitted over both its segments, and keys chosen by them played a worse worst frame
+than the mean objective's keys on about four files in five. So the keys are the mean objective's
+under hermite, then ``HERMITE_WORST_SWEEPS`` sweeps (or ``polish``'s, if more) of key moves that
+lower the played worst frame (``solvers/polish.py``, combined by max: it never rises).
 
 With ``polish`` (off by default) the keys then move on the played error itself,
 the one keyposer reports (``solvers/polish.py``).
@@ -94,6 +99,11 @@ SEED_PASSES = 2
 # keys, 0.5 against 1.5 kept the worst segment (1.0076x the exact optimum) in 0.8x the time
 WALK_REACH = 0.5
 WALK_FINE_REACH = 0.5  # and the fine windows half a coarse step (each key is within that of one)
+# sweeps of the played-worst polish of a max objective under hermite: on the corpus at 2 / 5 / 10% keys
+# the played worst frame below the mean keys' on 74 / 82 / 84% of files with 1, 2 or 3 sweeps, the
+# worst 0.946 / 0.942 / 0.947 of the mean keys' with 1 (0.931 / 0.915 / 0.908 with 3) in 2.0-2.3x
+# the mean selection's time (3.9-4.4x with 3)
+HERMITE_WORST_SWEEPS = 1
 EXACT_BUDGET = 2e7  # below this many k x N x G table entries the exact programme is the cheaper one
 
 
@@ -110,7 +120,8 @@ class Options(MethodOptions):
     polish: int = option(
         0,
         "sweeps of key moves judged by the played (reported) error after the proxy's refinement "
-        "(solvers/polish.py): each plays the motion about 6 times; 0 = none",
+        "(solvers/polish.py): each plays the motion about 6 times; 0 = none (a max objective under "
+        "hermite: at least 1)",
         integer(0),
     )
 
@@ -123,7 +134,8 @@ class NearOptimalDiagnostics(Diagnostics):
     rule: str | None = None  # the own-count rule, when it chose the count
     exact: bool | None = None  # the exact programme ran (a short motion)
     seed_objective: float | None = None
-    # what the refinement lowers (the objective: objectives/; mean under hermite: shared tangents)
+    # what the refinement lowers (the objective: objectives/; under hermite the mean's shared
+    # tangents, also for a max objective, whose played polish follows)
     objective: float | None = None
     refine_passes: int | None = None
     keys_per_second: float | None = None
@@ -194,14 +206,18 @@ def _select(
         k = max(2, count)
     if pins:
         k = max(k, len(pins) + 2)
-    if isinstance(costs, HermiteSegmentCosts):
+    sweeps, shared = options.polish, costs  # shared: the objective refined, costs' own by default
+    if costs.combine == "max" and interpolation == "hermite":
+        # the played worst frame: its tie-break's keys (the mean's), then moves that lower it (docs)
+        shared, sweeps = getattr(costs, "tie_break", costs), max(sweeps, HERMITE_WORST_SWEEPS)
+    if isinstance(shared, HermiteSegmentCosts):
         # the slerp proxy's keys at the same count (they sit near where the curve needs keys), then
         # small moves on the played curve's own objective, one tangent per key (shared_tangents.py);
         # unpolished: a polish judges keys by the played error of the model that plays them
         seeding = replace(options, polish=0, max_passes=min(options.max_passes, SEED_PASSES))
         seed = _select(motion, k, seeding, "slerp", pins, pts, reduced, near).keyframes
         keys, passes, objective, diag.seed_objective = refine_shared(
-            costs, seed, min(options.max_passes, HERMITE_PASSES), pins, HERMITE_REACH, HERMITE_STEPS
+            shared, seed, min(options.max_passes, HERMITE_PASSES), pins, HERMITE_REACH, HERMITE_STEPS
         )
         diag.exact = False
     else:
@@ -214,12 +230,12 @@ def _select(
         full = lambda: segment_objective(pts.reshape(n, -1), interpolation, objective_name)  # noqa: E731
         keys, objective, passes = _window_keys(costs, full, seed, k, n, options, pins, diag)
     diag.objective, diag.refine_passes = objective, passes
-    if options.polish:  # judged by the played error
+    if sweeps:  # judged by the played error
         # the error points are the selection points unless weights scale those
         evaluator = Evaluator(motion, points=pts if motion.point_weights is None else None)
         combine = OBJECTIVES[objective_name].combine
         played = lambda k: evaluator.frame_errors(k, interpolation)  # noqa: E731
-        keys, diag.polish_playbacks = polish(played, keys, options.polish, pins, combine)
+        keys, diag.polish_playbacks = polish(played, keys, sweeps, pins, combine)
     diag.keys_per_second = len(keys) / motion.duration if motion.duration > 0 else None
     return Selection(keys, diag)
 
