@@ -312,6 +312,32 @@ def test_the_polish_on_the_played_worst_frame_never_raises_it():
     assert float(evaluator.frame_errors(moved).max()) <= before
 
 
+@pytest.mark.parametrize("interpolation", ["slerp", "hermite"])
+def test_the_worst_segments_own_moves_lower_the_worst_frame_and_hold_pins(interpolation):
+    """After the sweeps, a max objective moves the two keys of the worst frame's segment, finest
+    first, only while the worst frame falls, within its playbacks; pinned keys stay."""
+    from keyposer.solvers.polish import FINISH_PLAYS, _lower_the_worst
+
+    motion = chain_motion(n_frames=400, n_joints=6, seed=8)
+    evaluator = keyposer.Evaluator(motion)
+    errors = lambda k: evaluator.frame_errors(k, interpolation)  # noqa: E731
+    keys = np.linspace(0, 399, 21).round().astype(np.intp)
+    start = errors(keys)
+    movable = np.ones(len(keys), dtype=bool)
+    movable[[0, -1]] = False
+    moved, plays = _lower_the_worst(errors, keys, start, movable, 2)
+    assert 1 <= plays <= FINISH_PLAYS
+    assert errors(moved).max() < start.max()
+    changed = np.flatnonzero(moved != keys)
+    assert 1 <= len(changed) <= plays and np.all(np.abs(moved - keys) <= 2)
+    segment = int(np.searchsorted(keys, int(np.argmax(start)), side="right")) - 1
+    assert changed[0] in (segment, segment + 1)  # the first move: a key of the worst segment
+    held = movable.copy()
+    held[[segment, segment + 1]] = False  # the worst segment's keys pinned: nothing to move
+    same, none = _lower_the_worst(errors, keys, start, held, 2)
+    assert np.array_equal(same, keys) and none == 0
+
+
 def test_the_command_line_takes_the_objective_and_the_key_file_records_it(tmp_path):
     import json
 

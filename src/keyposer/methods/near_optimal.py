@@ -47,7 +47,8 @@ free tangents (``objectives/worst.py``, what `optimal` minimises exactly) are no
 tangent per key fitted over both its segments, and keys chosen by them played a worse worst frame
 than the mean objective's keys on about four files in five. So the keys are the mean objective's
 under hermite, then ``HERMITE_WORST_SWEEPS`` sweeps (or ``polish``'s, if more) of key moves that
-lower the played worst frame (``solvers/polish.py``, combined by max: it never rises).
+lower the played worst frame, and moves of the worst frame's own keys (``solvers/polish.py``,
+combined by max: it never rises).
 
 With ``polish`` (off by default) the keys then move on the played error itself,
 the one keyposer reports (``solvers/polish.py``).
@@ -99,10 +100,11 @@ SEED_PASSES = 2
 # keys, 0.5 against 1.5 kept the worst segment (1.0076x the exact optimum) in 0.8x the time
 WALK_REACH = 0.5
 WALK_FINE_REACH = 0.5  # and the fine windows half a coarse step (each key is within that of one)
-# sweeps of the played-worst polish of a max objective under hermite: on the corpus at 2 / 5 / 10% keys
-# the played worst frame below the mean keys' on 74 / 82 / 84% of files with 1, 2 or 3 sweeps, the
-# worst 0.946 / 0.942 / 0.947 of the mean keys' with 1 (0.931 / 0.915 / 0.908 with 3) in 2.0-2.3x
-# the mean selection's time (3.9-4.4x with 3)
+# sweeps of the played-worst polish of a max objective under hermite (then the worst segment's own
+# moves, solvers/polish.FINISH_PLAYS): on the corpus at 2 / 5 / 10% keys, before those moves, the
+# played worst frame below the mean keys' on 74 / 82 / 84% of files with 1, 2 or 3 sweeps, the worst
+# 0.946 / 0.942 / 0.947 of the mean keys' with 1 (0.931 / 0.915 / 0.908 with 3) in 2.0-2.3x the mean
+# selection's time (3.9-4.4x with 3); with them and 1 sweep 92 / 94 / 94%, 3.0-3.1x
 HERMITE_WORST_SWEEPS = 1
 EXACT_BUDGET = 2e7  # below this many k x N x G table entries the exact programme is the cheaper one
 

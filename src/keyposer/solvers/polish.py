@@ -28,6 +28,13 @@ For an objective combined by max (``--objective worst``), ``E_i(d)`` is the wind
 frame (its sum breaking ties): the windows of a half-sweep cover every frame between the keys
 held, so the worst frame of the motion never rises, and each moved key lowers the worst of its
 own window, which is what lets the next sweep move the keys of the worst window further.
+The sweeps move every key by the same step, and the worst frame's two keys often have no move of
+that step that lowers it while keys elsewhere still move (so the step never halves). After the
+sweeps a max objective therefore spends up to ``FINISH_PLAYS`` playbacks on the worst frame's
+own segment ``(k_j, k_{j+1})``: each of its two keys moved by the sweeps' steps, single frames
+first, then twice that and so on up to the first step (finest first: the smallest move that
+lowers the worst frame is the likeliest to exist), the first move that lowers the motion's worst frame kept, then the same from the new
+worst frame. Only a lower worst frame is kept, so it still never rises.
 """
 
 from __future__ import annotations
@@ -37,6 +44,12 @@ from collections.abc import Callable
 import numpy as np
 
 STEP = 1 / 8  # the first moves, in average gaps between keys; halved until single frames
+# a max objective's playbacks on its worst segment after the sweeps (module docs): under hermite on
+# the corpus at 2 / 5 / 10% keys, after one sweep from the mean objective's keys, the played worst
+# frame below those keys' on 92 / 94 / 94% of files (74 / 82 / 84% without), 0.93 / 0.91 / 0.92 of
+# their worst; 8 playbacks: the same files, 0.92 / 0.90 / 0.90, in about a fifth more time;
+# coarsest moves first: 87 / 94 / 94% with 8
+FINISH_PLAYS = 4
 
 
 def _window_sums(errors: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -137,4 +150,45 @@ def polish(
             if step == 1:
                 break
             step //= 2  # finer moves once the coarse ones stop paying
+    if combine == "max" and sweeps:
+        keys, finishing = _lower_the_worst(frame_errors, keys, base, movable, max(1, int(gap * STEP)))
+        plays += finishing
+    return keys, plays
+
+
+def _lower_the_worst(
+    frame_errors: Callable[[np.ndarray], np.ndarray],
+    keys: np.ndarray,
+    errors: np.ndarray,
+    movable: np.ndarray,
+    largest: int,
+) -> tuple[np.ndarray, int]:
+    """The keys of the worst frame's segment moved, finest first, while a move lowers the worst
+    frame (module docs), in at most :data:`FINISH_PLAYS` playbacks; (keys, playbacks run)."""
+    steps: list[int] = []
+    step = max(1, largest)
+    while step >= 1:  # the sweeps' steps, halved down to single frames: finest first
+        steps.insert(0, step)
+        step //= 2
+    plays = 0
+    while plays < FINISH_PLAYS:
+        worst = float(np.nanmax(errors, initial=0.0))
+        if worst <= 0:
+            break
+        u = int(np.nanargmax(errors))
+        j = int(np.searchsorted(keys, u, side="right")) - 1  # the segment (k_j, k_{j+1}) holding u
+        ends = [i for i in (j, j + 1) if 0 < i < len(keys) - 1 and movable[i]]
+        trials = [(i, d) for step in steps for i in ends for d in (-step, step)]
+        trials = [(i, d) for i, d in trials if keys[i - 1] < keys[i] + d < keys[i + 1]]
+        lowered = False
+        for i, d in trials[: FINISH_PLAYS - plays]:
+            trial = keys.copy()
+            trial[i] += d
+            found = frame_errors(trial)
+            plays += 1
+            if float(np.nanmax(found, initial=0.0)) < worst:
+                keys, errors, lowered = trial, found, True
+                break
+        if not lowered:
+            break
     return keys, plays
