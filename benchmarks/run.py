@@ -14,6 +14,7 @@ several runs on this machine; they are indicative, never asserted in tests.
 from __future__ import annotations
 
 import argparse
+import functools
 import io
 import os
 import sys
@@ -26,7 +27,7 @@ import numpy as np
 import keyposer
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))  # the corpus helper
-from corpus import data_dir, motion_files
+from corpus import DataFile, data_dir, motion_files
 from corpus_tables import CorpusTables, sections
 from keyposer.bench import geomean, markdown, run_corpus
 from keyposer.io.bvh import _MOTION_RE
@@ -679,7 +680,8 @@ def bench_objectives(every: int = 1) -> list[Table]:
         for f in files:
             motion = _load(f)
             evaluator = keyposer.Evaluator(motion)
-            mean = keyposer.extract(motion, ratio=ratio)
+            run_mean = functools.partial(keyposer.extract, motion, ratio=ratio)
+            mean = run_mean()
             played_mean = measure(evaluator, mean).max_frame_position_error
             if played_mean <= 0:  # every frame a key: nothing to lower
                 continue
@@ -688,17 +690,11 @@ def bench_objectives(every: int = 1) -> list[Table]:
             optimum = value(full, exact.keyframes)
             exact_played.append(measure(evaluator, exact).max_frame_position_error / played_mean)
             for sweeps in rows:
-                worst = keyposer.extract(motion, ratio=ratio, objective="worst", options={"polish": sweeps})
+                run_worst = functools.partial(run_mean, objective="worst", options={"polish": sweeps})
+                worst = run_worst()
                 gap = value(full, worst.keyframes) / optimum if optimum > 0 else 1.0
                 played = measure(evaluator, worst).max_frame_position_error / played_mean
-                mean_s, worst_s = mean.seconds, worst.seconds
-                for _ in range(2):  # the selection times: best of three, interleaved
-                    mean_s = min(mean_s, keyposer.extract(motion, ratio=ratio).seconds)
-                    again = keyposer.extract(
-                        motion, ratio=ratio, objective="worst", options={"polish": sweeps}
-                    )
-                    worst_s = min(worst_s, again.seconds)
-                rows[sweeps].append((gap, played, worst_s / max(mean_s, 1e-9)))
+                rows[sweeps].append((gap, played, _seconds_ratio(mean, worst, run_mean, run_worst)))
         for sweeps, found in rows.items():
             gaps, played, times = (np.array(c) for c in zip(*found, strict=True))
             table.add(
@@ -709,7 +705,20 @@ def bench_objectives(every: int = 1) -> list[Table]:
     return [table, _worst_under_hermite(files)]
 
 
-def _worst_under_hermite(files: list) -> Table:
+def _seconds_ratio(
+    mean: keyposer.Result, worst: keyposer.Result, mean_again: Callable[[], keyposer.Result],
+    worst_again: Callable[[], keyposer.Result],
+) -> float:  # fmt: skip
+    """``worst``'s selection time over ``mean``'s, each the best of three: the runs given, then two
+    more of each, interleaved."""
+    mean_s, worst_s = mean.seconds, worst.seconds
+    for _ in range(2):
+        mean_s = min(mean_s, mean_again().seconds)
+        worst_s = min(worst_s, worst_again().seconds)
+    return worst_s / max(mean_s, 1e-9)
+
+
+def _worst_under_hermite(files: list[DataFile]) -> Table:
     """``--objective worst --interpolation hermite``: near-optimal's played worst frame (hermite)
     against the mean objective's hermite keys', and its selection time (best of three, interleaved)."""
     from keyposer.api import measure
@@ -725,18 +734,15 @@ def _worst_under_hermite(files: list) -> Table:
         for f in files:
             motion = _load(f)
             evaluator = keyposer.Evaluator(motion)
-            mean = keyposer.extract(motion, ratio=ratio, interpolation="hermite")
+            run_mean = functools.partial(keyposer.extract, motion, ratio=ratio, interpolation="hermite")
+            run_worst = functools.partial(run_mean, objective="worst")
+            mean = run_mean()
             played_mean = measure(evaluator, mean).max_frame_position_error
             if played_mean <= 0:  # every frame a key: nothing to lower
                 continue
-            worst = keyposer.extract(motion, ratio=ratio, interpolation="hermite", objective="worst")
+            worst = run_worst()
             played.append(measure(evaluator, worst).max_frame_position_error / played_mean)
-            mean_s, worst_s = mean.seconds, worst.seconds
-            for _ in range(2):
-                mean_s = min(mean_s, keyposer.extract(motion, ratio=ratio, interpolation="hermite").seconds)
-                again = keyposer.extract(motion, ratio=ratio, interpolation="hermite", objective="worst")
-                worst_s = min(worst_s, again.seconds)
-            times.append(worst_s / max(mean_s, 1e-9))
+            times.append(_seconds_ratio(mean, worst, run_mean, run_worst))
         ratios = np.array(played)
         table.add(
             f"{ratio:.0%}", len(ratios), f"{int((ratios < 1).sum())}/{len(ratios)} ({(ratios < 1).mean():.0%})",

@@ -211,7 +211,7 @@ def _select(
     sweeps, shared = options.polish, costs  # shared: the objective refined, costs' own by default
     if costs.combine == "max" and interpolation == "hermite":
         # the played worst frame: its tie-break's keys (the mean's), then moves that lower it (docs)
-        shared, sweeps = getattr(costs, "tie_break", costs), max(sweeps, HERMITE_WORST_SWEEPS)
+        shared, sweeps = costs.tie_break or costs, max(sweeps, HERMITE_WORST_SWEEPS)
     if isinstance(shared, HermiteSegmentCosts):
         # the slerp proxy's keys at the same count (they sit near where the curve needs keys), then
         # small moves on the played curve's own objective, one tangent per key (shared_tangents.py);

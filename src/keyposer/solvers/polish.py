@@ -33,8 +33,9 @@ that step that lowers it while keys elsewhere still move (so the step never halv
 sweeps a max objective therefore spends up to ``FINISH_PLAYS`` playbacks on the worst frame's
 own segment ``(k_j, k_{j+1})``: each of its two keys moved by the sweeps' steps, single frames
 first, then twice that and so on up to the first step (finest first: the smallest move that
-lowers the worst frame is the likeliest to exist), the first move that lowers the motion's worst frame kept, then the same from the new
-worst frame. Only a lower worst frame is kept, so it still never rises.
+lowers the worst frame is the likeliest to exist); the first move that lowers the motion's worst
+frame is kept, then the same from the new worst frame. Only a lower worst frame is kept, so it
+still never rises.
 """
 
 from __future__ import annotations
@@ -117,7 +118,7 @@ def polish(
     total, plays = _total(base, combine), 1
     movable = ~np.isin(keys, np.asarray(pins, dtype=np.intp))
     gap = (keys[-1] - keys[0]) / max(len(keys) - 1, 1)
-    step = max(1, int(gap * STEP))
+    first = step = max(1, int(gap * STEP))
     for _ in range(sweeps):
         moved = False
         for parity in (1, 2):  # the second half-sweep starts from the keys the first left
@@ -151,7 +152,7 @@ def polish(
                 break
             step //= 2  # finer moves once the coarse ones stop paying
     if combine == "max" and sweeps:
-        keys, finishing = _lower_the_worst(frame_errors, keys, base, movable, max(1, int(gap * STEP)))
+        keys, finishing = _lower_the_worst(frame_errors, keys, base, movable, first)
         plays += finishing
     return keys, plays
 
@@ -161,15 +162,12 @@ def _lower_the_worst(
     keys: np.ndarray,
     errors: np.ndarray,
     movable: np.ndarray,
-    largest: int,
+    first: int,
 ) -> tuple[np.ndarray, int]:
-    """The keys of the worst frame's segment moved, finest first, while a move lowers the worst
-    frame (module docs), in at most :data:`FINISH_PLAYS` playbacks; (keys, playbacks run)."""
-    steps: list[int] = []
-    step = max(1, largest)
-    while step >= 1:  # the sweeps' steps, halved down to single frames: finest first
-        steps.insert(0, step)
-        step //= 2
+    """The keys of the worst frame's segment moved by the sweeps' steps (``first`` halved down to
+    single frames), finest first, while a move lowers the worst frame (module docs), in at most
+    :data:`FINISH_PLAYS` playbacks; (keys, playbacks run)."""
+    steps = [first >> e for e in range(first.bit_length())][::-1]
     plays = 0
     while plays < FINISH_PLAYS:
         worst = float(np.nanmax(errors, initial=0.0))
@@ -178,8 +176,9 @@ def _lower_the_worst(
         u = int(np.nanargmax(errors))
         j = int(np.searchsorted(keys, u, side="right")) - 1  # the segment (k_j, k_{j+1}) holding u
         ends = [i for i in (j, j + 1) if 0 < i < len(keys) - 1 and movable[i]]
-        trials = [(i, d) for step in steps for i in ends for d in (-step, step)]
-        trials = [(i, d) for i, d in trials if keys[i - 1] < keys[i] + d < keys[i + 1]]
+        trials = [
+            (i, d) for s in steps for i in ends for d in (-s, s) if keys[i - 1] < keys[i] + d < keys[i + 1]
+        ]
         lowered = False
         for i, d in trials[: FINISH_PLAYS - plays]:
             trial = keys.copy()
