@@ -338,6 +338,73 @@ def test_the_worst_segments_own_moves_lower_the_worst_frame_and_hold_pins(interp
     assert np.array_equal(same, keys) and none == 0
 
 
+def test_a_slerp_segments_played_worst_frame_is_the_playbacks():
+    """``Evaluator.segment_worst``: each segment played from its two keys alone gives the worst frame
+    between them of the whole playback, markers with gaps and weighted points included."""
+    rng = np.random.default_rng(1)
+    positions = np.cumsum(rng.normal(size=(300, 8, 3)), axis=0)
+    measured = rng.random((300, 8)) > 0.2  # C3D gaps: left out of each frame's mean
+    measured[40:45] = False  # frames with no point measured: NaN, no error
+    markers = keyposer.MarkerMotion.from_arrays(positions, 120.0, measured=measured, unit="mm")
+    for motion in (chain_motion(n_frames=300, n_joints=6, seed=3), markers):
+        evaluator = keyposer.Evaluator(motion)
+        keys = np.unique(np.r_[0, rng.choice(motion.n_frames, 14), motion.n_frames - 1])
+        errors = np.nan_to_num(evaluator.frame_errors(keys))
+        expected = [errors[a + 1 : b].max(initial=0.0) for a, b in itertools.pairwise(keys)]
+        np.testing.assert_allclose(evaluator.segment_worst(keys[:-1], keys[1:]), expected, rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("linear", [True, False])
+def test_a_keys_two_segments_at_every_place_are_their_costs(linear):
+    """``around(lo, hi)``: under slerp two reaches (one on the motion played backwards; past the
+    band's width, and otherwise, the segments costed one by one); the same numbers as ``cost``."""
+    from keyposer.objectives.worst import LinearWorstFrameCosts
+
+    x = np.cumsum(np.random.default_rng(2).normal(size=(200, 5)), axis=0)
+    costs = LinearWorstFrameCosts(x) if linear else WorstFrameCosts(x, "hermite")
+    if linear:
+        costs.widest = 40  # neighbours further apart than the band: one segment at a time
+    for lo, hi in ((0, 37), (60, 63), (150, 199), (10, 11)):
+        p = np.arange(lo + 1, hi)
+        left, right = costs.around(lo, hi)
+        np.testing.assert_allclose(left, costs.cost(np.full(len(p), lo), p), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(right, costs.cost(p, np.full(len(p), hi)), rtol=1e-9, atol=1e-12)
+
+
+def test_the_worst_segments_descent_lowers_the_played_worst_frame_and_holds_pins():
+    """``solvers/descent.py``: each round keeps a move only where the played worst segment falls, so
+    the played worst frame never rises; pinned keys and the ends stay; with every key pinned
+    nothing moves."""
+    from keyposer.objectives.positions import prepared
+    from keyposer.solvers.descent import lower_worst_segment
+
+    motion = chain_motion(n_frames=500, n_joints=6, seed=8)
+    evaluator = keyposer.Evaluator(motion)
+    proxy = segment_objective(prepared(motion)[1][0], "slerp", "worst")
+    keys = keyposer.extract(motion, count=20, objective="worst").keyframes
+    pins = (int(keys[5]), int(keys[11]))
+    moved, frames = lower_worst_segment(evaluator.segment_worst, proxy, keys, pins)
+    played = [float(np.nanmax(evaluator.frame_errors(k))) for k in (keys, moved)]
+    assert played[1] < played[0] and frames > motion.n_frames
+    assert len(moved) == len(keys) and np.all(np.diff(moved) > 0)
+    assert {0, motion.n_frames - 1, *pins} <= set(moved.tolist())
+    same, _ = lower_worst_segment(evaluator.segment_worst, proxy, keys, tuple(int(k) for k in keys))
+    assert np.array_equal(same, keys)
+
+
+def test_near_optimal_worst_with_polish_under_slerp_moves_the_played_worst_segment():
+    """``--objective worst --set polish=1`` under slerp: the worst segment's descent (its frames
+    reported as playbacks), a played worst frame below the unpolished keys', pins held."""
+    motion = chain_motion(n_frames=600, n_joints=6, seed=5)
+    evaluator = keyposer.Evaluator(motion)
+    plain = keyposer.extract(motion, count=25, objective="worst", keep=[200])
+    polished = keyposer.extract(motion, count=25, objective="worst", keep=[200], options={"polish": 1})
+    assert polished.count == 25 and 200 in polished.keyframes
+    assert polished.diagnostics.polish_playbacks >= 1
+    played = [evaluator.evaluate(r.keyframes).max_frame_position_error for r in (plain, polished)]
+    assert played[1] < played[0]
+
+
 def test_the_command_line_takes_the_objective_and_the_key_file_records_it(tmp_path):
     import json
 

@@ -21,9 +21,10 @@ import numpy as np
 
 from .contacts import ContactRule, Contacts, FootSlide, detect_contacts, foot_slide, slide_travel_max
 from .motion import AnyMotion, MarkerMotion
-from .playback import check_keyframes, reconstruct
+from .playback import batches, check_keyframes, reconstruct, slerp_pairs
 from .rotations import quat_angle
 
+SEGMENT_FRAMES = 25_000  # frames :meth:`Evaluator.segment_worst` plays at once (memory: a few poses each)
 POSITION_FIGURES = ("mean_position_error", "max_frame_position_error", "rms_position_error")
 
 
@@ -276,6 +277,23 @@ class Evaluator:
         """:meth:`frame_errors` of a playback of the error points at the original's ``frames``
         (``rec_points``: ``(F, P, 3)``, from keyposer or another player)."""
         return self._per_frame(np.linalg.norm(rec_points - self.points[frames], axis=-1), frames)
+
+    def segment_worst(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """The worst frame of each slerp segment ``(a[i], b[i])`` (``a < b``): the largest
+        :meth:`frame_errors` of the frames strictly between, 0 with none between (or none measured).
+        A slerp frame depends on the keys either side of it alone, so these are the figures of
+        every key set with those two keys neighbours, played a segment at a time."""
+        a, b = np.asarray(a, dtype=np.intp), np.asarray(b, dtype=np.intp)
+        out = np.zeros(len(a))
+        inside = np.flatnonzero(b - a > 1)
+        for part in batches(b[inside] - a[inside] - 1, SEGMENT_FRAMES):
+            pick = inside[part]
+            lo, hi = a[pick], b[pick]
+            played = slerp_pairs(self.motion, lo, hi, lo + 1, hi)
+            dist = np.linalg.norm(played.motion.points() - self.points[played.frame], axis=-1)
+            errors = np.nan_to_num(self._per_frame(dist, played.frame))
+            out[pick] = np.maximum.reduceat(errors, played.starts)
+        return out
 
     def mean_error(self, keyframes: np.ndarray | list[int], interpolation: str = "slerp") -> float:
         return float(np.nanmean(self.frame_errors(keyframes, interpolation)))

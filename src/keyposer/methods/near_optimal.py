@@ -51,7 +51,10 @@ lower the played worst frame, and moves of the worst frame's own keys (``solvers
 combined by max: it never rises).
 
 With ``polish`` (off by default) the keys then move on the played error itself,
-the one keyposer reports (``solvers/polish.py``).
+the one keyposer reports (``solvers/polish.py``). A max objective under slerp is played a
+segment at a time instead (a slerp frame depends on the keys either side of it alone): the
+played worst segment's keys move to where the proxy, scaled on each segment by its playback,
+says its two segments are lowest, up to ``polish`` rounds a key (``solvers/descent.py``).
 
 **Its own count** (no ``count``): the fewest keys at which the RMS position
 error of the interpolation, over all points and frames, is at most
@@ -74,6 +77,7 @@ from ..motion import AnyMotion
 from ..objectives import OBJECTIVES, SegmentObjective, segment_objective, value
 from ..objectives.hermite_curve import HermiteSegmentCosts
 from ..objectives.positions import prepared
+from ..solvers.descent import Around, lower_worst_segment
 from ..solvers.dynamic import gap_bound, solve
 from ..solvers.greedy import insertion_order
 from ..solvers.polish import polish
@@ -122,7 +126,8 @@ class Options(MethodOptions):
     polish: int = option(
         0,
         "sweeps of key moves judged by the played (reported) error after the proxy's refinement "
-        "(solvers/polish.py): each plays the motion about 6 times; 0 = none (a max objective under "
+        "(solvers/polish.py): each plays the motion about 6 times; a max objective under slerp: rounds a key "
+        "of moves of the played worst segment's keys (solvers/descent.py); 0 = none (a max objective under "
         "hermite: at least 1)",
         integer(0),
     )
@@ -141,7 +146,9 @@ class NearOptimalDiagnostics(Diagnostics):
     objective: float | None = None
     refine_passes: int | None = None
     keys_per_second: float | None = None
-    polish_playbacks: int | None = None  # playbacks of the motion the played-error polish ran
+    # playbacks of the motion the played-error polish ran (a max objective under slerp: the frames
+    # its worst-segment moves played, in whole playbacks, rounded up)
+    polish_playbacks: int | None = None
 
 
 def _own_count_scale(motion: AnyMotion, pts: np.ndarray) -> tuple[float, str]:
@@ -236,8 +243,13 @@ def _select(
         # the error points are the selection points unless weights scale those
         evaluator = Evaluator(motion, points=pts if motion.point_weights is None else None)
         combine = OBJECTIVES[objective_name].combine
-        played = lambda k: evaluator.frame_errors(k, interpolation)  # noqa: E731
-        keys, diag.polish_playbacks = polish(played, keys, sweeps, pins, combine)
+        if combine == "max" and interpolation == "slerp" and isinstance(costs, Around):
+            # played a segment at a time: the worst segment's keys moved (solvers/descent.py)
+            keys, frames = lower_worst_segment(evaluator.segment_worst, costs, keys, pins, sweeps * len(keys))
+            diag.polish_playbacks = math.ceil(frames / n)
+        else:
+            played = lambda k: evaluator.frame_errors(k, interpolation)  # noqa: E731
+            keys, diag.polish_playbacks = polish(played, keys, sweeps, pins, combine)
     diag.keys_per_second = len(keys) / motion.duration if motion.duration > 0 else None
     return Selection(keys, diag)
 

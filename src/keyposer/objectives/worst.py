@@ -62,6 +62,8 @@ class WorstFrameCosts:
         a = np.atleast_1d(np.asarray(a, dtype=np.intp))
         b = np.atleast_1d(np.asarray(b, dtype=np.intp))
         out = np.zeros(len(a))
+        if not len(a):
+            return out
         lengths = b - a
         order = np.argsort(lengths, kind="stable")
         values, starts = np.unique(lengths[order], return_index=True)
@@ -162,6 +164,12 @@ class WorstFrameCosts:
             np.ndarray(shape, np.float64, g, s0 + (length - 1) * s1, (s0, s0 - s1)),
         )
 
+    def around(self, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
+        """``cost(lo, p)`` and ``cost(p, hi)`` for every ``p`` strictly between: a key's two
+        segments at each place between its neighbours (``solvers/descent.py``)."""
+        p = np.arange(lo + 1, hi)
+        return self.cost(np.full(len(p), lo), p), self.cost(p, np.full(len(p), hi))
+
     def frame_errors(self, a: int, b: int) -> np.ndarray:
         """Squared error of each frame ``a..b`` (zero at the ends): the tie-break's, frame by frame."""
         return self.tie_break.frame_errors(a, b)
@@ -248,6 +256,7 @@ class LinearWorstFrameCosts(WorstFrameCosts):
     def __init__(self, x: np.ndarray):
         super().__init__(x, "slerp")
         self._square = _Square(1)
+        self._backwards: LinearWorstFrameCosts | None = None  # for :meth:`around`
 
     def reach(self, a: int, length: int, known: np.ndarray | None = None) -> np.ndarray:
         """``cost(a, a + l)`` for ``l = 1..length`` (``solvers/threshold.py``): the terms of
@@ -279,6 +288,20 @@ class LinearWorstFrameCosts(WorstFrameCosts):
         e += m.outside[rows, cols]  # -inf where o >= l
         out[done:] = np.maximum(e.max(axis=1), 0.0)
         return out
+
+    def around(self, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`WorstFrameCosts.around` as two reaches: from ``lo`` forward, and from ``hi``
+        on the motion played backwards (a segment's worst frame of linear interpolation is the
+        same either way; that motion's own band, made once when first asked). Neighbours further
+        apart than the band is wide are costed one segment at a time, as :meth:`cost` does."""
+        if hi - lo > self.widest:
+            return super().around(lo, hi)
+        if self._backwards is None:
+            self._backwards = LinearWorstFrameCosts(self.x[::-1])
+        width = hi - lo
+        left = self.reach(lo, width - 1)
+        right = self._backwards.reach(self.n - 1 - hi, width - 1)[::-1]
+        return left, right
 
 
 class _Square:

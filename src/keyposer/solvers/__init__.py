@@ -12,7 +12,9 @@ members), and says so in its module docs:
   (``HermiteSegmentCosts``, whose segments do not add up alone);
 - ``greedy.py``: curve simplification's insertion at the worst frame (``frame_errors``);
 - ``seeds.py``: where the windows start (the key density, pins, another count's keys; ``cost``);
-- ``polish.py``: key moves judged by the played error itself (any interpolation, no proxy).
+- ``polish.py``: key moves judged by the played error itself (any interpolation, no proxy);
+- ``descent.py``: a max objective's worst segment under slerp, played a segment at a time
+  (``around``: a key's two segments at every place, to screen the places played).
 
 **Adding a solver** is one module whose entry point takes an objective (and the pins it holds)
 and returns sorted key frames with the ends; the methods (``methods/``) choose it.
