@@ -98,6 +98,28 @@ def test_key_sets_played_as_one_motion_give_each_set_s_own_positions_to_the_bit(
         assert np.array_equal(played, keyposer.reconstruct(m, keys, "hermite").points())
 
 
+@pytest.mark.parametrize("interpolation", ["slerp", "hermite"])
+def test_a_playback_left_unaligned_has_the_aligned_ones_positions_to_the_bit(interpolation):
+    """``reconstruct(aligned=False)`` (what the error measures play): the quaternions' signs as
+    played, not made consistent in time, and the same positions; the aligned playback's signs are
+    consistent from frame to frame, as a Motion stores them."""
+    import dataclasses
+
+    m = chain_motion(n_frames=200, n_joints=6, seed=9)
+    keys = np.array([0, 23, 61, 90, 140, 199])
+    if interpolation == "slerp":  # keys stored with either sign: each segment played the short way
+        flips = np.where(np.isin(np.arange(m.n_frames), keys[1::2]), -1.0, 1.0)[:, None, None]
+        m = dataclasses.replace(m, rotations=m.rotations * flips)
+    aligned = keyposer.reconstruct(m, keys, interpolation)
+    raw = keyposer.reconstruct(m, keys, interpolation, aligned=False)
+    assert np.array_equal(raw.points(), aligned.points())
+    assert np.array_equal(np.abs(raw.rotations), np.abs(aligned.rotations))
+    step = lambda q: np.einsum("tji,tji->tj", q[1:], q[:-1])  # noqa: E731
+    assert (step(aligned.rotations) >= 0).all()
+    if interpolation == "slerp":
+        assert (step(raw.rotations) < 0).any()  # the signs were left as played
+
+
 def test_a_key_file_carries_the_tangents_so_evaluate_plays_what_extract_measured(data, tmp_path):
     rel = data / "cmu_bvh__yuki-koyama_bvh11/131_01.bvh"
     keys = tmp_path / "keys.json"

@@ -49,8 +49,9 @@ def channels(motion: AnyMotion) -> np.ndarray:
     return np.concatenate(parts, axis=1)
 
 
-def with_channels(motion: AnyMotion, values: np.ndarray) -> AnyMotion:
-    """``motion`` with its channels replaced by ``values`` ``(N, C)`` (quaternions renormalised)."""
+def with_channels(motion: AnyMotion, values: np.ndarray, aligned: bool = True) -> AnyMotion:
+    """``motion`` with its channels replaced by ``values`` ``(N, C)`` (quaternions renormalised;
+    ``aligned``: their signs made consistent in time, ``Motion.with_frames``)."""
     n = len(values)
     if isinstance(motion, MarkerMotion):
         return motion.with_positions(values.reshape(n, motion.n_markers, 3))
@@ -60,7 +61,7 @@ def with_channels(motion: AnyMotion, values: np.ndarray) -> AnyMotion:
     q = q / np.where(norm > 0, norm, 1.0)
     root = values[:, 4 * j : 4 * j + 3]
     trans = values[:, 4 * j + 3 :].reshape(n, j, 3) if motion.translations is not None else None
-    return motion.with_frames(q, root, trans)
+    return motion.with_frames(q, root, trans, aligned)
 
 
 def hermite_basis(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -228,27 +229,28 @@ def play_curves(values: np.ndarray, keyframes: np.ndarray, tangents: np.ndarray,
 
 
 def reconstruct_hermite(
-    motion: AnyMotion, keyframes: np.ndarray, tangents: np.ndarray | None = None
+    motion: AnyMotion, keyframes: np.ndarray, tangents: np.ndarray | None = None, aligned: bool = True
 ) -> AnyMotion:
-    """The motion played by the Hermite model (tangents fitted unless given)."""
+    """The motion played by the Hermite model (tangents fitted unless given; ``aligned``:
+    :func:`with_channels`)."""
     keys = np.asarray(keyframes, dtype=np.intp)
     y = channels(motion)  # once: the fit and the playback read the same channels
     tangents = _fit(y, keys, motion.fps) if tangents is None else np.asarray(tangents, dtype=np.float64)
     if tangents.shape != (len(keys), y.shape[1]):
         raise ValueError(f"tangents must be {len(keys)} keys x {y.shape[1]} channels, got {tangents.shape}")
-    return with_channels(motion, _play(y, keys, tangents, motion.fps))
+    return with_channels(motion, _play(y, keys, tangents, motion.fps), aligned)
 
 
 def reconstruct_hermite_each(motion: AnyMotion, key_sets: list[np.ndarray]) -> AnyMotion:
     """The motion played by the Hermite model from each of ``key_sets`` (tangents fitted), one after
     another: ``M N`` frames, block ``m`` the frames of ``reconstruct_hermite(motion, key_sets[m])``.
     The channels are read once, and a frame's pose depends on its own channels alone, so the
-    blocks' forward kinematics run as one (the same positions: a quaternion's sign, which the
-    blocks' order may flip, does not change a rotated vector's bits)."""
+    blocks' forward kinematics run as one (the same positions: a quaternion's sign does not change a
+    rotated vector's bits, so the signs are left as played, not made consistent in time)."""
     y = channels(motion)
     sets = [np.asarray(k, dtype=np.intp) for k in key_sets]
     every = np.tile(np.arange(motion.n_frames), len(sets))
-    return with_channels(motion[every], _played_each(y, sets, motion.fps))
+    return with_channels(motion[every], _played_each(y, sets, motion.fps), aligned=False)
 
 
 def _played_each(y: np.ndarray, sets: list[np.ndarray], fps: float) -> np.ndarray:

@@ -218,7 +218,7 @@ class Evaluator:
     ) -> tuple[tuple[float, ...], tuple[int | None, ...]]:
         """:meth:`bounded`'s figures, and the frame where each peaks: the worst frame mean, the
         worst point's or the worst rotation's frame (``None`` for ``slide``: no single frame)."""
-        rec = reconstruct(self.motion, keyframes, interpolation)
+        rec = reconstruct(self.motion, keyframes, interpolation, aligned=False)
         rec_points = rec.points()
         dist = np.linalg.norm(rec_points - self.points, axis=-1)
         curves = self.budget_curves(dist, slice(None), rec, kinds)
@@ -270,7 +270,7 @@ class Evaluator:
         tangents: np.ndarray | None = None,
     ) -> np.ndarray:
         """``(N,)`` per-frame mean point distance (file units); NaN where nothing was measured."""
-        rec = reconstruct(self.motion, keyframes, interpolation, tangents)
+        rec = reconstruct(self.motion, keyframes, interpolation, tangents, aligned=False)
         return self._per_frame(np.linalg.norm(rec.points() - self.points, axis=-1))
 
     def played_frame_errors(self, rec_points: np.ndarray, frames: slice = slice(None)) -> np.ndarray:
@@ -308,7 +308,7 @@ class Evaluator:
         (``hermite``: with ``tangents`` when given, else fitted)."""
         m = self.motion
         keys = check_keyframes(keyframes, m.n_frames)
-        rec = reconstruct(m, keys, interpolation, tangents)
+        rec = reconstruct(m, keys, interpolation, tangents, aligned=False)
         rec_points = rec.points()
         dist = np.linalg.norm(rec_points - self.points, axis=-1)  # (N, P)
         per_frame = self._per_frame(dist)

@@ -446,11 +446,14 @@ class Motion(MotionFacts):
         rotations: np.ndarray,
         root_translation: np.ndarray,
         translations: np.ndarray | None = None,
+        aligned: bool = True,
     ) -> Motion:
-        """The same skeleton with new per-frame data."""
+        """The same skeleton with new per-frame data; ``aligned``: the quaternions' signs made
+        consistent in time (as a Motion stores them), else kept as given (the same positions to the
+        bit: a rotated vector does not hang on its quaternion's sign; for playbacks only measured)."""
         return replace(
             self,
-            rotations=sign_consistent(rotations),
+            rotations=sign_consistent(rotations) if aligned else rotations,
             root_translation=root_translation,
             translations=translations,
             warnings=list(self.warnings),

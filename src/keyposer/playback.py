@@ -49,6 +49,8 @@ def reconstruct(
     keyframes: np.ndarray | list[int],
     interpolation: str = ...,
     tangents: np.ndarray | None = ...,
+    *,
+    aligned: bool = ...,
 ) -> Motion: ...
 @overload
 def reconstruct(
@@ -56,6 +58,8 @@ def reconstruct(
     keyframes: np.ndarray | list[int],
     interpolation: str = ...,
     tangents: np.ndarray | None = ...,
+    *,
+    aligned: bool = ...,
 ) -> MarkerMotion: ...
 
 
@@ -64,18 +68,22 @@ def reconstruct(
     keyframes: np.ndarray | list[int],
     interpolation: str = "slerp",
     tangents: np.ndarray | None = None,
+    *,
+    aligned: bool = True,
 ) -> AnyMotion:
     """The full-length motion rebuilt from ``keyframes`` alone, played by ``interpolation``
-    (``hermite``: with ``tangents`` from a key file, else fitted to ``motion``)."""
+    (``hermite``: with ``tangents`` from a key file, else fitted to ``motion``). ``aligned=False``:
+    the quaternions' signs as played, not made consistent in time (``Motion.with_frames``: the same
+    positions to the bit, in less time; for a playback that is measured, not kept)."""
     keys = check_keyframes(keyframes, motion.n_frames)
     if interpolation == "hermite":
         from .hermite import reconstruct_hermite
 
-        return reconstruct_hermite(motion, keys, tangents)
+        return reconstruct_hermite(motion, keys, tangents, aligned)
     if interpolation != "slerp":
         raise ValueError(f"unknown interpolation {interpolation!r}; choose from {', '.join(INTERPOLATIONS)}")
     rec = slerp_frames(motion, keys, *interpolation_weights(keys, motion.n_frames))
-    if isinstance(rec, MarkerMotion):
+    if isinstance(rec, MarkerMotion) or not aligned:
         return rec
     return rec.with_frames(rec.rotations, rec.root_translation, rec.translations)  # signs aligned in time
 

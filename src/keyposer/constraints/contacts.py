@@ -185,7 +185,7 @@ class ContactGoal:
         if interpolation == "slerp" and len(keys) >= 2:
             points = self._pieces.curves_at(keys)[-1]
         else:
-            points = reconstruct(self.chain, keys, interpolation).points()
+            points = reconstruct(self.chain, keys, interpolation, aligned=False).points()
         return horizontal_speed(points, self.contacts.up_axis, self.contacts.fps)
 
     def speeds_of(self, points: np.ndarray) -> np.ndarray:
@@ -430,7 +430,7 @@ class _StretchJudge:
         """``keys`` played on the whole take: the contact points' speeds, each frame's error."""
         from ..playback import reconstruct
 
-        played = reconstruct(self.goal.motion, keys, self.interpolation).points()
+        played = reconstruct(self.goal.motion, keys, self.interpolation, aligned=False).points()
         return self.goal.speeds_of(played), self.goal.evaluator.played_frame_errors(played)
 
     def _meets(self, speed: np.ndarray, errors: np.ndarray) -> bool:
@@ -669,7 +669,7 @@ class _StretchJudge:
 
         goal, (lo, hi, inner) = self.goal, self._around(keys, i)
         near = trial[(trial >= lo) & (trial <= hi)] - lo
-        played = reconstruct(goal.motion[lo : hi + 1], near, self.interpolation).points()
+        played = reconstruct(goal.motion[lo : hi + 1], near, self.interpolation, aligned=False).points()
         speed = self.speed.copy()
         speed[lo:][inner] = goal.speeds_of(played)[inner]
         errors = self.errors.copy()
