@@ -670,13 +670,13 @@ def bench_objectives(every: int = 1) -> list[Table]:
         "The worst-frame objective (--objective worst): near-optimal against the exact min-max optimum "
         "of its proxy, and its played worst frame (slerp, mean point error of the worst frame)",
         ["keys", "near-optimal --objective worst", "files", "worst proxy / exact optimum (geomean)",
-         "played worst frame below the mean keys'", "played worst / mean keys' (geomean)",
+         "played worst frame below the mean keys'", "of the files with a choice", "played worst / mean keys' (geomean)",
          "exact optimum's played worst below the mean keys'", "selection time / mean objective's (median)"],
     )  # fmt: skip
     files = motion_files(data_dir())[::every]
     for ratio in RATIOS:
         rows: dict[int, list[tuple[float, float, float]]] = {0: [], 1: []}
-        exact_played = []
+        exact_played, choice = [], []
         for f in files:
             motion = _load(f)
             evaluator = keyposer.Evaluator(motion)
@@ -685,6 +685,7 @@ def bench_objectives(every: int = 1) -> list[Table]:
             played_mean = measure(evaluator, mean).max_frame_position_error
             if played_mean <= 0:  # every frame a key: nothing to lower
                 continue
+            choice.append(mean.count > 2)  # two keys are the ends: no objective has a choice
             exact = keyposer.extract(motion, "optimal", ratio=ratio, objective="worst")
             full = segment_objective(motion.selection_points().reshape(motion.n_frames, -1), "slerp", "worst")
             optimum = value(full, exact.keyframes)
@@ -699,10 +700,15 @@ def bench_objectives(every: int = 1) -> list[Table]:
             gaps, played, times = (np.array(c) for c in zip(*found, strict=True))
             table.add(
                 f"{ratio:.0%}", f"--set polish={sweeps}", len(found), geomean(gaps),
-                f"{int((played < 1).sum())}/{len(found)} ({(played < 1).mean():.0%})", geomean(played),
+                _share_below(played), _share_below(played[np.array(choice)]), geomean(played),
                 f"{np.mean(np.array(exact_played) < 1):.0%}", float(np.median(times)),
             )  # fmt: skip
     return [table, _worst_under_hermite(files)]
+
+
+def _share_below(ratios: np.ndarray) -> str:
+    """How many of ``ratios`` are below 1, as ``n/total (share)``."""
+    return f"{int((ratios < 1).sum())}/{len(ratios)} ({(ratios < 1).mean():.0%})"
 
 
 def _seconds_ratio(
@@ -726,11 +732,11 @@ def _worst_under_hermite(files: list[DataFile]) -> Table:
     table = Table(
         "The worst-frame objective under hermite (--objective worst --interpolation hermite): near-optimal's "
         "played worst frame (hermite, mean point error of the worst frame) against the mean objective's keys'",
-        ["keys", "files", "played worst frame below the mean keys'", "above them",
+        ["keys", "files", "played worst frame below the mean keys'", "of the files with a choice", "above them",
          "played worst / mean keys' (geomean)", "selection time / mean objective's (median)"],
     )  # fmt: skip
     for ratio in RATIOS:
-        played, times = [], []
+        played, times, choice = [], [], []
         for f in files:
             motion = _load(f)
             evaluator = keyposer.Evaluator(motion)
@@ -741,11 +747,12 @@ def _worst_under_hermite(files: list[DataFile]) -> Table:
             if played_mean <= 0:  # every frame a key: nothing to lower
                 continue
             worst = run_worst()
+            choice.append(mean.count > 2)  # two keys are the ends: no objective has a choice
             played.append(measure(evaluator, worst).max_frame_position_error / played_mean)
             times.append(_seconds_ratio(mean, worst, run_mean, run_worst))
         ratios = np.array(played)
         table.add(
-            f"{ratio:.0%}", len(ratios), f"{int((ratios < 1).sum())}/{len(ratios)} ({(ratios < 1).mean():.0%})",
+            f"{ratio:.0%}", len(ratios), _share_below(ratios), _share_below(ratios[np.array(choice)]),
             int((ratios > 1).sum()), geomean(ratios), float(np.median(times)),
         )  # fmt: skip
     return table
