@@ -129,7 +129,8 @@ test: lock-check lint pytest wheel-check
 
 # The everyday tests on the newest versions pyproject.toml allows (not the lock), in their
 # own venv: a release that breaks keyposer is seen here before users meet it. CI runs it
-# and reports it, but does not fail on it (a green run must not depend on the day).
+# and reports it, but does not fail on it (a green run must not depend on the day). The tests
+# marked bpy run in Blender's own venvs, on locked versions either way: not run again here.
 test-latest: | $(UV)
 	rm -rf build/latest
 	$(UV) venv --quiet --python $(PYTHON) build/latest
@@ -138,7 +139,7 @@ test-latest: | $(UV)
 	@echo "newest allowed versions that differ from $(LOCK):"; \
 		grep -E '^[a-z0-9]' $(LOCK) | sed 's/ .*//' | sort > build/latest/locked.txt; \
 		tr A-Z_ a-z- < build/latest/pins.txt | sort | comm -13 build/latest/locked.txt - | sed 's/^/  /'
-	build/latest/bin/python -m pytest -m "not corpus and not fuzz" -p no:cacheprovider
+	build/latest/bin/python -m pytest -m "not corpus and not fuzz and not bpy" -p no:cacheprovider
 
 # The corpus-wide tests (golden key-frames of every method on every shared file, batch
 # engines over the corpus, ...) and the fuzzers: slower; CI runs them after make test.

@@ -29,6 +29,9 @@ CASES = [  # an Euler rig (the BVH importer's default) and a quaternion rig
     ("cmu_bvh__SheffieldML_GPmat/10_01.bvh", "QUATERNION"),
 ]
 RATIO = 0.05
+# in Blender's own venvs, on their locked versions: `make test-latest` (the newest allowed versions
+# of keyposer's dependencies, here) would run the same thing again
+pytestmark = pytest.mark.bpy
 # an animator's rig (tests/blender_rig.py: foot controls beside the skeleton, scale keys rounded
 # near 1, keys on the object) built from a shared BVH, through Blender's FBX exporter and importer
 RIG_SOURCE = "cmu_bvh__SheffieldML_GPmat/10_01.bvh"

@@ -31,6 +31,7 @@ SOURCES = [  # Euler BVH at 120 fps, 43 bones; ASF/AMC (written as BVH by keypos
     "bandai_namco__BandaiNamcoResearchInc_Bandai-Namco-Research-Motiondataset/dataset-1_walk_normal_001.bvh",
 ]
 RATIOS = [0.02, 0.05, 0.1]
+pytestmark = pytest.mark.bpy  # in the keyposer[blender] venv, locked: not again by `make test-latest`
 HOME = ROOT / "build" / "blender-files-home"  # no extension installed there (see _run)
 # helpers.THIRD_PARTY_FBX: (frames, fps) as Blender 4.2 and 5.0 import them (the action's frame range)
 THIRD_PARTY = {"animation_with_skeleton.fbx": (21, 24.0), "huesitos.fbx": (40, 25.0)}
