@@ -294,11 +294,11 @@ class LinearWorstFrameCosts(WorstFrameCosts):
         on the motion played backwards (a segment's worst frame of linear interpolation is the
         same either way; that motion's own band, made once when first asked). Neighbours further
         apart than the band is wide are costed one segment at a time, as :meth:`cost` does."""
-        if hi - lo > self.widest:
+        width = hi - lo
+        if width > self.widest:
             return super().around(lo, hi)
         if self._backwards is None:
             self._backwards = LinearWorstFrameCosts(self.x[::-1])
-        width = hi - lo
         left = self.reach(lo, width - 1)
         right = self._backwards.reach(self.n - 1 - hi, width - 1)[::-1]
         return left, right

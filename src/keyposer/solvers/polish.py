@@ -170,7 +170,7 @@ def _lower_the_worst(
     steps = [first >> e for e in range(first.bit_length())][::-1]
     plays = 0
     while plays < FINISH_PLAYS:
-        worst = float(np.nanmax(errors, initial=0.0))
+        worst = _total(errors, "max")
         if worst <= 0:
             break
         u = int(np.nanargmax(errors))
@@ -185,7 +185,7 @@ def _lower_the_worst(
             trial[i] += d
             found = frame_errors(trial)
             plays += 1
-            if float(np.nanmax(found, initial=0.0)) < worst:
+            if _total(found, "max") < worst:
                 keys, errors, lowered = trial, found, True
                 break
         if not lowered:
